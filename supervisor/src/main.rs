@@ -1,1 +1,2 @@
+//! `sbw`: the front door (thin wrapper over the supervisor library).
 fn main() {}

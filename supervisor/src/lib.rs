@@ -1,0 +1,8 @@
+//! # supervisor: the `sbw` co-simulation supervisor
+//!
+//! Owns the clock, starts and watches the participant processes, injects faults, measures
+//! timing and writes the run directory. The binary `sbw` is a thin wrapper over this library.
+pub mod faults;
+pub mod output;
+pub mod record;
+pub mod timing;

@@ -1,0 +1,1 @@
+//! Run directory, recording, summary, plots and report (owned by the outputs work).

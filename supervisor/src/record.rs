@@ -1,0 +1,41 @@
+//! What the engine hands the recorder once per cycle: every sample of the cycle with its
+//! stamps. Produced by every run mode; consumed by `output` on its writer thread.
+
+use bus_types::{
+    ActuatorSample, DriverSample, ParticipantId, SensorSample, TickSample, TimingRecord, TruthSample,
+};
+
+/// Index of a participant in per-participant arrays.
+pub const DRIVER: usize = 0;
+/// Index of the plant.
+pub const PLANT: usize = 1;
+/// Index of the ECU.
+pub const ECU: usize = 2;
+/// Participants in array order.
+pub const PARTICIPANTS: [ParticipantId; 3] = [ParticipantId::Driver, ParticipantId::Plant, ParticipantId::Ecu];
+
+/// A received sample with the supervisor's receive time [ns, CLOCK_MONOTONIC] (0 in-process).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Received<T: Copy + Default> {
+    /// The sample as received.
+    pub sample: T,
+    /// Receive time [ns]; 0 when not measured.
+    pub receive_time_ns: u64,
+}
+
+/// Everything that happened in one cycle.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CycleRecord {
+    /// The tick that released the cycle (faults included).
+    pub tick: TickSample,
+    /// Driver output of this cycle.
+    pub driver: Received<DriverSample>,
+    /// Sensor frame of this cycle as the ECU received it (after communication faults).
+    pub sensors: Received<SensorSample>,
+    /// ECU output of this cycle.
+    pub actuators: Received<ActuatorSample>,
+    /// Plant truth of this cycle.
+    pub truth: Received<TruthSample>,
+    /// Timing of each participant, indexed by [`DRIVER`], [`PLANT`], [`ECU`].
+    pub timing: [TimingRecord; 3],
+}
