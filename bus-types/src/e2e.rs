@@ -60,12 +60,18 @@ pub struct E2eMonitor {
 impl E2eMonitor {
     /// A monitor that has seen nothing yet.
     pub const fn new() -> Self {
-        Self { last_sequence: None }
+        Self {
+            last_sequence: None,
+        }
     }
 
     /// Checks `sample` against the cycle the consumer expects it to belong to. A sample of a
     /// later cycle than expected is accepted (a faster producer is not an error).
-    pub fn check<T: Payload>(&mut self, sample: Option<&Sample<T>>, expected_cycle: u64) -> E2eStatus {
+    pub fn check<T: Payload>(
+        &mut self,
+        sample: Option<&Sample<T>>,
+        expected_cycle: u64,
+    ) -> E2eStatus {
         let Some(s) = sample else {
             return E2eStatus::NoData;
         };
@@ -82,7 +88,9 @@ impl E2eMonitor {
         if s.stamp.cycle < expected_cycle {
             // Accept its sequence so a later fresh sample is not judged "lost" twice.
             self.last_sequence = Some(seq);
-            return E2eStatus::Stale { age_cycles: expected_cycle - s.stamp.cycle };
+            return E2eStatus::Stale {
+                age_cycles: expected_cycle - s.stamp.cycle,
+            };
         }
         self.last_sequence = Some(seq);
         if lost == 0 {
@@ -99,7 +107,10 @@ mod tests {
     use crate::{ParticipantId, SensorFrame};
 
     fn sample(cycle: u64, seq: u64) -> Sample<SensorFrame> {
-        let mut s = Sample::new(SensorFrame { speed_m_s: 27.0, ..Default::default() });
+        let mut s = Sample::new(SensorFrame {
+            speed_m_s: 27.0,
+            ..Default::default()
+        });
         s.seal(ParticipantId::Plant, cycle, seq, 0);
         s
     }
@@ -112,8 +123,14 @@ mod tests {
         assert_eq!(m.check(Some(&sample(1, 1)), 1), E2eStatus::Ok);
         assert_eq!(m.check(Some(&sample(1, 1)), 2), E2eStatus::Repeated);
         assert_eq!(m.check(Some(&sample(0, 0)), 2), E2eStatus::OutOfOrder);
-        assert_eq!(m.check(Some(&sample(4, 4)), 4), E2eStatus::OkSomeLost { lost: 2 });
-        assert_eq!(m.check(Some(&sample(3, 5)), 5), E2eStatus::Stale { age_cycles: 2 });
+        assert_eq!(
+            m.check(Some(&sample(4, 4)), 4),
+            E2eStatus::OkSomeLost { lost: 2 }
+        );
+        assert_eq!(
+            m.check(Some(&sample(3, 5)), 5),
+            E2eStatus::Stale { age_cycles: 2 }
+        );
         let mut bad = sample(6, 6);
         bad.payload.speed_m_s = 1.0;
         assert_eq!(m.check(Some(&bad), 6), E2eStatus::BadChecksum);

@@ -180,13 +180,18 @@ pub unsafe trait Payload: Copy + Default + ZeroCopySend + fmt::Debug + 'static {
     const DATA_ID: u32;
     /// Stable cross-process type name (also used in recordings).
     const TYPE_NAME: &'static str;
+    /// Type name of `Sample<Self>` on the bus, e.g. `sbw::Sample<SensorFrame>`.
+    const SAMPLE_TYPE_NAME: &'static str;
 
     /// The payload as bytes (sound because there is no padding, see the trait's contract).
     fn as_bytes(&self) -> &[u8] {
         // SAFETY: Self is repr(C), Copy, with no padding (trait contract), so every byte is
         // initialised and the slice lives as long as &self.
         unsafe {
-            core::slice::from_raw_parts(self as *const Self as *const u8, core::mem::size_of::<Self>())
+            core::slice::from_raw_parts(
+                self as *const Self as *const u8,
+                core::mem::size_of::<Self>(),
+            )
         }
     }
 
@@ -195,14 +200,17 @@ pub unsafe trait Payload: Copy + Default + ZeroCopySend + fmt::Debug + 'static {
         // SAFETY: as above; every bit pattern of f64/u32/u64 is a valid value, so any write
         // leaves a valid Self (enums cross as u32 and are decoded with TryFrom).
         unsafe {
-            core::slice::from_raw_parts_mut(self as *mut Self as *mut u8, core::mem::size_of::<Self>())
+            core::slice::from_raw_parts_mut(
+                self as *mut Self as *mut u8,
+                core::mem::size_of::<Self>(),
+            )
         }
     }
 }
 
 /// A stamped sample: what actually travels over iceoryx2.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Sample<T: Payload> {
     /// E2E header.
     pub stamp: Stamp,
@@ -210,10 +218,22 @@ pub struct Sample<T: Payload> {
     pub payload: T,
 }
 
+// SAFETY: repr(C) of a ZeroCopySend stamp and a ZeroCopySend payload. Implemented by hand
+// (not derived) so that the cross-process type name is stable and language-neutral
+// ("sbw::Sample<SensorFrame>"), which a C/C++ participant must use verbatim.
+unsafe impl<T: Payload> ZeroCopySend for Sample<T> {
+    unsafe fn type_name() -> &'static str {
+        T::SAMPLE_TYPE_NAME
+    }
+}
+
 impl<T: Payload> Sample<T> {
     /// An unsealed sample (checksum 0) carrying `payload`.
     pub fn new(payload: T) -> Self {
-        Self { stamp: Stamp::default(), payload }
+        Self {
+            stamp: Stamp::default(),
+            payload,
+        }
     }
 
     /// Fills the stamp and computes the checksum.
@@ -484,20 +504,21 @@ pub struct TimingRecord {
 const _: () = assert!(core::mem::size_of::<TimingRecord>() == 48);
 
 macro_rules! impl_payload {
-    ($t:ty, $id:expr, $name:expr) => {
+    ($t:ident, $id:expr) => {
         // SAFETY: repr(C), only 8- and 4-byte scalar fields in pairs, size asserted above.
         unsafe impl Payload for $t {
             const DATA_ID: u32 = $id;
-            const TYPE_NAME: &'static str = $name;
+            const TYPE_NAME: &'static str = concat!("sbw::", stringify!($t));
+            const SAMPLE_TYPE_NAME: &'static str = concat!("sbw::Sample<", stringify!($t), ">");
         }
     };
 }
-impl_payload!(Tick, 0x5B01, "sbw::Tick");
-impl_payload!(DriverCommand, 0x5B02, "sbw::DriverCommand");
-impl_payload!(SensorFrame, 0x5B03, "sbw::SensorFrame");
-impl_payload!(ActuatorCommand, 0x5B04, "sbw::ActuatorCommand");
-impl_payload!(PlantTruth, 0x5B05, "sbw::PlantTruth");
-impl_payload!(TimingRecord, 0x5B06, "sbw::TimingRecord");
+impl_payload!(Tick, 0x5B01);
+impl_payload!(DriverCommand, 0x5B02);
+impl_payload!(SensorFrame, 0x5B03);
+impl_payload!(ActuatorCommand, 0x5B04);
+impl_payload!(PlantTruth, 0x5B05);
+impl_payload!(TimingRecord, 0x5B06);
 
 /// Stamped samples as they travel.
 pub type TickSample = Sample<Tick>;
@@ -535,6 +556,14 @@ mod tests {
         }
         assert!(EcuState::try_from(99).is_err());
         assert!(ParticipantId::try_from(4).is_err());
+    }
+
+    #[test]
+    fn bus_type_names_are_stable_and_language_neutral() {
+        // SAFETY: type_name only returns a static string.
+        let n = unsafe { <SensorSample as ZeroCopySend>::type_name() };
+        assert_eq!(n, "sbw::Sample<SensorFrame>");
+        assert_eq!(<Tick as Payload>::TYPE_NAME, "sbw::Tick");
     }
 
     #[test]

@@ -70,7 +70,10 @@ impl RunPrefix {
         if prefix.is_empty() || prefix.len() > MAX_PREFIX_LEN {
             return Err(PrefixError::Length(prefix.len()));
         }
-        if !prefix.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+        if !prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
             return Err(PrefixError::Character(prefix.to_string()));
         }
         Ok(Self(prefix.to_string()))
