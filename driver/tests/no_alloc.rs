@@ -1,0 +1,63 @@
+//! `Driver::step` must not allocate, for any kind (a real-time cycle cannot afford the
+//! allocator). A counting global allocator with a thread-local counter, so the harness's other
+//! threads are not counted.
+
+mod common;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use common::{all_kinds, run_loop, write_csv};
+use driver::Driver;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: forwarding the caller's layout to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: ptr was allocated by System with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: as above.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocs() -> u64 {
+    ALLOCS.with(|c| c.get())
+}
+
+#[test]
+fn step_never_allocates_for_any_kind() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = write_csv(dir.path());
+    let kinds = all_kinds(&csv);
+    let mut drivers: Vec<Driver> = kinds
+        .iter()
+        .map(|c| Driver::new(c, 25.0, 1).unwrap())
+        .collect();
+    // The counter works (this test is able to fail).
+    let before = allocs();
+    let v: Vec<u8> = Vec::with_capacity(16);
+    assert!(allocs() > before);
+    drop(v);
+    for (d, cfg) in drivers.iter_mut().zip(&kinds) {
+        let before = allocs();
+        let mut sum = 0.0;
+        run_loop(d, 5000, |c| sum += c.driver_torque_nm);
+        assert_eq!(allocs() - before, 0, "{:?} allocated in step", cfg.kind);
+        assert!(sum.is_finite());
+    }
+}
