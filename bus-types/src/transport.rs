@@ -1,2 +1,566 @@
-//! iceoryx2 adapter (filled in by the runtime work): typed publishers that stamp and seal,
-//! subscribers that keep the newest sample, and event-based wake-up.
+//! iceoryx2 adapter: one node per participant, typed publishers that stamp the publish time
+//! and wake the receivers, subscribers that keep a short ring of the newest samples, and
+//! spin-then-block waiting.
+//!
+//! Why this shape:
+//! - Every service is pub/sub with history 0, a small subscriber buffer and safe overflow, so
+//!   a slow consumer never blocks a producer and only the newest samples are kept (the way the
+//!   iceoryx2 benchmarks configure control loops).
+//! - A subscriber cannot be waited on, so each topic is paired with an event service of the
+//!   same name; a producer notifies after sending. The wake-up itself costs tens of
+//!   microseconds on a VM, so [`wait_until`] first spins (yielding, so a spinner never starves
+//!   the process it waits for on a 2-core machine), then blocks in `ppoll` on the listener's
+//!   file descriptor. `ppoll` takes an hrtimer timeout; the listener's own `timed_wait` uses a
+//!   socket timeout in jiffies (4 ms at HZ=250), too coarse for 1 ms deadlines.
+//! - Sealing (sequence, checksum) happens in the participant logic, which is pure and shared
+//!   with the in-process mode; the transport only writes the CLOCK_MONOTONIC publish time,
+//!   which the checksum deliberately does not cover.
+//!
+//! Allocation: `loan_uninit` allocates once per send inside iceoryx2 (upstream issue #101);
+//! `receive`, `notify`, `try_wait` and everything in this module's hot path do not.
+
+use crate::services::{RunPrefix, Service};
+use crate::{Payload, Sample};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+/// Samples a subscriber keeps (also the iceoryx2 subscriber buffer size). Large enough for a
+/// babbling producer's burst to leave the newest sample in place and for a consumer to find
+/// the sample of the previous cycle next to the current one.
+pub const RING: usize = 8;
+
+/// Error of setting up the transport (never returned from the hot path).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("iceoryx2 {what}: {detail}")]
+pub struct TransportError {
+    /// What was being done.
+    pub what: String,
+    /// The iceoryx2 error, as text.
+    pub detail: String,
+}
+
+fn terr(what: impl Into<String>, e: impl core::fmt::Debug) -> TransportError {
+    TransportError {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    }
+}
+
+/// CLOCK_MONOTONIC [ns].
+#[inline]
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// The iceoryx2 configuration of a run: the default configuration with the run prefix as the
+/// file prefix, so runs and tests never share files.
+pub fn run_config(prefix: &RunPrefix) -> Result<Config, TransportError> {
+    let mut config = Config::default();
+    config.global.prefix =
+        FileName::new(prefix.as_str().as_bytes()).map_err(|e| terr("file prefix", e))?;
+    Ok(config)
+}
+
+/// One participant's connection to the bus.
+pub struct Bus {
+    node: Node<ipc::Service>,
+    prefix: RunPrefix,
+}
+
+impl Bus {
+    /// Creates the node `name` of run `prefix`. Signal handling is left to the caller.
+    pub fn new(prefix: &RunPrefix, name: &str) -> Result<Self, TransportError> {
+        let config = run_config(prefix)?;
+        let node_name = NodeName::new(name).map_err(|e| terr("node name", e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| terr(format!("create node {name}"), e))?;
+        Ok(Self {
+            node,
+            prefix: prefix.clone(),
+        })
+    }
+
+    /// The run prefix.
+    pub fn prefix(&self) -> &RunPrefix {
+        &self.prefix
+    }
+
+    /// The underlying node (for dead-node detection).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    fn service_name(&self, service: Service) -> Result<ServiceName, TransportError> {
+        ServiceName::new(&self.prefix.service_name(service)).map_err(|e| terr("service name", e))
+    }
+
+    fn pubsub<T: Payload>(
+        &self,
+        service: Service,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            ipc::Service,
+            Sample<T>,
+            (),
+        >,
+        TransportError,
+    > {
+        // Every participant opens with identical settings; the first one creates.
+        self.node
+            .service_builder(&self.service_name(service)?)
+            .publish_subscribe::<Sample<T>>()
+            .history_size(0)
+            .subscriber_max_buffer_size(RING)
+            .subscriber_max_borrowed_samples(2)
+            .enable_safe_overflow(true)
+            .max_publishers(4)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .open_or_create()
+            .map_err(|e| terr(format!("open pub/sub service {}", service.leaf()), e))
+    }
+
+    fn event(
+        &self,
+        service: Service,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, TransportError>
+    {
+        self.node
+            .service_builder(&self.service_name(service)?)
+            .event()
+            .max_notifiers(8)
+            .max_listeners(8)
+            .max_nodes(16)
+            .open_or_create()
+            .map_err(|e| terr(format!("open event service {}", service.leaf()), e))
+    }
+
+    /// A publisher on `service`; with `notify` it wakes the topic's listeners on request.
+    pub fn publisher<T: Payload>(
+        &self,
+        service: Service,
+        notify: bool,
+    ) -> Result<Publisher<T>, TransportError> {
+        let port = self
+            .pubsub::<T>(service)?
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| terr(format!("create publisher {}", service.leaf()), e))?;
+        let notifier = if notify {
+            Some(
+                self.event(service)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| terr(format!("create notifier {}", service.leaf()), e))?,
+            )
+        } else {
+            None
+        };
+        Ok(Publisher {
+            port,
+            notifier,
+            sent: 0,
+        })
+    }
+
+    /// A subscriber on `service`.
+    pub fn subscriber<T: Payload>(
+        &self,
+        service: Service,
+    ) -> Result<Subscriber<T>, TransportError> {
+        let port = self
+            .pubsub::<T>(service)?
+            .subscriber_builder()
+            .buffer_size(RING)
+            .create()
+            .map_err(|e| terr(format!("create subscriber {}", service.leaf()), e))?;
+        Ok(Subscriber {
+            port,
+            ring: [None; RING],
+            head: 0,
+            arrivals: 0,
+        })
+    }
+
+    /// A waker (event listener) for `service`: blocks until a producer notifies.
+    pub fn waker(&self, service: Service) -> Result<Waker, TransportError> {
+        let listener = self
+            .event(service)?
+            .listener_builder()
+            .create()
+            .map_err(|e| terr(format!("create listener {}", service.leaf()), e))?;
+        // SAFETY: the descriptor belongs to the listener, which lives as long as the Waker;
+        // we only poll it and never close it.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        Ok(Waker { listener, fd })
+    }
+
+    /// Removes the resources of dead nodes of this run; returns how many were cleaned.
+    pub fn cleanup_dead_nodes(&self) -> usize {
+        self.node.try_cleanup_dead_nodes().cleanups as usize
+    }
+}
+
+/// A typed publisher. It does not seal: samples come sealed from the participant logic.
+pub struct Publisher<T: Payload> {
+    port: IoxPublisher<ipc::Service, Sample<T>, ()>,
+    notifier: Option<Notifier<ipc::Service>>,
+    sent: u64,
+}
+
+impl<T: Payload> Publisher<T> {
+    /// Sends `sample` after writing the publish time (not covered by the checksum) into it;
+    /// returns the publish time [ns]. Errors are reported as `Err` with the iceoryx2 text.
+    pub fn send(&mut self, sample: &mut Sample<T>) -> Result<u64, TransportError> {
+        let t = monotonic_ns();
+        sample.stamp.publish_time_ns = t;
+        let loan = self.port.loan_uninit().map_err(|e| terr("loan", e))?;
+        loan.write_payload(*sample)
+            .send()
+            .map_err(|e| terr("send", e))?;
+        self.sent += 1;
+        Ok(t)
+    }
+
+    /// Wakes the listeners of this topic (no-op for a publisher without a notifier).
+    pub fn notify(&self) {
+        if let Some(n) = &self.notifier {
+            // A failed notify only costs the receiver its wake-up; its timeout still fires.
+            let _ = n.notify();
+        }
+    }
+
+    /// Connects to every subscriber and listener that exists now, so that the first real
+    /// send does not pay for mapping their segments (call after all peers are up).
+    pub fn warm_up(&self) {
+        let _ = self.port.update_connections();
+        if let Some(n) = &self.notifier {
+            // A notify with no event pending is harmless: receivers re-check their data.
+            let _ = n.notify();
+        }
+    }
+
+    /// Samples sent so far.
+    pub fn sent(&self) -> u64 {
+        self.sent
+    }
+}
+
+/// A received sample with its receive time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arrival<T: Payload> {
+    /// The sample as it arrived.
+    pub sample: Sample<T>,
+    /// CLOCK_MONOTONIC at receipt [ns].
+    pub receive_time_ns: u64,
+    /// Running arrival number at this subscriber (1 for the first sample).
+    pub index: u64,
+}
+
+/// A typed subscriber keeping the [`RING`] newest arrivals.
+pub struct Subscriber<T: Payload> {
+    port: IoxSubscriber<ipc::Service, Sample<T>, ()>,
+    ring: [Option<Arrival<T>>; RING],
+    head: usize,
+    arrivals: u64,
+}
+
+impl<T: Payload> Subscriber<T> {
+    /// Moves every pending sample into the ring; returns how many arrived. Receive errors
+    /// (a publisher that died mid-send) are treated as "nothing more".
+    pub fn poll(&mut self) -> usize {
+        let mut n = 0;
+        let mut now = 0;
+        while let Ok(Some(s)) = self.port.receive() {
+            if now == 0 {
+                now = monotonic_ns();
+            }
+            self.arrivals += 1;
+            self.ring[self.head] = Some(Arrival {
+                sample: *s.payload(),
+                receive_time_ns: now,
+                index: self.arrivals,
+            });
+            self.head = (self.head + 1) % RING;
+            n += 1;
+        }
+        n
+    }
+
+    /// Connects to every publisher that exists now (maps their data segments).
+    pub fn warm_up(&self) {
+        let _ = self.port.update_connections();
+    }
+
+    /// Arrivals so far (compare two readings to see whether anything came in between).
+    pub fn arrivals(&self) -> u64 {
+        self.arrivals
+    }
+
+    /// The newest arrival.
+    pub fn newest(&self) -> Option<&Arrival<T>> {
+        self.ring[(self.head + RING - 1) % RING].as_ref()
+    }
+
+    /// The newest arrival stamped with `cycle`.
+    pub fn find_cycle(&self, cycle: u64) -> Option<&Arrival<T>> {
+        (1..=RING)
+            .map(|i| &self.ring[(self.head + RING - i) % RING])
+            .filter_map(|a| a.as_ref())
+            .find(|a| a.sample.stamp.cycle == cycle)
+    }
+
+    /// The newest arrival stamped with a cycle at most `cycle` (what a consumer falls back to).
+    pub fn newest_up_to(&self, cycle: u64) -> Option<&Arrival<T>> {
+        (1..=RING)
+            .map(|i| &self.ring[(self.head + RING - i) % RING])
+            .filter_map(|a| a.as_ref())
+            .find(|a| a.sample.stamp.cycle <= cycle)
+    }
+
+    /// Arrivals with an arrival number greater than `after`, oldest first.
+    pub fn since(&self, after: u64) -> impl Iterator<Item = &Arrival<T>> {
+        (0..RING)
+            .map(move |i| &self.ring[(self.head + i) % RING])
+            .filter_map(|a| a.as_ref())
+            .filter(move |a| a.index > after)
+    }
+
+    /// The newest arrival with an arrival number greater than `after` (arrived since a mark).
+    pub fn newest_since(&self, after: u64) -> Option<&Arrival<T>> {
+        self.newest().filter(|a| a.index > after)
+    }
+}
+
+/// An event listener that a waiting participant blocks on.
+pub struct Waker {
+    listener: Listener<ipc::Service>,
+    fd: i32,
+}
+
+impl Waker {
+    /// Blocks until notified or until `timeout_ns` has passed (hrtimer precision), then
+    /// drains pending notifications. Returns true if woken by a notification.
+    pub fn wait_ns(&self, timeout_ns: u64) -> bool {
+        let mut pfd = libc::pollfd {
+            fd: self.fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+            tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+        self.drain();
+        r > 0
+    }
+
+    /// Consumes pending notifications without blocking.
+    pub fn drain(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+}
+
+/// How [`wait_until`] waits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WaitPolicy {
+    /// Spin (with `sched_yield`) this long before blocking [ns].
+    pub spin_ns: u64,
+    /// Longest single block [ns]; the caller's `alive` check runs between blocks.
+    pub slice_ns: u64,
+}
+
+impl Default for WaitPolicy {
+    fn default() -> Self {
+        Self {
+            spin_ns: 50_000,
+            slice_ns: 20_000_000,
+        }
+    }
+}
+
+/// Why [`wait_until`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitOutcome {
+    /// The condition became true.
+    Ready,
+    /// The absolute deadline passed first.
+    Deadline,
+    /// `alive` returned false (peer dead, stop requested).
+    Aborted,
+}
+
+/// Waits until `ready()` is true: spins for `policy.spin_ns`, then blocks on `waker` in slices,
+/// until the absolute CLOCK_MONOTONIC `deadline_ns` (u64::MAX = none). `alive()` is called
+/// between blocking slices; returning false ends the wait with [`WaitOutcome::Aborted`].
+pub fn wait_until(
+    waker: &Waker,
+    policy: WaitPolicy,
+    deadline_ns: u64,
+    mut ready: impl FnMut() -> bool,
+    mut alive: impl FnMut() -> bool,
+) -> WaitOutcome {
+    if ready() {
+        return WaitOutcome::Ready;
+    }
+    let start = monotonic_ns();
+    let spin_end = start.saturating_add(policy.spin_ns).min(deadline_ns);
+    let mut polls = 0u32;
+    loop {
+        let now = monotonic_ns();
+        if now >= spin_end {
+            break;
+        }
+        polls += 1;
+        if polls.is_multiple_of(16) {
+            // Let a peer on the same core run: with more processes than cores pure spinning
+            // would take the CPU from the very process being waited for.
+            // SAFETY: sched_yield has no preconditions.
+            unsafe { libc::sched_yield() };
+        } else {
+            core::hint::spin_loop();
+        }
+        if ready() {
+            return WaitOutcome::Ready;
+        }
+    }
+    loop {
+        if ready() {
+            return WaitOutcome::Ready;
+        }
+        let now = monotonic_ns();
+        if now >= deadline_ns {
+            return WaitOutcome::Deadline;
+        }
+        if !alive() {
+            return WaitOutcome::Aborted;
+        }
+        waker.wait_ns((deadline_ns - now).min(policy.slice_ns));
+    }
+}
+
+/// Removes every file and directory whose name starts with the run prefix from /dev/shm and
+/// /tmp/iceoryx2 (what a killed process leaves behind, and iceoryx2's per-prefix management
+/// segment). Only call it when no process of the run is alive. Returns how many were removed.
+pub fn remove_prefix_files(prefix: &RunPrefix) -> usize {
+    fn sweep(dir: &std::path::Path, prefix: &str, depth: u32, n: &mut usize) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
+            if name.starts_with(prefix) {
+                let r = if is_dir {
+                    std::fs::remove_dir_all(&p)
+                } else {
+                    std::fs::remove_file(&p)
+                };
+                if r.is_ok() {
+                    *n += 1;
+                }
+            } else if is_dir && depth > 0 {
+                sweep(&p, prefix, depth - 1, n);
+            }
+        }
+    }
+    let mut n = 0;
+    sweep(std::path::Path::new("/dev/shm"), prefix.as_str(), 0, &mut n);
+    sweep(
+        std::path::Path::new("/tmp/iceoryx2"),
+        prefix.as_str(),
+        3,
+        &mut n,
+    );
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ParticipantId, SensorFrame};
+
+    fn prefix(tag: &str) -> RunPrefix {
+        RunPrefix::new(&format!("bt{}_{}_", std::process::id(), tag)).unwrap()
+    }
+
+    /// Samples cross the bus intact, with their stamps, and the ring finds them by cycle.
+    #[test]
+    fn sample_round_trip_and_ring_lookup() {
+        let p = prefix("rt");
+        let a = Bus::new(&p, "a").unwrap();
+        let b = Bus::new(&p, "b").unwrap();
+        let mut sub = b.subscriber::<SensorFrame>(Service::Sensors).unwrap();
+        let waker = b.waker(Service::Sensors).unwrap();
+        let mut publ = a.publisher::<SensorFrame>(Service::Sensors, true).unwrap();
+        for k in 0..5u64 {
+            let mut s = Sample::new(SensorFrame {
+                speed_m_s: k as f64,
+                ..Default::default()
+            });
+            s.seal(ParticipantId::Plant, k, k, 0);
+            let t = publ.send(&mut s).unwrap();
+            assert!(t > 0);
+        }
+        publ.notify();
+        let out = wait_until(
+            &waker,
+            WaitPolicy::default(),
+            monotonic_ns() + 1_000_000_000,
+            || sub.poll() > 0 || sub.newest().is_some(),
+            || true,
+        );
+        assert_eq!(out, WaitOutcome::Ready);
+        sub.poll();
+        assert_eq!(sub.arrivals(), 5);
+        let n = sub.newest().unwrap();
+        assert_eq!(n.sample.stamp.cycle, 4);
+        assert!(n.sample.checksum_ok());
+        assert_eq!(sub.find_cycle(2).unwrap().sample.payload.speed_m_s, 2.0);
+        assert_eq!(sub.newest_up_to(3).unwrap().sample.stamp.cycle, 3);
+        assert!(sub.newest_since(5).is_none());
+        assert_eq!(
+            sub.since(3)
+                .map(|a| a.sample.stamp.cycle)
+                .collect::<Vec<_>>(),
+            [3, 4]
+        );
+        drop((sub, waker, publ, a, b));
+        remove_prefix_files(&p);
+    }
+
+    /// A wait without a notification ends at the deadline, not earlier and not much later.
+    #[test]
+    fn wait_ends_at_deadline_without_notification() {
+        let p = prefix("dl");
+        let a = Bus::new(&p, "a").unwrap();
+        let w = a.waker(Service::Tick).unwrap();
+        let d = monotonic_ns() + 3_000_000;
+        let out = wait_until(&w, WaitPolicy::default(), d, || false, || true);
+        assert_eq!(out, WaitOutcome::Deadline);
+        assert!(monotonic_ns() >= d);
+        let out = wait_until(&w, WaitPolicy::default(), u64::MAX, || false, || false);
+        assert_eq!(out, WaitOutcome::Aborted);
+        drop((w, a));
+        remove_prefix_files(&p);
+    }
+}

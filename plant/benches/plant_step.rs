@@ -1,1 +1,60 @@
-fn main() {}
+//! One full 1 ms plant step (four tyres x five evaluations, 8-DOF RK4, both steering
+//! subsystems, sensors): target <= 2 us on the project machine.
+
+use bus_types::{ActuatorCommand, DriverCommand, Tick};
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use plant::{Plant, PlantConfig};
+
+fn bench(c: &mut Criterion) {
+    for steering in ["sbw", "conventional"] {
+        let cfg: PlantConfig = toml::from_str(&format!("speed_kmh = 100.0\nsteering = \"{steering}\"\n")).unwrap();
+        let mut plant = Plant::new(&cfg, 1).unwrap();
+        let drv = DriverCommand { driver_torque_nm: 1.5, speed_target_m_s: 100.0 / 3.6, ..Default::default() };
+        let act = ActuatorCommand { sw_motor_voltage_v: -0.5, fw_motor_voltage_v: 2.0, ..Default::default() };
+        let mut k = 0u64;
+        // Into a turn first, so the tyres work off zero slip.
+        for _ in 0..500 {
+            plant.step(&Tick::step(k, 1_000_000), &drv, &act);
+            k += 1;
+        }
+        c.bench_function(&format!("plant_step_{steering}"), |b| {
+            b.iter(|| {
+                k += 1;
+                // Stay in a bounded manoeuvre however many iterations criterion runs.
+                let d = DriverCommand { driver_torque_nm: if (k / 2000) % 2 == 0 { 1.5 } else { -1.5 }, ..drv };
+                let out = plant.step(black_box(&Tick::step(k, 1_000_000)), black_box(&d), black_box(&act));
+                assert_eq!(out.truth.status, 0);
+                out
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench);
+
+
+fn parts(c: &mut Criterion) {
+    use plant::params::Params;
+    use plant::tyre::{Axle, Side, Tyre};
+    use plant::vehicle::Vehicle;
+    let p = Params::load("unladen").unwrap();
+    let t = Tyre::of_vehicle(&p, Axle::Front, Side::Left, 0.9).at_load(3443.0, 0.0);
+    let mut k = 0.0;
+    c.bench_function("part_tyre_fx_fy", |b| {
+        b.iter(|| {
+            k += 1e-6;
+            t.fx_fy(black_box(0.01 + k), black_box(-0.03))
+        })
+    });
+    let mut v = Vehicle::new(&p, 0.9, 27.0);
+    let mut d = 0.0;
+    c.bench_function("part_vehicle_step", |b| {
+        b.iter(|| {
+            d = if d > 0.02 { 0.0 } else { d + 1e-5 };
+            v.step(1e-3, black_box(d), black_box(d + 1e-5), black_box(60.0));
+        })
+    });
+}
+
+criterion_group!(components, parts);
+criterion_main!(benches, components);

@@ -2,7 +2,15 @@
 //!
 //! Owns the clock, starts and watches the participant processes, injects faults, measures
 //! timing and writes the run directory. The binary `sbw` is a thin wrapper over this library.
+pub mod campaign;
+pub mod cli;
+pub mod clock;
+pub mod doctor;
+pub mod engine;
 pub mod faults;
 pub mod output;
+pub mod participant;
 pub mod record;
+pub mod rt;
+pub mod scenario;
 pub mod timing;

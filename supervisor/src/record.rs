@@ -2,7 +2,8 @@
 //! stamps. Produced by every run mode; consumed by `output` on its writer thread.
 
 use bus_types::{
-    ActuatorSample, DriverSample, ParticipantId, SensorSample, TickSample, TimingRecord, TruthSample,
+    ActuatorSample, DriverSample, ParticipantId, SensorSample, TickSample, TimingRecord,
+    TruthSample,
 };
 
 /// Index of a participant in per-participant arrays.
@@ -12,7 +13,11 @@ pub const PLANT: usize = 1;
 /// Index of the ECU.
 pub const ECU: usize = 2;
 /// Participants in array order.
-pub const PARTICIPANTS: [ParticipantId; 3] = [ParticipantId::Driver, ParticipantId::Plant, ParticipantId::Ecu];
+pub const PARTICIPANTS: [ParticipantId; 3] = [
+    ParticipantId::Driver,
+    ParticipantId::Plant,
+    ParticipantId::Ecu,
+];
 
 /// A received sample with the supervisor's receive time [ns, CLOCK_MONOTONIC] (0 in-process).
 #[derive(Debug, Clone, Copy, Default)]
@@ -38,4 +43,7 @@ pub struct CycleRecord {
     pub truth: Received<TruthSample>,
     /// Timing of each participant, indexed by [`DRIVER`], [`PLANT`], [`ECU`].
     pub timing: [TimingRecord; 3],
+    /// Wake latency of the host-baseline probe for this cycle [ns] (the newest probe sample
+    /// when the cycle was recorded); 0 when no probe runs (lockstep, in-process).
+    pub host_wake_latency_ns: u64,
 }

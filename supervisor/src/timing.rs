@@ -39,3 +39,239 @@ pub struct TimingReport {
     /// Sensor publish to command receipt at the plant.
     pub e2e_latency_us: Option<Percentiles>,
 }
+
+// ---------------------------------------------------------------------------------------------
+// Accumulation (engine thread: no allocation after construction, no I/O)
+// ---------------------------------------------------------------------------------------------
+
+use crate::record::{CycleRecord, PARTICIPANTS};
+use hdrhistogram::Histogram;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// Largest latency a histogram tracks [ns] (10 s; larger values saturate into the top bucket).
+const HIST_MAX_NS: u64 = 10_000_000_000;
+
+/// A latency histogram in ns with 3 significant digits (fixed buckets, allocated once).
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    h: Histogram<u64>,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatencyHistogram {
+    /// An empty histogram (1 ns .. 10 s).
+    pub fn new() -> Self {
+        Self { h: Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("static bounds are valid") }
+    }
+    /// Records one value [ns].
+    pub fn record_ns(&mut self, v: u64) {
+        self.h.saturating_record(v);
+    }
+    /// Number of values.
+    pub fn len(&self) -> u64 {
+        self.h.len()
+    }
+    /// True if empty.
+    pub fn is_empty(&self) -> bool {
+        self.h.is_empty()
+    }
+    /// p50, p99, p99.9 and max [us].
+    pub fn percentiles(&self) -> Percentiles {
+        if self.h.is_empty() {
+            return Percentiles::default();
+        }
+        let us = |ns: u64| ns as f64 / 1000.0;
+        Percentiles {
+            p50: us(self.h.value_at_quantile(0.5)),
+            p99: us(self.h.value_at_quantile(0.99)),
+            p999: us(self.h.value_at_quantile(0.999)),
+            max: us(self.h.max()),
+        }
+    }
+    /// Adds another histogram's values.
+    pub fn merge(&mut self, other: &LatencyHistogram) {
+        let _ = self.h.add(&other.h);
+    }
+}
+
+/// Per-participant timing of a run, fed once per cycle.
+#[derive(Debug, Clone, Default)]
+pub struct TimingAccumulator {
+    wake: [LatencyHistogram; 3],
+    exec: [LatencyHistogram; 3],
+    misses: [u64; 3],
+    input_missing: [u64; 3],
+    e2e: LatencyHistogram,
+    /// Cycles in which at least one participant missed its deadline.
+    pub late_cycles: u64,
+}
+
+impl TimingAccumulator {
+    /// Adds the timing of one recorded cycle. `missed[i]` says participant i's record did not
+    /// reach the supervisor before the deadline (or at all).
+    pub fn add(&mut self, rec: &CycleRecord, missed: [bool; 3]) {
+        let mut any = false;
+        for i in 0..3 {
+            let t = &rec.timing[i];
+            let flagged = t.flags & bus_types::TimingFlag::DeadlineMiss.code() != 0;
+            if missed[i] || flagged {
+                self.misses[i] += 1;
+                any = true;
+            }
+            if t.flags & bus_types::TimingFlag::InputMissing.code() != 0 {
+                self.input_missing[i] += 1;
+            }
+            if t.cycle == rec.tick.payload.cycle && t.wake_time_ns > 0 {
+                self.wake[i].record_ns(t.wake_latency_ns);
+                self.exec[i].record_ns(t.exec_ns);
+            }
+        }
+        let e2e = rec.timing[crate::record::PLANT].e2e_latency_ns;
+        if e2e > 0 {
+            self.e2e.record_ns(e2e);
+        }
+        if any {
+            self.late_cycles += 1;
+        }
+    }
+
+    /// Deadline misses of participant index `i`.
+    pub fn misses(&self, i: usize) -> u64 {
+        self.misses[i]
+    }
+
+    /// Total deadline misses over all participants.
+    pub fn total_misses(&self) -> u64 {
+        self.misses.iter().sum()
+    }
+
+    /// Cycles in which participant `i` had to use an older input.
+    pub fn input_missing(&self, i: usize) -> u64 {
+        self.input_missing[i]
+    }
+
+    /// Wake-latency histogram of participant `i`.
+    pub fn wake(&self, i: usize) -> &LatencyHistogram {
+        &self.wake[i]
+    }
+
+    /// The summary's `timing` object; `host` is the probe's histogram when one ran.
+    pub fn report(&self, host: Option<&LatencyHistogram>) -> TimingReport {
+        let mut participants = BTreeMap::new();
+        for (i, p) in PARTICIPANTS.iter().enumerate() {
+            participants.insert(
+                crate::participant::role_name(*p).to_string(),
+                ParticipantTiming {
+                    wake_latency_us: self.wake[i].percentiles(),
+                    exec_us: self.exec[i].percentiles(),
+                    deadline_misses: self.misses[i],
+                },
+            );
+        }
+        TimingReport {
+            host_baseline: host.filter(|h| !h.is_empty()).map(|h| ParticipantTiming {
+                wake_latency_us: h.percentiles(),
+                ..Default::default()
+            }),
+            participants,
+            e2e_latency_us: (!self.e2e.is_empty()).then(|| self.e2e.percentiles()),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Host baseline probe (cyclictest-like)
+// ---------------------------------------------------------------------------------------------
+
+/// A thread that sleeps to absolute deadlines at the run's period and priority and records
+/// its own wake latency: the host's timer latency, measured in the same run.
+pub struct HostProbe {
+    stop: Arc<AtomicBool>,
+    latest_ns: Arc<AtomicU64>,
+    handle: Option<std::thread::JoinHandle<(LatencyHistogram, crate::rt::RtStatus)>>,
+}
+
+impl HostProbe {
+    /// Starts the probe with the same period and real-time request as the clock thread; its
+    /// first release is `t0_ns` (CLOCK_MONOTONIC).
+    pub fn start(t0_ns: u64, period_ns: u64, rt: crate::rt::RtRequest) -> std::io::Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let latest_ns = Arc::new(AtomicU64::new(0));
+        let (s, l) = (Arc::clone(&stop), Arc::clone(&latest_ns));
+        let handle = std::thread::Builder::new().name("sbw-host-probe".into()).spawn(move || {
+            crate::rt::minimise_timer_slack();
+            let st = crate::rt::apply(&crate::rt::RtRequest { lock_memory: false, ..rt });
+            let mut h = LatencyHistogram::new();
+            let ticker = crate::clock::Ticker { t0_ns, period_ns };
+            let mut k = 0;
+            while !s.load(Ordering::Relaxed) {
+                let w = ticker.wait(k);
+                h.record_ns(w.latency_ns);
+                l.store(w.latency_ns, Ordering::Relaxed);
+                // Like cyclictest: after a stall, resume at the next future release instead of
+                // recording a burst of artificial back-to-back "latencies".
+                k = ticker.cycle_at(crate::clock::now_ns()) + 1;
+            }
+            (h, st)
+        })?;
+        Ok(Self { stop, latest_ns, handle: Some(handle) })
+    }
+
+    /// The newest wake latency [ns].
+    pub fn latest_ns(&self) -> u64 {
+        self.latest_ns.load(Ordering::Relaxed)
+    }
+
+    /// Stops the probe and returns its histogram and the scheduling it got.
+    pub fn finish(mut self) -> (LatencyHistogram, crate::rt::RtStatus) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.take().and_then(|h| h.join().ok()).unwrap_or_default()
+    }
+}
+
+impl Drop for HostProbe {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Percentiles against a distribution whose quantiles are known exactly.
+    #[test]
+    fn percentiles_of_a_uniform_ramp() {
+        let mut h = LatencyHistogram::new();
+        for v in 1..=10_000u64 {
+            h.record_ns(v * 1000); // 1 us .. 10 ms
+        }
+        let p = h.percentiles();
+        assert!((p.p50 - 5000.0).abs() / 5000.0 < 2e-3, "{p:?}");
+        assert!((p.p99 - 9900.0).abs() / 9900.0 < 2e-3, "{p:?}");
+        assert!((p.p999 - 9990.0).abs() / 9990.0 < 2e-3, "{p:?}");
+        assert!((p.max - 10_000.0).abs() / 10_000.0 < 2e-3, "{p:?}");
+    }
+
+    #[test]
+    fn misses_and_late_cycles_are_counted_separately() {
+        let mut acc = TimingAccumulator::default();
+        let mut r = CycleRecord::default();
+        acc.add(&r, [false, true, true]);
+        r.timing[0].flags = bus_types::TimingFlag::DeadlineMiss.code();
+        acc.add(&r, [false; 3]);
+        assert_eq!(acc.misses(0), 1);
+        assert_eq!(acc.misses(1), 1);
+        assert_eq!(acc.total_misses(), 3);
+        assert_eq!(acc.late_cycles, 2);
+    }
+}

@@ -1,1 +1,635 @@
-//! Run directory, recording, summary, plots and report (owned by the outputs work).
+//! # output: the run directory
+//!
+//! Everything a finished run leaves behind, and the machinery that writes it without
+//! disturbing the 1 kHz loop:
+//!
+//! | file | written by |
+//! |---|---|
+//! | `scenario.toml` | [`Recorder::start`]: the scenario text exactly as run |
+//! | `signals.csv` | writer thread, one row per cycle ([`SignalRow`]) |
+//! | `timing.csv` | writer thread, one row per cycle ([`TimingRow`]) |
+//! | `recording.mcap` | writer thread: every sample with publish and receive stamps ([`mcap_rec`]) |
+//! | `summary.json` | [`Recorder::finish`]: run facts, timing, faults, [`Metrics`], [`Criteria`] |
+//! | `plots/*.png` | [`Recorder::finish`] and [`plot_command`] ([`plots`]) |
+//! | `report.html` | [`Recorder::finish`]: one self-contained page ([`report`]) |
+//! | `reference_path.csv` | [`Recorder::finish`], when [`SummaryInputs::reference_path`] is given |
+//! | `plots/compare/` | [`plot_command`] with several runs: overlays and `metrics.csv` |
+//!
+//! `summary.json` has the keys of interface.md plus `criteria` (every stated criterion with
+//! `value`, `limit`, `bound`, `passed`, `measured`), `timing_label`, `duration_s`, `recorder`
+//! (`recorded_cycles`, `dropped_records`), `sbw_version` and the engine's `extra` keys.
+//! A failed criterion turns `result` into `aborted` and names itself in `abort_reason`.
+//!
+//! The engine calls [`Recorder::record`] once per cycle. That call only copies the
+//! [`CycleRecord`] into a bounded channel (`try_send`: it never blocks, never allocates, never
+//! formats) and bumps a few atomics for the [`Progress`] line; formatting and file I/O happen
+//! on a writer thread. The writer writes each batch of rows with one `write` call and flushes
+//! the MCAP chunk every [`MCAP_FLUSH_CYCLES`] cycles, so a crash of the supervisor loses at
+//! most the records still in the channel, never half a row.
+//!
+//! ```no_run
+//! use supervisor::output::{Recorder, RunMeta, SummaryInputs};
+//! use supervisor::record::CycleRecord;
+//! # fn main() -> anyhow::Result<()> {
+//! let meta = RunMeta { scenario_name: "demo".into(), mode: "inprocess".into(), period_us: 1000,
+//!                      duration_s: 1.0, ..Default::default() };
+//! let mut rec = Recorder::start("runs/demo".as_ref(), &meta)?;
+//! for k in 0..1000 {
+//!     let mut c = CycleRecord::default();
+//!     c.tick.payload = bus_types::Tick::step(k, 1_000_000);
+//!     rec.record(c);
+//! }
+//! let data = rec.finish(SummaryInputs { result: "ok".into(), cycles: 1000, ..Default::default() })?;
+//! assert_eq!(data.signals.len(), 1000);
+//! # Ok(()) }
+//! ```
+
+pub mod criteria;
+pub mod mcap_rec;
+pub mod metrics;
+pub mod plots;
+pub mod progress;
+pub mod report;
+pub mod rows;
+mod writer;
+
+pub use criteria::{Criteria, CriteriaError, CriterionResult};
+pub use metrics::{sample_path, Metrics};
+pub use plots::{plot_command, plot_command_to};
+pub use progress::Progress;
+pub use rows::{
+    for_each_signal_row, read_signals_csv, read_signals_csv_every, read_timing_csv, SignalRow,
+    TimingRow,
+};
+
+use crate::faults::FaultReport;
+use crate::record::CycleRecord;
+use crate::timing::TimingReport;
+use anyhow::{bail, Context};
+use crossbeam::channel::{self, Sender, TrySendError};
+use serde::Serialize;
+use serde_json::{json, Map, Value};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// Capacity of the record channel [cycles]: 8 s at 1 kHz (about 9 MB), far more than any
+/// stall of the writer thread seen on the project's VM (tens of ms), so drops mean a real fault.
+pub const CHANNEL_CAPACITY: usize = 8192;
+
+/// Longest run kept in memory for [`RunData`] and the plots [cycles]: 1 000 000 cycles
+/// (about 17 min at 1 kHz, about 460 MB). Longer runs are measured by streaming signals.csv
+/// and plotted from every k-th row ([`RunData::signal_stride`]).
+pub const KEEP_ROWS_MAX: usize = 1_000_000;
+
+/// Rows a long run's in-memory copy is decimated to.
+pub const DECIMATED_ROWS: u64 = 200_000;
+
+/// The MCAP chunk is closed and flushed every this many cycles (100 ms at 1 kHz): a crash
+/// loses at most one chunk of the recording; the CSV files lose nothing that was written.
+pub const MCAP_FLUSH_CYCLES: u64 = 100;
+
+/// What the run is, for the files' headers, the summary and the report.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunMeta {
+    /// Scenario name (the file stem or its `name` key).
+    pub scenario_name: String,
+    /// The scenario exactly as run (overrides and seed applied), written to `scenario.toml`
+    /// and into the MCAP metadata; its `[criteria]` table is evaluated by [`Recorder::finish`].
+    pub scenario_toml: String,
+    /// `realtime`, `lockstep` or `inprocess`.
+    pub mode: String,
+    /// Seed of the run.
+    pub seed: u64,
+    /// Cycle period [us].
+    pub period_us: u64,
+    /// Planned duration [s] (for the progress line).
+    pub duration_s: f64,
+}
+
+impl RunMeta {
+    /// Cycle period [ns].
+    pub fn period_ns(&self) -> u64 {
+        self.period_us.saturating_mul(1000)
+    }
+}
+
+/// Which outputs a [`Recorder`] produces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RecorderOptions {
+    /// Write `recording.mcap`.
+    pub mcap: bool,
+    /// Draw `plots/`.
+    pub plots: bool,
+    /// Write `report.html` (embeds the plots; drawn even when `plots` is false).
+    pub report: bool,
+    /// Show the live progress line on stderr when it is a terminal.
+    pub progress: bool,
+    /// When the channel is full, wait for the writer instead of dropping the record. Right for
+    /// lockstep and in-process runs (no wall clock to keep up with, faster than the writer);
+    /// never for real-time runs, where [`Recorder::record`] must not block.
+    pub backpressure: bool,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        Self {
+            mcap: true,
+            plots: true,
+            report: true,
+            progress: true,
+            backpressure: false,
+        }
+    }
+}
+
+impl RecorderOptions {
+    /// Full outputs; backpressure everywhere but in the real-time mode.
+    pub fn for_mode(mode: &str) -> Self {
+        Self {
+            backpressure: mode != "realtime",
+            ..Self::default()
+        }
+    }
+
+    /// Campaign member runs: CSV and summary only, no progress line, lossless.
+    pub fn campaign() -> Self {
+        Self {
+            mcap: false,
+            plots: false,
+            report: false,
+            progress: false,
+            backpressure: true,
+        }
+    }
+}
+
+/// What happened to a fault, for the MCAP `/faults` channel and the report. Rare (a few per
+/// run), so owned strings are fine even on the engine's thread.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct FaultEvent {
+    /// Cycle of the event.
+    pub cycle: u64,
+    /// Simulated time of the event [s].
+    pub time_s: f64,
+    /// `injected`, `cleared`, `detected`, `reaction`, ...
+    pub event: String,
+    /// Fault kind name (`FaultKind::name()`).
+    pub kind: String,
+    /// Target name.
+    pub target: String,
+    /// Free text (ECU state entered, policy taken, ...).
+    pub detail: String,
+}
+
+/// What only the engine knows at the end of a run.
+#[derive(Debug, Clone, Default)]
+pub struct SummaryInputs {
+    /// `ok` or `aborted` as the engine saw it (a failed criterion turns `ok` into `aborted`).
+    pub result: String,
+    /// Why the engine aborted.
+    pub abort_reason: Option<String>,
+    /// Cycles completed.
+    pub cycles: u64,
+    /// The `timing` object.
+    pub timing: TimingReport,
+    /// The `faults` array.
+    pub faults: Vec<FaultReport>,
+    /// One line describing the timing set-up (scheduling policy, priority, host), for the
+    /// summary (`timing_label`) and the report.
+    pub timing_label: Option<String>,
+    /// Extra top-level keys for summary.json (never overwriting the contract's keys).
+    pub extra: Map<String, Value>,
+    /// The driver's desired path as (x, y) points [m] sorted by x, when the driver follows one;
+    /// `max_lateral_deviation_m` is measured against it (else against y = 0).
+    pub reference_path: Option<Vec<[f64; 2]>>,
+}
+
+/// The run in memory, for campaigns, fault-reaction analysis and tests.
+#[derive(Debug, Clone, Default)]
+pub struct RunData {
+    /// The run directory.
+    pub run_dir: PathBuf,
+    /// Every row of signals.csv.
+    pub signals: Vec<SignalRow>,
+    /// Every row of timing.csv.
+    pub timing: Vec<TimingRow>,
+    /// Vehicle metrics (the `metrics` object).
+    pub metrics: Metrics,
+    /// Every criterion of the scenario with its value and limit.
+    pub criteria: Vec<CriterionResult>,
+    /// Final result: `ok` or `aborted`.
+    pub result: String,
+    /// Why the run was aborted (engine reason or failed criteria).
+    pub abort_reason: Option<String>,
+    /// summary.json as written.
+    pub summary: Value,
+    /// Records dropped because the channel was full.
+    pub dropped_records: u64,
+    /// Problems that did not stop the run (a plot that could not be drawn, ...).
+    pub warnings: Vec<String>,
+    /// Fault events recorded with [`Recorder::record_event`].
+    pub events: Vec<FaultEvent>,
+    /// 1 when `signals` and `timing` hold every row; k when the run was longer than
+    /// [`KEEP_ROWS_MAX`] and they hold every k-th row (the files hold all; the metrics are
+    /// exact either way).
+    pub signal_stride: usize,
+}
+
+impl RunData {
+    /// True if the run completed and every criterion passed (exit status 0).
+    pub fn passed(&self) -> bool {
+        self.result == "ok"
+    }
+}
+
+/// Messages to the writer thread.
+#[allow(clippy::large_enum_variant)] // the channel is preallocated; boxing would allocate per cycle
+enum Msg {
+    Cycle(CycleRecord),
+    Event(FaultEvent),
+}
+
+/// Counters shared by the engine side and the writer thread.
+#[derive(Debug, Default)]
+struct Shared {
+    /// Records dropped because the channel was full.
+    dropped: AtomicU64,
+    /// Cycle records whose rows have reached the files.
+    written: AtomicU64,
+    /// Cycle records whose MCAP chunk has been closed and flushed.
+    mcap_flushed: AtomicU64,
+}
+
+/// Writes one run directory. Create with [`Recorder::start`], feed with [`Recorder::record`],
+/// close with [`Recorder::finish`]. Dropping it without `finish` still writes every record
+/// already sent and closes the MCAP file properly (no summary).
+pub struct Recorder {
+    run_dir: PathBuf,
+    meta: RunMeta,
+    options: RecorderOptions,
+    tx: Option<Sender<Msg>>,
+    writer: Option<JoinHandle<writer::WriterOutput>>,
+    shared: Arc<Shared>,
+    progress: Option<Progress>,
+    criteria: Criteria,
+    /// Fault events that found the channel full; resent before the next cycle.
+    pending_events: Vec<FaultEvent>,
+}
+
+impl Recorder {
+    /// Creates `run_dir`, writes `scenario.toml` and starts the writer thread with the
+    /// options of [`RecorderOptions::for_mode`].
+    pub fn start(run_dir: &Path, meta: &RunMeta) -> anyhow::Result<Recorder> {
+        Self::start_with(run_dir, meta, RecorderOptions::for_mode(&meta.mode))
+    }
+
+    /// As [`Recorder::start`], with explicit options.
+    pub fn start_with(
+        run_dir: &Path,
+        meta: &RunMeta,
+        options: RecorderOptions,
+    ) -> anyhow::Result<Recorder> {
+        Self::start_inner(run_dir, meta, options, CHANNEL_CAPACITY, KEEP_ROWS_MAX)
+    }
+
+    /// As [`Recorder::start_with`], with a channel of `capacity` cycles and at most
+    /// `keep_rows` rows in memory (tests).
+    fn start_inner(
+        run_dir: &Path,
+        meta: &RunMeta,
+        options: RecorderOptions,
+        capacity: usize,
+        keep_rows: usize,
+    ) -> anyhow::Result<Recorder> {
+        // Parse the criteria first: a bad [criteria] table is bad input, found before the run.
+        let criteria = Criteria::from_scenario_toml(&meta.scenario_toml)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        if meta.period_us == 0 {
+            bail!("run period must be > 0 us");
+        }
+        std::fs::create_dir_all(run_dir)
+            .with_context(|| format!("cannot create the run directory {}", run_dir.display()))?;
+        let scenario_path = run_dir.join("scenario.toml");
+        std::fs::write(&scenario_path, &meta.scenario_toml).with_context(|| {
+            format!(
+                "cannot write {} (is the run directory writable?)",
+                scenario_path.display()
+            )
+        })?;
+        let files = writer::Files::create(run_dir, meta, options.mcap)?;
+        let (tx, rx) = channel::bounded(capacity);
+        let shared = Arc::new(Shared::default());
+        let shared_w = Arc::clone(&shared);
+        let meta_w = meta.clone();
+        let writer = std::thread::Builder::new()
+            .name("sbw-recorder".into())
+            .spawn(move || writer::run(rx, files, meta_w, shared_w, keep_rows))
+            .context("cannot start the recorder thread")?;
+        let total_cycles = if meta.duration_s.is_finite() && meta.duration_s > 0.0 {
+            // Cycles 0..=N: the prime cycle at t = 0 plus one per period.
+            Some((meta.duration_s * 1e6 / meta.period_us as f64).round() as u64 + 1)
+        } else {
+            None
+        };
+        let progress = options
+            .progress
+            .then(|| Progress::start(total_cycles, meta.period_us as f64 * 1e-6))
+            .flatten();
+        Ok(Recorder {
+            run_dir: run_dir.to_path_buf(),
+            meta: meta.clone(),
+            options,
+            tx: Some(tx),
+            writer: Some(writer),
+            shared,
+            progress,
+            criteria,
+            pending_events: Vec::new(),
+        })
+    }
+
+    /// The run directory.
+    pub fn run_dir(&self) -> &Path {
+        &self.run_dir
+    }
+
+    /// The criteria parsed from the scenario's `[criteria]` table.
+    pub fn criteria(&self) -> &Criteria {
+        &self.criteria
+    }
+
+    /// Hands one cycle to the writer. Never blocks in real-time mode (a full channel drops the
+    /// record and counts it); never allocates.
+    pub fn record(&mut self, rec: CycleRecord) {
+        if let Some(p) = &self.progress {
+            p.observe(&rec);
+        }
+        let Some(tx) = &self.tx else { return };
+        if !self.pending_events.is_empty() {
+            while let Some(ev) = self.pending_events.first() {
+                match tx.try_send(Msg::Event(ev.clone())) {
+                    Ok(()) => drop(self.pending_events.remove(0)),
+                    Err(_) => break,
+                }
+            }
+        }
+        if self.options.backpressure {
+            if tx.send(Msg::Cycle(rec)).is_err() {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        } else {
+            match tx.try_send(Msg::Cycle(rec)) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                    self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                    if let Some(p) = &self.progress {
+                        p.note_drop();
+                    }
+                }
+            }
+        }
+    }
+
+    /// Tells the progress line the engine's deadline-miss count so far (atomic store; call as
+    /// often as convenient, e.g. every cycle).
+    pub fn set_deadline_misses(&self, total: u64) {
+        if let Some(p) = &self.progress {
+            p.set_deadline_misses(total);
+        }
+    }
+
+    /// Records a fault event (MCAP `/faults` channel, report). Never blocks: if the channel
+    /// is full the event waits in the recorder and goes with the next cycle (events are rare
+    /// and must not be lost).
+    pub fn record_event(&mut self, event: FaultEvent) {
+        if let Some(tx) = &self.tx {
+            if let Err(TrySendError::Full(Msg::Event(ev))) = tx.try_send(Msg::Event(event)) {
+                self.pending_events.push(ev);
+            }
+        }
+    }
+
+    /// Records dropped so far because the channel was full.
+    pub fn dropped(&self) -> u64 {
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Cycle records whose rows have reached the files so far.
+    pub fn written(&self) -> u64 {
+        self.shared.written.load(Ordering::Acquire)
+    }
+
+    /// Stops the writer, writes summary.json, draws the plots and the report.
+    pub fn finish(mut self, inputs: SummaryInputs) -> anyhow::Result<RunData> {
+        if let Some(p) = self.progress.take() {
+            p.finish();
+        }
+        let out = self.stop_writer()?;
+        let writer::WriterOutput {
+            signals,
+            timing,
+            rows_written,
+            truncated,
+            events,
+            mcap,
+            errors,
+        } = out;
+        if let Some(e) = errors.first() {
+            bail!("recording into {} failed: {e}", self.run_dir.display());
+        }
+        let dropped = self.dropped();
+        let ref_path = inputs.reference_path.as_deref();
+        let (metrics, signals, timing, stride) = if truncated {
+            // Too long for memory: exact metrics in one streaming pass, plots from every
+            // k-th row.
+            let sig_path = self.run_dir.join("signals.csv");
+            let mut acc = metrics::MetricsAcc::new(ref_path);
+            rows::for_each_signal_row(&sig_path, |r| acc.push(&r))?;
+            let stride = rows_written.div_ceil(DECIMATED_ROWS).max(1) as usize;
+            let s = rows::read_signals_csv_every(&sig_path, stride)?;
+            let t = rows::read_timing_csv_every(&self.run_dir.join("timing.csv"), stride)?;
+            (acc.finish(), s, t, stride)
+        } else {
+            (Metrics::compute(&signals, ref_path), signals, timing, 1)
+        };
+        let ctx = criteria::EvalContext {
+            metrics: &metrics,
+            timing: &inputs.timing,
+            faults: &inputs.faults,
+            dropped_records: dropped,
+        };
+        let criteria = self.criteria.evaluate(&ctx);
+        let (result, abort_reason) = final_result(&inputs, &criteria);
+        let summary = build_summary(
+            &self.meta,
+            &inputs,
+            &metrics,
+            &criteria,
+            &result,
+            &abort_reason,
+            dropped,
+            rows_written,
+            stride,
+        );
+        let summary_path = self.run_dir.join("summary.json");
+        let text = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(&summary_path, text + "\n")
+            .with_context(|| format!("cannot write {}", summary_path.display()))?;
+
+        let mut warnings = Vec::new();
+        if let Some(p) = inputs.reference_path.as_deref().filter(|p| !p.is_empty()) {
+            if let Err(e) = plots::write_reference_path(&self.run_dir, p) {
+                warnings.push(format!("{e:#}"));
+            }
+        }
+        if let Some(mut m) = mcap {
+            if let Err(e) = m.finish(&summary) {
+                warnings.push(format!("recording.mcap: {e}"));
+            }
+        }
+        let mut plot_files = Vec::new();
+        if self.options.plots || self.options.report {
+            let ref_path = inputs.reference_path.as_deref();
+            match plots::draw_run(&self.run_dir.join("plots"), &signals, &timing, ref_path) {
+                Ok((files, w)) => {
+                    plot_files = files;
+                    warnings.extend(w);
+                }
+                Err(e) => warnings.push(format!("plots: {e:#}")),
+            }
+        }
+        if self.options.report {
+            let page = report::ReportInput {
+                meta: &self.meta,
+                summary: &summary,
+                criteria: &criteria,
+                events: &events,
+                plots: &plot_files,
+                warnings: &warnings,
+            };
+            if let Err(e) = report::write(&self.run_dir.join("report.html"), &page) {
+                warnings.push(format!("report.html: {e:#}"));
+            }
+        }
+        if !self.options.plots && !plot_files.is_empty() {
+            // Drawn only for the report: keep the run directory as the options asked.
+            let _ = std::fs::remove_dir_all(self.run_dir.join("plots"));
+        }
+        for w in &warnings {
+            eprintln!("warning: {w}");
+        }
+        Ok(RunData {
+            run_dir: self.run_dir.clone(),
+            signals,
+            timing,
+            metrics,
+            criteria,
+            result,
+            abort_reason,
+            summary,
+            dropped_records: dropped,
+            warnings,
+            events,
+            signal_stride: stride,
+        })
+    }
+
+    fn stop_writer(&mut self) -> anyhow::Result<writer::WriterOutput> {
+        if let Some(tx) = self.tx.take() {
+            for ev in self.pending_events.drain(..) {
+                let _ = tx.send(Msg::Event(ev));
+            }
+        }
+        match self.writer.take() {
+            Some(h) => h
+                .join()
+                .map_err(|_| anyhow::anyhow!("the recorder thread panicked")),
+            None => bail!("recorder already finished"),
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Some(p) = self.progress.take() {
+            p.finish();
+        }
+        if self.writer.is_some() {
+            // Not finished (engine error or panic): keep what was recorded.
+            let _ = self.stop_writer();
+        }
+    }
+}
+
+/// Combines the engine's result with the criteria: a failed criterion aborts an `ok` run.
+fn final_result(inputs: &SummaryInputs, criteria: &[CriterionResult]) -> (String, Option<String>) {
+    let failed: Vec<String> = criteria
+        .iter()
+        .filter(|c| !c.passed)
+        .map(|c| c.describe())
+        .collect();
+    let engine_ok = inputs.result == "ok";
+    if engine_ok && failed.is_empty() {
+        return ("ok".into(), None);
+    }
+    let mut reasons = Vec::new();
+    if !engine_ok {
+        reasons.push(
+            inputs
+                .abort_reason
+                .clone()
+                .unwrap_or_else(|| "aborted by the engine".into()),
+        );
+    }
+    reasons.extend(failed);
+    ("aborted".into(), Some(reasons.join("; ")))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn build_summary(
+    meta: &RunMeta,
+    inputs: &SummaryInputs,
+    metrics: &Metrics,
+    criteria: &[CriterionResult],
+    result: &str,
+    abort_reason: &Option<String>,
+    dropped: u64,
+    recorded: u64,
+    stride: usize,
+) -> Value {
+    let mut crit = Map::new();
+    for c in criteria {
+        crit.insert(
+            c.name.clone(),
+            serde_json::to_value(c).unwrap_or(Value::Null),
+        );
+    }
+    let mut s = json!({
+        "scenario": meta.scenario_name,
+        "mode": meta.mode,
+        "seed": meta.seed,
+        "cycles": inputs.cycles,
+        "period_us": meta.period_us,
+        "result": result,
+        "abort_reason": abort_reason,
+        "timing": serde_json::to_value(&inputs.timing).unwrap_or(Value::Null),
+        "faults": serde_json::to_value(&inputs.faults).unwrap_or(Value::Null),
+        "metrics": metrics.to_json(),
+        "criteria": Value::Object(crit),
+        "timing_label": inputs.timing_label,
+        "duration_s": inputs.cycles as f64 * meta.period_us as f64 * 1e-6,
+        "recorder": {"recorded_cycles": recorded, "dropped_records": dropped, "in_memory_stride": stride},
+        "sbw_version": env!("CARGO_PKG_VERSION"),
+    });
+    if let Value::Object(map) = &mut s {
+        for (k, v) in &inputs.extra {
+            map.entry(k.clone()).or_insert_with(|| v.clone());
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,25 @@
+//! Runs 200 000 plant steps (a weaving manoeuvre at 100 km/h) so that the CPU time per step can
+//! be measured on a loaded machine with `perf stat -e task-clock` (wall-clock benchmarks are
+//! inflated when other processes share the cores): `cargo run --release -p plant --example
+//! step_cpu_time -- sbw|conventional`.
+
+use bus_types::{ActuatorCommand, DriverCommand, Tick};
+use plant::{Plant, PlantConfig};
+
+fn main() {
+    let steering = std::env::args().nth(1).unwrap_or_else(|| "sbw".into());
+    let cfg: PlantConfig = toml::from_str(&format!("speed_kmh = 100.0\nsteering = \"{steering}\"\n")).unwrap();
+    let mut plant = Plant::new(&cfg, 1).unwrap();
+    let act = ActuatorCommand { sw_motor_voltage_v: -0.5, fw_motor_voltage_v: 2.0, ..Default::default() };
+    let n = 200_000u64;
+    let start = std::time::Instant::now();
+    let mut acc = 0.0;
+    for k in 0..n {
+        let td = if (k / 2000) % 2 == 0 { 1.5 } else { -1.5 };
+        let d = DriverCommand { driver_torque_nm: td, speed_target_m_s: 100.0 / 3.6, ..Default::default() };
+        let out = plant.step(&Tick::step(k, 1_000_000), std::hint::black_box(&d), &act);
+        acc += out.truth.yaw_rate_rad_s;
+    }
+    let wall = start.elapsed().as_secs_f64();
+    println!("{steering}: {n} steps, wall {:.3} us/step, checksum {acc:.6}", wall / n as f64 * 1e6);
+}

@@ -1,0 +1,135 @@
+//! Branch-light `atan` and `sin` for the tyre formulas (the step's hot path: 20 `atan` and 8 `sin`
+//! per vehicle derivative, five derivatives per step).
+//!
+//! `atan` is an odd degree-33 polynomial on [-1, 1] (no division; `pi/2 - atan(1/x)` outside);
+//! `sin` reduces [-pi, pi] to [-pi/2, pi/2] and uses the Taylor polynomial to x^19 (truncation
+//! 2.5e-16), falling back to `f64::sin` outside. Polynomials are evaluated by Estrin's scheme:
+//! the step is latency-bound, and short dependency chains let the four tyres overlap. Both are exactly odd, so mirrored tyres stay exact
+//! mirror images. Accuracy against the standard library is checked by the tests below
+//! (absolute error < 1e-14 for atan, < 1e-15 for sin).
+
+/// Odd polynomial `atan(x) = x A(x^2)` on [-1, 1]: Chebyshev interpolation (degree 16 in x^2)
+/// of `atan(sqrt z)/sqrt z`, converted to monomials; max error 6e-15.
+const A: [f64; 17] = [
+    0.999_999_999_999_990_6,
+    -0.333_333_333_328_677,
+    0.199_999_999_568_362,
+    -0.142_857_126_486_580_25,
+    0.111_110_778_613_830_6,
+    -0.090_904_941_482_292_26,
+    0.076_888_512_101_798_85,
+    -0.066_463_695_543_568_65,
+    0.057_950_654_637_191_77,
+    -0.049_804_257_345_813_85,
+    0.040_566_705_119_357_824,
+    -0.029_660_483_890_706_125,
+    0.018_273_576_655_808_615,
+    -0.008_847_511_099_541_89,
+    0.003_092_847_326_222_588,
+    -0.000_685_216_749_415_678_2,
+    7.165_530_148_674_46e-5,
+];
+
+/// `x A(x^2)` by Estrin's scheme (short dependency chains: the tyre formulas are latency-bound).
+#[inline(always)]
+fn atan_unit(x: f64) -> f64 {
+    let z = x * x;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let z8 = z4 * z4;
+    let p = |i: usize| A[i] + A[i + 1] * z;
+    let q0 = p(0) + p(2) * z2;
+    let q1 = p(4) + p(6) * z2;
+    let q2 = p(8) + p(10) * z2;
+    let q3 = p(12) + p(14) * z2;
+    let r0 = q0 + q1 * z4;
+    let r1 = q2 + q3 * z4;
+    x * (r0 + r1 * z8 + A[16] * (z8 * z8))
+}
+
+/// Arc tangent [rad], |error| < 1e-14; no division for |x| <= 1 (the usual tyre arguments).
+#[inline(always)]
+pub fn atan(x: f64) -> f64 {
+    let a = x.abs();
+    let r = if a <= 1.0 { atan_unit(a) } else { core::f64::consts::FRAC_PI_2 - atan_unit(1.0 / a) };
+    if x.is_nan() {
+        x
+    } else if x < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
+/// Taylor coefficients (-1)^k/(2k+1)! of sin, k = 0..9.
+const S: [f64; 10] = [
+    1.0,
+    -1.0 / 6.0,
+    1.0 / 120.0,
+    -1.0 / 5040.0,
+    1.0 / 362_880.0,
+    -1.0 / 39_916_800.0,
+    1.0 / 6_227_020_800.0,
+    -1.0 / 1_307_674_368_000.0,
+    1.0 / 355_687_428_096_000.0,
+    -1.0 / 121_645_100_408_832_000.0,
+];
+
+/// Sine [-], |error| < 1e-15 on [-pi, pi] (reduced to [-pi/2, pi/2] by sin(pi - x) = sin x,
+/// then Taylor to x^19, truncation 2.5e-16); the standard library outside.
+#[inline(always)]
+pub fn sin(x: f64) -> f64 {
+    use core::f64::consts::{FRAC_PI_2, PI};
+    let a = x.abs();
+    if !(a <= PI) {
+        return x.sin();
+    }
+    let r = if a > FRAC_PI_2 { PI - a } else { a };
+    let z = r * r;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let p = |i: usize| S[i] + S[i + 1] * z;
+    let q0 = p(0) + p(2) * z2;
+    let q1 = p(4) + p(6) * z2;
+    let v = r * (q0 + q1 * z4 + p(8) * (z4 * z4));
+    if x < 0.0 {
+        -v
+    } else {
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atan_matches_std() {
+        let mut worst = 0.0_f64;
+        for i in -200_000..=200_000 {
+            let x = i as f64 * 1e-4; // -20 .. 20
+            worst = worst.max((atan(x) - x.atan()).abs());
+            let big = x * 1e3;
+            worst = worst.max((atan(big) - big.atan()).abs());
+        }
+        assert!(worst < 1e-14, "atan error {worst}");
+        assert_eq!(atan(0.0), 0.0);
+        assert!(atan(f64::NAN).is_nan());
+        assert_eq!(atan(f64::INFINITY), core::f64::consts::FRAC_PI_2);
+        for x in [0.3, 1.7, 55.0] {
+            assert_eq!(atan(-x), -atan(x));
+        }
+    }
+
+    #[test]
+    fn sin_matches_std() {
+        let mut worst = 0.0_f64;
+        for i in -400_000..=400_000 {
+            let x = i as f64 * 1e-5; // -4 .. 4, beyond pi uses the fallback
+            worst = worst.max((sin(x) - x.sin()).abs());
+        }
+        assert!(worst < 1e-15, "sin error {worst}");
+        assert!(sin(f64::NAN).is_nan());
+        assert_eq!(sin(-1.25), -sin(1.25));
+    }
+}

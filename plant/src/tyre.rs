@@ -1,0 +1,537 @@
+//! PAC2002 (MF-Tyre 5.2) steady-state tyre: pure-slip Fx, Fy, Mz with scaling factors, load
+//! dependence, a friction-ellipse combined-slip reduction and left/right mirroring.
+//!
+//! Formulas as in Adams/Tire PAC2002 and Pacejka (2006) section 4.3.2 (see physics.md 1.1),
+//! ISO sign convention: alpha > 0 gives Fy < 0 with the book data (PKY1 < 0), which is exactly
+//! the paper's eq 22/23 convention. The slip angle is used directly (no tan), as physics.md 1.1
+//! allows (0.4 % at 6 deg).
+//!
+//! Speed matters (four tyres, four RK4 stages, 1 ms budget of 2 us), so the evaluation is split:
+//! [`Tyre::at_load`] computes everything that depends on load and camber once per step (the
+//! vertical loads are held over a step, see `vehicle`), and [`LoadedTyre::fx_fy`] evaluates the
+//! slip-dependent part with four `atan`, two `sin` and one `sqrt`.
+//!
+//! Combined slip: the book data set has no combined-slip coefficients (physics.md 1.2), so the
+//! pure-slip curves are combined by normalised slip (a similarity method): with the shifted slips
+//! `k = kappa + SHx`, `a = alpha + SHy` and `nx = k |Kx/Dx|`, `ny = a |Ky/Dy|` (slip in units of
+//! "linear force would reach the peak"), `rho = sqrt(nx^2 + ny^2)`, each curve is evaluated at the
+//! equivalent slip of the combined magnitude and weighted by its share of the slip vector:
+//! `Fx = Fx0'(sgn(k) rho |Dx/Kx|) |nx|/rho + SVx`, `Fy = Fy0'(sgn(a) rho |Dy/Ky|) |ny|/rho + SVy`
+//! (primes: without the vertical shift). Properties: pure slip is reproduced exactly; in the
+//! linear range the two forces are independent (Kx kappa, Ky alpha); the force vector never
+//! leaves the ellipse with semi-axes |Dx|, |Dy| (around the SV offsets); once sliding, it points
+//! along the normalised slip vector, so a spinning or locked wheel loses its side force.
+//! The aligning moment uses the combined Fy: `Mz = -t(alpha) Fy + Mzr(alpha)`.
+//!
+//! Mirroring: the data set is taken as measured on a left-hand tyre (Adams `TYRESIDE = 'LEFT'`).
+//! A right-hand tyre is the mirror image: `Fy_R(k, a) = -Fy(k, -a)`, `Mz_R(k, a) = -Mz(k, -a)`,
+//! `Fx_R(k, a) = Fx(k, -a)`, which cancels the conicity/ply-steer offsets (PHY1, PVY1, QHZ1)
+//! between the sides of the car.
+
+use crate::fastmath;
+use crate::params::TyreParams;
+use core::f64::consts::FRAC_2_PI;
+
+/// Which side of the car a tyre is mounted on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    /// As measured (the data set's own side).
+    Left,
+    /// Mirrored.
+    Right,
+}
+
+/// Which axle (selects the per-axle LKY).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Axle {
+    /// Front axle.
+    Front,
+    /// Rear axle.
+    Rear,
+}
+
+/// PAC2002 scaling factors (all 1 = the data set as measured).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(missing_docs)]
+pub struct Scaling {
+    pub lfzo: f64,
+    pub lcx: f64,
+    pub lmux: f64,
+    pub lex: f64,
+    pub lkx: f64,
+    pub lhx: f64,
+    pub lvx: f64,
+    pub lgax: f64,
+    pub lcy: f64,
+    pub lmuy: f64,
+    pub ley: f64,
+    pub lky: f64,
+    pub lhy: f64,
+    pub lvy: f64,
+    pub lgay: f64,
+    pub ltr: f64,
+    pub lres: f64,
+    pub lgaz: f64,
+}
+
+impl Default for Scaling {
+    fn default() -> Self {
+        Self {
+            lfzo: 1.0,
+            lcx: 1.0,
+            lmux: 1.0,
+            lex: 1.0,
+            lkx: 1.0,
+            lhx: 1.0,
+            lvx: 1.0,
+            lgax: 1.0,
+            lcy: 1.0,
+            lmuy: 1.0,
+            ley: 1.0,
+            lky: 1.0,
+            lhy: 1.0,
+            lvy: 1.0,
+            lgay: 1.0,
+            ltr: 1.0,
+            lres: 1.0,
+            lgaz: 1.0,
+        }
+    }
+}
+
+impl Scaling {
+    /// The vehicle's scaling: per-axle LKY (physics.md 1.3) and road friction as LMUX = LMUY = mu
+    /// relative to the test surface (physics.md 1.1, standard MF practice).
+    pub fn for_axle(p: &TyreParams, axle: Axle, mu: f64) -> Self {
+        Self {
+            lky: match axle {
+                Axle::Front => p.lky_front,
+                Axle::Rear => p.lky_rear,
+            },
+            lmux: mu,
+            lmuy: mu,
+            ..Self::default()
+        }
+    }
+}
+
+/// Forces and moment of one tyre in the wheel frame (ISO: x forward, y left, z up).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TyreForces {
+    /// Longitudinal force [N].
+    pub fx_n: f64,
+    /// Lateral force [N].
+    pub fy_n: f64,
+    /// Aligning moment [N m].
+    pub mz_nm: f64,
+}
+
+/// One tyre: coefficients, scaling and side.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tyre {
+    /// Coefficients (the per-axle LKY inside are not used; the scaling carries LKY).
+    pub coeffs: TyreParams,
+    /// Scaling factors.
+    pub scaling: Scaling,
+    /// Mounting side.
+    pub side: Side,
+}
+
+/// A tyre with its load-dependent coefficients evaluated (valid while Fz and camber are held).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LoadedTyre {
+    mirrored: bool,
+    zero: bool,
+    // Fx
+    shx: f64,
+    cx: f64,
+    dx: f64,
+    bx: f64,
+    ex_pos: f64,
+    ex_neg: f64,
+    svx: f64,
+    // Fy
+    shy: f64,
+    svy: f64,
+    cy: f64,
+    dy: f64,
+    by: f64,
+    ey_pos: f64,
+    ey_neg: f64,
+    /// |Kx/Dx|: slip ratio to normalised slip.
+    nx_per_slip: f64,
+    /// |Ky/Dy|: slip angle to normalised slip [1/rad].
+    ny_per_slip: f64,
+    /// Cornering stiffness dFy/dalpha at alpha = -SHy [N/rad] (negative in ISO).
+    pub ky_n_rad: f64,
+    /// Longitudinal slip stiffness [N] (per unit slip ratio).
+    pub kx_n: f64,
+    // Mz
+    sht: f64,
+    bt: f64,
+    ct: f64,
+    dt: f64,
+    et0: f64,
+    et_k: f64,
+    shf: f64,
+    br: f64,
+    dr: f64,
+}
+
+impl Tyre {
+    /// A tyre from its data set, scaling and side.
+    pub fn new(coeffs: &TyreParams, scaling: Scaling, side: Side) -> Self {
+        Self { coeffs: *coeffs, scaling, side }
+    }
+
+    /// The tyre the vehicle mounts at `axle`/`side` of parameter set `p` on road friction `mu`
+    /// (per-axle LKY, LMUX = LMUY = mu): what `sbw tyre-curve` should plot.
+    pub fn of_vehicle(p: &crate::params::Params, axle: Axle, side: Side, mu: f64) -> Self {
+        Self::new(&p.tyre, Scaling::for_axle(&p.tyre, axle, mu), side)
+    }
+
+    /// Evaluates the load- and camber-dependent coefficients at `fz_n` (clamped at 0: a lifted
+    /// wheel produces no force) and camber `gamma_rad`.
+    pub fn at_load(&self, fz_n: f64, gamma_rad: f64) -> LoadedTyre {
+        let c = &self.coeffs;
+        let s = &self.scaling;
+        let mirrored = self.side == Side::Right;
+        if !(fz_n > 0.0) {
+            return LoadedTyre { mirrored, zero: true, ..Default::default() };
+        }
+        let fz = fz_n;
+        let gamma = if mirrored { -gamma_rad } else { gamma_rad };
+        let fz0p = c.fnomin_n * s.lfzo;
+        let dfz = (fz - fz0p) / fz0p;
+
+        // Longitudinal.
+        let gx = gamma * s.lgax;
+        let shx = (c.phx1 + c.phx2 * dfz) * s.lhx;
+        let cx = c.pcx1 * s.lcx;
+        let mux = (c.pdx1 + c.pdx2 * dfz) * (1.0 - c.pdx3 * gx * gx) * s.lmux;
+        let dx = mux * fz;
+        let ex_base = (c.pex1 + c.pex2 * dfz + c.pex3 * dfz * dfz) * s.lex;
+        let ex_pos = (ex_base * (1.0 - c.pex4)).min(1.0);
+        let ex_neg = (ex_base * (1.0 + c.pex4)).min(1.0);
+        let kx = fz * (c.pkx1 + c.pkx2 * dfz) * (c.pkx3 * dfz).exp() * s.lkx;
+        let bx = kx / (cx * dx);
+        let svx = fz * (c.pvx1 + c.pvx2 * dfz) * s.lvx * s.lmux;
+
+        // Lateral.
+        let gy = gamma * s.lgay;
+        let shy = (c.phy1 + c.phy2 * dfz) * s.lhy + c.phy3 * gy;
+        let svy = fz * ((c.pvy1 + c.pvy2 * dfz) * s.lvy + (c.pvy3 + c.pvy4 * dfz) * gy) * s.lmuy;
+        let cy = c.pcy1 * s.lcy;
+        let muy = (c.pdy1 + c.pdy2 * dfz) * (1.0 - c.pdy3 * gy * gy) * s.lmuy;
+        let dy = muy * fz;
+        let ey_base = (c.pey1 + c.pey2 * dfz) * s.ley;
+        let ey_cam = c.pey3 + c.pey4 * gy;
+        let ey_pos = (ey_base * (1.0 - ey_cam)).min(1.0);
+        let ey_neg = (ey_base * (1.0 + ey_cam)).min(1.0);
+        let ky = c.pky1
+            * c.fnomin_n
+            * (2.0 * (fz / (c.pky2 * c.fnomin_n * s.lfzo)).atan()).sin()
+            * (1.0 - c.pky3 * gy.abs())
+            * s.lfzo
+            * s.lky;
+        let by = ky / (cy * dy);
+
+        // Aligning moment.
+        let gz = gamma * s.lgaz;
+        let sht = c.qhz1 + c.qhz2 * dfz + (c.qhz3 + c.qhz4 * dfz) * gz;
+        let bt = (c.qbz1 + c.qbz2 * dfz + c.qbz3 * dfz * dfz) * (1.0 + c.qbz4 * gz + c.qbz5 * gz.abs()) * s.lky
+            / s.lmuy;
+        let ct = c.qcz1;
+        let dt = fz * (c.qdz1 + c.qdz2 * dfz) * (1.0 + c.qdz3 * gz + c.qdz4 * gz * gz) * (c.unloaded_radius_m / fz0p)
+            * s.ltr;
+        let et0 = c.qez1 + c.qez2 * dfz + c.qez3 * dfz * dfz;
+        let et_k = c.qez4 + c.qez5 * gz;
+        let shf = shy + svy / ky;
+        let br = c.qbz9 * s.lky / s.lmuy + c.qbz10 * by * cy;
+        let dr = fz * ((c.qdz6 + c.qdz7 * dfz) * s.lres + (c.qdz8 + c.qdz9 * dfz) * gz) * c.unloaded_radius_m * s.lmuy;
+
+        LoadedTyre {
+            mirrored,
+            zero: false,
+            shx,
+            cx,
+            dx,
+            bx,
+            ex_pos,
+            ex_neg,
+            svx,
+            shy,
+            svy,
+            cy,
+            dy,
+            by,
+            ey_pos,
+            ey_neg,
+            nx_per_slip: (kx / dx).abs(),
+            ny_per_slip: (ky / dy).abs(),
+            ky_n_rad: ky,
+            kx_n: kx,
+            sht,
+            bt,
+            ct,
+            dt,
+            et0,
+            et_k,
+            shf,
+            br,
+            dr,
+        }
+    }
+
+    /// Convenience: forces at load `fz_n`, slip ratio `kappa`, slip angle `alpha_rad`, no camber.
+    pub fn forces(&self, fz_n: f64, kappa: f64, alpha_rad: f64) -> TyreForces {
+        let t = self.at_load(fz_n, 0.0);
+        let (fx_n, fy_n) = t.fx_fy(kappa, alpha_rad);
+        TyreForces { fx_n, fy_n, mz_nm: t.mz(alpha_rad, fy_n) }
+    }
+}
+
+/// The magic formula `D sin(C atan(B x - E (B x - atan(B x))))`.
+#[inline(always)]
+fn magic(b: f64, c: f64, d: f64, e: f64, x: f64) -> f64 {
+    let bx = b * x;
+    d * fastmath::sin(c * fastmath::atan(bx - e * (bx - fastmath::atan(bx))))
+}
+
+impl LoadedTyre {
+    /// Pure-slip `(Fx0(kappa), Fy0(alpha))` [N] (each force as if the other slip were zero).
+    #[inline]
+    pub fn pure(&self, kappa: f64, alpha_rad: f64) -> (f64, f64) {
+        if self.zero {
+            return (0.0, 0.0);
+        }
+        let alpha = if self.mirrored { -alpha_rad } else { alpha_rad };
+        let kx = kappa + self.shx;
+        let ex = if kx >= 0.0 { self.ex_pos } else { self.ex_neg };
+        let fx0 = magic(self.bx, self.cx, self.dx, ex, kx) + self.svx;
+        let ay = alpha + self.shy;
+        let ey = if ay >= 0.0 { self.ey_pos } else { self.ey_neg };
+        let fy0 = magic(self.by, self.cy, self.dy, ey, ay) + self.svy;
+        (fx0, if self.mirrored { -fy0 } else { fy0 })
+    }
+
+    /// Combined-slip Fx and Fy [N] at slip ratio `kappa` and slip angle `alpha_rad` (normalised
+    /// slip method, see the module doc).
+    #[inline(always)]
+    pub fn fx_fy(&self, kappa: f64, alpha_rad: f64) -> (f64, f64) {
+        if self.zero {
+            return (0.0, 0.0);
+        }
+        let alpha = if self.mirrored { -alpha_rad } else { alpha_rad };
+        let ks = kappa + self.shx;
+        let a_s = alpha + self.shy;
+        let nx = ks * self.nx_per_slip;
+        let ny = a_s * self.ny_per_slip;
+        let rho = (nx * nx + ny * ny).sqrt();
+        let (mut fx, mut fy) = (self.svx, self.svy);
+        if rho > 1e-12 {
+            let k_eq = ks.signum() * rho / self.nx_per_slip;
+            let a_eq = a_s.signum() * rho / self.ny_per_slip;
+            let ex = if k_eq >= 0.0 { self.ex_pos } else { self.ex_neg };
+            let ey = if a_eq >= 0.0 { self.ey_pos } else { self.ey_neg };
+            fx += magic(self.bx, self.cx, self.dx, ex, k_eq) * (nx.abs() / rho);
+            fy += magic(self.by, self.cy, self.dy, ey, a_eq) * (ny.abs() / rho);
+        }
+        (fx, if self.mirrored { -fy } else { fy })
+    }
+
+    /// Aligning moment [N m] at slip angle `alpha_rad` carrying lateral force `fy_n` (the value
+    /// returned by [`Self::fx_fy`] for the same slip).
+    #[inline]
+    pub fn mz(&self, alpha_rad: f64, fy_n: f64) -> f64 {
+        if self.zero {
+            return 0.0;
+        }
+        let (alpha, fy) = if self.mirrored { (-alpha_rad, -fy_n) } else { (alpha_rad, fy_n) };
+        let cos_a = alpha.cos();
+        let at = alpha + self.sht;
+        let bat = self.bt * at;
+        let et = (self.et0 * (1.0 + self.et_k * FRAC_2_PI * (self.bt * self.ct * at).atan())).min(1.0);
+        let trail = self.dt * (self.ct * (bat - et * (bat - bat.atan())).atan()).cos() * cos_a;
+        let ar = alpha + self.shf;
+        let u = self.br * ar;
+        let mzr = self.dr / (1.0 + u * u).sqrt() * cos_a; // cos(atan(u))
+        let mz = -trail * fy + mzr;
+        if self.mirrored {
+            -mz
+        } else {
+            mz
+        }
+    }
+
+    /// Pneumatic trail [m] at slip angle `alpha_rad` (for reporting and tests).
+    pub fn pneumatic_trail_m(&self, alpha_rad: f64) -> f64 {
+        if self.zero {
+            return 0.0;
+        }
+        let alpha = if self.mirrored { -alpha_rad } else { alpha_rad };
+        let at = alpha + self.sht;
+        let bat = self.bt * at;
+        let et = (self.et0 * (1.0 + self.et_k * FRAC_2_PI * (self.bt * self.ct * at).atan())).min(1.0);
+        self.dt * (self.ct * (bat - et * (bat - bat.atan())).atan()).cos() * alpha.cos()
+    }
+}
+
+/// Which slip a tyre curve sweeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SlipKind {
+    /// Slip ratio kappa [-], slip angle held.
+    Longitudinal,
+    /// Slip angle alpha [rad], slip ratio held.
+    Lateral,
+}
+
+/// One row of a tyre curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurveRow {
+    /// The swept slip (kappa [-] or alpha [rad]).
+    pub slip: f64,
+    /// Longitudinal force [N].
+    pub fx_n: f64,
+    /// Lateral force [N].
+    pub fy_n: f64,
+    /// Aligning moment [N m].
+    pub mz_nm: f64,
+}
+
+/// A tyre curve: `points` rows (>= 2) from `slip_min` to `slip_max` of `kind`, at load `fz_n`, with
+/// the other slip held at `other_slip` (alpha [rad] for a longitudinal sweep, kappa otherwise).
+/// Pure function, for the `sbw tyre-curve` command and for tests.
+pub fn curve(tyre: &Tyre, fz_n: f64, kind: SlipKind, slip_min: f64, slip_max: f64, points: usize, other_slip: f64) -> Vec<CurveRow> {
+    let n = points.max(2);
+    let loaded = tyre.at_load(fz_n, 0.0);
+    (0..n)
+        .map(|i| {
+            let slip = slip_min + (slip_max - slip_min) * i as f64 / (n - 1) as f64;
+            let (kappa, alpha) = match kind {
+                SlipKind::Longitudinal => (slip, other_slip),
+                SlipKind::Lateral => (other_slip, slip),
+            };
+            let (fx_n, fy_n) = loaded.fx_fy(kappa, alpha);
+            CurveRow { slip, fx_n, fy_n, mz_nm: loaded.mz(alpha, fy_n) }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    //! Book-tyre checks against physics.md 1.3 (independent sweep of the same data set).
+    use super::*;
+    use crate::params::Params;
+
+    fn book(side: Side) -> Tyre {
+        let p = Params::load("unladen").unwrap();
+        Tyre::new(&p.tyre, Scaling::default(), side)
+    }
+
+    #[test]
+    fn ky_of_book_tyre_matches_table_1_3() {
+        let t = book(Side::Left);
+        // physics.md 1.3 table, |Ky| per tyre [kN/rad], given to 3 significant digits.
+        for (fz, ky_k) in [(2000.0, 26.6), (2934.0, 36.8), (3443.0, 41.5), (3877.0, 45.1), (3971.0, 45.8), (4000.0, 46.0), (5000.0, 52.2), (6000.0, 56.3)] {
+            let ky = -t.at_load(fz, 0.0).ky_n_rad / 1000.0;
+            assert!((ky - ky_k).abs() < 0.051, "Fz {fz}: Ky {ky} kN/rad, table {ky_k}");
+        }
+    }
+
+    #[test]
+    fn peak_fy_trail_kx_and_mux_match_table_1_3() {
+        let t = book(Side::Left);
+        // physics.md: |Fy| peak 3312 N at 14.2 deg (alpha > 0, where SVy subtracts from Dy).
+        let rows = curve(&t, 3443.0, SlipKind::Lateral, 0.0, 0.5, 5001, 0.0);
+        let peak = rows.iter().min_by(|a, b| a.fy_n.total_cmp(&b.fy_n)).unwrap();
+        assert!((peak.fy_n + 3312.0).abs() < 10.0, "peak {}", peak.fy_n);
+        assert!((peak.slip.to_degrees().abs() - 14.2).abs() < 0.2, "at {} deg", peak.slip.to_degrees());
+        let l = t.at_load(3443.0, 0.0);
+        assert!((l.pneumatic_trail_m(0.0) - 0.0269).abs() < 0.0002);
+        assert!((l.kx_n / 1000.0 - 71.6).abs() < 0.1, "Kx {}", l.kx_n);
+        let fx_peak = curve(&t, 3443.0, SlipKind::Longitudinal, 0.0, 0.5, 5001, 0.0)
+            .iter()
+            .map(|r| r.fx_n)
+            .fold(0.0, f64::max);
+        assert!((fx_peak / 3443.0 - 1.22).abs() < 0.005, "mu_x {}", fx_peak / 3443.0);
+    }
+
+    #[test]
+    fn per_axle_lky_gives_paper_cornering_stiffness() {
+        // T5: 165 kN/rad per axle at the static loads (per tyre 82.5 kN/rad), both sets.
+        for set in ["unladen", "laden"] {
+            let p = Params::load(set).unwrap();
+            let v = &p.vehicle;
+            let l = v.cg_to_front_axle_m + v.cg_to_rear_axle_m;
+            let fzf = v.mass_kg * v.gravity_m_s2 * v.cg_to_rear_axle_m / (2.0 * l);
+            let fzr = v.mass_kg * v.gravity_m_s2 * v.cg_to_front_axle_m / (2.0 * l);
+            for (axle, fz, c) in [
+                (Axle::Front, fzf, v.axle_cornering_stiffness_front_n_rad),
+                (Axle::Rear, fzr, v.axle_cornering_stiffness_rear_n_rad),
+            ] {
+                let t = Tyre::new(&p.tyre, Scaling::for_axle(&p.tyre, axle, 0.9), Side::Left);
+                let ky = -t.at_load(fz, 0.0).ky_n_rad;
+                assert!((2.0 * ky / c - 1.0).abs() < 2e-4, "{set} {axle:?}: 2 Ky = {}", 2.0 * ky);
+            }
+        }
+    }
+
+    #[test]
+    fn mirrored_tyre_is_the_mirror_image() {
+        let l = book(Side::Left);
+        let r = book(Side::Right);
+        for &fz in &[2000.0, 3443.0, 6000.0] {
+            for &k in &[-0.3, -0.02, 0.0, 0.05, 0.4] {
+                for &a in &[-0.3, -0.05, 0.0, 0.01, 0.2] {
+                    let fl = l.forces(fz, k, a);
+                    let fr = r.forces(fz, k, -a);
+                    assert_eq!(fl.fx_n, fr.fx_n);
+                    assert_eq!(fl.fy_n, -fr.fy_n);
+                    assert_eq!(fl.mz_nm, -fr.mz_nm);
+                }
+            }
+        }
+        // The offsets make a single tyre pull at zero slip; a mirrored pair cancels.
+        let f = l.forces(3443.0, 0.0, 0.0).fy_n;
+        assert!(f.abs() > 10.0);
+        assert_eq!(f + r.forces(3443.0, 0.0, 0.0).fy_n, 0.0);
+    }
+
+    #[test]
+    fn combined_slip_stays_in_the_ellipse_and_lmu_scales_the_peak() {
+        let t = book(Side::Left);
+        let fz = 3443.0;
+        let lt = t.at_load(fz, 0.0);
+        for &k in &[-0.5, -0.05, 0.0, 0.01, 0.05, 0.1, 0.3, 1.0] {
+            for &a in &[-0.3, -0.1, -0.05, -0.01, 0.0, 0.02, 0.2] {
+                let (fx, fy) = lt.fx_fy(k, a);
+                let (fx0, fy0) = lt.pure(k, a);
+                // Inside the friction ellipse around the offsets.
+                let u = ((fx - lt.svx) / lt.dx).powi(2) + ((fy - lt.svy) / lt.dy).powi(2);
+                assert!(u <= 1.0 + 1e-9, "k {k} a {a}: {u}");
+                // Combining never adds force to either direction.
+                assert!((fx - lt.svx).abs() <= (fx0 - lt.svx).abs() + 1e-6, "k {k} a {a}: {fx} vs {fx0}");
+                assert!((fy - lt.svy).abs() <= (fy0 - lt.svy).abs() + 1e-6, "k {k} a {a}: {fy} vs {fy0}");
+                // A spinning/locked wheel loses most of its side force.
+                if k.abs() >= 0.3 && a != 0.0 && a.abs() <= 0.1 {
+                    assert!((fy - lt.svy).abs() < 0.3 * (fy0 - lt.svy).abs(), "k {k} a {a}: {fy} vs {fy0}");
+                }
+            }
+        }
+        // Pure slip is reproduced exactly when the other shifted slip is zero.
+        for &a in &[-0.2, -0.03, 0.04, 0.3] {
+            assert!((lt.fx_fy(-lt.shx, a).1 - lt.pure(-lt.shx, a).1).abs() < 1e-9);
+        }
+        for &k in &[-0.2, -0.03, 0.04, 0.3] {
+            assert!((lt.fx_fy(k, -lt.shy).0 - lt.pure(k, -lt.shy).0).abs() < 1e-9);
+        }
+        let mut s = Scaling::default();
+        s.lmuy = 0.5;
+        let half = Tyre::new(&t.coeffs, s, Side::Left);
+        let peak = |ty: &Tyre| curve(ty, fz, SlipKind::Lateral, 0.0, -0.8, 4001, 0.0).iter().map(|r| r.fy_n).fold(0.0, f64::max);
+        let ratio = peak(&half) / peak(&t);
+        assert!((ratio - 0.5).abs() < 0.01, "{ratio}");
+        assert_eq!(t.forces(0.0, 0.1, 0.1), TyreForces::default());
+    }
+}

@@ -1,0 +1,82 @@
+//! `Plant::step` must not allocate (hot loop of a real-time process): a counting global allocator
+//! with a thread-local counter (so the harness's other threads do not count) watches full steps
+//! in both steering modes, with sensor noise, sensor and actuator faults, a period change and
+//! the frozen path after a non-finite state.
+
+use bus_types::faults::{Actuator, FaultKind, SensorChannel};
+use bus_types::{ActuatorCommand, DriverCommand, FaultSlot, Tick};
+use plant::{Plant, PlantConfig};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> u64 {
+    ALLOCS.with(|c| c.get())
+}
+
+fn faulted_tick(k: u64, period_ns: u64) -> Tick {
+    let mut t = Tick::step(k, period_ns);
+    let slots = [
+        (FaultKind::SensorNoise, SensorChannel::YawRate.code(), 0.01),
+        (FaultKind::SensorStuck, SensorChannel::SteerWheelAngle.code(), 0.0),
+        (FaultKind::SensorDropout, SensorChannel::Speed.code(), 0.0),
+        (FaultKind::TorqueLimit, Actuator::SwMotor.code(), 0.1),
+        (FaultKind::MotorOpenCircuit, Actuator::FwMotor.code(), 0.0),
+    ];
+    for (i, (kind, target, p0)) in slots.iter().enumerate() {
+        t.faults[i] = FaultSlot { kind: kind.code(), target: *target, param0: *p0, start_cycle: 10, seed: 3, ..Default::default() };
+    }
+    t.active_faults = slots.len() as u32;
+    t
+}
+
+#[test]
+fn step_allocates_nothing() {
+    let text = "speed_kmh = 100.0\n[sensors.lateral_accel]\nnoise_sigma = 0.05\nquantisation = 0.01\n";
+    for steering in ["sbw", "conventional"] {
+        let cfg: PlantConfig = toml::from_str(&format!("steering = \"{steering}\"\n{text}")).unwrap();
+        let mut plant = Plant::new(&cfg, 1).unwrap();
+        let drv = DriverCommand { driver_torque_nm: 2.0, speed_target_m_s: 27.0, ..Default::default() };
+        let act = ActuatorCommand { sw_motor_voltage_v: 1.0, fw_motor_voltage_v: 5.0, ..Default::default() };
+        let before = allocations();
+        for k in 0..500 {
+            let t = if k % 2 == 0 { Tick::step(k, 1_000_000) } else { faulted_tick(k, 1_000_000) };
+            std::hint::black_box(plant.step(&t, &drv, &act));
+        }
+        // Period change (re-discretisation) and the frozen path.
+        std::hint::black_box(plant.step(&Tick::step(500, 500_000), &drv, &act));
+        let nan = DriverCommand { driver_torque_nm: f64::NAN, ..drv };
+        std::hint::black_box(plant.step(&Tick::step(501, 500_000), &nan, &act));
+        std::hint::black_box(plant.step(&Tick::step(502, 500_000), &drv, &act));
+        assert_eq!(allocations() - before, 0, "{steering}: step allocated");
+    }
+    // The counter works.
+    let before = allocations();
+    std::hint::black_box(vec![1u8; 16]);
+    assert!(allocations() > before);
+}

@@ -1,0 +1,382 @@
+//! The `sbw` command line: `run`, `check`, `list`, `plot`, `doctor`, and the participant
+//! shells `plant`, `ecu`, `driver` (hidden: the supervisor starts them, a user may too).
+//!
+//! Exit status: 0 the run completed, 1 it was aborted (or a criterion failed), 2 bad usage or
+//! bad input. Failures print one sentence naming file, key and reason, never a backtrace.
+
+use crate::engine::{self, RunOptions};
+use crate::participant::shell::{self, ShellExit, ShellOptions};
+use crate::scenario::{Mode, Overrides, Scenario};
+use bus_types::services::RunPrefix;
+use bus_types::transport::WaitPolicy;
+use clap::{Args, Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Exit status: bad usage or input.
+pub const EXIT_USAGE: i32 = 2;
+/// Exit status: run aborted.
+pub const EXIT_ABORTED: i32 = 1;
+
+#[derive(Parser, Debug)]
+#[command(name = "sbw", version, about = "Steer-by-wire co-simulation: plant, ECU and driver as real-time processes over iceoryx2")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Run a scenario and write its run directory.
+    Run(RunArgs),
+    /// Validate a scenario: prints every problem with its key and reason.
+    Check {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// Override a key (dotted path), e.g. --set vehicle.speed_kmh=60.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// The bundled scenarios, one line each.
+    List,
+    /// Redraw the plots of finished runs (several: overlay).
+    Plot {
+        /// Run directories.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+    },
+    /// Check this machine's real-time fitness and probe its timer latency.
+    Doctor {
+        /// Seconds of 1 kHz timer-latency probing (0 = checks only).
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// SCHED_FIFO priority to try.
+        #[arg(long, default_value_t = 80)]
+        priority: u8,
+    },
+    /// Participant shell: the plant (started by `sbw run`).
+    #[command(hide = true)]
+    Plant(ShellArgs),
+    /// Participant shell: the ECU.
+    #[command(hide = true)]
+    Ecu(ShellArgs),
+    /// Participant shell: the driver.
+    #[command(hide = true)]
+    Driver(ShellArgs),
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Scenario file.
+    scenario: PathBuf,
+    /// Run mode (default: the scenario's `timing.mode`).
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
+    /// Run directory (default runs/<scenario>-<UTC time>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Simulated duration [s].
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// Seed.
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// Override a key (dotted path), e.g. --set vehicle.speed_kmh=60.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// No progress line.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Skip plots and the HTML report (CSV, MCAP and summary are still written).
+    #[arg(long)]
+    no_plots: bool,
+}
+
+#[derive(Args, Debug)]
+struct ShellArgs {
+    /// Run prefix (as printed by the supervisor).
+    #[arg(long)]
+    prefix: String,
+    /// Scenario file (the run's scenario.toml).
+    #[arg(long)]
+    scenario: PathBuf,
+    /// realtime or lockstep.
+    #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
+    mode: Mode,
+    /// Supervisor pid to watch (0 = none).
+    #[arg(long, default_value_t = 0)]
+    parent: i32,
+    /// Spin before blocking [us].
+    #[arg(long, default_value_t = 200)]
+    spin_us: u64,
+    /// Give up waiting for an input after this long in lockstep [ms].
+    #[arg(long, default_value_t = 2000)]
+    hang_timeout_ms: u64,
+    /// SCHED_FIFO priority (realtime).
+    #[arg(long)]
+    priority: Option<u8>,
+    /// CPU to pin to (realtime).
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// mlockall (realtime).
+    #[arg(long)]
+    lock_memory: bool,
+    /// Wake this long after each release (realtime) [us].
+    #[arg(long, default_value_t = 0)]
+    offset_us: u64,
+}
+
+/// Parses the arguments and runs; returns the exit status.
+pub fn main() -> i32 {
+    // `sbw list | head` must end quietly, like other command-line tools, not panic on EPIPE.
+    // SAFETY: restoring the default disposition of SIGPIPE has no preconditions.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand) {
+                let _ = e.print();
+                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { EXIT_USAGE } else { 0 };
+            }
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("bad usage").trim_start_matches("error: ").to_string();
+            eprintln!("sbw: {first} (see `sbw --help`)");
+            return EXIT_USAGE;
+        }
+    };
+    match cli.cmd {
+        Cmd::Run(a) => cmd_run(a),
+        Cmd::Check { scenario, set } => cmd_check(&scenario, set),
+        Cmd::List => cmd_list(),
+        Cmd::Plot { runs } => match crate::output::plot_command(&runs) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("sbw plot: {e:#}");
+                EXIT_USAGE
+            }
+        },
+        Cmd::Doctor { seconds, priority } => {
+            let r = crate::doctor::diagnose(seconds.max(0.0), priority);
+            print!("{}", r.render(seconds));
+            0
+        }
+        Cmd::Plant(a) => cmd_shell(bus_types::ParticipantId::Plant, a),
+        Cmd::Ecu(a) => cmd_shell(bus_types::ParticipantId::Ecu, a),
+        Cmd::Driver(a) => cmd_shell(bus_types::ParticipantId::Driver, a),
+    }
+}
+
+fn load(path: &Path, ov: &Overrides) -> Result<Scenario, i32> {
+    Scenario::load(path, ov).map_err(|e| {
+        eprintln!("{e}");
+        EXIT_USAGE
+    })
+}
+
+fn cmd_check(path: &Path, set: Vec<String>) -> i32 {
+    match load(path, &Overrides { set, ..Default::default() }) {
+        Ok(sc) => {
+            println!(
+                "{}: ok ({}: {} s, {} cycles of {} us, default mode {}, {} faults)",
+                path.display(),
+                sc.name,
+                sc.duration_s,
+                sc.cycles(),
+                sc.timing.period_us,
+                sc.timing.mode,
+                sc.faults.len()
+            );
+            0
+        }
+        Err(code) => code,
+    }
+}
+
+/// `YYYYMMDDTHHMMSSZ` of the current UTC time (civil-from-days, no time-zone database).
+pub fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Howard Hinnant's days-to-civil algorithm.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+fn cmd_run(a: RunArgs) -> i32 {
+    let ov = Overrides { set: a.set, duration_s: a.duration, seed: a.seed };
+    let sc = match load(&a.scenario, &ov) {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    let mode = a.mode.unwrap_or(sc.timing.mode);
+    let run_dir = a.out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", sc.name, utc_stamp())));
+    let flag = crate::rt::termination_flag();
+    let stop = Arc::new(AtomicBool::new(false));
+    // Forward the process-wide signal flag into this run's stop flag.
+    let fwd = {
+        let stop = Arc::clone(&stop);
+        std::thread::spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                if flag.load(Ordering::Relaxed) {
+                    stop.store(true, Ordering::Relaxed);
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+        })
+    };
+    let mut recorder = crate::output::RecorderOptions::for_mode(mode.name());
+    if a.no_plots {
+        recorder.plots = false;
+        recorder.report = false;
+    }
+    let opts = RunOptions {
+        mode: Some(mode),
+        recorder: Some(recorder),
+        run_dir: Some(run_dir.clone()),
+        stop: Some(Arc::clone(&stop)),
+        quiet: a.quiet,
+        ..Default::default()
+    };
+    let out = engine::run(&sc, &opts);
+    stop.store(true, Ordering::Relaxed);
+    let _ = fwd.join();
+    match out {
+        Ok(o) => {
+            let sim_s = o.cycles as f64 * sc.timing.period_us as f64 * 1e-6;
+            let speed = if o.wall_s > 0.0 { sim_s / o.wall_s } else { 0.0 };
+            let misses = if mode == Mode::Realtime { format!(", {} deadline misses", o.deadline_misses) } else { String::new() };
+            let verdict = if o.passed() { "ok" } else { "aborted" };
+            println!(
+                "{}: {verdict} in {mode} mode, {} cycles, {sim_s:.3} s simulated in {:.3} s ({speed:.0}x real time){misses}",
+                sc.name, o.cycles, o.wall_s
+            );
+            if let Some(r) = &o.abort_reason {
+                eprintln!("aborted: {r}");
+            } else if let Some(d) = &o.data {
+                if let Some(r) = &d.abort_reason {
+                    eprintln!("failed: {r}");
+                }
+            }
+            println!("run directory: {}", run_dir.display());
+            if o.passed() {
+                0
+            } else {
+                EXIT_ABORTED
+            }
+        }
+        Err(e) => {
+            eprintln!("sbw run: {}", one_line(&e));
+            if o_is_input_error(&e) {
+                EXIT_USAGE
+            } else {
+                EXIT_ABORTED
+            }
+        }
+    }
+}
+
+fn one_line(e: &anyhow::Error) -> String {
+    format!("{e:#}").replace('\n', "; ")
+}
+
+/// Errors found before any cycle ran that are the input's fault (bad criteria table, ...).
+fn o_is_input_error(e: &anyhow::Error) -> bool {
+    let s = format!("{e:#}");
+    s.contains("criteria") || s.contains("faults:") || s.contains("vehicle.") || s.contains("ecu.") || s.contains("driver.")
+}
+
+/// The bundled scenarios directory: next to the workspace of this binary.
+pub fn scenarios_dir() -> Option<PathBuf> {
+    let mut cands = Vec::new();
+    if let Ok(exe) = std::env::current_exe() {
+        // target/<profile>/sbw -> <workspace>/scenarios
+        for anc in exe.ancestors().skip(1).take(4) {
+            cands.push(anc.join("scenarios"));
+        }
+    }
+    cands.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios"));
+    cands.push(PathBuf::from("scenarios"));
+    cands.into_iter().find(|p| p.is_dir())
+}
+
+fn cmd_list() -> i32 {
+    let Some(dir) = scenarios_dir() else {
+        eprintln!("sbw list: no scenarios directory found next to the workspace");
+        return EXIT_USAGE;
+    };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect())
+        .unwrap_or_default();
+    files.sort();
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        let first = text
+            .lines()
+            .map(str::trim)
+            .find(|l| l.starts_with('#'))
+            .map(|l| l.trim_start_matches('#').trim().to_string())
+            .unwrap_or_default();
+        let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        println!("{name:<34} {first}");
+    }
+    0
+}
+
+fn cmd_shell(who: bus_types::ParticipantId, a: ShellArgs) -> i32 {
+    if a.parent > 0 {
+        crate::rt::die_with_parent(a.parent);
+    }
+    let stop = crate::rt::participant_termination_flag();
+    let prefix = match RunPrefix::new(&a.prefix) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("sbw {}: --prefix: {e}", crate::participant::role_name(who));
+            return EXIT_USAGE;
+        }
+    };
+    let sc = match load(&a.scenario, &Overrides::default()) {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    let opts = ShellOptions {
+        prefix,
+        mode: a.mode,
+        wait: WaitPolicy { spin_ns: a.spin_us * 1000, ..WaitPolicy::default() },
+        rt: crate::rt::RtRequest { fifo_priority: a.priority, lock_memory: a.lock_memory, cpu: a.cpu },
+        hang_timeout_ns: a.hang_timeout_ms * 1_000_000,
+        parent_pid: a.parent,
+        release_offset_ns: a.offset_us * 1000,
+    };
+    let r = match who {
+        bus_types::ParticipantId::Plant => match plant::Plant::new(&sc.vehicle, sc.seed) {
+            Ok(m) => shell::run_plant(&opts, m, stop),
+            Err(e) => Err(anyhow::anyhow!("vehicle.{e}")),
+        },
+        bus_types::ParticipantId::Ecu => match ecu::Ecu::new(&sc.ecu) {
+            Ok(m) => shell::run_ecu(&opts, m, stop),
+            Err(e) => Err(anyhow::anyhow!("ecu.{e}")),
+        },
+        _ => match driver::Driver::new(&sc.driver, sc.speed_m_s(), sc.seed) {
+            Ok(m) => shell::run_driver(&opts, m, stop),
+            Err(e) => Err(anyhow::anyhow!("driver.{e}")),
+        },
+    };
+    match r {
+        Ok(ShellExit::Stopped | ShellExit::Terminated) => 0,
+        Err(e) => {
+            eprintln!("sbw {}: {}", crate::participant::role_name(who), one_line(&e));
+            EXIT_ABORTED
+        }
+    }
+}

@@ -1,0 +1,159 @@
+//! The run engine: one cycle data flow, three ways of executing it.
+//!
+//! - [`Mode::Inprocess`]: the participant nodes are called directly, in one thread.
+//! - [`Mode::Lockstep`]: one OS process per participant, cycle k+1 released as soon as cycle k
+//!   is complete (as fast as possible, deterministic).
+//! - [`Mode::Realtime`]: the same processes, each cycle released at `t0 + k * T` on an
+//!   absolute-deadline clock, every participant's output checked against the deadline.
+//!
+//! All three go through the nodes of [`crate::participant`], so a realtime run without misses,
+//! a lockstep run and an in-process run record the same bits. [`run`] is reentrant (no global
+//! state: campaigns call it from many threads at once).
+
+mod inprocess;
+pub mod launch;
+mod multi;
+mod sink;
+#[cfg(test)]
+mod tests;
+
+use crate::output::{RecorderOptions, RunData};
+use crate::record::CycleRecord;
+use crate::scenario::{Mode, Scenario};
+use crate::timing::TimingReport;
+use bus_types::services::RunPrefix;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+pub use launch::{Launcher, ProcessLauncher, Running};
+
+/// How to run a scenario.
+#[derive(Clone, Default)]
+pub struct RunOptions {
+    /// Mode; None = the scenario's default.
+    pub mode: Option<Mode>,
+    /// Run directory to write; None = write nothing (the outcome still has the timing and,
+    /// with `keep_records`, every cycle).
+    pub run_dir: Option<PathBuf>,
+    /// Recorder options; None = [`RecorderOptions::for_mode`].
+    pub recorder: Option<RecorderOptions>,
+    /// iceoryx2 prefix; None = a fresh one for this run.
+    pub prefix: Option<RunPrefix>,
+    /// Set to stop the run early (Ctrl-C); the run ends as aborted.
+    pub stop: Option<Arc<AtomicBool>>,
+    /// Executable that has the `plant`/`ecu`/`driver` subcommands; None = this executable.
+    pub participant_exe: Option<PathBuf>,
+    /// Keep every [`CycleRecord`] in [`RunOutcome::records`].
+    pub keep_records: bool,
+    /// No progress or warning lines on stderr.
+    pub quiet: bool,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunResult {
+    /// Every cycle completed.
+    Ok,
+    /// Stopped early; see the reason.
+    Aborted,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// The mode it ran in.
+    pub mode: Mode,
+    /// Ok or aborted (by the engine; a failed criterion is in `data`).
+    pub result: RunResult,
+    /// Why it was aborted: names the participant and the cycle where that applies.
+    pub abort_reason: Option<String>,
+    /// Cycles completed.
+    pub cycles: u64,
+    /// Timing statistics (the summary's `timing` object).
+    pub timing: TimingReport,
+    /// `valid` / `indicative` plus the scheduling obtained (realtime only).
+    pub timing_label: Option<String>,
+    /// Deadline misses over all participants.
+    pub deadline_misses: u64,
+    /// Cycles in which some participant used an older input than the data flow prescribes.
+    pub input_missing: u64,
+    /// Every cycle, when `keep_records` was set.
+    pub records: Vec<CycleRecord>,
+    /// The recorder's result (run directory written), when a run directory was given.
+    pub data: Option<RunData>,
+    /// Wall-clock time of the cycle loop [s].
+    pub wall_s: f64,
+    /// One-line problems that did not stop the run (no SCHED_FIFO, ...).
+    pub warnings: Vec<String>,
+}
+
+impl RunOutcome {
+    /// True if the run completed and every criterion passed.
+    pub fn passed(&self) -> bool {
+        self.result == RunResult::Ok && self.data.as_ref().is_none_or(|d| d.passed())
+    }
+}
+
+/// Runs `scenario` with the real plant, ECU and driver.
+pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
+    let mode = opts.mode.unwrap_or(scenario.timing.mode);
+    match mode {
+        Mode::Inprocess => {
+            if scenario.fault_schedule().needs_processes() {
+                anyhow::bail!(
+                    "{}: faults: process faults (freeze, crash, driver loss) need separate processes; run with --mode lockstep or realtime",
+                    scenario.path.display()
+                );
+            }
+            let plant = plant::Plant::new(&scenario.vehicle, scenario.seed).map_err(|e| anyhow::anyhow!("vehicle.{e}"))?;
+            let ecu = ecu::Ecu::new(&scenario.ecu).map_err(|e| anyhow::anyhow!("ecu.{e}"))?;
+            let driver = driver::Driver::new(&scenario.driver, scenario.speed_m_s(), scenario.seed)
+                .map_err(|e| anyhow::anyhow!("driver.{e}"))?;
+            inprocess::run_with(scenario, opts, plant, ecu, driver)
+        }
+        Mode::Lockstep | Mode::Realtime => {
+            let exe = match &opts.participant_exe {
+                Some(p) => p.clone(),
+                None => std::env::current_exe()?,
+            };
+            let mut launcher = ProcessLauncher::new(exe);
+            multi::run_with(scenario, opts, mode, &mut launcher)
+        }
+    }
+}
+
+/// Runs `scenario` in process with the given models (tests and benches of the runtime).
+#[doc(hidden)]
+pub fn run_inprocess_with<P, E, D>(scenario: &Scenario, opts: &RunOptions, plant: P, ecu: E, driver: D) -> anyhow::Result<RunOutcome>
+where
+    P: crate::participant::PlantModel,
+    E: crate::participant::EcuModel,
+    D: crate::participant::DriverModel,
+{
+    inprocess::run_with(scenario, opts, plant, ecu, driver)
+}
+
+/// Runs `scenario` over iceoryx2 with participants started by `launcher` (tests of the runtime
+/// use threads with simple models).
+#[doc(hidden)]
+pub fn run_multi_with(scenario: &Scenario, opts: &RunOptions, mode: Mode, launcher: &mut dyn Launcher) -> anyhow::Result<RunOutcome> {
+    multi::run_with(scenario, opts, mode, launcher)
+}
+
+/// A fresh run prefix for this process.
+pub fn fresh_prefix() -> RunPrefix {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    // A per-process counter keeps concurrent runs of one process apart (campaigns, tests).
+    static N: AtomicU32 = AtomicU32::new(0);
+    let n = N.fetch_add(1, Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    RunPrefix::new(&format!("sbw{}_{}_{:x}_", std::process::id(), n, (nanos & 0xffff_ffff) as u32))
+        .unwrap_or_else(|_| RunPrefix::for_run(std::process::id(), nanos))
+}
+
+/// Removes files this run's prefix left in /dev/shm and /tmp/iceoryx2 (after a participant
+/// was killed, iceoryx2 cannot remove its own resources).
+pub fn remove_run_files(prefix: &RunPrefix) -> usize {
+    bus_types::transport::remove_prefix_files(prefix)
+}

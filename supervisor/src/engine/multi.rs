@@ -1,0 +1,451 @@
+//! Lockstep and realtime modes: the supervisor's side of the bus.
+//!
+//! The supervisor publishes Tick k, waits for the three participants' [`TimingRecord`]s of
+//! cycle k (each is sent after the participant's outputs, so a record means "my part of cycle k
+//! is on the bus"), collects the cycle's samples for the recorder, then publishes Tick k+1.
+//!
+//! - lockstep: Tick k+1 goes out as soon as cycle k is complete; a record missing for
+//!   `cycle_timeout_s` means a participant hangs (abort, exit 1).
+//! - realtime: Tick k carries the absolute release `t0 + k T`; participants sleep until it
+//!   themselves. The supervisor waits for cycle k's records until its deadline `t0 + (k+1) T`;
+//!   what is missing then is a deadline miss of that participant, counted, and the run goes
+//!   on (late cycles are never merged: every cycle is recorded, with its misses).
+//!
+//! A participant that exits (crash, kill) is detected by the process handle; the run aborts
+//! naming it and the cycle, unless a scheduled process fault is acting on it.
+
+use super::launch::{Launcher, Running};
+use super::sink::Sink;
+use super::{fresh_prefix, remove_run_files, RunOptions, RunOutcome};
+use crate::clock::{now_ns, Ticker};
+use crate::faults::{FailurePolicy, ProcessFaultInjector, ProcessRequest};
+use crate::participant::shell::{ShellOptions, READY_CYCLE};
+use crate::participant::{role_name, Sealer};
+use crate::record::{CycleRecord, Received, ECU, PARTICIPANTS, PLANT};
+use crate::rt::RtRequest;
+use crate::scenario::{Mode, Scenario};
+use crate::timing::HostProbe;
+use bus_types::faults::FaultKind;
+use bus_types::services::{RunPrefix, Service};
+use bus_types::transport::{wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy};
+use bus_types::{
+    ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand, TimingRecord,
+};
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+/// Index of a participant in the per-participant arrays.
+fn index_of(p: ParticipantId) -> Option<usize> {
+    PARTICIPANTS.iter().position(|q| *q == p)
+}
+
+/// Position of a participant in `timing.cpus` (supervisor clock first, probe last).
+fn cpu_slot(i: usize) -> usize {
+    match i {
+        PLANT => 1,
+        ECU => 2,
+        _ => 3,
+    }
+}
+
+struct TempFile(PathBuf);
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+pub(crate) fn run_with(sc: &Scenario, opts: &RunOptions, mode: Mode, launcher: &mut dyn Launcher) -> anyhow::Result<RunOutcome> {
+    let prefix = opts.prefix.clone().unwrap_or_else(fresh_prefix);
+    let out = Supervisor::run(sc, opts, mode, launcher, &prefix);
+    // Everything of the run is dropped by now; sweep what killed processes left behind.
+    remove_run_files(&prefix);
+    out
+}
+
+/// Participants the supervisor does not wait for in this tick, and whose death it expects: a
+/// driver loss, and a freeze or crash under the restart policy. Under the abort policy a
+/// crash ends the run (the death is detected) and a freeze is a hang (the timeout fires).
+fn excluded_by_faults(tick: &Tick, policy: impl Fn(ParticipantId) -> FailurePolicy) -> [bool; 3] {
+    let mut ex = [false; 3];
+    for f in tick.faults() {
+        let Ok(p) = ParticipantId::try_from(f.target) else { continue };
+        let Some(i) = index_of(p) else { continue };
+        let restart = policy(p) == FailurePolicy::Restart;
+        match FaultKind::try_from(f.kind) {
+            Ok(FaultKind::DriverLoss) => ex[i] = true,
+            Ok(FaultKind::ProcessFreeze | FaultKind::ProcessCrash) if restart => ex[i] = true,
+            _ => {}
+        }
+    }
+    ex
+}
+
+struct Supervisor;
+
+impl Supervisor {
+    fn run(sc: &Scenario, opts: &RunOptions, mode: Mode, launcher: &mut dyn Launcher, prefix: &RunPrefix) -> anyhow::Result<RunOutcome> {
+        let mut sink = Sink::new(sc, opts, mode)?;
+        let period_ns = sc.timing.period_ns();
+        let realtime = mode == Mode::Realtime;
+        let bus = Bus::new(prefix, "supervisor")?;
+        let mut tick_pub: Publisher<Tick> = bus.publisher(Service::Tick, true)?;
+        let mut timing_sub: Subscriber<TimingRecord> = bus.subscriber(Service::Timing)?;
+        let timing_waker = bus.waker(Service::Timing)?;
+        let mut driver_sub: Subscriber<DriverCommand> = bus.subscriber(Service::Driver)?;
+        let mut sensors_sub: Subscriber<SensorFrame> = bus.subscriber(Service::Sensors)?;
+        let mut act_sub: Subscriber<ActuatorCommand> = bus.subscriber(Service::Actuators)?;
+        let mut truth_sub: Subscriber<PlantTruth> = bus.subscriber(Service::Truth)?;
+
+        let scen_file = TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));
+        std::fs::write(&scen_file.0, &sc.source_toml)?;
+
+        let wait = WaitPolicy { spin_ns: sc.timing.spin_us * 1000, slice_ns: 20_000_000 };
+        let cycle_timeout_ns = (sc.timing.cycle_timeout_s * 1e9) as u64;
+        let rt_req = |slot: usize| RtRequest {
+            fifo_priority: Some(sc.timing.priority),
+            lock_memory: sc.timing.lock_memory,
+            cpu: sc.timing.cpus.get(slot).copied(),
+        };
+        let shell_opts = |i: usize| ShellOptions {
+            prefix: prefix.clone(),
+            mode,
+            wait,
+            rt: rt_req(cpu_slot(i)),
+            hang_timeout_ns: cycle_timeout_ns,
+            parent_pid: std::process::id() as i32,
+            release_offset_ns: if i == ECU { period_ns * sc.timing.ecu_offset_pct as u64 / 100 } else { 0 },
+        };
+        let stop = opts.stop.clone();
+        let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
+
+        let mut procs: Vec<Option<Box<dyn Running>>> = Vec::new();
+        for (i, p) in PARTICIPANTS.iter().enumerate() {
+            procs.push(Some(launcher.launch(*p, &shell_opts(i), &scen_file.0)?));
+        }
+
+        // ---- connect ----------------------------------------------------------------------
+        let mut timing_mark = 0u64;
+        let mut ready = [false; 3];
+        let connect_deadline = now_ns() + (sc.timing.connect_timeout_s * 1e9) as u64;
+        let mut died: Option<(usize, String)> = None;
+        let out = wait_until(
+            &timing_waker,
+            wait,
+            connect_deadline,
+            || {
+                timing_sub.poll();
+                for a in timing_sub.since(timing_mark) {
+                    if a.sample.payload.cycle == READY_CYCLE {
+                        if let Some(i) = ParticipantId::try_from(a.sample.payload.participant).ok().and_then(index_of) {
+                            ready[i] = true;
+                        }
+                    }
+                }
+                timing_mark = timing_sub.arrivals();
+                ready.iter().all(|r| *r)
+            },
+            || {
+                if stopped() {
+                    return false;
+                }
+                died = first_death(&mut procs, [false; 3]);
+                died.is_none()
+            },
+        );
+        let mut abort: Option<String> = None;
+        if out != WaitOutcome::Ready {
+            abort = Some(if stopped() {
+                "interrupted before the first cycle".to_string()
+            } else if let Some((i, how)) = &died {
+                format!("{} {how} before connecting", role_name(PARTICIPANTS[*i]))
+            } else {
+                let missing: Vec<_> = (0..3).filter(|i| !ready[*i]).map(|i| role_name(PARTICIPANTS[i])).collect();
+                format!("{} did not connect within {} s", missing.join(", "), sc.timing.connect_timeout_s)
+            });
+        }
+
+        let lead_ns = (20 * period_ns).max(20_000_000);
+        let ticker = Ticker::starting_in(lead_ns, period_ns);
+
+        // ---- real-time set-up --------------------------------------------------------------
+        let mut probe = None;
+        let mut timing_label = None;
+        if realtime && abort.is_none() {
+            crate::rt::minimise_timer_slack();
+            let st = crate::rt::apply(&rt_req(0));
+            for w in &st.warnings {
+                if !opts.quiet {
+                    eprintln!("warning: {w}");
+                }
+                sink.warnings.push(w.clone());
+            }
+            timing_label = Some(crate::doctor::run_label(&st));
+            if sc.timing.host_probe {
+                // Half a period out of phase with the releases: the probe measures the host,
+                // not its competition with the participants for the two cores.
+                let t0 = ticker.t0_ns + period_ns / 2;
+                probe = HostProbe::start(t0, period_ns, RtRequest { lock_memory: false, ..rt_req(4) }).ok();
+            }
+        }
+
+        // ---- cycles ------------------------------------------------------------------------
+        let injector = ProcessFaultInjector::new(sink.schedule());
+        let mut tick_seal = Sealer::default();
+        let n = sc.cycles();
+        let mut sensor_mark = 0u64;
+        let publish = |k: u64, sink: &mut Sink, tick_pub: &mut Publisher<Tick>, seal: &mut Sealer| -> anyhow::Result<(Tick, bus_types::TickSample)> {
+            let mut tick = Tick::step(k, period_ns);
+            if realtime {
+                tick.release_time_ns = ticker.release_ns(k);
+            }
+            let edges = sink.schedule().fill_tick(&mut tick);
+            sink.fault_edges(k, edges);
+            let mut s = seal.seal(ParticipantId::Supervisor, k, tick);
+            tick_pub.send(&mut s)?;
+            tick_pub.notify();
+            Ok((tick, s))
+        };
+        for w in [&driver_sub as &dyn WarmUp, &sensors_sub, &act_sub, &truth_sub, &timing_sub] {
+            w.warm();
+        }
+        tick_pub.warm_up();
+        sink.start_clock();
+        let mut current = if abort.is_none() { Some(publish(0, &mut sink, &mut tick_pub, &mut tick_seal)?) } else { None };
+        let mut k = 0u64;
+        while let Some((tick, tick_sample)) = current.take() {
+            let excluded = excluded_by_faults(&tick, |p| injector.policy_for(p, k));
+            let deadline = if realtime { ticker.deadline_ns(k) } else { now_ns().saturating_add(cycle_timeout_ns) };
+            let mut slots: [Option<(TimingRecord, u64)>; 3] = [None; 3];
+            let mut died: Option<(usize, String)> = None;
+            let check_deaths = !realtime || k % 64 == 0;
+            let out = wait_until(
+                &timing_waker,
+                wait,
+                deadline,
+                || {
+                    timing_sub.poll();
+                    for a in timing_sub.since(timing_mark) {
+                        let r = a.sample.payload;
+                        if r.cycle == k && a.sample.checksum_ok() {
+                            if let Some(i) = ParticipantId::try_from(r.participant).ok().and_then(index_of) {
+                                slots[i] = Some((r, a.receive_time_ns));
+                            }
+                        }
+                    }
+                    timing_mark = timing_sub.arrivals();
+                    (0..3).all(|i| excluded[i] || slots[i].is_some())
+                },
+                || {
+                    if stopped() {
+                        return false;
+                    }
+                    if check_deaths {
+                        died = first_death(&mut procs, excluded);
+                    }
+                    died.is_none()
+                },
+            );
+            match out {
+                WaitOutcome::Ready => {}
+                WaitOutcome::Aborted => {
+                    abort = Some(match &died {
+                        Some((i, how)) => format!("{} {how} in cycle {k}", role_name(PARTICIPANTS[*i])),
+                        None => format!("interrupted by a signal in cycle {k}"),
+                    });
+                    break;
+                }
+                WaitOutcome::Deadline => {
+                    if let Some((i, how)) = first_death(&mut procs, excluded) {
+                        abort = Some(format!("{} {how} in cycle {k}", role_name(PARTICIPANTS[i])));
+                        break;
+                    }
+                    if !realtime {
+                        let missing: Vec<_> =
+                            (0..3).filter(|i| !excluded[*i] && slots[*i].is_none()).map(|i| role_name(PARTICIPANTS[i])).collect();
+                        abort = Some(format!(
+                            "{} did not finish cycle {k} within {} s (hung)",
+                            missing.join(", "),
+                            sc.timing.cycle_timeout_s
+                        ));
+                        break;
+                    }
+                }
+            }
+            let mut missed = [false; 3];
+            if realtime {
+                for i in 0..3 {
+                    missed[i] = !excluded[i] && slots[i].is_none_or(|(_, t)| t > deadline);
+                }
+            }
+            // ---- collect the cycle ---------------------------------------------------------
+            driver_sub.poll();
+            sensors_sub.poll();
+            act_sub.poll();
+            truth_sub.poll();
+            let rec = CycleRecord {
+                tick: tick_sample,
+                driver: recv(driver_sub.find_cycle(k)),
+                sensors: recv(sensors_sub.newest_since(sensor_mark)),
+                actuators: recv(act_sub.find_cycle(k)),
+                truth: recv(truth_sub.find_cycle(k)),
+                timing: [0, 1, 2].map(|i| slots[i].map(|s| s.0).unwrap_or(TimingRecord {
+                    cycle: k,
+                    participant: PARTICIPANTS[i].code(),
+                    ..Default::default()
+                })),
+                host_wake_latency_ns: probe.as_ref().map_or(0, |p: &HostProbe| p.latest_ns()),
+            };
+            sensor_mark = sensors_sub.arrivals();
+            let mut rec = rec;
+            for i in 0..3 {
+                // What the supervisor saw (late or missing record) goes into timing.csv too.
+                if missed[i] {
+                    rec.timing[i].flags |= bus_types::TimingFlag::DeadlineMiss.code();
+                }
+            }
+            if let Some(r) = sink.push(rec, missed) {
+                abort = Some(r);
+                break;
+            }
+            k += 1;
+            if k >= n {
+                break;
+            }
+            // ---- process faults due at the next cycle, then release it --------------------
+            if !injector.is_empty() {
+                let actions = injector.on_cycle(
+                    k,
+                    |p| index_of(p).and_then(|i| procs[i].as_ref().and_then(|r| r.pid())),
+                    crate::faults::send_signal,
+                );
+                for a in actions.iter() {
+                    if let ProcessRequest::Restart(p) = a.request {
+                        if let Some(i) = index_of(p) {
+                            if let Some(mut old) = procs[i].take() {
+                                old.kill();
+                            }
+                            bus.cleanup_dead_nodes();
+                            procs[i] = Some(launcher.launch(p, &shell_opts(i), &scen_file.0)?);
+                            if let Err(e) = wait_ready(&mut timing_sub, &timing_waker, &mut timing_mark, p, wait, connect_deadline_from_now(sc)) {
+                                abort = Some(format!("{} could not be restarted in cycle {k}: {e}", role_name(p)));
+                            }
+                        }
+                    }
+                }
+                if abort.is_some() {
+                    break;
+                }
+            }
+            current = Some(publish(k, &mut sink, &mut tick_pub, &mut tick_seal)?);
+        }
+
+        // ---- stop --------------------------------------------------------------------------
+        let mut stop_tick = Tick { cycle: k, command: TickCommand::Stop.code(), period_ns, ..Default::default() };
+        stop_tick.time_s = k as f64 * period_ns as f64 * 1e-9;
+        let mut s = tick_seal.seal(ParticipantId::Supervisor, k, stop_tick);
+        let _ = tick_pub.send(&mut s);
+        tick_pub.notify();
+        for p in procs.iter_mut().flatten() {
+            if !p.wait_exit(Duration::from_secs(2)) {
+                p.terminate();
+                if !p.wait_exit(Duration::from_secs(1)) {
+                    p.kill();
+                }
+            }
+        }
+        let host = probe.map(|p| p.finish().0);
+        bus.cleanup_dead_nodes();
+        sink.finish(abort, host.as_ref(), timing_label)
+    }
+}
+
+trait WarmUp {
+    fn warm(&self);
+}
+impl<T: bus_types::Payload> WarmUp for Subscriber<T> {
+    fn warm(&self) {
+        self.warm_up();
+    }
+}
+
+fn recv<T: bus_types::Payload>(a: Option<&bus_types::transport::Arrival<T>>) -> Received<bus_types::Sample<T>> {
+    match a {
+        Some(a) => Received { sample: a.sample, receive_time_ns: a.receive_time_ns },
+        None => Received::default(),
+    }
+}
+
+fn connect_deadline_from_now(sc: &Scenario) -> u64 {
+    now_ns() + (sc.timing.connect_timeout_s * 1e9) as u64
+}
+
+/// Waits for the ready record of one (restarted) participant.
+fn wait_ready(
+    timing_sub: &mut Subscriber<TimingRecord>,
+    waker: &bus_types::transport::Waker,
+    mark: &mut u64,
+    who: ParticipantId,
+    wait: WaitPolicy,
+    deadline: u64,
+) -> Result<(), String> {
+    let mut ok = false;
+    let out = wait_until(
+        waker,
+        wait,
+        deadline,
+        || {
+            timing_sub.poll();
+            for a in timing_sub.since(*mark) {
+                if a.sample.payload.cycle == READY_CYCLE && a.sample.payload.participant == who.code() {
+                    ok = true;
+                }
+            }
+            *mark = timing_sub.arrivals();
+            ok
+        },
+        || true,
+    );
+    if out == WaitOutcome::Ready {
+        Ok(())
+    } else {
+        Err("no ready signal".into())
+    }
+}
+
+/// The first participant (not excluded) that has exited, with how.
+fn first_death(procs: &mut [Option<Box<dyn Running>>], excluded: [bool; 3]) -> Option<(usize, String)> {
+    for (i, p) in procs.iter_mut().enumerate() {
+        if excluded[i] {
+            continue;
+        }
+        if let Some(p) = p {
+            let pid = p.pid();
+            if let Some(how) = p.poll_exit() {
+                return Some((i, match pid {
+                    Some(pid) => format!("(pid {pid}) {how}"),
+                    None => how,
+                }));
+            }
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn process_faults_exclude_their_target() {
+        let mut t = Tick::step(5, 1_000_000);
+        t.active_faults = 1;
+        t.faults[0].kind = FaultKind::ProcessFreeze.code();
+        t.faults[0].target = ParticipantId::Ecu.code();
+        assert_eq!(excluded_by_faults(&t, |_| FailurePolicy::Restart), [false, false, true]);
+        assert_eq!(excluded_by_faults(&t, |_| FailurePolicy::Abort), [false; 3]);
+        t.faults[0].kind = FaultKind::SensorBias.code();
+        assert_eq!(excluded_by_faults(&t, |_| FailurePolicy::Restart), [false; 3]);
+    }
+}

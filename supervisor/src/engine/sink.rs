@@ -1,0 +1,172 @@
+//! Where every mode's cycles go: the recorder (run directory), the timing statistics, the
+//! optional in-memory copy, and the checks that turn a bad plant state into an abort.
+
+use super::{RunOptions, RunOutcome, RunResult};
+use crate::faults::FaultSchedule;
+use crate::output::{Recorder, RecorderOptions, RunMeta, SummaryInputs};
+use crate::record::CycleRecord;
+use crate::scenario::{Mode, Scenario};
+use crate::timing::{LatencyHistogram, TimingAccumulator};
+use bus_types::PlantStatus;
+
+pub(crate) struct Sink {
+    recorder: Option<Recorder>,
+    records: Option<Vec<CycleRecord>>,
+    pub acc: TimingAccumulator,
+    schedule: FaultSchedule,
+    /// Measures each fault's detection and reaction from the recorded cycles (faults work).
+    analyser: crate::faults::FaultAnalyser,
+    pub cycles: u64,
+    pub input_missing: u64,
+    mode: Mode,
+    pub warnings: Vec<String>,
+    started: std::time::Instant,
+}
+
+impl Sink {
+    pub fn new(sc: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<Self> {
+        let recorder = match &opts.run_dir {
+            Some(dir) => {
+                let meta = RunMeta {
+                    scenario_name: sc.name.clone(),
+                    scenario_toml: sc.source_toml.clone(),
+                    mode: mode.name().to_string(),
+                    seed: sc.seed,
+                    period_us: sc.timing.period_us,
+                    duration_s: sc.duration_s,
+                };
+                let mut ro = opts.recorder.unwrap_or_else(|| RecorderOptions::for_mode(mode.name()));
+                if opts.quiet {
+                    ro.progress = false;
+                }
+                Some(Recorder::start_with(dir, &meta, ro)?)
+            }
+            None => None,
+        };
+        let n = sc.cycles() as usize;
+        Ok(Self {
+            recorder,
+            records: opts.keep_records.then(|| Vec::with_capacity(n)),
+            acc: TimingAccumulator::default(),
+            schedule: sc.fault_schedule(),
+            analyser: crate::faults::FaultAnalyser::new(sc.fault_schedule(), None),
+            cycles: 0,
+            input_missing: 0,
+            mode,
+            warnings: Vec::new(),
+            started: std::time::Instant::now(),
+        })
+    }
+
+    /// Restarts the wall clock (after set-up, so `wall_s` is the cycle loop only).
+    pub fn start_clock(&mut self) {
+        self.started = std::time::Instant::now();
+    }
+
+    pub fn schedule(&self) -> &FaultSchedule {
+        &self.schedule
+    }
+
+    /// Records fault onset/clear events (rare, allocates).
+    pub fn fault_edges(&mut self, cycle: u64, edges: crate::faults::FaultEdges) {
+        if edges.is_empty() {
+            return;
+        }
+        if let Some(r) = &mut self.recorder {
+            for e in crate::faults::recorder_events(&self.schedule, cycle, edges) {
+                r.record_event(e);
+            }
+        }
+    }
+
+    /// Takes one completed cycle; returns an abort reason when the plant state went bad.
+    pub fn push(&mut self, rec: CycleRecord, missed: [bool; 3]) -> Option<String> {
+        self.acc.add(&rec, missed);
+        if rec.timing.iter().any(|t| t.flags & bus_types::TimingFlag::InputMissing.code() != 0) {
+            self.input_missing += 1;
+        }
+        self.cycles += 1;
+        let truth = rec.truth.sample.payload;
+        let k = rec.tick.payload.cycle;
+        if !self.analyser.is_empty() {
+            self.analyser.observe(&crate::output::SignalRow::from_record(&rec));
+        }
+        if let Some(v) = &mut self.records {
+            v.push(rec);
+        }
+        if let Some(r) = &mut self.recorder {
+            r.record(rec);
+        }
+        match PlantStatus::try_from(truth.status) {
+            Ok(PlantStatus::Ok) => None,
+            Ok(s) => {
+                let i = truth.bad_state_index as usize;
+                let name = plant::STATE_NAMES.get(i).copied().unwrap_or("?");
+                Some(format!(
+                    "plant state {} ({name}) {} at t = {:.3} s (cycle {k})",
+                    i,
+                    if s == PlantStatus::NonFinite { "went non-finite" } else { "left its plausible range" },
+                    truth.time_s
+                ))
+            }
+            Err(_) => Some(format!("plant reported an invalid status code {} in cycle {k}", truth.status)),
+        }
+    }
+
+    /// Closes the run: writes summary and plots when there is a recorder.
+    pub fn finish(
+        mut self,
+        abort_reason: Option<String>,
+        host: Option<&LatencyHistogram>,
+        timing_label: Option<String>,
+    ) -> anyhow::Result<RunOutcome> {
+        let wall_s = self.started.elapsed().as_secs_f64();
+        let timing = self.acc.report(host);
+        let result = if abort_reason.is_some() { RunResult::Aborted } else { RunResult::Ok };
+        let mut extra = serde_json::Map::new();
+        extra.insert("deadline_misses".into(), self.acc.total_misses().into());
+        extra.insert("late_cycles".into(), self.acc.late_cycles.into());
+        extra.insert("input_missing_cycles".into(), self.input_missing.into());
+        extra.insert("wall_time_s".into(), wall_s.into());
+        if !self.warnings.is_empty() {
+            extra.insert("warnings".into(), self.warnings.clone().into());
+        }
+        if let Some(r) = &abort_reason {
+            self.analyser.note_abort(r);
+        }
+        let faults = self.analyser.reports();
+        let data = match self.recorder {
+            Some(mut r) => Some({
+                for e in crate::faults::reaction_events(&faults, self.schedule.period_ns()) {
+                    r.record_event(e);
+                }
+                r
+            }
+            .finish(SummaryInputs {
+                result: if result == RunResult::Ok { "ok".into() } else { "aborted".into() },
+                abort_reason: abort_reason.clone(),
+                cycles: self.cycles,
+                timing: timing.clone(),
+                faults,
+                timing_label: timing_label.clone(),
+                extra,
+                reference_path: None,
+            })?),
+            None => None,
+        };
+        Ok(RunOutcome {
+            mode: self.mode,
+            result,
+            abort_reason,
+            cycles: self.cycles,
+            timing,
+            timing_label,
+            deadline_misses: self.acc.total_misses(),
+            input_missing: self.input_missing,
+            records: self.records.unwrap_or_default(),
+            data,
+            wall_s,
+            warnings: self.warnings,
+        })
+    }
+}

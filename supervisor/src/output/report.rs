@@ -1,0 +1,386 @@
+//! `report.html`: one self-contained page per run (plots embedded as base64 data URIs, no
+//! external resources), to open in a browser or attach to a review: the result, the
+//! criteria with value and limit, the metrics, the timing table, the faults, every plot and
+//! the scenario as run.
+//!
+//! A small inline script marks each figure with its decoded width (`data-width`) and writes
+//! the number of figures shown into `#figures-status`, so a headless browser (`chromium
+//! --dump-dom`) can check that the page really shows its figures.
+
+use super::{CriterionResult, FaultEvent, RunMeta};
+use anyhow::Context;
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What the page shows.
+pub struct ReportInput<'a> {
+    /// The run.
+    pub meta: &'a RunMeta,
+    /// summary.json.
+    pub summary: &'a Value,
+    /// Criteria verdicts.
+    pub criteria: &'a [CriterionResult],
+    /// Fault events.
+    pub events: &'a [FaultEvent],
+    /// PNG files to embed.
+    pub plots: &'a [PathBuf],
+    /// Problems to show.
+    pub warnings: &'a [String],
+}
+
+/// The files of a run directory and what they hold.
+pub const RUN_FILES: [(&str, &str); 9] = [
+    ("scenario.toml", "the scenario exactly as run (overrides and seed applied); run it again with <code>sbw run</code>"),
+    ("signals.csv", "one row per cycle, SI units, header row; columns below"),
+    ("timing.csv", "one row per cycle: wake latency, execution time and deadline flag per participant, end-to-end latency, host baseline [us]"),
+    ("summary.json", "result, timing percentiles, faults, metrics and criteria"),
+    ("recording.mcap", "every bus sample with publish and receive stamps, timing records and fault events (open in Foxglove)"),
+    ("plots/", "the figures on this page as PNG files; <code>sbw plot RUN_DIR</code> redraws them"),
+    ("reference_path.csv", "the driver's desired path (x, y) [m], when the driver follows one"),
+    ("report.html", "this page"),
+    ("plots/compare/", "overlays written by <code>sbw plot RUN_A RUN_B ...</code>"),
+];
+
+/// HTML-escapes text.
+pub fn escape(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => o.push_str("&amp;"),
+            '<' => o.push_str("&lt;"),
+            '>' => o.push_str("&gt;"),
+            '"' => o.push_str("&quot;"),
+            '\'' => o.push_str("&#39;"),
+            c => o.push(c),
+        }
+    }
+    o
+}
+
+/// Standard base64 (RFC 4648, with padding).
+pub fn base64(data: &[u8]) -> String {
+    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut o = String::with_capacity(data.len().div_ceil(3) * 4);
+    for c in data.chunks(3) {
+        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        o.push(T[(n >> 18) as usize & 63] as char);
+        o.push(T[(n >> 12) as usize & 63] as char);
+        o.push(if c.len() > 1 {
+            T[(n >> 6) as usize & 63] as char
+        } else {
+            '='
+        });
+        o.push(if c.len() > 2 {
+            T[n as usize & 63] as char
+        } else {
+            '='
+        });
+    }
+    o
+}
+
+/// A number for a table cell.
+fn num(v: &Value) -> String {
+    match v {
+        Value::Null => "n/a".into(),
+        Value::Number(n) => match n.as_f64() {
+            Some(f) if n.is_f64() => {
+                if f != 0.0 && (f.abs() < 1e-3 || f.abs() >= 1e6) {
+                    format!("{f:.4e}")
+                } else {
+                    format!("{}", (f * 1e6).round() / 1e6)
+                }
+            }
+            _ => n.to_string(),
+        },
+        Value::String(t) => escape(t),
+        other => escape(&other.to_string()),
+    }
+}
+
+fn fnum(v: f64) -> String {
+    num(&serde_json::json!(v))
+}
+
+const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}\
+table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}\
+th{background:#f0f0f0}.pass{color:#080;font-weight:bold}.fail{color:#b00;font-weight:bold}\
+.badge{display:inline-block;padding:2px 10px;border-radius:4px;color:#fff}.ok{background:#2a2}.aborted{background:#c22}\
+figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow:auto}";
+
+/// Renders the page.
+pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
+    let s = r.summary;
+    let mut h = String::new();
+    let result = s["result"].as_str().unwrap_or("?");
+    let name = escape(&r.meta.scenario_name);
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>sbw run: {name}</title>\
+         <style>{STYLE}</style></head><body>\n<h1>{name} <span class=\"badge {cls}\" id=\"result\">{res}</span></h1>\n",
+        cls = if result == "ok" { "ok" } else { "aborted" },
+        res = escape(result),
+    );
+    let _ = writeln!(
+        h,
+        "<table><tr><th>mode</th><td>{}</td><th>seed</th><td>{}</td><th>cycles</th><td>{}</td><th>period</th><td>{} us</td></tr></table>",
+        escape(&r.meta.mode),
+        r.meta.seed,
+        s["cycles"],
+        r.meta.period_us
+    );
+    if let Some(reason) = s["abort_reason"].as_str() {
+        let _ = writeln!(
+            h,
+            "<p class=\"fail\" id=\"abort-reason\">Aborted: {}</p>",
+            escape(reason)
+        );
+    }
+    if let Some(l) = s["timing_label"].as_str() {
+        let _ = writeln!(h, "<p>Timing set-up: {}</p>", escape(l));
+    }
+    // Criteria.
+    h.push_str("<h2>Criteria</h2>\n");
+    if r.criteria.is_empty() {
+        h.push_str("<p>The scenario states no criteria.</p>\n");
+    } else {
+        h.push_str("<table id=\"criteria\"><tr><th>criterion</th><th>value</th><th>limit</th><th>verdict</th></tr>\n");
+        for c in r.criteria {
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{} {}</td><td class=\"{}\">{}</td></tr>",
+                escape(&c.name),
+                fnum(c.value),
+                if c.bound == "max" { "&le;" } else { "&ge;" },
+                fnum(c.limit),
+                if c.passed { "pass" } else { "fail" },
+                match (c.measured, c.passed) {
+                    (false, _) => "not measured in this mode",
+                    (true, true) => "pass",
+                    (true, false) => "FAIL",
+                }
+            );
+        }
+        h.push_str("</table>\n");
+    }
+    // Key figures: the quantities the paper quotes, in its units.
+    let m = &s["metrics"];
+    let deg = |v: &Value| {
+        v.as_f64()
+            .map_or(Value::Null, |x| serde_json::json!(x.to_degrees()))
+    };
+    let g = |v: &Value| {
+        v.as_f64()
+            .map_or(Value::Null, |x| serde_json::json!(x / 9.80665))
+    };
+    let key: [(&str, Value); 8] = [
+        ("max |yaw rate| [deg/s]", deg(&m["max_abs_yaw_rate_rad_s"])),
+        ("yaw rate at 3 s [deg/s]", deg(&m["yaw_rate_at_3s_rad_s"])),
+        ("max |ay| [g]", g(&m["max_abs_ay"])),
+        ("distance covered at 3 s [m]", m["distance_at_3s_m"].clone()),
+        (
+            "max lateral deviation [m]",
+            m["max_lateral_deviation_m"].clone(),
+        ),
+        (
+            "max |steering-wheel motor torque| [N m]",
+            m["max_sw_motor_torque_nm"].clone(),
+        ),
+        (
+            "max |front-wheel motor torque| [N m]",
+            m["max_fw_motor_torque_nm"].clone(),
+        ),
+        ("RMS yaw-rate error [deg/s]", deg(&m["rms_yaw_rate_error"])),
+    ];
+    h.push_str("<h2>Key figures</h2>\n<table id=\"key-figures\">\n");
+    for (k, v) in &key {
+        let _ = writeln!(h, "<tr><th>{}</th><td>{}</td></tr>", escape(k), num(v));
+    }
+    h.push_str("</table>\n");
+    // Metrics, in the order of the `Metrics` struct (the contract's first).
+    h.push_str("<h2>Metrics</h2>\n<table id=\"metrics\"><tr><th>metric</th><th>value</th></tr>\n");
+    if let Some(obj) = m.as_object() {
+        let order = super::metrics::Metrics::KEYS;
+        let rest = obj
+            .keys()
+            .filter(|k| !order.contains(&k.as_str()))
+            .map(String::as_str);
+        for k in order.iter().copied().chain(rest) {
+            if let Some(v) = obj.get(k) {
+                let _ = writeln!(h, "<tr><td>{}</td><td>{}</td></tr>", escape(k), num(v));
+            }
+        }
+    }
+    h.push_str("</table>\n");
+    // Timing.
+    h.push_str("<h2>Timing</h2>\n");
+    if let Some(t) = s["timing"].as_object() {
+        let mut rows_html = String::new();
+        let mut any = false;
+        for (who, v) in t {
+            let rows: Vec<(&str, &Value)> = if who == "e2e_latency_us" {
+                vec![("end-to-end latency", v)]
+            } else {
+                vec![
+                    ("wake latency", &v["wake_latency_us"]),
+                    ("execution", &v["exec_us"]),
+                ]
+            };
+            for (q, p) in rows {
+                // Not measured: absent, or all zero (no clock in this mode; the host probe
+                // has no execution time).
+                if p.is_null() || p["max"].as_f64() == Some(0.0) {
+                    continue;
+                }
+                any = true;
+                let misses = if q == "execution" {
+                    num(&v["deadline_misses"])
+                } else {
+                    String::new()
+                };
+                let _ = writeln!(
+                    rows_html,
+                    "<tr><td>{}</td><td>{q}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{misses}</td></tr>",
+                    escape(who),
+                    num(&p["p50"]),
+                    num(&p["p99"]),
+                    num(&p["p999"]),
+                    num(&p["max"])
+                );
+            }
+        }
+        if any {
+            h.push_str(
+                "<table id=\"timing\"><tr><th>who</th><th>quantity</th><th>p50 [us]</th><th>p99 [us]</th>\
+                 <th>p99.9 [us]</th><th>max [us]</th><th>deadline misses</th></tr>\n",
+            );
+            h.push_str(&rows_html);
+            h.push_str("</table>\n");
+        } else {
+            h.push_str("<p>No wall-clock timing in this mode.</p>\n");
+        }
+    }
+    // Faults.
+    h.push_str("<h2>Faults</h2>\n");
+    match s["faults"].as_array() {
+        Some(f) if !f.is_empty() => {
+            h.push_str("<table id=\"faults\"><tr><th>kind</th><th>target</th><th>start [s]</th><th>end [s]</th><th>detected [s]</th><th>reaction</th></tr>\n");
+            for x in f {
+                let _ = writeln!(
+                    h,
+                    "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    escape(x["kind"].as_str().unwrap_or("")),
+                    escape(x["target"].as_str().unwrap_or("")),
+                    num(&x["start_s"]),
+                    num(&x["end_s"]),
+                    num(&x["detected_s"]),
+                    escape(x["reaction"].as_str().unwrap_or(""))
+                );
+            }
+            h.push_str("</table>\n");
+        }
+        _ => h.push_str("<p>No faults injected.</p>\n"),
+    }
+    if !r.events.is_empty() {
+        h.push_str("<table id=\"fault-events\"><tr><th>t [s]</th><th>cycle</th><th>event</th><th>kind</th><th>target</th><th>detail</th></tr>\n");
+        for e in r.events {
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                fnum(e.time_s),
+                e.cycle,
+                escape(&e.event),
+                escape(&e.kind),
+                escape(&e.target),
+                escape(&e.detail)
+            );
+        }
+        h.push_str("</table>\n");
+    }
+    if !r.warnings.is_empty() {
+        h.push_str("<h2>Warnings</h2>\n<ul>\n");
+        for w in r.warnings {
+            let _ = writeln!(h, "<li>{}</li>", escape(w));
+        }
+        h.push_str("</ul>\n");
+    }
+    // Plots.
+    let _ = writeln!(
+        h,
+        "<h2>Plots</h2>\n<p id=\"figures-status\" data-expected=\"{}\">loading figures</p>",
+        r.plots.len()
+    );
+    for p in r.plots {
+        let bytes = std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let _ = writeln!(
+            h,
+            "<figure><img class=\"plot\" alt=\"{n}\" src=\"data:image/png;base64,{}\"><figcaption>{n}</figcaption></figure>",
+            base64(&bytes),
+            n = escape(&name)
+        );
+    }
+    // What the run directory holds, and what every column means.
+    h.push_str("<h2>Files of this run directory</h2>\n<table id=\"files\">\n");
+    for (f, what) in RUN_FILES {
+        let _ = writeln!(h, "<tr><td><code>{f}</code></td><td>{what}</td></tr>");
+    }
+    h.push_str("</table>\n");
+    for (file, cols, units, docs) in [
+        (
+            "signals.csv",
+            super::SignalRow::COLUMNS,
+            super::SignalRow::UNITS,
+            super::SignalRow::DESCRIPTIONS,
+        ),
+        (
+            "timing.csv",
+            super::TimingRow::COLUMNS,
+            super::TimingRow::UNITS,
+            super::TimingRow::DESCRIPTIONS,
+        ),
+    ] {
+        let _ = writeln!(
+            h,
+            "<details><summary>Columns of <code>{file}</code></summary>\n<table><tr><th>column</th><th>unit</th><th>meaning</th></tr>"
+        );
+        for ((c, u), d) in cols.iter().zip(units.iter()).zip(docs.iter()) {
+            let _ = writeln!(
+                h,
+                "<tr><td><code>{c}</code></td><td>{}</td><td>{}</td></tr>",
+                escape(u),
+                escape(d)
+            );
+        }
+        h.push_str("</table></details>\n");
+    }
+    // Scenario.
+    let _ = writeln!(
+        h,
+        "<h2>Scenario as run</h2>\n<pre id=\"scenario\">{}</pre>",
+        escape(&r.meta.scenario_toml)
+    );
+    let _ = writeln!(
+        h,
+        "<h2>summary.json</h2>\n<pre>{}</pre>",
+        escape(&serde_json::to_string_pretty(s)?)
+    );
+    h.push_str(
+        "<script>window.addEventListener('load',function(){var im=document.querySelectorAll('img.plot');var n=0;\
+         im.forEach(function(i){i.setAttribute('data-width',i.naturalWidth);if(i.complete&&i.naturalWidth>0)n++;});\
+         var s=document.getElementById('figures-status');s.textContent=n+' of '+im.length+' figures shown';\
+         s.setAttribute('data-shown',n);});</script>\n</body></html>\n",
+    );
+    Ok(h)
+}
+
+/// Renders and writes the page.
+pub fn write(path: &Path, r: &ReportInput<'_>) -> anyhow::Result<()> {
+    let page = render(r)?;
+    std::fs::write(path, page).with_context(|| format!("cannot write {}", path.display()))
+}

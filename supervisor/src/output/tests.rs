@@ -1,0 +1,1103 @@
+//! Tests of the run directory: the files read back with independent readers (the `csv`
+//! crate, `serde_json`, the `mcap` crate's reader, headless Chromium when installed) and the
+//! metrics and criteria against hand-computed values.
+
+use super::*;
+use crate::timing::{ParticipantTiming, Percentiles};
+use bus_types::{ParticipantId, TimingFlag};
+use std::collections::BTreeMap;
+
+const PERIOD_NS: u64 = 1_000_000;
+/// A plausible CLOCK_MONOTONIC origin, so stamps look like a real run's.
+const T0_NS: u64 = 5_000_000_000_000;
+const V: f64 = 27.5; // forward speed [m/s]
+const R: f64 = 0.25; // yaw rate [rad/s]
+
+fn meta(name: &str, mode: &str, toml: &str) -> RunMeta {
+    RunMeta {
+        scenario_name: name.into(),
+        scenario_toml: toml.into(),
+        mode: mode.into(),
+        seed: 7,
+        period_us: 1000,
+        duration_s: 1.0,
+    }
+}
+
+fn quiet(o: RecorderOptions) -> RecorderOptions {
+    RecorderOptions {
+        progress: false,
+        ..o
+    }
+}
+
+/// Cycle k of a steady circular turn (x = V/R sin(Rt), y = V/R (1 - cos(Rt)), ay = V R),
+/// stamped as a real-time run would be, with a few awkward numbers mixed in.
+fn synth(k: u64) -> CycleRecord {
+    let t = k as f64 * 1e-3;
+    let psi = R * t;
+    let mut c = CycleRecord::default();
+    c.tick.payload = bus_types::Tick::step(k, PERIOD_NS);
+    c.tick.payload.release_time_ns = T0_NS + k * PERIOD_NS;
+    c.tick
+        .seal(ParticipantId::Supervisor, k, k, T0_NS + k * PERIOD_NS + 500);
+    let tr = &mut c.truth.sample.payload;
+    tr.time_s = t;
+    tr.x_m = V / R * psi.sin();
+    tr.y_m = V / R * (1.0 - psi.cos());
+    tr.psi_rad = psi;
+    tr.vx_m_s = V;
+    tr.vy_m_s = -0.1 * (k as f64).sqrt();
+    tr.yaw_rate_rad_s = R;
+    tr.ay_m_s2 = V * R;
+    tr.roll_rad = 0.1 + 0.2; // 0.30000000000000004
+    tr.driver_torque_nm = 1e-300 * k as f64;
+    tr.steer_wheel_angle_rad = -0.0;
+    tr.sw_motor_torque_nm = (t * 7.0).sin() * 0.4;
+    tr.fw_motor_torque_nm = f64::MIN_POSITIVE / 3.0; // subnormal
+    tr.aligning_torque_nm = std::f64::consts::PI * 1e17;
+    c.truth
+        .sample
+        .seal(ParticipantId::Plant, k, k, T0_NS + k * PERIOD_NS + 40_000);
+    c.truth.receive_time_ns = T0_NS + k * PERIOD_NS + 45_000;
+    c.sensors.sample.payload.yaw_rate_rad_s = R;
+    c.sensors.sample.payload.valid_mask = bus_types::faults::SensorChannel::ALL_VALID;
+    c.sensors
+        .sample
+        .seal(ParticipantId::Plant, k, k, T0_NS + k * PERIOD_NS + 40_000);
+    c.sensors.receive_time_ns = T0_NS + k * PERIOD_NS + 46_000;
+    c.driver.sample.payload.driver_torque_nm = 2.0 * (t * 3.0).sin();
+    c.driver
+        .sample
+        .seal(ParticipantId::Driver, k, k, T0_NS + k * PERIOD_NS + 30_000);
+    c.driver.receive_time_ns = T0_NS + k * PERIOD_NS + 35_000;
+    let ac = &mut c.actuators.sample.payload;
+    ac.yaw_rate_ref_rad_s = R;
+    ac.ecu_state = 1;
+    ac.sw_motor_voltage_v = 0.5;
+    c.actuators
+        .sample
+        .seal(ParticipantId::Ecu, k, k, T0_NS + k * PERIOD_NS + 80_000);
+    c.actuators.receive_time_ns = T0_NS + k * PERIOD_NS + 85_000;
+    for (i, p) in crate::record::PARTICIPANTS.iter().enumerate() {
+        c.timing[i] = bus_types::TimingRecord {
+            cycle: k,
+            wake_time_ns: T0_NS + k * PERIOD_NS + 20_000 + i as u64,
+            wake_latency_ns: 20_000 + (k % 17) * 1000 + i as u64 * 333,
+            exec_ns: 5_000 + i as u64 * 1000,
+            e2e_latency_ns: if i == crate::record::PLANT { 45_000 } else { 0 },
+            participant: p.code(),
+            flags: if k == 100 && i == crate::record::ECU {
+                TimingFlag::DeadlineMiss.code()
+            } else {
+                0
+            },
+        };
+    }
+    c.host_wake_latency_ns = 18_000 + (k % 13) * 700;
+    c
+}
+
+fn timing_report(misses: u64) -> TimingReport {
+    let p = Percentiles {
+        p50: 20.0,
+        p99: 30.0,
+        p999: 35.0,
+        max: 40.0,
+    };
+    let mut participants = BTreeMap::new();
+    for n in ["driver", "plant", "ecu"] {
+        participants.insert(
+            n.to_string(),
+            ParticipantTiming {
+                wake_latency_us: p,
+                exec_us: p,
+                deadline_misses: if n == "ecu" { misses } else { 0 },
+            },
+        );
+    }
+    TimingReport {
+        host_baseline: Some(ParticipantTiming {
+            wake_latency_us: p,
+            ..Default::default()
+        }),
+        participants,
+        e2e_latency_us: Some(p),
+    }
+}
+
+fn inputs(cycles: u64) -> SummaryInputs {
+    SummaryInputs {
+        result: "ok".into(),
+        cycles,
+        timing: timing_report(1),
+        timing_label: Some("SCHED_FIFO 80 (test)".into()),
+        ..Default::default()
+    }
+}
+
+/// Runs `n` synthetic cycles through a recorder and finishes it.
+fn run(dir: &Path, n: u64, toml: &str, opts: RecorderOptions) -> RunData {
+    let mut rec =
+        Recorder::start_with(dir, &meta("circle", "realtime", toml), quiet(opts)).unwrap();
+    rec.record_event(FaultEvent {
+        cycle: 50,
+        time_s: 0.05,
+        event: "injected".into(),
+        kind: "sensor-dropout".into(),
+        target: "yaw-rate".into(),
+        detail: String::new(),
+    });
+    for k in 0..n {
+        rec.record(synth(k));
+    }
+    rec.finish(inputs(n)).unwrap()
+}
+
+#[test]
+fn signals_csv_has_the_contract_columns_and_round_trips_every_bit() {
+    //! The CSV is the main interface for notebooks: names, order, row count and exact values.
+    let dir = tempfile::tempdir().unwrap();
+    let n = 1234;
+    let data = run(
+        dir.path(),
+        n,
+        "",
+        RecorderOptions {
+            mcap: false,
+            plots: false,
+            report: false,
+            ..Default::default()
+        },
+    );
+    let mut rd = csv::Reader::from_path(dir.path().join("signals.csv")).unwrap();
+    let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(&header[..23], &rows::CONTRACT_SIGNAL_COLUMNS[..]);
+    assert_eq!(header, SignalRow::COLUMNS);
+    let mut count = 0u64;
+    for (k, r) in rd.records().enumerate() {
+        let r = r.unwrap();
+        let expect = SignalRow::from_record(&synth(k as u64)).to_array();
+        for (i, field) in r.iter().enumerate() {
+            let v: f64 = field.parse().unwrap();
+            assert_eq!(
+                v.to_bits(),
+                expect[i].to_bits(),
+                "row {k} column {}: {field}",
+                header[i]
+            );
+        }
+        count += 1;
+    }
+    assert_eq!(count, n);
+    assert_eq!(data.signals.len() as u64, n);
+    assert_eq!(data.signals[77], SignalRow::from_record(&synth(77)));
+    // Units: SI, e.g. ay = V R in m/s^2 and angles in rad.
+    assert_eq!(data.signals[10].ay, V * R);
+    assert_eq!(data.signals[1000].psi, R * 1.0);
+    // timing.csv: one row per cycle, microseconds.
+    let timing = read_timing_csv(&dir.path().join("timing.csv")).unwrap();
+    assert_eq!(timing.len() as u64, n);
+    assert_eq!(timing[100].ecu_deadline_miss, 1.0);
+    assert_eq!(timing[100].plant_deadline_miss, 0.0);
+    assert_eq!(
+        timing[5].plant_wake_latency_us,
+        (20_000.0 + 5000.0 + 333.0) * 1e-3
+    );
+    assert_eq!(timing[5].e2e_latency_us, 45.0);
+    assert_eq!(
+        timing[5].host_wake_latency_us,
+        (18_000.0 + 5.0 * 700.0) * 1e-3
+    );
+}
+
+#[test]
+fn write_f64_parses_back_to_the_same_bits() {
+    let specials = [
+        0.0,
+        -0.0,
+        1.0,
+        -3.0,
+        0.1,
+        1e-7,
+        1e300,
+        -1e-300,
+        f64::MIN_POSITIVE / 7.0,
+        1e15,
+        123456789012345.0,
+        f64::MAX,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for v in specials {
+        let mut b = Vec::new();
+        rows::write_f64(&mut b, v);
+        let s = String::from_utf8(b).unwrap();
+        assert_eq!(s.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{s}");
+    }
+    let mut b = Vec::new();
+    rows::write_f64(&mut b, f64::NAN);
+    assert!(std::str::from_utf8(&b)
+        .unwrap()
+        .parse::<f64>()
+        .unwrap()
+        .is_nan());
+    let mut b = Vec::new();
+    rows::write_f64(&mut b, 4.0);
+    assert_eq!(b, b"4"); // codes read as integers
+}
+
+#[test]
+fn summary_json_has_the_contract_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    run(
+        dir.path(),
+        300,
+        "",
+        RecorderOptions {
+            mcap: false,
+            plots: false,
+            report: false,
+            ..Default::default()
+        },
+    );
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    for k in [
+        "scenario",
+        "mode",
+        "seed",
+        "cycles",
+        "period_us",
+        "result",
+        "abort_reason",
+        "timing",
+        "faults",
+        "metrics",
+    ] {
+        assert!(s.get(k).is_some(), "summary.json lacks {k}");
+    }
+    assert_eq!(s["scenario"], "circle");
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["seed"], 7);
+    assert_eq!(s["cycles"], 300);
+    assert_eq!(s["period_us"], 1000);
+    assert_eq!(s["result"], "ok");
+    assert!(s["abort_reason"].is_null());
+    for q in ["p50", "p99", "p999", "max"] {
+        assert!(s["timing"]["host_baseline"]["wake_latency_us"][q].is_number());
+        assert!(s["timing"]["e2e_latency_us"][q].is_number());
+    }
+    for p in ["driver", "plant", "ecu"] {
+        assert!(s["timing"][p]["wake_latency_us"]["p99"].is_number());
+        assert!(s["timing"][p]["exec_us"]["max"].is_number());
+        assert!(s["timing"][p]["deadline_misses"].is_u64());
+    }
+    assert!(s["faults"].is_array());
+    for m in [
+        "rms_yaw_rate_error",
+        "max_abs_yaw_rate_error",
+        "max_abs_ay",
+        "max_lateral_deviation_m",
+        "max_sw_motor_torque_nm",
+        "max_fw_motor_torque_nm",
+    ] {
+        assert!(
+            s["metrics"][m].is_number(),
+            "metric {m}: {}",
+            s["metrics"][m]
+        );
+    }
+    assert_eq!(s["metrics"]["max_abs_ay"].as_f64().unwrap(), V * R);
+    assert_eq!(s["recorder"]["dropped_records"], 0);
+    assert_eq!(s["timing_label"], "SCHED_FIFO 80 (test)");
+}
+
+/// Reads every message of an MCAP file: (topic, log_time, publish_time, json body).
+fn read_mcap(bytes: &[u8], lenient: bool) -> Vec<(String, u64, u64, Value)> {
+    let stream = if lenient {
+        mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap()
+    } else {
+        mcap::MessageStream::new(bytes).unwrap()
+    };
+    let mut out = Vec::new();
+    for m in stream {
+        match m {
+            Ok(m) => out.push((
+                m.channel.topic.clone(),
+                m.log_time,
+                m.publish_time,
+                serde_json::from_slice(&m.data).unwrap(),
+            )),
+            Err(e) if lenient => {
+                let _ = e; // an unfinished file ends in a torn record
+                break;
+            }
+            Err(e) => panic!("mcap read error: {e}"),
+        }
+    }
+    out
+}
+
+#[test]
+fn mcap_has_every_sample_with_stamps_and_the_scenario() {
+    //! The recording must be complete and ordered, or Foxglove and scripts mislead.
+    let dir = tempfile::tempdir().unwrap();
+    let n = 1050; // not a multiple of the flush interval
+    let toml = "name = \"circle\"\n[criteria]\nmax_abs_ay_m_s2 = 10.0\n";
+    run(
+        dir.path(),
+        n,
+        toml,
+        RecorderOptions {
+            plots: false,
+            report: false,
+            ..Default::default()
+        },
+    );
+    let bytes = std::fs::read(dir.path().join("recording.mcap")).unwrap();
+    let msgs = read_mcap(&bytes, false);
+    let mut per: BTreeMap<String, Vec<(u64, u64, Value)>> = BTreeMap::new();
+    for (t, l, p, v) in msgs {
+        per.entry(t).or_default().push((l, p, v));
+    }
+    for topic in &mcap_rec::TOPICS[..8] {
+        let m = &per[*topic];
+        assert_eq!(m.len() as u64, n, "{topic}");
+        assert!(
+            m.windows(2).all(|w| w[0].0 <= w[1].0),
+            "{topic}: log_time not monotonic"
+        );
+        assert!(
+            m.windows(2).all(|w| w[0].1 <= w[1].1),
+            "{topic}: publish_time not monotonic"
+        );
+    }
+    assert_eq!(per["/faults"].len(), 1);
+    assert_eq!(per["/faults"][0].2["kind"], "sensor-dropout");
+    // log_time = receive stamp, publish_time = publish stamp, body carries both.
+    let (log, publ, body) = &per["/truth"][500];
+    assert_eq!(*log, T0_NS + 500 * PERIOD_NS + 45_000);
+    assert_eq!(*publ, T0_NS + 500 * PERIOD_NS + 40_000);
+    assert_eq!(body["stamp"]["cycle"], 500);
+    assert_eq!(body["stamp"]["checksum_ok"], true);
+    assert_eq!(body["receive_time_ns"], T0_NS + 500 * PERIOD_NS + 45_000);
+    assert_eq!(body["ay_m_s2"].as_f64().unwrap(), V * R);
+    assert_eq!(per["/actuators"][3].2["ecu_state"], 1);
+    assert_eq!(
+        per["/timing/ecu"][100].2["flags"],
+        TimingFlag::DeadlineMiss.code()
+    );
+    // Metadata: the scenario as run, and the summary.
+    let mut scenario = None;
+    let mut summary = None;
+    for r in mcap::read::LinearReader::new(&bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = r.unwrap() {
+            match m.name.as_str() {
+                "scenario" => scenario = Some(m.metadata),
+                "summary" => summary = Some(m.metadata),
+                _ => {}
+            }
+        }
+    }
+    let scenario = scenario.expect("scenario metadata");
+    assert_eq!(scenario["scenario_toml"], toml);
+    assert_eq!(scenario["mode"], "realtime");
+    let summary: Value =
+        serde_json::from_str(&summary.expect("summary metadata")["summary_json"]).unwrap();
+    assert_eq!(summary["cycles"], n);
+    // Indexed summary agrees with the stream.
+    let s = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("summary section");
+    let stats = s.stats.expect("statistics");
+    assert_eq!(stats.message_count, 8 * n + 1);
+}
+
+#[test]
+fn inprocess_mcap_uses_simulated_time_where_no_clock_was_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::start_with(
+        dir.path(),
+        &meta("x", "inprocess", ""),
+        quiet(RecorderOptions::for_mode("inprocess")),
+    )
+    .unwrap();
+    for k in 0..250 {
+        let mut c = CycleRecord::default();
+        c.tick.payload = bus_types::Tick::step(k, PERIOD_NS);
+        rec.record(c);
+    }
+    rec.finish(SummaryInputs {
+        result: "ok".into(),
+        cycles: 250,
+        ..Default::default()
+    })
+    .unwrap();
+    let msgs = read_mcap(
+        &std::fs::read(dir.path().join("recording.mcap")).unwrap(),
+        false,
+    );
+    let truth: Vec<_> = msgs.iter().filter(|m| m.0 == "/truth").collect();
+    assert_eq!(truth.len(), 250);
+    assert_eq!(truth[123].1, 123 * PERIOD_NS);
+    assert_eq!(truth[123].2, 123 * PERIOD_NS);
+}
+
+#[test]
+fn metrics_match_hand_computed_values() {
+    // 2000 rows, t = k ms: yaw-rate error e = A sin(2 pi t) over two whole periods, so
+    // mean(e^2) = A^2/2 exactly in the limit of the sampled sum (error below 1e-12 here).
+    let a = 0.05;
+    let rows: Vec<SignalRow> = (0..2000)
+        .map(|k| {
+            let t = k as f64 * 1e-3;
+            let e = a * (2.0 * std::f64::consts::PI * t).sin();
+            SignalRow {
+                t,
+                x: 20.0 * t,
+                y: 0.5 + if k == 700 { 0.3 } else { 0.0 },
+                yaw_rate: 0.1 + e,
+                yaw_rate_ref: 0.1,
+                ay: if k == 1500 { -7.5 } else { 1.0 },
+                sw_motor_torque: if k == 10 { -0.42 } else { 0.1 },
+                fw_motor_torque: 3.0 * (k as f64 / 1999.0),
+                ..Default::default()
+            }
+        })
+        .collect();
+    let m = Metrics::compute(&rows, None);
+    assert!(
+        (m.rms_yaw_rate_error - a / 2f64.sqrt()).abs() < 1e-12,
+        "{}",
+        m.rms_yaw_rate_error
+    );
+    // sin peaks at t = 0.25 s (k = 250), exactly sampled.
+    assert!((m.max_abs_yaw_rate_error - a).abs() < 1e-15);
+    assert_eq!(m.max_abs_ay, 7.5);
+    assert_eq!(m.max_lateral_deviation_m, 0.8); // |y| vs y = 0
+    assert_eq!(m.lateral_deviation_reference, "y=0");
+    assert_eq!(m.max_sw_motor_torque_nm, 0.42);
+    assert_eq!(m.max_fw_motor_torque_nm, 3.0);
+    // 1997 straight steps of 0.02 m, and the bump's two slanted steps.
+    let expect = 1997.0 * 0.02 + 2.0 * 0.02f64.hypot(0.3);
+    assert!((m.distance_m - expect).abs() < 1e-9, "{}", m.distance_m);
+    assert!(m.yaw_rate_at_3s_rad_s.is_none()); // run ends at 1.999 s
+                                               // Against a path: the line y = 0.5 from x = 0 to x = 100 leaves only the bump.
+    let m = Metrics::compute(&rows, Some(&[[0.0, 0.5], [100.0, 0.5]]));
+    assert!((m.max_lateral_deviation_m - 0.3).abs() < 1e-15);
+    assert_eq!(m.lateral_deviation_reference, "driver_path");
+    // A NaN anywhere poisons the metric (never passes a criterion).
+    let mut bad = rows.clone();
+    bad[3].ay = f64::NAN;
+    let m = Metrics::compute(&bad, None);
+    assert!(m.max_abs_ay.is_nan());
+    assert_eq!(m.nonfinite_rows, 1);
+    assert!(Metrics::compute(&[], None).max_abs_ay.is_nan());
+    // KEYS names every serialised field, in order.
+    let keys: Vec<String> = match serde_json::to_value(&m).unwrap() {
+        Value::Object(o) => o.keys().cloned().collect(),
+        _ => unreachable!(),
+    };
+    let mut sorted: Vec<&str> = Metrics::KEYS.to_vec();
+    sorted.sort_unstable();
+    assert_eq!(keys, sorted);
+}
+
+#[test]
+fn sampled_path_interpolates_back_to_the_function() {
+    let f = |x: f64| 1.75 * (1.0 - (x / 30.0).cos());
+    let p = sample_path(f, 100.0, 0.5);
+    assert_eq!(p.len(), 201);
+    assert_eq!(p[200], [100.0, f(100.0)]);
+    // Linear interpolation error of a cosine: below h^2/8 * max|f''| = 0.25/8 * 1.75/900.
+    for x in [0.3, 17.77, 60.1, 99.9] {
+        assert!((metrics::path_y_at(&p, x) - f(x)).abs() < 0.25 / 8.0 * 1.75 / 900.0 + 1e-15);
+    }
+    assert!(sample_path(f, f64::NAN, 0.5).is_empty());
+}
+
+#[test]
+fn path_interpolation_holds_the_ends() {
+    let p = [[0.0, 0.0], [10.0, 1.0], [20.0, 1.0], [30.0, 4.0]];
+    assert_eq!(metrics::path_y_at(&p, -5.0), 0.0);
+    assert_eq!(metrics::path_y_at(&p, 5.0), 0.5);
+    assert_eq!(metrics::path_y_at(&p, 15.0), 1.0);
+    assert_eq!(metrics::path_y_at(&p, 25.0), 2.5);
+    assert_eq!(metrics::path_y_at(&p, 99.0), 4.0);
+}
+
+#[test]
+fn failed_criterion_aborts_the_run_and_names_the_criterion() {
+    let dir = tempfile::tempdir().unwrap();
+    // V R = 6.875 m/s^2; the synthetic run has one deadline miss (timing_report(1)).
+    let toml = "[criteria]\nmax_abs_ay_m_s2 = 6.0\nmax_deadline_misses = 1\nmin_distance_m = 1.0\n";
+    let opts = RecorderOptions {
+        mcap: false,
+        plots: false,
+        report: false,
+        ..Default::default()
+    };
+    let data = run(dir.path(), 200, toml, opts);
+    assert_eq!(data.result, "aborted");
+    let reason = data.abort_reason.clone().unwrap();
+    assert!(reason.contains("max_abs_ay_m_s2"), "{reason}");
+    assert!(!reason.contains("max_deadline_misses"), "{reason}");
+    let s = &data.summary;
+    assert_eq!(s["result"], "aborted");
+    assert_eq!(s["criteria"]["max_abs_ay_m_s2"]["passed"], false);
+    assert_eq!(
+        s["criteria"]["max_abs_ay_m_s2"]["value"].as_f64().unwrap(),
+        V * R
+    );
+    assert_eq!(
+        s["criteria"]["max_abs_ay_m_s2"]["limit"].as_f64().unwrap(),
+        6.0
+    );
+    assert_eq!(s["criteria"]["max_deadline_misses"]["passed"], true);
+    assert_eq!(
+        s["criteria"]["max_deadline_misses"]["value"]
+            .as_f64()
+            .unwrap(),
+        1.0
+    );
+    // 0.2 s at 27.5 m/s.
+    assert_eq!(s["criteria"]["min_distance_m"]["passed"], true);
+
+    let dir2 = tempfile::tempdir().unwrap();
+    let data = run(
+        dir2.path(),
+        200,
+        "[criteria]\nmax_abs_ay_m_s2 = 7.0\nmax_deadline_misses = 0\n",
+        opts,
+    );
+    assert_eq!(data.result, "aborted");
+    assert!(data.abort_reason.unwrap().contains("max_deadline_misses"));
+
+    let dir3 = tempfile::tempdir().unwrap();
+    let data = run(
+        dir3.path(),
+        200,
+        "[criteria]\nmax_abs_ay_m_s2 = 7.0\n",
+        opts,
+    );
+    assert!(data.passed());
+    assert!(data.abort_reason.is_none());
+}
+
+#[test]
+fn engine_abort_reason_comes_first_and_is_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::start_with(
+        dir.path(),
+        &meta("x", "lockstep", "[criteria]\nmax_abs_ay_m_s2 = 1.0\n"),
+        quiet(RecorderOptions::campaign()),
+    )
+    .unwrap();
+    for k in 0..10 {
+        rec.record(synth(k));
+    }
+    let data = rec
+        .finish(SummaryInputs {
+            result: "aborted".into(),
+            abort_reason: Some("the ECU process died".into()),
+            cycles: 10,
+            ..Default::default()
+        })
+        .unwrap();
+    let reason = data.abort_reason.unwrap();
+    assert!(reason.starts_with("the ECU process died"), "{reason}");
+    assert!(reason.contains("max_abs_ay_m_s2"));
+}
+
+#[test]
+fn bad_criteria_are_rejected_with_their_key() {
+    let e = Criteria::from_scenario_toml("[criteria]\nmax_abs_ay_m_s2 = -1.0\n").unwrap_err();
+    assert_eq!(e.key, "criteria.max_abs_ay_m_s2");
+    let e = Criteria::from_scenario_toml("[criteria]\nmax_abs_ay_m_s2 = nan\n").unwrap_err();
+    assert_eq!(e.key, "criteria.max_abs_ay_m_s2");
+    let e = Criteria::from_scenario_toml("[criteria]\nmax_ay = 1.0\n").unwrap_err();
+    assert_eq!(e.key, "criteria.max_ay");
+    assert!(e.reason.contains("unknown field"), "{e}");
+    let e = Criteria::from_scenario_toml(
+        "[criteria]\nmax_abs_ay_m_s2 = 1.0\nmax_deadline_misses = \"big\"\n",
+    )
+    .unwrap_err();
+    assert_eq!(e.key, "criteria.max_deadline_misses", "{e}");
+    let e = Criteria::from_scenario_toml("criteria = 3\n").unwrap_err();
+    assert_eq!(e.key, "criteria");
+    assert!(Criteria::from_scenario_toml("[vehicle]\nspeed_kmh = 100\n")
+        .unwrap()
+        .is_empty());
+    // A recorder refuses to start on bad criteria.
+    let dir = tempfile::tempdir().unwrap();
+    let r = Recorder::start(
+        dir.path(),
+        &meta("x", "inprocess", "[criteria]\nmax_ay = 1\n"),
+    );
+    assert!(r.is_err());
+}
+
+#[test]
+fn undetected_fault_fails_the_detection_criterion() {
+    let c: Criteria = toml::from_str("max_fault_detection_s = 0.05").unwrap();
+    let m = Metrics::default();
+    let t = TimingReport::default();
+    let detected = [crate::faults::FaultReport {
+        start_s: 1.0,
+        detected_s: Some(1.02),
+        ..Default::default()
+    }];
+    let ctx = criteria::EvalContext {
+        metrics: &m,
+        timing: &t,
+        faults: &detected,
+        dropped_records: 0,
+    };
+    let r = c.evaluate(&ctx);
+    assert!(r[0].passed);
+    assert!((r[0].value - 0.02).abs() < 1e-12);
+    // A timing limit in a mode without wall clock is reported as not measured, and passes.
+    let c2: Criteria = toml::from_str("max_e2e_latency_p99_us = 200.0").unwrap();
+    let r = c2.evaluate(&ctx);
+    assert!(r[0].passed && !r[0].measured);
+    let missed = [crate::faults::FaultReport {
+        start_s: 1.0,
+        detected_s: None,
+        ..Default::default()
+    }];
+    let ctx = criteria::EvalContext {
+        metrics: &m,
+        timing: &t,
+        faults: &missed,
+        dropped_records: 0,
+    };
+    assert!(!c.evaluate(&ctx)[0].passed);
+}
+
+#[test]
+fn unwritable_run_directory_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("plain-file");
+    std::fs::write(&file, "x").unwrap();
+    let err = Recorder::start(&file.join("run"), &meta("x", "inprocess", ""))
+        .err()
+        .unwrap();
+    let msg = format!("{err:#}");
+    assert!(msg.contains("cannot create the run directory"), "{msg}");
+}
+
+#[test]
+fn a_crash_mid_run_leaves_files_that_parse_up_to_the_last_full_row() {
+    //! The recorder's thread is never stopped and the MCAP never finished (as after SIGKILL).
+    let dir = tempfile::tempdir().unwrap();
+    let n = 777;
+    let mut rec = Recorder::start_with(
+        dir.path(),
+        &meta("x", "realtime", ""),
+        quiet(RecorderOptions::default()),
+    )
+    .unwrap();
+    for k in 0..n {
+        rec.record(synth(k));
+    }
+    // Wait (no timing assertion) until the rows are written and the writer's idle flush has
+    // closed the last MCAP chunk.
+    let flushed = |r: &Recorder| {
+        r.shared
+            .mcap_flushed
+            .load(std::sync::atomic::Ordering::Acquire)
+    };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while (rec.written() < n || flushed(&rec) < n) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert_eq!(rec.written(), n);
+    assert_eq!(flushed(&rec), n);
+    std::mem::forget(rec);
+    let rows = read_signals_csv(&dir.path().join("signals.csv")).unwrap();
+    assert_eq!(rows.len() as u64, n);
+    assert_eq!(rows[n as usize - 1], SignalRow::from_record(&synth(n - 1)));
+    assert_eq!(
+        read_timing_csv(&dir.path().join("timing.csv"))
+            .unwrap()
+            .len() as u64,
+        n
+    );
+    let bytes = std::fs::read(dir.path().join("recording.mcap")).unwrap();
+    assert!(mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none());
+    let msgs = read_mcap(&bytes, true);
+    let truth = msgs.iter().filter(|m| m.0 == "/truth").count() as u64;
+    assert_eq!(truth, n);
+    // A torn last line (the write interrupted mid-row) is ignored, the rest kept.
+    let mut text = std::fs::read_to_string(dir.path().join("signals.csv")).unwrap();
+    text.push_str("0.778,1.5,2");
+    std::fs::write(dir.path().join("torn.csv"), &text).unwrap();
+    assert_eq!(
+        read_signals_csv(&dir.path().join("torn.csv"))
+            .unwrap()
+            .len() as u64,
+        n
+    );
+    // A malformed row in the middle is an error naming the line.
+    let bad = text.replacen("\n0.001,", "\nxyz,", 1);
+    std::fs::write(dir.path().join("bad.csv"), bad).unwrap();
+    let e = read_signals_csv(&dir.path().join("bad.csv"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 3"), "{e}");
+}
+
+#[test]
+fn dropping_the_recorder_without_finish_keeps_every_record() {
+    let dir = tempfile::tempdir().unwrap();
+    {
+        let mut rec = Recorder::start_with(
+            dir.path(),
+            &meta("x", "realtime", ""),
+            quiet(RecorderOptions::default()),
+        )
+        .unwrap();
+        for k in 0..321 {
+            rec.record(synth(k));
+        }
+    }
+    assert_eq!(
+        read_signals_csv(&dir.path().join("signals.csv"))
+            .unwrap()
+            .len(),
+        321
+    );
+    let msgs = read_mcap(
+        &std::fs::read(dir.path().join("recording.mcap")).unwrap(),
+        false,
+    );
+    assert_eq!(msgs.iter().filter(|m| m.0 == "/tick").count(), 321);
+    assert!(!dir.path().join("summary.json").exists());
+}
+
+#[test]
+fn base64_matches_rfc4648_vectors() {
+    let v = [
+        ("", ""),
+        ("f", "Zg=="),
+        ("fo", "Zm8="),
+        ("foo", "Zm9v"),
+        ("foob", "Zm9vYg=="),
+        ("fooba", "Zm9vYmE="),
+        ("foobar", "Zm9vYmFy"),
+    ];
+    for (i, o) in v {
+        assert_eq!(report::base64(i.as_bytes()), o);
+    }
+    assert_eq!(
+        report::escape("<a href=\"x\">&'"),
+        "&lt;a href=&quot;x&quot;&gt;&amp;&#39;"
+    );
+}
+
+#[test]
+fn full_run_writes_plots_and_a_self_contained_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let toml =
+        "name = \"circle\"\n# <script>alert(1)</script>\n[criteria]\nmax_abs_ay_m_s2 = 10.0\n";
+    let mut rec = Recorder::start_with(
+        dir.path(),
+        &meta("circle", "realtime", toml),
+        quiet(RecorderOptions::default()),
+    )
+    .unwrap();
+    for k in 0..1500 {
+        rec.record(synth(k));
+    }
+    let mut si = inputs(1500);
+    si.reference_path = Some(vec![[0.0, 0.0], [50.0, 3.0]]);
+    let data = rec.finish(si).unwrap();
+    assert!(data.warnings.is_empty(), "{:?}", data.warnings);
+    let plots: Vec<String> = std::fs::read_dir(dir.path().join("plots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    for f in [
+        "driver_torque.png",
+        "yaw_rate.png",
+        "path.png",
+        "steering_feel.png",
+        "wake_latency_hist.png",
+        "latency_ccdf.png",
+    ] {
+        assert!(plots.iter().any(|p| p == f), "{f} missing from {plots:?}");
+    }
+    let png = std::fs::read(dir.path().join("plots/yaw_rate.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(dir.path().join(plots::REFERENCE_PATH_FILE).is_file());
+    let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+    assert_eq!(html.matches("<img class=\"plot\"").count(), plots.len());
+    assert!(html.contains("data:image/png;base64,iVBORw0KGgo")); // PNG signature in base64
+    assert!(
+        !html.contains("src=\"http"),
+        "report must not load external resources"
+    );
+    assert!(
+        !html.contains("<script>alert"),
+        "scenario text must be escaped"
+    );
+    assert!(html.contains("max_abs_ay_m_s2"));
+    chromium_shows_figures(&dir.path().join("report.html"), plots.len());
+
+    // `sbw plot RUN_DIR` redraws; several runs overlay into plots/compare/.
+    std::fs::remove_dir_all(dir.path().join("plots")).unwrap();
+    plot_command_to(&[dir.path().to_path_buf()], None).unwrap();
+    assert!(dir.path().join("plots/yaw_rate.png").is_file());
+    assert!(dir.path().join("plots/path.png").is_file());
+    let other = tempfile::tempdir().unwrap();
+    run(
+        other.path(),
+        800,
+        "",
+        RecorderOptions {
+            mcap: false,
+            plots: false,
+            report: false,
+            ..Default::default()
+        },
+    );
+    let out = plot_command_to(
+        &[dir.path().to_path_buf(), other.path().to_path_buf()],
+        None,
+    )
+    .unwrap();
+    assert_eq!(out, dir.path().join("plots/compare"));
+    assert!(out.join("yaw_rate.png").is_file());
+    assert!(!out.join("wake_latency_hist.png").exists());
+    let table = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let lines: Vec<&str> = table.lines().collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines[0].starts_with("run,label,scenario,mode,result,rms_yaw_rate_error,"));
+    let ay_col = lines[0].split(',').position(|c| c == "max_abs_ay").unwrap();
+    for l in &lines[1..] {
+        assert_eq!(
+            l.split(',').nth(ay_col).unwrap().parse::<f64>().unwrap(),
+            V * R
+        );
+    }
+}
+
+#[test]
+fn plot_command_rejects_what_is_not_a_run_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = plot_command_to(&[dir.path().to_path_buf()], None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a run directory"), "{e}");
+    let e = plot_command_to(&[dir.path().join("nope")], None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no such run directory"), "{e}");
+    assert!(plot_command_to(&[], None).is_err());
+}
+
+/// Opens the report in headless Chromium (when installed) and checks that every figure
+/// decoded (the page's script writes the count into `#figures-status`).
+fn chromium_shows_figures(report: &Path, expected: usize) {
+    let chromium = Path::new("/usr/bin/chromium");
+    if !chromium.exists() {
+        eprintln!("note: /usr/bin/chromium not installed; report rendering check skipped");
+        return;
+    }
+    let profile = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--virtual-time-budget=10000",
+        ])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .arg("--dump-dom")
+        .arg(format!("file://{}", report.display()))
+        .output()
+        .expect("run chromium");
+    let dom = String::from_utf8_lossy(&out.stdout);
+    let needle = format!("data-shown=\"{expected}\"");
+    assert!(
+        expected > 0 && dom.contains(&needle),
+        "chromium did not show {expected} figures; status: {:?}; stderr: {}",
+        dom.find("figures-status")
+            .map(|i| &dom[i..(i + 120).min(dom.len())]),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let widths = dom.matches("data-width=\"1100\"").count();
+    assert_eq!(widths, expected, "every figure decodes at its full width");
+}
+
+#[test]
+fn progress_line_reports_cycles_misses_and_worst_latency() {
+    #[derive(Clone, Default)]
+    struct Sink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+    impl std::io::Write for Sink {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(b);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    let sink = Sink::default();
+    let p = Progress::start_on(Some(200), 1e-3, Box::new(sink.clone()));
+    for k in 0..200 {
+        p.observe(&synth(k));
+    }
+    p.finish();
+    let text = String::from_utf8(sink.0.lock().unwrap().clone()).unwrap();
+    let last = text.rsplit('\r').next().unwrap();
+    // Worst wake: cycle 16 of participant ECU: 20 000 + 16 000 + 666 ns = 36 us.
+    assert!(
+        last.starts_with("cycle 200/200  t 0.199 s  misses 1  worst wake 36 us"),
+        "{last:?}"
+    );
+    assert!(text.ends_with('\n'));
+    // The engine's own count wins over the flags.
+    let sink = Sink::default();
+    let p = Progress::start_on(None, 1e-3, Box::new(sink.clone()));
+    p.observe(&synth(100));
+    p.set_deadline_misses(15);
+    p.finish();
+    let text = String::from_utf8(sink.0.lock().unwrap().clone()).unwrap();
+    assert!(
+        text.rsplit('\r')
+            .next()
+            .unwrap()
+            .starts_with("cycle 101  t 0.100 s  misses 15"),
+        "{text:?}"
+    );
+}
+
+#[test]
+fn a_full_channel_drops_and_counts_records_instead_of_blocking() {
+    //! Real-time mode must never wait for the disk; what is lost must be reported.
+    let dir = tempfile::tempdir().unwrap();
+    let opts = quiet(RecorderOptions {
+        mcap: false,
+        plots: false,
+        report: false,
+        ..Default::default()
+    });
+    let mut rec = Recorder::start_inner(
+        dir.path(),
+        &meta("x", "realtime", ""),
+        opts,
+        2,
+        KEEP_ROWS_MAX,
+    )
+    .unwrap();
+    let n = 20_000;
+    for k in 0..n {
+        rec.record(synth(k));
+        if k == 10 {
+            rec.record_event(FaultEvent {
+                cycle: k,
+                event: "injected".into(),
+                ..Default::default()
+            });
+        }
+    }
+    let data = rec.finish(inputs(n)).unwrap();
+    let written = read_signals_csv(&dir.path().join("signals.csv"))
+        .unwrap()
+        .len() as u64;
+    assert!(
+        data.dropped_records > 0,
+        "a 2-slot channel cannot keep up with a tight loop"
+    );
+    assert_eq!(written + data.dropped_records, n);
+    assert_eq!(
+        data.summary["recorder"]["dropped_records"],
+        data.dropped_records
+    );
+    assert_eq!(data.summary["recorder"]["recorded_cycles"], written);
+    // The event was kept even though the channel was full.
+    assert_eq!(data.events.len(), 1);
+
+    // With backpressure (lockstep, in-process) nothing is lost.
+    let dir = tempfile::tempdir().unwrap();
+    let opts = quiet(RecorderOptions {
+        backpressure: true,
+        ..opts
+    });
+    let mut rec = Recorder::start_inner(
+        dir.path(),
+        &meta("x", "lockstep", ""),
+        opts,
+        2,
+        KEEP_ROWS_MAX,
+    )
+    .unwrap();
+    for k in 0..3000 {
+        rec.record(synth(k));
+    }
+    let data = rec.finish(inputs(3000)).unwrap();
+    assert_eq!(data.dropped_records, 0);
+    assert_eq!(data.signals.len(), 3000);
+}
+
+#[test]
+fn a_run_too_long_for_memory_is_measured_by_streaming_the_files() {
+    //! Soak runs must not grow the supervisor without bound, nor lose exact metrics.
+    let n = 2500u64;
+    let opts = quiet(RecorderOptions {
+        mcap: false,
+        plots: false,
+        report: false,
+        ..Default::default()
+    });
+    let full = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::start_inner(
+        full.path(),
+        &meta("x", "lockstep", ""),
+        opts,
+        CHANNEL_CAPACITY,
+        KEEP_ROWS_MAX,
+    )
+    .unwrap();
+    for k in 0..n {
+        rec.record(synth(k));
+    }
+    let a = rec.finish(inputs(n)).unwrap();
+    let long = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::start_inner(
+        long.path(),
+        &meta("x", "lockstep", ""),
+        opts,
+        CHANNEL_CAPACITY,
+        1000,
+    )
+    .unwrap();
+    for k in 0..n {
+        rec.record(synth(k));
+    }
+    let b = rec.finish(inputs(n)).unwrap();
+    assert_eq!(a.signal_stride, 1);
+    assert_eq!(a.signals.len() as u64, n);
+    assert_eq!(
+        b.metrics, a.metrics,
+        "streamed metrics equal in-memory ones"
+    );
+    assert_eq!(b.summary["recorder"]["recorded_cycles"], n);
+    // 2500 rows fit in DECIMATED_ROWS: stride 1, all rows re-read from the file.
+    assert_eq!(b.signal_stride, 1);
+    assert_eq!(b.signals, a.signals);
+    assert_eq!(
+        read_signals_csv_every(&long.path().join("signals.csv"), 7).unwrap()[3],
+        a.signals[21]
+    );
+}

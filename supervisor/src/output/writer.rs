@@ -1,0 +1,214 @@
+//! The recorder's writer thread: drains the record channel, formats rows, writes them in
+//! whole-row batches and keeps the run in memory for the summary.
+
+use super::mcap_rec::McapRecorder;
+use super::rows::{SignalRow, TimingRow};
+use super::{FaultEvent, Msg, RunMeta, Shared, MCAP_FLUSH_CYCLES};
+use anyhow::Context;
+use crossbeam::channel::{Receiver, RecvTimeoutError};
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Most records formatted into one batch before it is written.
+const MAX_BATCH: usize = 1000;
+
+/// The open output files.
+pub(super) struct Files {
+    signals: File,
+    signals_path: PathBuf,
+    timing: File,
+    timing_path: PathBuf,
+    mcap: Option<McapRecorder>,
+}
+
+impl Files {
+    /// Creates the files and writes the CSV headers.
+    pub(super) fn create(dir: &Path, meta: &RunMeta, mcap: bool) -> anyhow::Result<Files> {
+        let open = |name: &str, header: &str| -> anyhow::Result<(File, PathBuf)> {
+            let path = dir.join(name);
+            let mut f =
+                File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+            f.write_all(header.as_bytes())
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            Ok((f, path))
+        };
+        let (signals, signals_path) = open("signals.csv", &SignalRow::header())?;
+        let (timing, timing_path) = open("timing.csv", &TimingRow::header())?;
+        let mcap = if mcap {
+            Some(McapRecorder::create(&dir.join("recording.mcap"), meta)?)
+        } else {
+            None
+        };
+        Ok(Files {
+            signals,
+            signals_path,
+            timing,
+            timing_path,
+            mcap,
+        })
+    }
+}
+
+/// What the writer thread hands back when the channel closes.
+pub(super) struct WriterOutput {
+    pub signals: Vec<SignalRow>,
+    pub timing: Vec<TimingRow>,
+    /// Rows written to the files (equal to `signals.len()` unless `truncated`).
+    pub rows_written: u64,
+    /// The run outgrew `keep_rows`: `signals` and `timing` were given up (read the files).
+    pub truncated: bool,
+    pub events: Vec<FaultEvent>,
+    /// The recording, still open so that the summary can be added to its metadata.
+    pub mcap: Option<McapRecorder>,
+    /// I/O errors (the first one stops writing the file concerned).
+    pub errors: Vec<String>,
+}
+
+/// Puts the calling thread in the normal time-sharing class. A thread inherits the policy
+/// of the thread that spawned it; a writer or progress thread spawned from the SCHED_FIFO
+/// clock thread would otherwise compete with the 1 kHz loop for the CPU.
+pub(super) fn demote_to_normal_priority() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pthread_setschedparam on the calling thread with a valid, initialised
+    // parameter; failure only leaves the policy as it was.
+    unsafe {
+        libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param);
+    }
+}
+
+/// The writer thread's body.
+pub(super) fn run(
+    rx: Receiver<Msg>,
+    mut files: Files,
+    meta: RunMeta,
+    shared: Arc<Shared>,
+    keep_rows: usize,
+) -> WriterOutput {
+    demote_to_normal_priority();
+    let mut out = WriterOutput {
+        signals: Vec::new(),
+        timing: Vec::new(),
+        rows_written: 0,
+        truncated: false,
+        events: Vec::new(),
+        mcap: None,
+        errors: Vec::new(),
+    };
+    let mut sig_buf = Vec::with_capacity(1 << 16);
+    let mut tim_buf = Vec::with_capacity(1 << 15);
+    let mut since_mcap_flush = 0u64;
+    let mut csv_ok = true;
+    let mut mcap_ok = true;
+    let mut open = true;
+    while open {
+        let first = match rx.recv_timeout(Duration::from_millis(200)) {
+            Ok(m) => Some(m),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        let mut batch = 0usize;
+        let mut next = first;
+        while let Some(msg) = next.take() {
+            match msg {
+                Msg::Cycle(rec) => {
+                    let s = SignalRow::from_record(&rec);
+                    let t = TimingRow::from_record(&rec);
+                    s.write_csv(&mut sig_buf);
+                    t.write_csv(&mut tim_buf);
+                    out.rows_written += 1;
+                    if !out.truncated {
+                        if out.signals.len() < keep_rows {
+                            out.signals.push(s);
+                            out.timing.push(t);
+                        } else {
+                            // Too long to hold: free it now; finish() streams the files.
+                            out.truncated = true;
+                            out.signals = Vec::new();
+                            out.timing = Vec::new();
+                        }
+                    }
+                    if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
+                        if let Err(e) = m.write_cycle(&rec, &meta) {
+                            out.errors.push(format!("recording.mcap: {e}"));
+                            mcap_ok = false;
+                        }
+                    }
+                    since_mcap_flush += 1;
+                    batch += 1;
+                }
+                Msg::Event(ev) => {
+                    if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
+                        if let Err(e) = m.write_event(&ev, &meta) {
+                            out.errors.push(format!("recording.mcap: {e}"));
+                            mcap_ok = false;
+                        }
+                    }
+                    out.events.push(ev);
+                }
+            }
+            if batch < MAX_BATCH {
+                match rx.try_recv() {
+                    Ok(m) => next = Some(m),
+                    Err(crossbeam::channel::TryRecvError::Empty) => {}
+                    Err(crossbeam::channel::TryRecvError::Disconnected) => open = false,
+                }
+            }
+        }
+        if csv_ok && !sig_buf.is_empty() {
+            // One write per batch and file: rows reach the file whole.
+            let r = files
+                .signals
+                .write_all(&sig_buf)
+                .with_context(|| format!("cannot write {}", files.signals_path.display()))
+                .and_then(|_| {
+                    files
+                        .timing
+                        .write_all(&tim_buf)
+                        .with_context(|| format!("cannot write {}", files.timing_path.display()))
+                });
+            if let Err(e) = r {
+                out.errors.push(format!("{e:#}"));
+                csv_ok = false;
+            }
+        }
+        sig_buf.clear();
+        tim_buf.clear();
+        if since_mcap_flush >= MCAP_FLUSH_CYCLES
+            || (first_is_timeout(batch) && since_mcap_flush > 0)
+        {
+            if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
+                if let Err(e) = m.flush() {
+                    out.errors.push(format!("recording.mcap: {e}"));
+                    mcap_ok = false;
+                } else {
+                    shared
+                        .mcap_flushed
+                        .store(out.rows_written, Ordering::Release);
+                }
+            }
+            since_mcap_flush = 0;
+        }
+        shared
+            .written
+            .store(out.signals.len() as u64, Ordering::Release);
+    }
+    if let Some(m) = files.mcap.as_mut() {
+        if mcap_ok {
+            if let Err(e) = m.flush() {
+                out.errors.push(format!("recording.mcap: {e}"));
+            }
+        }
+    }
+    out.mcap = files.mcap.take();
+    out
+}
+
+/// An idle wake (nothing arrived for a while): flush the MCAP chunk so that a paused or
+/// slow run is on disk too.
+fn first_is_timeout(batch: usize) -> bool {
+    batch == 0
+}

@@ -1,0 +1,437 @@
+//! Process shells: connect a participant node to iceoryx2 and loop over the supervisor's
+//! ticks. Used by `sbw plant|ecu|driver` (one process each) and, in tests, by threads.
+//!
+//! Per cycle a shell waits for the Tick (blocking), in realtime sleeps until the tick's
+//! absolute release time (its own `clock_nanosleep`, so its wake latency is the host's timer
+//! latency and not the supervisor's hand-off), waits for its inputs of the right cycle
+//! (spin, then block), computes, publishes, and reports a [`TimingRecord`].
+//!
+//! Input waits: in lockstep without a limit other than `hang_timeout` (the supervisor decides
+//! about hangs); in realtime until the cycle's input deadline, after which the newest older
+//! input is used and the record says so (`InputMissing`). A shell ends on a Stop tick, on
+//! SIGTERM, or when its parent (the supervisor) is gone.
+
+use super::{DriverModel, DriverNode, EcuModel, EcuNode, PlantModel, PlantNode, Sealer};
+use crate::clock::{now_ns, sleep_until_ns};
+use crate::scenario::Mode;
+use anyhow::Context;
+use bus_types::services::{RunPrefix, Service};
+use bus_types::transport::{wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker};
+use bus_types::{
+    ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand, TimingFlag,
+    TimingRecord,
+};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Cycle number of the "connected and ready" record each shell sends once at start.
+pub const READY_CYCLE: u64 = u64::MAX;
+
+/// How a shell runs.
+#[derive(Debug, Clone)]
+pub struct ShellOptions {
+    /// Run prefix (iceoryx2 file prefix and service names).
+    pub prefix: RunPrefix,
+    /// Realtime or lockstep (inprocess has no shells).
+    pub mode: Mode,
+    /// Spin-then-block settings for input waits.
+    pub wait: WaitPolicy,
+    /// Real-time settings of the shell's thread (realtime mode only).
+    pub rt: crate::rt::RtRequest,
+    /// Longest wait for anything in lockstep before giving up [ns].
+    pub hang_timeout_ns: u64,
+    /// The supervisor's pid; the shell stops when it disappears (0 = not watched).
+    pub parent_pid: i32,
+    /// Realtime: wake this long after the cycle's release [ns]. The ECU runs with an offset
+    /// (a time-triggered schedule), so that it does not compete with the plant and the driver
+    /// for the CPU at the release instant and finds the sensor frame already there.
+    pub release_offset_ns: u64,
+}
+
+/// Why a shell ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShellExit {
+    /// Stop tick received.
+    Stopped,
+    /// SIGTERM, or the supervisor disappeared.
+    Terminated,
+}
+
+/// The part every shell shares: tick input, timing output, liveness.
+struct Common<'a> {
+    bus: Bus,
+    me: ParticipantId,
+    opts: ShellOptions,
+    stop: &'a AtomicBool,
+    ticks: Subscriber<Tick>,
+    tick_waker: Waker,
+    timing: Publisher<TimingRecord>,
+    timing_seal: Sealer,
+    last_tick_index: u64,
+    last_cycle: Option<u64>,
+    /// Cycles released but never seen by this shell (it was busy): counted, never merged.
+    skipped: u64,
+    stopping: bool,
+}
+
+impl<'a> Common<'a> {
+    fn new(me: ParticipantId, opts: &ShellOptions, stop: &'a AtomicBool) -> anyhow::Result<Self> {
+        let bus = Bus::new(&opts.prefix, super::role_name(me)).context("connect to the bus")?;
+        let ticks = bus.subscriber::<Tick>(Service::Tick)?;
+        let tick_waker = bus.waker(Service::Tick)?;
+        let timing = bus.publisher::<TimingRecord>(Service::Timing, true)?;
+        Ok(Self {
+            bus,
+            me,
+            opts: opts.clone(),
+            stop,
+            ticks,
+            tick_waker,
+            timing,
+            timing_seal: Sealer::default(),
+            last_tick_index: 0,
+            last_cycle: None,
+            skipped: 0,
+            stopping: false,
+        })
+    }
+
+    fn alive(&self) -> bool {
+        !self.stop.load(Ordering::Relaxed) && (self.opts.parent_pid <= 0 || crate::rt::process_alive(self.opts.parent_pid))
+    }
+
+    /// Polls the tick topic for a Stop command (checked while waiting for inputs too).
+    fn stop_seen(&mut self) -> bool {
+        if self.stopping {
+            return true;
+        }
+        self.ticks.poll();
+        if let Some(a) = self.ticks.newest() {
+            if a.sample.payload.command == TickCommand::Stop.code() {
+                self.stopping = true;
+            }
+        }
+        self.stopping
+    }
+
+    fn ready(&mut self) -> anyhow::Result<()> {
+        let rec = TimingRecord { cycle: READY_CYCLE, participant: self.me.code(), ..Default::default() };
+        let mut s = self.timing_seal.seal(self.me, READY_CYCLE, rec);
+        self.timing.send(&mut s)?;
+        self.timing.notify();
+        Ok(())
+    }
+
+    /// Waits for the next tick; None when the run is over for this shell.
+    fn next_tick(&mut self) -> Option<Tick> {
+        let policy = WaitPolicy { spin_ns: if self.opts.mode == Mode::Realtime { 0 } else { self.opts.wait.spin_ns }, ..self.opts.wait };
+        let last = self.last_tick_index;
+        let ticks = &mut self.ticks;
+        let stop = self.stop;
+        let parent = self.opts.parent_pid;
+        let out = wait_until(
+            &self.tick_waker,
+            policy,
+            u64::MAX,
+            || {
+                ticks.poll();
+                ticks.newest().is_some_and(|a| a.index > last)
+            },
+            || !stop.load(Ordering::Relaxed) && (parent <= 0 || crate::rt::process_alive(parent)),
+        );
+        if out != WaitOutcome::Ready {
+            return None;
+        }
+        let a = *self.ticks.newest()?;
+        self.last_tick_index = a.index;
+        let tick = a.sample.payload;
+        if !a.sample.checksum_ok() || tick.command == TickCommand::Stop.code() {
+            self.stopping = true;
+            return None;
+        }
+        if let Some(prev) = self.last_cycle {
+            self.skipped += tick.cycle.saturating_sub(prev + 1);
+        }
+        self.last_cycle = Some(tick.cycle);
+        Some(tick)
+    }
+
+    /// In realtime sleeps until the release; returns (wake time, wake latency).
+    fn wake(&self, tick: &Tick) -> (u64, u64) {
+        if self.opts.mode == Mode::Realtime && tick.release_time_ns > 0 {
+            let at = tick.release_time_ns + self.opts.release_offset_ns;
+            sleep_until_ns(at);
+            let w = now_ns();
+            (w, w.saturating_sub(at))
+        } else {
+            (now_ns(), 0)
+        }
+    }
+
+    /// Deadline for input waits: realtime 90% into the cycle (so this shell's own record
+    /// still reaches the supervisor in time), lockstep the hang timeout.
+    fn input_deadline(&self, tick: &Tick) -> u64 {
+        if self.opts.mode == Mode::Realtime && tick.release_time_ns > 0 {
+            tick.release_time_ns + tick.period_ns * 9 / 10
+        } else {
+            now_ns().saturating_add(self.opts.hang_timeout_ns)
+        }
+    }
+
+    fn policy(&self) -> WaitPolicy {
+        if self.opts.mode == Mode::Realtime {
+            // A SCHED_FIFO spinner starves everything below it on its core: spin briefly.
+            WaitPolicy { spin_ns: self.opts.wait.spin_ns.min(20_000), ..self.opts.wait }
+        } else {
+            self.opts.wait
+        }
+    }
+
+    fn finish(&mut self, tick: &Tick, wake: (u64, u64), e2e_ns: u64, mut flags: u32) -> anyhow::Result<()> {
+        let burnt = crate::faults::burn_for_overrun(tick, self.me);
+        let _ = burnt;
+        let end = now_ns();
+        if tick.release_time_ns > 0 && end > tick.release_time_ns + tick.period_ns {
+            flags |= TimingFlag::DeadlineMiss.code();
+        }
+        let rec = TimingRecord {
+            cycle: tick.cycle,
+            wake_time_ns: wake.0,
+            wake_latency_ns: wake.1,
+            exec_ns: end.saturating_sub(wake.0),
+            e2e_latency_ns: e2e_ns,
+            participant: self.me.code(),
+            flags,
+        };
+        let mut s = self.timing_seal.seal(self.me, tick.cycle, rec);
+        self.timing.send(&mut s)?;
+        self.timing.notify();
+        Ok(())
+    }
+}
+
+/// True if a process fault (freeze, crash, driver loss) acts on `producer` in this tick: its
+/// output is not waited for (whatever is there is used), the supervisor decides the rest.
+pub fn producer_faulted(tick: &Tick, producer: ParticipantId) -> bool {
+    use bus_types::faults::FaultKind;
+    tick.faults().iter().any(|f| {
+        f.target == producer.code()
+            && [FaultKind::ProcessFreeze, FaultKind::ProcessCrash, FaultKind::DriverLoss].iter().any(|k| k.code() == f.kind)
+    })
+}
+
+/// Waits for the sample of `cycle` on `sub`; on timeout returns the newest one of an older
+/// cycle that arrived after `after` (None if none) and false.
+fn wait_input<T: bus_types::Payload>(
+    c: &mut Common<'_>,
+    sub: &mut Subscriber<T>,
+    waker: &Waker,
+    cycle: u64,
+    deadline: u64,
+) -> (Option<bus_types::transport::Arrival<T>>, bool) {
+    let policy = c.policy();
+    let out = wait_until(
+        waker,
+        policy,
+        deadline,
+        || {
+            sub.poll();
+            sub.find_cycle(cycle).is_some()
+        },
+        || c.alive() && !c.stop_seen(),
+    );
+    match out {
+        WaitOutcome::Ready => (sub.find_cycle(cycle).copied(), true),
+        _ => (sub.newest_up_to(cycle).copied(), false),
+    }
+}
+
+fn exit_of(c: &Common<'_>) -> ShellExit {
+    if c.stopping {
+        ShellExit::Stopped
+    } else {
+        ShellExit::Terminated
+    }
+}
+
+fn setup_rt(opts: &ShellOptions) {
+    if opts.mode == Mode::Realtime {
+        crate::rt::minimise_timer_slack();
+        let st = crate::rt::apply(&opts.rt);
+        for w in &st.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+}
+
+/// The plant's shell.
+pub fn run_plant<P: PlantModel>(opts: &ShellOptions, model: P, stop: &AtomicBool) -> anyhow::Result<ShellExit> {
+    let mut c = Common::new(ParticipantId::Plant, opts, stop)?;
+    let mut driver_in = c.bus.subscriber::<DriverCommand>(Service::Driver)?;
+    let driver_waker = c.bus.waker(Service::Driver)?;
+    let mut act_in = c.bus.subscriber::<ActuatorCommand>(Service::Actuators)?;
+    let act_waker = c.bus.waker(Service::Actuators)?;
+    let mut sensors_out = c.bus.publisher::<SensorFrame>(Service::Sensors, true)?;
+    let mut truth_out = c.bus.publisher::<PlantTruth>(Service::Truth, true)?;
+    let mut node = PlantNode::new(model);
+    setup_rt(opts);
+    c.ready()?;
+    let mut prev_tick: Option<Tick> = None;
+    let mut last_act_index = 0u64;
+    let mut last_driver_index = 0u64;
+    while let Some(tick) = c.next_tick() {
+        if prev_tick.is_none() {
+            // Every peer is up once the first tick arrives: connect now, in the lead time
+            // before the first release, instead of inside cycle 0.
+            c.timing.warm_up();
+            sensors_out.warm_up();
+            truth_out.warm_up();
+            driver_in.warm_up();
+            act_in.warm_up();
+        }
+        let wake = c.wake(&tick);
+        let deadline = c.input_deadline(&tick);
+        let driver_deadline = if producer_faulted(&tick, ParticipantId::Driver) { 0 } else { deadline };
+        let ecu_deadline = if producer_faulted(&tick, ParticipantId::Ecu) { 0 } else { deadline };
+        let mut flags = 0;
+        // The driver command of the previous cycle, through the comm-fault layer.
+        if let Some(pt) = prev_tick {
+            let (got, exact) = wait_input(&mut c, &mut driver_in, &driver_waker, pt.cycle, driver_deadline);
+            if !exact {
+                flags |= TimingFlag::InputMissing.code();
+            }
+            let got = got.filter(|a| a.index > last_driver_index);
+            if let Some(a) = &got {
+                last_driver_index = a.index;
+            }
+            node.receive_driver(&pt, got.as_ref().map(|a| &a.sample));
+        }
+        let out = node.step(&tick);
+        let mut sensor_publish_ns = 0;
+        for s in out.sensors.as_slice() {
+            let mut s = *s;
+            sensor_publish_ns = sensors_out.send(&mut s)?;
+        }
+        let mut truth = out.truth;
+        truth_out.send(&mut truth)?;
+        sensors_out.notify();
+        truth_out.notify();
+        // The ECU's answer to this cycle's frame: end-to-end latency, then hold it.
+        let (got, exact) = wait_input(&mut c, &mut act_in, &act_waker, tick.cycle, ecu_deadline);
+        let mut e2e = 0;
+        if exact {
+            if let Some(a) = &got {
+                if sensor_publish_ns > 0 {
+                    e2e = a.receive_time_ns.saturating_sub(sensor_publish_ns);
+                }
+            }
+        } else {
+            flags |= TimingFlag::InputMissing.code();
+        }
+        let got = got.filter(|a| a.index > last_act_index);
+        if let Some(a) = &got {
+            last_act_index = a.index;
+        }
+        node.receive_actuator(&tick, got.as_ref().map(|a| &a.sample));
+        c.finish(&tick, wake, e2e, flags)?;
+        prev_tick = Some(tick);
+        if c.stopping {
+            break;
+        }
+    }
+    Ok(exit_of(&c))
+}
+
+/// The ECU's shell.
+pub fn run_ecu<E: EcuModel>(opts: &ShellOptions, model: E, stop: &AtomicBool) -> anyhow::Result<ShellExit> {
+    let mut c = Common::new(ParticipantId::Ecu, opts, stop)?;
+    let mut sensors_in = c.bus.subscriber::<SensorFrame>(Service::Sensors)?;
+    let sensors_waker = c.bus.waker(Service::Sensors)?;
+    // Only the cycle number of the truth is used: it tells the ECU that the plant has sent
+    // everything it will send this cycle (zero frames under message loss, several when
+    // babbling). The ECU never reads the truth's content.
+    let mut plant_done = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
+    let mut act_out = c.bus.publisher::<ActuatorCommand>(Service::Actuators, true)?;
+    let mut node = EcuNode::new(model);
+    setup_rt(opts);
+    c.ready()?;
+    let mut mark = 0u64;
+    let mut first = true;
+    while let Some(tick) = c.next_tick() {
+        if first {
+            c.timing.warm_up();
+            act_out.warm_up();
+            sensors_in.warm_up();
+            plant_done.warm_up();
+            first = false;
+        }
+        let wake = c.wake(&tick);
+        let deadline = if producer_faulted(&tick, ParticipantId::Plant) { 0 } else { c.input_deadline(&tick) };
+        let policy = c.policy();
+        let k = tick.cycle;
+        let out = wait_until(
+            &sensors_waker,
+            policy,
+            deadline,
+            || {
+                plant_done.poll();
+                plant_done.newest().is_some_and(|a| a.sample.stamp.cycle >= k)
+            },
+            || c.alive() && !c.stop_seen(),
+        );
+        let mut flags = 0;
+        if out != WaitOutcome::Ready {
+            flags |= TimingFlag::InputMissing.code();
+        }
+        sensors_in.poll();
+        let delivered = sensors_in.newest_since(mark).copied();
+        mark = sensors_in.arrivals();
+        let mut act = node.cycle(&tick, delivered.as_ref().map(|a| &a.sample));
+        act_out.send(&mut act)?;
+        act_out.notify();
+        c.finish(&tick, wake, 0, flags)?;
+        if c.stopping {
+            break;
+        }
+    }
+    Ok(exit_of(&c))
+}
+
+/// The driver's shell.
+pub fn run_driver<D: DriverModel>(opts: &ShellOptions, model: D, stop: &AtomicBool) -> anyhow::Result<ShellExit> {
+    let mut c = Common::new(ParticipantId::Driver, opts, stop)?;
+    let mut truth_in = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
+    let truth_waker = c.bus.waker(Service::Truth)?;
+    let mut cmd_out = c.bus.publisher::<DriverCommand>(Service::Driver, true)?;
+    let mut node = DriverNode::new(model);
+    setup_rt(opts);
+    c.ready()?;
+    let mut first = true;
+    while let Some(tick) = c.next_tick() {
+        if first {
+            c.timing.warm_up();
+            cmd_out.warm_up();
+            truth_in.warm_up();
+            first = false;
+        }
+        let wake = c.wake(&tick);
+        let deadline = if producer_faulted(&tick, ParticipantId::Plant) { 0 } else { c.input_deadline(&tick) };
+        let mut flags = 0;
+        let truth = if tick.cycle == 0 {
+            None
+        } else {
+            let (got, exact) = wait_input(&mut c, &mut truth_in, &truth_waker, tick.cycle - 1, deadline);
+            if !exact {
+                flags |= TimingFlag::InputMissing.code();
+            }
+            got
+        };
+        let mut cmd = node.cycle(&tick, truth.as_ref().map(|a| &a.sample));
+        cmd_out.send(&mut cmd)?;
+        cmd_out.notify();
+        c.finish(&tick, wake, 0, flags)?;
+        if c.stopping {
+            break;
+        }
+    }
+    Ok(exit_of(&c))
+}

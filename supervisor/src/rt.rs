@@ -1,0 +1,177 @@
+//! Real-time plumbing for the clock thread and the participant processes: SCHED_FIFO via
+//! thread-priority, mlockall, CPU pinning, the parent-death signal and termination flags.
+//!
+//! Everything here degrades gracefully: a machine that refuses SCHED_FIFO or mlockall still
+//! runs, and the caller gets a one-line warning to print and to put into the summary.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use thread_priority::{
+    set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy, ThreadPriority,
+    ThreadPriorityValue, ThreadSchedulePolicy,
+};
+
+/// What was asked of the current thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RtRequest {
+    /// SCHED_FIFO priority 1..=99; None = stay SCHED_OTHER.
+    pub fifo_priority: Option<u8>,
+    /// Lock all current and future memory (mlockall).
+    pub lock_memory: bool,
+    /// Pin the thread to this CPU.
+    pub cpu: Option<usize>,
+}
+
+/// What was actually obtained.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RtStatus {
+    /// SCHED_FIFO priority in effect.
+    pub fifo_priority: Option<u8>,
+    /// mlockall succeeded.
+    pub memory_locked: bool,
+    /// CPU pinned to.
+    pub cpu: Option<usize>,
+    /// One line per request that was refused.
+    pub warnings: Vec<String>,
+}
+
+impl RtStatus {
+    /// `SCHED_FIFO 80, mlockall, cpu 1` or `SCHED_OTHER`.
+    pub fn label(&self) -> String {
+        let mut s = match self.fifo_priority {
+            Some(p) => format!("SCHED_FIFO {p}"),
+            None => "SCHED_OTHER".to_string(),
+        };
+        if self.memory_locked {
+            s.push_str(", mlockall");
+        }
+        if let Some(c) = self.cpu {
+            s.push_str(&format!(", cpu {c}"));
+        }
+        s
+    }
+}
+
+/// Applies `req` to the calling thread (and mlockall to the process).
+pub fn apply(req: &RtRequest) -> RtStatus {
+    let mut st = RtStatus::default();
+    if req.lock_memory {
+        // SAFETY: mlockall has no memory-safety preconditions.
+        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if r == 0 {
+            st.memory_locked = true;
+        } else {
+            st.warnings.push(format!("mlockall refused ({}); page faults may add latency", std::io::Error::last_os_error()));
+        }
+    }
+    if let Some(cpu) = req.cpu {
+        if pin_to_cpu(cpu) {
+            st.cpu = Some(cpu);
+        } else {
+            st.warnings.push(format!("cannot pin to cpu {cpu} ({})", std::io::Error::last_os_error()));
+        }
+    }
+    if let Some(p) = req.fifo_priority {
+        match set_fifo(p) {
+            Ok(()) => st.fifo_priority = Some(p),
+            Err(e) => st.warnings.push(format!("SCHED_FIFO {p} refused ({e}); running SCHED_OTHER, timing is indicative")),
+        }
+    }
+    st
+}
+
+/// Sets SCHED_FIFO priority `p` on the calling thread.
+pub fn set_fifo(p: u8) -> Result<(), String> {
+    let value = ThreadPriorityValue::try_from(p.clamp(1, 99)).map_err(|e| e.to_string())?;
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(value),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    )
+    .map_err(|e| format!("{e:?}"))
+}
+
+/// Pins the calling thread to `cpu`; false if refused.
+pub fn pin_to_cpu(cpu: usize) -> bool {
+    // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against its size.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if cpu >= 8 * std::mem::size_of::<libc::cpu_set_t>() {
+            return false;
+        }
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+/// Number of online CPUs.
+pub fn online_cpus() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+/// Asks the kernel to send SIGTERM to this process when its parent dies, and checks the
+/// parent did not die already (the race the man page warns about).
+pub fn die_with_parent(expected_parent: i32) {
+    // SAFETY: prctl(PR_SET_PDEATHSIG) takes an integer signal; getppid has no preconditions.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+        if expected_parent > 0 && libc::getppid() != expected_parent {
+            libc::_exit(3);
+        }
+    }
+}
+
+/// True if process `pid` still exists.
+pub fn process_alive(pid: i32) -> bool {
+    // SAFETY: kill with signal 0 only checks existence and permission.
+    pid > 0 && unsafe { libc::kill(pid, 0) == 0 }
+}
+
+static TERMINATE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_terminate(_sig: libc::c_int) {
+    TERMINATE.store(true, Ordering::SeqCst);
+}
+
+/// Installs handlers that set a process-wide flag on SIGINT and SIGTERM (the flag is the one
+/// piece of global state: signals are process-wide). Returns the flag.
+pub fn termination_flag() -> &'static AtomicBool {
+    install(&[libc::SIGINT, libc::SIGTERM]);
+    &TERMINATE
+}
+
+/// As [`termination_flag`], for participant processes: SIGTERM sets the flag, SIGINT is
+/// ignored (Ctrl-C goes to the whole process group; the supervisor stops the participants
+/// with a Stop tick so that they finish their cycle and leave their resources clean).
+pub fn participant_termination_flag() -> &'static AtomicBool {
+    // SAFETY: SIG_IGN is a valid disposition for SIGINT.
+    unsafe { libc::signal(libc::SIGINT, libc::SIG_IGN) };
+    install(&[libc::SIGTERM]);
+    &TERMINATE
+}
+
+fn install(sigs: &[libc::c_int]) {
+    for &s in sigs {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe {
+            let mut sa: libc::sigaction = std::mem::zeroed();
+            sa.sa_sigaction = on_terminate as *const () as usize;
+            libc::sigemptyset(&mut sa.sa_mask);
+            sa.sa_flags = 0;
+            libc::sigaction(s, &sa, std::ptr::null_mut());
+        }
+    }
+}
+
+/// The timer slack of the calling thread [ns] (PR_GET_TIMERSLACK).
+pub fn timer_slack_ns() -> u64 {
+    // SAFETY: PR_GET_TIMERSLACK takes no pointers.
+    let r = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };
+    r.max(0) as u64
+}
+
+/// Sets the calling thread's timer slack to 1 ns (the default 50 us is added to every
+/// non-real-time sleep).
+pub fn minimise_timer_slack() {
+    // SAFETY: PR_SET_TIMERSLACK takes an integer.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+}

@@ -1,0 +1,452 @@
+//! Scenario files: loading, `--set` overrides, validation with errors that name file, key
+//! and reason.
+//!
+//! A scenario is one TOML file (`[timing]`, `[vehicle]`, `[ecu]`, `[driver]`, `[[faults]]`,
+//! `[criteria]`). Overrides are applied to the parsed TOML tree before it is deserialised,
+//! so `--set vehicle.speed_kmh=60` is checked exactly like the same key in the file. Every
+//! section rejects unknown keys, so a typo is an error rather than a silently ignored line.
+
+use crate::faults::{FaultSchedule, FaultSpec};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// How the cycles are paced.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Separate processes paced to the wall clock.
+    Realtime,
+    /// Separate processes, each cycle as soon as the last one completed.
+    #[default]
+    Lockstep,
+    /// The step code called directly in one process.
+    Inprocess,
+}
+
+impl Mode {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+            Mode::Inprocess => "inprocess",
+        }
+    }
+}
+
+impl fmt::Display for Mode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+fn d_period() -> u64 {
+    1000
+}
+fn d_priority() -> u8 {
+    80
+}
+fn d_true() -> bool {
+    true
+}
+fn d_connect() -> f64 {
+    10.0
+}
+fn d_cycle_timeout() -> f64 {
+    2.0
+}
+fn d_spin() -> u64 {
+    200
+}
+fn d_ecu_offset() -> u8 {
+    10
+}
+
+/// Scenario section `[timing]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimingConfig {
+    /// Default run mode of this scenario (`--mode` overrides).
+    #[serde(default)]
+    pub mode: Mode,
+    /// Cycle period [us]. Default 1000 (1 kHz).
+    #[serde(default = "d_period")]
+    pub period_us: u64,
+    /// SCHED_FIFO priority of the real-time threads (clock, participants, host probe), 1..=99.
+    #[serde(default = "d_priority")]
+    pub priority: u8,
+    /// Lock memory (mlockall) in real-time runs.
+    #[serde(default = "d_true")]
+    pub lock_memory: bool,
+    /// CPUs to pin to in real-time runs, in the order supervisor clock, plant, ECU, driver,
+    /// host probe (shorter lists pin only the first ones; empty = no pinning).
+    #[serde(default)]
+    pub cpus: Vec<usize>,
+    /// Run the host-baseline probe thread in real-time runs.
+    #[serde(default = "d_true")]
+    pub host_probe: bool,
+    /// Longest wait for the participants to connect [s].
+    #[serde(default = "d_connect")]
+    pub connect_timeout_s: f64,
+    /// A lockstep cycle that takes longer than this means a participant hangs [s].
+    #[serde(default = "d_cycle_timeout")]
+    pub cycle_timeout_s: f64,
+    /// How long a waiting process spins before it blocks [us] (lockstep speed vs CPU use).
+    #[serde(default = "d_spin")]
+    pub spin_us: u64,
+    /// Realtime: the ECU wakes this far into the cycle [% of the period], after the plant has
+    /// published the sensor frame (time-triggered schedule).
+    #[serde(default = "d_ecu_offset")]
+    pub ecu_offset_pct: u8,
+}
+
+impl Default for TimingConfig {
+    fn default() -> Self {
+        Self {
+            mode: Mode::default(),
+            period_us: d_period(),
+            priority: d_priority(),
+            lock_memory: true,
+            cpus: Vec::new(),
+            host_probe: true,
+            connect_timeout_s: d_connect(),
+            cycle_timeout_s: d_cycle_timeout(),
+            spin_us: d_spin(),
+            ecu_offset_pct: d_ecu_offset(),
+        }
+    }
+}
+
+impl TimingConfig {
+    /// Cycle period [ns].
+    pub fn period_ns(&self) -> u64 {
+        self.period_us * 1000
+    }
+
+    fn validate(&self, out: &mut Vec<KeyError>) {
+        if !(10..=1_000_000).contains(&self.period_us) {
+            out.push(KeyError::new("timing.period_us", format!("must be 10..=1000000 us, got {}", self.period_us)));
+        }
+        if !(1..=99).contains(&self.priority) {
+            out.push(KeyError::new("timing.priority", format!("SCHED_FIFO priority must be 1..=99, got {}", self.priority)));
+        }
+        let n = crate::rt::online_cpus();
+        for (i, c) in self.cpus.iter().enumerate() {
+            if *c >= n {
+                out.push(KeyError::new(format!("timing.cpus[{i}]"), format!("cpu {c} does not exist (this machine has {n})")));
+            }
+        }
+        if self.ecu_offset_pct > 80 {
+            out.push(KeyError::new("timing.ecu_offset_pct", format!("must be 0..=80, got {}", self.ecu_offset_pct)));
+        }
+        if !(self.connect_timeout_s > 0.0 && self.connect_timeout_s.is_finite()) {
+            out.push(KeyError::new("timing.connect_timeout_s", "must be > 0"));
+        }
+        if !(self.cycle_timeout_s > 0.0 && self.cycle_timeout_s.is_finite()) {
+            out.push(KeyError::new("timing.cycle_timeout_s", "must be > 0"));
+        }
+    }
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name used for the run directory; default: the file stem.
+    #[serde(default)]
+    pub name: String,
+    /// One line saying what the scenario shows.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated duration [s].
+    pub duration_s: f64,
+    /// Seed of every random process in the run.
+    #[serde(default)]
+    pub seed: u64,
+    /// Clock and scheduling.
+    #[serde(default)]
+    pub timing: TimingConfig,
+    /// The plant.
+    pub vehicle: plant::PlantConfig,
+    /// The ECU.
+    #[serde(default = "default_ecu")]
+    pub ecu: ecu::EcuConfig,
+    /// The driver.
+    pub driver: driver::DriverConfig,
+    /// Scheduled faults.
+    #[serde(default)]
+    pub faults: Vec<FaultSpec>,
+    /// Pass/fail criteria, evaluated by the recorder (`output::Criteria`) at the end of a run.
+    #[serde(default)]
+    pub criteria: toml::Table,
+    /// The scenario as run (overrides applied), for `scenario.toml` in the run directory.
+    #[serde(skip)]
+    pub source_toml: String,
+    /// The file it came from.
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+fn default_ecu() -> ecu::EcuConfig {
+    toml::from_str("").expect("EcuConfig has defaults for every key")
+}
+
+/// One problem: the key and the reason.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct KeyError {
+    /// Dotted key (`vehicle.mu`), or `line N` for a syntax error.
+    pub key: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl KeyError {
+    fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self { key: key.into(), reason: reason.into() }
+    }
+}
+
+/// Everything wrong with one scenario file.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub struct ScenarioError {
+    /// The file.
+    pub file: PathBuf,
+    /// The problems, in file order where known.
+    pub errors: Vec<KeyError>,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, e) in self.errors.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{}: {}: {}", self.file.display(), e.key, e.reason)?;
+        }
+        Ok(())
+    }
+}
+
+/// Command-line changes to a scenario.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    /// `KEY=VALUE` pairs, applied in order.
+    pub set: Vec<String>,
+    /// `--duration`.
+    pub duration_s: Option<f64>,
+    /// `--seed`.
+    pub seed: Option<u64>,
+}
+
+/// Parses `text` as a TOML scalar or inline value; anything unparsable is a string.
+fn parse_value(text: &str) -> toml::Value {
+    #[derive(Deserialize)]
+    struct W {
+        v: toml::Value,
+    }
+    match toml::from_str::<W>(&format!("v = {text}")) {
+        Ok(w) => w.v,
+        Err(_) => toml::Value::String(text.to_string()),
+    }
+}
+
+fn apply_set(root: &mut toml::Table, kv: &str) -> Result<(), KeyError> {
+    let Some((key, value)) = kv.split_once('=') else {
+        return Err(KeyError::new(kv, "--set expects KEY=VALUE"));
+    };
+    let key = key.trim();
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(KeyError::new(key, "empty component in dotted key"));
+    }
+    let mut table = root;
+    for p in &parts[..parts.len() - 1] {
+        let entry = table.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(KeyError::new(key, format!("`{p}` is not a table"))),
+        };
+    }
+    table.insert(parts[parts.len() - 1].to_string(), parse_value(value.trim()));
+    Ok(())
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// Turns a toml deserialisation error into key + reason, with the line when known.
+fn toml_error(text: &str, e: &toml::de::Error) -> KeyError {
+    let msg = e.message().trim().to_string();
+    let key = match e.span() {
+        Some(span) => {
+            let line = line_of(text, span.start);
+            let line_text = text.lines().nth(line - 1).unwrap_or("").trim();
+            let k = line_text.split('=').next().unwrap_or("").trim().trim_matches(|c| c == '[' || c == ']');
+            if k.is_empty() {
+                format!("line {line}")
+            } else {
+                format!("line {line} ({k})")
+            }
+        }
+        None => "scenario".to_string(),
+    };
+    KeyError::new(key, msg)
+}
+
+impl Scenario {
+    /// Reads, overrides, deserialises and validates a scenario. Every problem found is in the
+    /// error.
+    pub fn load(path: &Path, ov: &Overrides) -> Result<Scenario, ScenarioError> {
+        let err = |errors: Vec<KeyError>| ScenarioError { file: path.to_path_buf(), errors };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err(vec![KeyError::new("file", format!("cannot read: {e}"))]))?;
+        Self::from_text(&text, path, ov)
+    }
+
+    /// As [`Scenario::load`], from text already read.
+    pub fn from_text(text: &str, path: &Path, ov: &Overrides) -> Result<Scenario, ScenarioError> {
+        let err = |errors: Vec<KeyError>| ScenarioError { file: path.to_path_buf(), errors };
+        let mut root: toml::Table = toml::from_str(text).map_err(|e| err(vec![toml_error(text, &e)]))?;
+        let mut errors = Vec::new();
+        for kv in &ov.set {
+            if let Err(e) = apply_set(&mut root, kv) {
+                errors.push(e);
+            }
+        }
+        if let Some(d) = ov.duration_s {
+            root.insert("duration_s".into(), toml::Value::Float(d));
+        }
+        if let Some(s) = ov.seed {
+            if s > i64::MAX as u64 {
+                errors.push(KeyError::new("seed", "must be at most 2^63-1 (TOML integers are signed)"));
+            } else {
+                root.insert("seed".into(), toml::Value::Integer(s as i64));
+            }
+        }
+        if !errors.is_empty() {
+            return Err(err(errors));
+        }
+        let source_toml = toml::to_string(&root).unwrap_or_else(|_| text.to_string());
+        let mut sc: Scenario = match toml::from_str(&source_toml) {
+            Ok(s) => s,
+            Err(e) => {
+                // Point into the user's file when the same error is there, else into the
+                // overridden text (the override caused it).
+                let mut ke = match toml::from_str::<Scenario>(text) {
+                    Err(e0) if e0.message() == e.message() => toml_error(text, &e0),
+                    _ => {
+                        let mut k = toml_error(&source_toml, &e);
+                        k.key = format!("{} (after --set)", k.key);
+                        k
+                    }
+                };
+                ke.reason = ke.reason.replace('\n', " ");
+                return Err(err(vec![ke]));
+            }
+        };
+        sc.source_toml = source_toml;
+        sc.path = path.to_path_buf();
+        if sc.name.is_empty() {
+            sc.name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+        }
+        let errors = sc.validate();
+        if errors.is_empty() {
+            Ok(sc)
+        } else {
+            Err(err(errors))
+        }
+    }
+
+    /// Every problem of an already deserialised scenario (each crate's own validation).
+    pub fn validate(&self) -> Vec<KeyError> {
+        let mut out = Vec::new();
+        if !(self.duration_s > 0.0 && self.duration_s.is_finite()) {
+            out.push(KeyError::new("duration_s", format!("must be a positive number of seconds, got {}", self.duration_s)));
+        } else if self.duration_s > 24.0 * 3600.0 {
+            out.push(KeyError::new("duration_s", "longer than a day; split the run"));
+        }
+        self.timing.validate(&mut out);
+        if let Err(e) = plant::Plant::new(&self.vehicle, self.seed) {
+            out.push(KeyError::new(prefixed("vehicle", &e.key), e.reason));
+        }
+        if let Err(e) = ecu::Ecu::new(&self.ecu) {
+            out.push(KeyError::new(prefixed("ecu", &e.key), e.reason));
+        }
+        if let Err(e) = driver::Driver::new(&self.driver, self.speed_m_s(), self.seed) {
+            out.push(KeyError::new(prefixed("driver", &e.key), e.reason));
+        }
+        if self.timing.period_us > 0 {
+            if let Err(es) = FaultSchedule::new(&self.faults, self.seed, self.timing.period_ns()) {
+                out.extend(es.into_iter().map(|e| KeyError::new(e.key, e.reason)));
+            }
+        }
+        out
+    }
+
+    /// Initial speed [m/s].
+    pub fn speed_m_s(&self) -> f64 {
+        self.vehicle.speed_kmh / 3.6
+    }
+
+    /// Number of cycles of the run (the prime cycle 0 included).
+    pub fn cycles(&self) -> u64 {
+        let n = (self.duration_s * 1e6 / self.timing.period_us as f64).round() as u64;
+        n + 1
+    }
+
+    /// The fault schedule (validated at load).
+    pub fn fault_schedule(&self) -> FaultSchedule {
+        FaultSchedule::new(&self.faults, self.seed, self.timing.period_ns())
+            .unwrap_or_else(|_| FaultSchedule::empty(self.timing.period_ns()))
+    }
+}
+
+/// Adds the section name unless the crate already did.
+fn prefixed(section: &str, key: &str) -> String {
+    if key.starts_with(&format!("{section}.")) || key == section {
+        key.to_string()
+    } else {
+        format!("{section}.{key}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_parses_scalars_and_falls_back_to_strings() {
+        let mut t = toml::Table::new();
+        apply_set(&mut t, "vehicle.speed_kmh=60").unwrap();
+        apply_set(&mut t, "vehicle.params=laden").unwrap();
+        apply_set(&mut t, "timing.mode=\"realtime\"").unwrap();
+        apply_set(&mut t, "a.b.c=true").unwrap();
+        assert_eq!(t["vehicle"]["speed_kmh"], toml::Value::Integer(60));
+        assert_eq!(t["vehicle"]["params"], toml::Value::String("laden".into()));
+        assert_eq!(t["timing"]["mode"], toml::Value::String("realtime".into()));
+        assert_eq!(t["a"]["b"]["c"], toml::Value::Boolean(true));
+        assert!(apply_set(&mut t, "vehicle.speed_kmh.x=1").is_err());
+        assert!(apply_set(&mut t, "novalue").is_err());
+    }
+
+    #[test]
+    fn syntax_errors_name_the_line() {
+        let e = Scenario::from_text("duration_s = 1\n[vehicle\nspeed_kmh = 3", Path::new("x.toml"), &Overrides::default())
+            .unwrap_err();
+        let s = e.to_string();
+        assert!(s.starts_with("x.toml: line 2"), "{s}");
+    }
+
+    #[test]
+    fn timing_section_rejects_unknown_keys_and_bad_values() {
+        let r: Result<TimingConfig, _> = toml::from_str("period_ms = 1");
+        assert!(r.is_err());
+        let t: TimingConfig = toml::from_str("period_us = 5\npriority = 0").unwrap();
+        let mut errs = Vec::new();
+        t.validate(&mut errs);
+        let keys: Vec<_> = errs.iter().map(|e| e.key.as_str()).collect();
+        assert_eq!(keys, ["timing.period_us", "timing.priority"]);
+    }
+}

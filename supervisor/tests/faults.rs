@@ -1,0 +1,524 @@
+//! Fault injection end to end: faults from a scenario's `[[faults]]` list, run through the real
+//! plant, ECU and driver in process, measured by `faults::FaultAnalyser` against the fault-free
+//! reference run of the same scenario. These protect the issue's "must show" items: a
+//! steering-angle sensor dropout in the lane change is detected within 3 cycles and the car
+//! stays on its path; a yaw-rate loss turns AFS off; every bus fault is found by the ECU's E2E
+//! checks; the same seed gives the same bits.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use supervisor::engine::{self, RunOptions};
+use supervisor::faults::{FaultAnalyser, FaultReport};
+use supervisor::output::SignalRow;
+use supervisor::scenario::{Mode, Overrides, Scenario};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn lane_change() -> PathBuf {
+    root().join("scenarios/lane-change.toml")
+}
+
+/// The lane change with `faults` (TOML `[[faults]]` tables) appended and `set` overrides.
+/// `set` may start with `driver=path-follow`: the closed-loop driver following a 3.5 m lane
+/// change instead of the paper's open-loop torque input (with an open-loop driver nobody
+/// steers back, so any change of heading grows into a large path difference by the end).
+fn scenario(faults: &str, set: &[&str]) -> Scenario {
+    let path = lane_change();
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    let mut set = set;
+    if set.first() == Some(&"driver=path-follow") {
+        let cut = text
+            .find("[driver]")
+            .expect("lane-change.toml has a [driver] table");
+        text.truncate(cut);
+        text.push_str("[driver]\nkind = \"path-follow\"\npath = \"single-lane-change\"\n");
+        set = &set[1..];
+    }
+    let text = text + "\n" + faults;
+    let ov = Overrides {
+        set: set.iter().map(|s| s.to_string()).collect(),
+        ..Default::default()
+    };
+    Scenario::from_text(&text, &path, &ov).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn signals(sc: &Scenario) -> Vec<SignalRow> {
+    let opts = RunOptions {
+        mode: Some(Mode::Inprocess),
+        keep_records: true,
+        quiet: true,
+        ..Default::default()
+    };
+    let o = engine::run(sc, &opts).unwrap();
+    assert!(o.abort_reason.is_none(), "{:?}", o.abort_reason);
+    o.records.iter().map(SignalRow::from_record).collect()
+}
+
+/// Runs the scenario with one fault and its fault-free reference; returns the fault's report
+/// and both signal traces.
+fn run_with_fault(fault: &str, set: &[&str]) -> (FaultReport, Vec<SignalRow>, Vec<SignalRow>) {
+    let reference: Arc<[SignalRow]> = signals(&scenario("", set)).into();
+    let sc = scenario(fault, set);
+    let run = signals(&sc);
+    let mut a = FaultAnalyser::new(sc.fault_schedule(), Some(Arc::clone(&reference)));
+    for r in &run {
+        a.observe(r);
+    }
+    let rep = a.reports().pop().unwrap();
+    (rep, run, reference.to_vec())
+}
+
+fn fault(kind: &str, target: &str, start_s: f64, duration_s: f64, extra: &str) -> String {
+    format!("[[faults]]\nkind = \"{kind}\"\ntarget = \"{target}\"\nstart_s = {start_s}\nduration_s = {duration_s}\n{extra}\n")
+}
+
+const INPROCESS: &[&str] = &["timing.mode=inprocess"];
+
+#[test]
+fn steering_angle_dropout_in_the_lane_change_is_detected_within_3_cycles_and_the_car_stays_on_path()
+{
+    let (r, run, reference) = run_with_fault(
+        &fault("sensor-dropout", "steer-wheel-angle", 1.5, 0.2, ""),
+        INPROCESS,
+    );
+    eprintln!("{r:#?}");
+    assert!(r.occurred);
+    let lat = r.detection_latency_cycles.expect("dropout not detected");
+    assert!(lat <= 3, "detected after {lat} cycles");
+    assert_ne!(r.reaction, "none");
+    // The car stays in its lane: with the paper's open-loop torque input nobody steers back,
+    // so the small heading change of the hold-and-ramp grows until the end of the run; 0.5 m
+    // keeps a 1.8 m wide car inside a 3.5 m lane. (With the closed-loop driver, see below, the
+    // deviation stays under 0.1 m.)
+    let dev = r.peak_lateral_deviation_m.unwrap();
+    assert!(dev < 0.5, "lateral deviation {dev} m");
+    // The manoeuvre really happened (otherwise "small deviation" would be trivial).
+    let max_y = reference.iter().map(|r| r.y.abs()).fold(0.0, f64::max);
+    assert!(
+        max_y > 1.0,
+        "the reference lane change moved only {max_y} m sideways"
+    );
+    assert_eq!(run.len(), reference.len());
+}
+
+#[test]
+fn yaw_rate_loss_switches_afs_off_and_the_driver_keeps_the_car_on_path() {
+    let set = ["driver=path-follow", "timing.mode=inprocess"];
+    let (r, run, reference) =
+        run_with_fault(&fault("sensor-dropout", "yaw-rate", 1.5, 1.0, ""), &set);
+    eprintln!("{r:#?}");
+    assert!(r.detection_latency_cycles.expect("not detected") <= 3);
+    assert_eq!(r.reaction, "degraded-no-afs");
+    // Degraded within the ECU's debounce (a few cycles), back to normal after the fault.
+    assert!(r.time_to_safe_s.unwrap() <= 0.010, "{:?}", r.time_to_safe_s);
+    assert!(r.recovery_s.is_some());
+    let max_y = reference.iter().map(|r| r.y).fold(0.0, f64::max);
+    assert!(
+        max_y > 3.0,
+        "the reference lane change reached only {max_y} m"
+    );
+    // AFS off: no AFS correction while the yaw rate is missing.
+    let window: Vec<&SignalRow> = run.iter().filter(|s| s.t > 1.51 && s.t < 2.49).collect();
+    assert!(
+        window.iter().all(|s| s.afs_correction == 0.0),
+        "AFS still active"
+    );
+    let dev = r.peak_lateral_deviation_m.unwrap();
+    assert!(dev < 0.3, "lateral deviation {dev} m");
+}
+
+#[test]
+fn every_sensor_bus_fault_is_found_by_the_ecu_e2e_checks() {
+    for (kind, extra) in [
+        ("message-loss", ""),
+        ("message-delay", "cycles = 3"),
+        ("message-repeat", ""),
+        ("sequence-corruption", ""),
+        ("checksum-corruption", ""),
+        ("bit-flip", "flips = 2"),
+    ] {
+        let sc = scenario(&fault(kind, "sensors", 2.0, 0.02, extra), INPROCESS);
+        let run = signals(&sc);
+        let mut a = FaultAnalyser::new(sc.fault_schedule(), None);
+        for r in &run {
+            a.observe(r);
+        }
+        let r = a.reports().pop().unwrap();
+        assert_eq!(
+            r.detected_by.as_deref(),
+            Some("ecu-monitor"),
+            "{kind}: {r:?}"
+        );
+        assert!(r.detection_latency_cycles.unwrap() <= 1, "{kind}: {r:?}");
+    }
+}
+
+#[test]
+fn same_seed_same_bits_with_random_faults() {
+    let faults = fault("sensor-noise", "yaw-rate", 1.0, 2.0, "sigma = 0.02")
+        + &fault("message-loss", "sensors", 1.0, 2.0, "probability = 0.2")
+        + &fault(
+            "bit-flip",
+            "actuators",
+            1.5,
+            1.0,
+            "probability = 0.1\nflips = 3",
+        );
+    let a = signals(&scenario(&faults, &["timing.mode=inprocess", "seed=5"]));
+    let b = signals(&scenario(&faults, &["timing.mode=inprocess", "seed=5"]));
+    let c = signals(&scenario(&faults, &["timing.mode=inprocess", "seed=6"]));
+    let bits = |v: &[SignalRow]| {
+        v.iter()
+            .flat_map(|r| r.to_array().map(f64::to_bits))
+            .collect::<Vec<u64>>()
+    };
+    assert_eq!(bits(&a), bits(&b));
+    assert_ne!(bits(&a), bits(&c), "another seed must give other faults");
+}
+
+#[test]
+fn steering_angle_dropout_with_the_closed_loop_driver_also_stays_on_path() {
+    let set = ["driver=path-follow", "timing.mode=inprocess"];
+    let (r, _, _) = run_with_fault(
+        &fault("sensor-dropout", "steer-wheel-angle", 1.5, 0.2, ""),
+        &set,
+    );
+    assert!(r.detection_latency_cycles.unwrap() <= 3);
+    assert!(r.peak_lateral_deviation_m.unwrap() < 0.10, "{r:?}");
+}
+
+#[test]
+fn summary_json_carries_the_measured_reaction() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = scenario(
+        &fault("sensor-dropout", "road-wheel-angle", 2.0, 0.1, ""),
+        INPROCESS,
+    );
+    let opts = RunOptions {
+        mode: Some(Mode::Inprocess),
+        run_dir: Some(dir.path().join("run")),
+        recorder: Some(supervisor::output::RecorderOptions::campaign()),
+        quiet: true,
+        ..Default::default()
+    };
+    engine::run(&sc, &opts).unwrap();
+    let text = std::fs::read_to_string(dir.path().join("run/summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let f = &v["faults"][0];
+    assert_eq!(f["kind"], "sensor-dropout");
+    assert_eq!(f["target"], "road-wheel-angle");
+    assert_eq!(f["start_s"], 2.0);
+    assert_eq!(f["end_s"], 2.1);
+    assert_eq!(f["detected_s"], 2.0, "{f}");
+    assert_eq!(f["reaction"], "safe-state", "{f}");
+}
+
+#[test]
+fn campaign_runs_every_variant_and_writes_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("small.toml");
+    std::fs::write(
+        &file,
+        format!(
+            r#"name = "small"
+base = "{}"
+set = ["duration_s=2.5", "timing.mode=inprocess"]
+[matrix]
+set = {{ "vehicle.params" = ["laden", "unladen"] }}
+[[matrix.faults]]
+kind = "sensor-dropout"
+target = ["steer-wheel-angle", "yaw-rate"]
+start_s = [1.0, 2.0]
+duration_s = 0.1
+detect_within_cycles = 3
+[[matrix.faults]]
+kind = "message-loss"
+target = "sensors"
+start_s = 1.5
+duration_s = 0.01
+detect_within_cycles = 3
+[[matrix.faults]]
+kind = "babbling"
+target = "sensors"
+start_s = 1.5
+duration_s = 0.01
+detect_within_cycles = 3
+[pass]
+max_lateral_deviation_m = 100.0
+"#,
+            lane_change().display()
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let opts = supervisor::campaign::CampaignOptions {
+        jobs: Some(2),
+        out: Some(out.clone()),
+        quiet: true,
+        ..Default::default()
+    };
+    let o = supervisor::campaign::run_campaign(&file, &opts).unwrap();
+    // 2 loads x (4 dropouts + 1 loss + 1 babbling) + 2 references.
+    assert_eq!(o.rows.len(), 14);
+    assert_eq!(o.rows.iter().filter(|r| r.kind == "none").count(), 2);
+    for r in o.rows.iter().filter(|r| r.kind != "none") {
+        assert_eq!(r.result, "ok", "{r:?}");
+        assert!(
+            r.peak_lateral_deviation_m.is_some(),
+            "compared with its reference: {r:?}"
+        );
+        if r.kind == "babbling" {
+            // identical copies do not reach a newest-only consumer: not detected, so it fails
+            assert!(!r.pass && r.fail_reason.contains("not detected"), "{r:?}");
+        } else {
+            assert!(r.pass, "{r:?}");
+            assert!(r.detection_latency_cycles.unwrap() <= 3);
+        }
+        assert!((r.duration_s - 2.5).abs() < 1e-9);
+    }
+    assert_eq!(o.failed(), 2);
+    let rows = supervisor::campaign::read_results(&out.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 14);
+    assert!(out.join("summary.png").metadata().unwrap().len() > 1000);
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("campaign.json")).unwrap()).unwrap();
+    assert_eq!(j["runs"], 14);
+    assert_eq!(j["failed"], 2);
+}
+
+#[test]
+fn bundled_campaign_has_at_least_100_valid_variants() {
+    let path = root().join("campaigns/lane-change-faults.toml");
+    let c = supervisor::campaign::load(&path).unwrap();
+    let v = supervisor::campaign::expand(&c).unwrap();
+    let faults = v.iter().filter(|x| !x.is_reference()).count();
+    assert!(faults >= 100, "{faults} variants");
+    // Every variant is a valid scenario (the same check `sbw campaign` makes before running).
+    let base = path.parent().unwrap().join(&c.base);
+    let text = std::fs::read_to_string(&base).unwrap();
+    let text = supervisor::campaign::replace_tables(&text, &c.replace).unwrap();
+    for x in &v {
+        let t = supervisor::campaign::variant_scenario_text(&text, x).unwrap();
+        let ov = Overrides {
+            set: x.set.clone(),
+            seed: x.seed,
+            ..Default::default()
+        };
+        Scenario::from_text(&t, &base, &ov).unwrap_or_else(|e| panic!("{}: {e}", x.label));
+    }
+}
+
+#[test]
+fn ecu_crash_in_lockstep_aborts_and_is_reported_as_detected_by_the_supervisor() {
+    let sc = scenario(
+        "[[faults]]\nkind = \"process-crash\"\ntarget = \"ecu\"\nstart_s = 1.0\n",
+        &[
+            "driver=path-follow",
+            "timing.mode=lockstep",
+            "duration_s=1.5",
+            "timing.cycle_timeout_s=0.5",
+        ],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RunOptions {
+        mode: Some(Mode::Lockstep),
+        run_dir: Some(dir.path().join("run")),
+        recorder: Some(supervisor::output::RecorderOptions::campaign()),
+        participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
+        quiet: true,
+        ..Default::default()
+    };
+    let o = engine::run(&sc, &opts).unwrap();
+    assert!(
+        o.abort_reason.is_some(),
+        "the run must abort (abort policy)"
+    );
+    let v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("run/summary.json")).unwrap(),
+    )
+    .unwrap();
+    let f = &v["faults"][0];
+    assert_eq!(f["detected_by"], "supervisor", "{f}");
+    assert_eq!(f["reaction"], "abort", "{f}");
+    assert!(f["detection_latency_cycles"].as_u64().unwrap() <= 3, "{f}");
+}
+
+/// Counts heap allocations of the current thread only (the harness runs other tests in
+/// parallel threads).
+mod alloc_count {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+    thread_local!(pub static COUNT: Cell<u64> = const { Cell::new(0) });
+    pub struct Counting;
+    // SAFETY: forwards to the system allocator; only counts.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+            let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+            // SAFETY: same layout contract as the caller's.
+            unsafe { System.alloc(l) }
+        }
+        unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+            // SAFETY: p came from System.alloc with l.
+            unsafe { System.dealloc(p, l) }
+        }
+    }
+}
+#[global_allocator]
+static ALLOC: alloc_count::Counting = alloc_count::Counting;
+
+#[test]
+fn fault_schedule_comm_layer_and_analyser_do_not_allocate_per_cycle() {
+    use bus_types::comm_faults::CommFaultLayer;
+    use bus_types::faults::Topic;
+    use bus_types::{ParticipantId, Sample, SensorFrame, Tick};
+    let sc = scenario(
+        &(fault("message-delay", "sensors", 0.1, 0.5, "cycles = 4")
+            + &fault(
+                "bit-flip",
+                "sensors",
+                0.2,
+                0.5,
+                "flips = 5\nprobability = 0.5",
+            )
+            + &fault("babbling", "sensors", 0.3, 0.5, "copies = 2")
+            + &fault("sequence-corruption", "sensors", 0.4, 0.1, "")
+            + &fault("sensor-noise", "yaw-rate", 0.0, 1.0, "sigma = 0.1")),
+        INPROCESS,
+    );
+    let schedule = sc.fault_schedule();
+    let reference: Arc<[SignalRow]> = (0..1000)
+        .map(|k| SignalRow {
+            cycle: k as f64,
+            ..Default::default()
+        })
+        .collect();
+    let mut analyser = FaultAnalyser::new(schedule.clone(), Some(reference));
+    let mut layer = CommFaultLayer::<SensorFrame>::new();
+    let before = alloc_count::COUNT.with(|c| c.get());
+    let mut delivered = 0usize;
+    for k in 0..1000u64 {
+        let mut tick = Tick::step(k, 1_000_000);
+        let _ = schedule.fill_tick(&mut tick);
+        let mut s = Sample::new(SensorFrame::default());
+        s.seal(ParticipantId::Plant, k, k, 0);
+        delivered += layer.apply(&tick, Topic::Sensors, Some(&s)).len();
+        analyser.observe(&SignalRow {
+            cycle: k as f64,
+            ecu_state: 1.0,
+            ..Default::default()
+        });
+    }
+    let after = alloc_count::COUNT.with(|c| c.get());
+    assert_eq!(after - before, 0, "allocations in the per-cycle path");
+    assert!(delivered > 1000, "babbling delivered extra copies");
+}
+
+/// Throughput of the bundled campaign (a measurement, not a check: run it with
+/// `cargo test --release -p supervisor --test faults bundled_campaign_throughput -- --ignored --nocapture`).
+#[test]
+#[ignore = "measurement; run in release"]
+fn bundled_campaign_throughput() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = supervisor::campaign::CampaignOptions {
+        out: Some(dir.path().join("out")),
+        quiet: true,
+        ..Default::default()
+    };
+    let o = supervisor::campaign::run_campaign(
+        &root().join("campaigns/lane-change-faults.toml"),
+        &opts,
+    )
+    .unwrap();
+    let failed: Vec<String> = o
+        .rows
+        .iter()
+        .filter(|r| !r.pass)
+        .map(|r| format!("{}: {}", r.variant, r.fail_reason))
+        .collect();
+    println!(
+        "{} runs, {} failed, {:.1} s simulated in {:.3} s wall = {:.0}x real time\n{}",
+        o.rows.len(),
+        o.failed(),
+        o.simulated_s,
+        o.wall_s,
+        o.real_time_factor(),
+        failed.join("\n")
+    );
+    std::fs::copy(
+        dir.path().join("out/results.csv"),
+        "/tmp/lane-change-faults-results.csv",
+    )
+    .ok();
+    std::fs::copy(
+        dir.path().join("out/summary.png"),
+        "/tmp/lane-change-faults-summary.png",
+    )
+    .ok();
+}
+
+/// Cost of the faults machinery per cycle (a measurement: run in release with `--ignored
+/// --nocapture`): schedule, the three comm-fault layers of the plant, and the analyser.
+#[test]
+#[ignore = "measurement; run in release"]
+fn per_cycle_fault_overhead() {
+    use bus_types::comm_faults::CommFaultLayer;
+    use bus_types::faults::Topic;
+    use bus_types::{ActuatorCommand, DriverCommand, ParticipantId, Sample, SensorFrame, Tick};
+    let sc = scenario(
+        &(fault("sensor-dropout", "yaw-rate", 0.5, 100.0, "")
+            + &fault("message-loss", "sensors", 1.0, 100.0, "probability = 0.1")),
+        INPROCESS,
+    );
+    let schedule = sc.fault_schedule();
+    let n = 1_000_000u64;
+    let reference: Arc<[SignalRow]> = (0..n)
+        .map(|k| SignalRow {
+            cycle: k as f64,
+            x: k as f64 * 0.03,
+            ..Default::default()
+        })
+        .collect();
+    let mut analyser = FaultAnalyser::new(schedule.clone(), Some(reference));
+    let (mut ls, mut la, mut ld) = (
+        CommFaultLayer::<SensorFrame>::new(),
+        CommFaultLayer::<ActuatorCommand>::new(),
+        CommFaultLayer::<DriverCommand>::new(),
+    );
+    let mut s = Sample::new(SensorFrame::default());
+    let mut a = Sample::new(ActuatorCommand::default());
+    let mut d = Sample::new(DriverCommand::default());
+    let mut delivered = 0usize;
+    let t0 = std::time::Instant::now();
+    for k in 0..n {
+        let mut tick = Tick::step(k, 1_000_000);
+        let _ = schedule.fill_tick(&mut tick);
+        s.seal(ParticipantId::Plant, k, k, 0);
+        a.seal(ParticipantId::Ecu, k, k, 0);
+        d.seal(ParticipantId::Driver, k, k, 0);
+        delivered += ls.apply(&tick, Topic::Sensors, Some(&s)).len();
+        delivered += la.apply(&tick, Topic::Actuators, Some(&a)).len();
+        delivered += ld.apply(&tick, Topic::Driver, Some(&d)).len();
+    }
+    let t1 = std::time::Instant::now();
+    for k in 0..n {
+        analyser.observe(&SignalRow {
+            cycle: k as f64,
+            x: k as f64 * 0.03,
+            ecu_state: 1.0,
+            ..Default::default()
+        });
+    }
+    let t2 = std::time::Instant::now();
+    println!(
+        "schedule + 3 comm layers (incl. 3 seals): {:.3} us/cycle; analyser: {:.3} us/cycle ({delivered} delivered)",
+        (t1 - t0).as_secs_f64() * 1e6 / n as f64,
+        (t2 - t1).as_secs_f64() * 1e6 / n as f64
+    );
+    assert!(analyser.reports().len() == 2);
+}

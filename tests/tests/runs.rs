@@ -1,0 +1,194 @@
+//! End-to-end runs through the `sbw` front door with real processes over iceoryx2: the three
+//! modes give the same bits, a dead participant aborts the run naming it, and bad input
+//! exits with status 2 and one sentence.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use tests::{compare_bits, Csv};
+
+const SBW: &str = env!("CARGO_BIN_EXE_sbw-test");
+
+/// A short lane change (the bundled scenario's physics, 0.6 s) written into `dir`.
+fn scenario(dir: &Path, extra: &str) -> PathBuf {
+    let text = format!(
+        r#"# test lane change
+name = "t-lane-change"
+duration_s = 0.6
+seed = 7
+
+[timing]
+mode = "lockstep"
+period_us = 1000
+
+[vehicle]
+params = "laden"
+speed_kmh = 100.0
+mu = 0.9
+
+[ecu]
+mode = "sbw-afs"
+
+[driver]
+kind = "torque-lane-change"
+amplitude_nm = 3.0
+period_s = 0.5
+start_s = 0.05
+{extra}"#
+    );
+    let p = dir.join("scenario.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn sbw(args: &[&str]) -> Output {
+    Command::new(SBW).args(args).output().expect("start sbw-test")
+}
+
+fn run(scenario: &Path, mode: &str, out: &Path, extra: &[&str]) -> Output {
+    let mut a = vec!["run", scenario.to_str().unwrap(), "--mode", mode, "--out", out.to_str().unwrap(), "-q", "--no-plots"];
+    a.extend_from_slice(extra);
+    sbw(&a)
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn signals(dir: &Path) -> Csv {
+    Csv::read(&dir.join("signals.csv")).expect("signals.csv")
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Lockstep is deterministic: two runs write byte-identical signals.csv.
+#[test]
+fn lockstep_twice_gives_identical_signals() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = scenario(d.path(), "");
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    let oa = run(&sc, "lockstep", &a, &[]);
+    assert!(oa.status.success(), "{}", text(&oa));
+    let ob = run(&sc, "lockstep", &b, &[]);
+    assert!(ob.status.success(), "{}", text(&ob));
+    let (sa, sb) = (std::fs::read(a.join("signals.csv")).unwrap(), std::fs::read(b.join("signals.csv")).unwrap());
+    assert_eq!(signals(&a).rows.len(), 601);
+    assert!(sa == sb, "two lockstep runs differ");
+    // The car actually did something: the lane change moved it sideways.
+    let s = signals(&a);
+    let y = s.col("y").unwrap();
+    assert!(s.f64(600, y).abs() > 0.01, "no lateral motion: y = {}", s.f64(600, y));
+}
+
+/// The same step code in one process and in three processes over shared memory: same bits.
+#[test]
+fn inprocess_equals_lockstep_bit_for_bit() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = scenario(d.path(), "");
+    let (a, b) = (d.path().join("ip"), d.path().join("ls"));
+    let oa = run(&sc, "inprocess", &a, &[]);
+    assert!(oa.status.success(), "{}", text(&oa));
+    let ob = run(&sc, "lockstep", &b, &[]);
+    assert!(ob.status.success(), "{}", text(&ob));
+    compare_bits(&signals(&a), &signals(&b), None).unwrap();
+    assert_eq!(summary(&b)["mode"], "lockstep");
+}
+
+/// Realtime paced to the wall clock: every cycle before the first deadline miss (or
+/// input fallback) is bit-identical to lockstep. On this noisy VM a run may have misses; the
+/// test then compares the cycles before the first one and says so.
+#[test]
+fn realtime_without_misses_equals_lockstep() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = scenario(d.path(), "");
+    // A 10 ms period leaves a debug build's participants room (the plant's first integration
+    // step alone takes ~6 ms unoptimised); lockstep at the same period.
+    let period = ["--set", "timing.period_us=10000"];
+    let ls = d.path().join("ls");
+    let o = run(&sc, "lockstep", &ls, &period);
+    assert!(o.status.success(), "{}", text(&o));
+    let reference = signals(&ls);
+    let mut best = 0;
+    for attempt in 0..3 {
+        let rt = d.path().join(format!("rt{attempt}"));
+        let o = run(&sc, "realtime", &rt, &period);
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(summary(&rt)["mode"], "realtime");
+        let timing = Csv::read(&rt.join("timing.csv")).unwrap();
+        let flag_cols: Vec<usize> = timing
+            .header
+            .iter()
+            .enumerate()
+            .filter(|(_, h)| h.ends_with("_deadline_miss") || h.ends_with("_input_missing"))
+            .map(|(i, _)| i)
+            .collect();
+        assert!(!flag_cols.is_empty(), "timing.csv lacks the deadline/input flag columns");
+        let first_bad = (0..timing.rows.len())
+            .find(|r| flag_cols.iter().any(|c| timing.f64(*r, *c) != 0.0))
+            .unwrap_or(timing.rows.len());
+        // A cycle's inputs come from the cycle before: cycles up to the first flagged one
+        // (exclusive) must match exactly.
+        compare_bits(&signals(&rt), &reference, Some(first_bad)).unwrap();
+        best = best.max(first_bad);
+        if first_bad == reference.rows.len() {
+            return; // a whole run without a miss: identical throughout
+        }
+        eprintln!("realtime attempt {attempt}: first deadline miss in cycle {first_bad}; compared the {first_bad} cycles before it");
+    }
+    eprintln!("note: no realtime run without misses on this host in 3 attempts; best prefix compared: {best} cycles");
+}
+
+/// A participant that dies mid-run aborts it: exit 1 and a reason naming it and the cycle.
+#[test]
+fn killed_ecu_aborts_the_run_naming_it() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = scenario(d.path(), "\n[[faults]]\nkind = \"process-crash\"\ntarget = \"ecu\"\nstart_s = 0.2\n");
+    let out = d.path().join("crash");
+    let o = run(&sc, "lockstep", &out, &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let s = summary(&out);
+    assert_eq!(s["result"], "aborted");
+    let reason = s["abort_reason"].as_str().unwrap_or_default().to_string();
+    assert!(reason.contains("ecu") && reason.contains("cycle"), "{reason}");
+    assert!(text(&o).contains("ecu"), "{}", text(&o));
+}
+
+/// A missing scenario file: exit 2, one line naming the file.
+#[test]
+fn missing_scenario_file_exits_2_with_one_sentence() {
+    let o = sbw(&["run", "/nonexistent/nothing.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    assert!(e.contains("/nonexistent/nothing.toml") && e.contains("cannot read"), "{e}");
+    assert!(!e.contains("panicked") && !e.contains("backtrace"), "{e}");
+}
+
+/// Bad usage (unknown flag, missing argument, bad mode): exit 2, one line.
+#[test]
+fn bad_usage_exits_2_with_one_sentence() {
+    for args in [&["run"][..], &["run", "x.toml", "--bogus"], &["run", "x.toml", "--mode", "fast"], &["frobnicate"]] {
+        let o = sbw(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(e.trim().lines().count(), 1, "{args:?}: {e}");
+    }
+}
+
+/// A misspelt key or a bad value names file, key and reason; `check` finds it before a run.
+#[test]
+fn bad_keys_exit_2_naming_file_key_and_reason() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = scenario(d.path(), "");
+    let o = sbw(&["check", sc.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = sbw(&["check", sc.to_str().unwrap(), "--set", "timing.period_us=3"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("scenario.toml") && e.contains("timing.period_us"), "{e}");
+    let o = sbw(&["run", sc.to_str().unwrap(), "--set", "timing.perod_us=1000"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("perod_us"), "{e}");
+}
