@@ -9,7 +9,7 @@
 //! 1. [`monitor`]: E2E check of the sample's stamp and plausibility of each signal.
 //! 2. [`state`]: the degradation state machine picks Normal / DegradedNoAfs / HoldAndRamp /
 //!    SafeState (or Init / Passive).
-//! 3. [`reference`]: the steering-feel reference angle delta_sd (eq 69, driven by the measured
+//! 3. [`reference`](mod@reference): the steering-feel reference angle delta_sd (eq 69, driven by the measured
 //!    column torque and aligning torque) and the yaw-rate reference gamma_d (eq 63-64).
 //! 4. [`observer`]: the lateral-velocity estimate the AFS needs.
 //! 5. [`afs`]: the sliding-mode yaw controller gives the road-wheel command
