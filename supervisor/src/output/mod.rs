@@ -17,15 +17,20 @@
 //!
 //! `summary.json` has the keys of interface.md plus `criteria` (every stated criterion with
 //! `value`, `limit`, `bound`, `passed`, `measured`), `timing_label`, `duration_s`, `recorder`
-//! (`recorded_cycles`, `dropped_records`), `sbw_version` and the engine's `extra` keys.
+//! (`recorded_cycles`, `dropped_records`, `in_memory_stride`), `sbw_version` and the engine's
+//! `extra` keys.
 //! A failed criterion turns `result` into `aborted` and names itself in `abort_reason`.
 //!
 //! The engine calls [`Recorder::record`] once per cycle. That call only copies the
-//! [`CycleRecord`] into a bounded channel (`try_send`: it never blocks, never allocates, never
-//! formats) and bumps a few atomics for the [`Progress`] line; formatting and file I/O happen
-//! on a writer thread. The writer writes each batch of rows with one `write` call and flushes
-//! the MCAP chunk every [`MCAP_FLUSH_CYCLES`] cycles, so a crash of the supervisor loses at
-//! most the records still in the channel, never half a row.
+//! [`CycleRecord`] into a preallocated bounded channel and bumps a few atomics for the
+//! [`Progress`] line: no formatting, no allocation, and in real-time mode no blocking
+//! (`try_send`; a full channel drops the record and counts it in the summary). Lockstep and
+//! in-process runs, which have no wall clock to keep up with, wait for the writer instead
+//! ([`RecorderOptions::backpressure`]). Formatting and file I/O happen on a writer thread
+//! (SCHED_OTHER even when spawned from a real-time thread). It writes each batch of rows with
+//! one `write` call and closes the MCAP chunk every [`MCAP_FLUSH_CYCLES`] cycles and whenever
+//! it goes idle, so a crash of the supervisor loses at most the records still in the channel
+//! and the open chunk, never half a CSV row.
 //!
 //! ```no_run
 //! use supervisor::output::{Recorder, RunMeta, SummaryInputs};

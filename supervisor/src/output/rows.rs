@@ -230,7 +230,7 @@ pub const TIMING_PARTICIPANTS: [&str; 3] = ["driver", "plant", "ecu"];
 impl TimingRow {
     /// The row of one cycle.
     pub fn from_record(r: &CycleRecord) -> Self {
-        let us = |ns: u64| ns as f64 * 1e-3;
+        let us = |ns: u64| ns as f64 / 1000.0; // division: 12345 ns prints as 12.345
         let flag = |i: usize, f: TimingFlag| ((r.timing[i].flags & f.code()) != 0) as u8 as f64;
         let d = &r.timing[DRIVER];
         let p = &r.timing[PLANT];

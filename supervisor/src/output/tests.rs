@@ -202,12 +202,20 @@ fn signals_csv_has_the_contract_columns_and_round_trips_every_bit() {
     assert_eq!(timing[100].plant_deadline_miss, 0.0);
     assert_eq!(
         timing[5].plant_wake_latency_us,
-        (20_000.0 + 5000.0 + 333.0) * 1e-3
+        (20_000.0 + 5000.0 + 333.0) / 1000.0
     );
     assert_eq!(timing[5].e2e_latency_us, 45.0);
+    // Integer nanoseconds print as exact decimal microseconds (no 25.333000000000002).
+    let text = std::fs::read_to_string(dir.path().join("timing.csv")).unwrap();
+    let line6: Vec<&str> = text.lines().nth(6).unwrap().split(',').collect();
+    let col = TimingRow::COLUMNS
+        .iter()
+        .position(|c| *c == "plant_wake_latency_us")
+        .unwrap();
+    assert_eq!(line6[col], "25.333");
     assert_eq!(
         timing[5].host_wake_latency_us,
-        (18_000.0 + 5.0 * 700.0) * 1e-3
+        (18_000.0 + 5.0 * 700.0) / 1000.0
     );
 }
 
@@ -1099,5 +1107,35 @@ fn a_run_too_long_for_memory_is_measured_by_streaming_the_files() {
     assert_eq!(
         read_signals_csv_every(&long.path().join("signals.csv"), 7).unwrap()[3],
         a.signals[21]
+    );
+}
+
+#[test]
+fn a_run_aborted_before_its_first_cycle_still_leaves_a_summary_and_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = Recorder::start_with(
+        dir.path(),
+        &meta("x", "realtime", "[criteria]\nmax_abs_ay_m_s2 = 1.0\n"),
+        quiet(RecorderOptions::default()),
+    )
+    .unwrap();
+    let data = rec
+        .finish(SummaryInputs {
+            result: "aborted".into(),
+            abort_reason: Some("sbw-ecu did not start".into()),
+            ..Default::default()
+        })
+        .unwrap();
+    assert_eq!(data.result, "aborted");
+    assert!(data.summary["metrics"]["max_abs_ay"].is_null());
+    assert_eq!(data.summary["criteria"]["max_abs_ay_m_s2"]["passed"], false);
+    assert!(dir.path().join("summary.json").is_file());
+    let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+    assert!(html.contains("sbw-ecu did not start"));
+    assert_eq!(
+        read_signals_csv(&dir.path().join("signals.csv"))
+            .unwrap()
+            .len(),
+        0
     );
 }
