@@ -460,37 +460,32 @@ pub fn wait_until(
 /// /tmp/iceoryx2 (what a killed process leaves behind, and iceoryx2's per-prefix management
 /// segment). Only call it when no process of the run is alive. Returns how many were removed.
 pub fn remove_prefix_files(prefix: &RunPrefix) -> usize {
-    fn sweep(dir: &std::path::Path, prefix: &str, depth: u32, n: &mut usize) {
-        let Ok(rd) = std::fs::read_dir(dir) else {
-            return;
-        };
+    remove_files_matching(|name| name.starts_with(prefix.as_str()))
+}
+
+/// Removes every file and directory in /dev/shm and under /tmp/iceoryx2 whose name `matches`
+/// (see [`remove_prefix_files`]). Returns how many were removed.
+pub fn remove_files_matching(matches: impl Fn(&str) -> bool) -> usize {
+    fn sweep(dir: &std::path::Path, matches: &dyn Fn(&str) -> bool, depth: u32, n: &mut usize) {
+        let Ok(rd) = std::fs::read_dir(dir) else { return };
         for e in rd.flatten() {
             let p = e.path();
             let name = e.file_name();
             let name = name.to_string_lossy();
             let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
-            if name.starts_with(prefix) {
-                let r = if is_dir {
-                    std::fs::remove_dir_all(&p)
-                } else {
-                    std::fs::remove_file(&p)
-                };
+            if matches(&name) {
+                let r = if is_dir { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
                 if r.is_ok() {
                     *n += 1;
                 }
             } else if is_dir && depth > 0 {
-                sweep(&p, prefix, depth - 1, n);
+                sweep(&p, matches, depth - 1, n);
             }
         }
     }
     let mut n = 0;
-    sweep(std::path::Path::new("/dev/shm"), prefix.as_str(), 0, &mut n);
-    sweep(
-        std::path::Path::new("/tmp/iceoryx2"),
-        prefix.as_str(),
-        3,
-        &mut n,
-    );
+    sweep(std::path::Path::new("/dev/shm"), &matches, 0, &mut n);
+    sweep(std::path::Path::new("/tmp/iceoryx2"), &matches, 3, &mut n);
     n
 }
 

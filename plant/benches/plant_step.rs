@@ -13,7 +13,7 @@ fn bench(c: &mut Criterion) {
         let act = ActuatorCommand { sw_motor_voltage_v: -0.5, fw_motor_voltage_v: 2.0, ..Default::default() };
         let mut k = 0u64;
         // Into a turn first, so the tyres work off zero slip.
-        for _ in 0..500 {
+        for _ in 0..1000 {
             plant.step(&Tick::step(k, 1_000_000), &drv, &act);
             k += 1;
         }
@@ -21,8 +21,10 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 k += 1;
                 // Stay in a bounded manoeuvre however many iterations criterion runs.
-                let d = DriverCommand { driver_torque_nm: if (k / 2000) % 2 == 0 { 1.5 } else { -1.5 }, ..drv };
-                let out = plant.step(black_box(&Tick::step(k, 1_000_000)), black_box(&d), black_box(&act));
+                let sign = if (k / 2000) % 2 == 0 { 1.0 } else { -1.0 };
+                let d = DriverCommand { driver_torque_nm: 1.5 * sign, ..drv };
+                let a = ActuatorCommand { fw_motor_voltage_v: 2.0 * sign, ..act };
+                let out = plant.step(black_box(&Tick::step(k, 1_000_000)), black_box(&d), black_box(&a));
                 assert_eq!(out.truth.status, 0);
                 out
             })

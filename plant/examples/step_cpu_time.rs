@@ -15,9 +15,11 @@ fn main() {
     let start = std::time::Instant::now();
     let mut acc = 0.0;
     for k in 0..n {
-        let td = if (k / 2000) % 2 == 0 { 1.5 } else { -1.5 };
-        let d = DriverCommand { driver_torque_nm: td, speed_target_m_s: 100.0 / 3.6, ..Default::default() };
-        let out = plant.step(&Tick::step(k, 1_000_000), std::hint::black_box(&d), &act);
+        let sign = if (k / 2000) % 2 == 0 { 1.0 } else { -1.0 };
+        let d = DriverCommand { driver_torque_nm: 1.5 * sign, speed_target_m_s: 100.0 / 3.6, ..Default::default() };
+        let a = ActuatorCommand { fw_motor_voltage_v: 2.0 * sign, ..act };
+        let out = plant.step(&Tick::step(k, 1_000_000), std::hint::black_box(&d), &a);
+        assert_eq!(out.truth.status, 0, "the manoeuvre must stay valid (cycle {k})");
         acc += out.truth.yaw_rate_rad_s;
     }
     let wall = start.elapsed().as_secs_f64();

@@ -99,6 +99,16 @@ pub fn sin(x: f64) -> f64 {
     }
 }
 
+/// Cosine [-] as `sin(pi/2 - |x|)`, same accuracy, for |x| <= 3 pi/2; the standard library outside.
+#[inline(always)]
+pub fn cos(x: f64) -> f64 {
+    let a = x.abs();
+    if !(a <= 1.5 * core::f64::consts::PI) {
+        return x.cos();
+    }
+    sin(core::f64::consts::FRAC_PI_2 - a)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -130,6 +140,12 @@ mod tests {
         }
         assert!(worst < 1e-15, "sin error {worst}");
         assert!(sin(f64::NAN).is_nan());
+        let mut worst_cos = 0.0_f64;
+        for i in -600_000..=600_000 {
+            let x = i as f64 * 1e-5; // -6 .. 6
+            worst_cos = worst_cos.max((cos(x) - x.cos()).abs());
+        }
+        assert!(worst_cos < 1e-15, "cos error {worst_cos}");
         assert_eq!(sin(-1.25), -sin(1.25));
     }
 }

@@ -174,7 +174,7 @@ const STATE_LIMITS: [f64; 27] = [
 /// Dynamic state that a failed step rolls back to.
 #[derive(Debug, Clone, Copy)]
 struct Snapshot {
-    vehicle: Vehicle,
+    vehicle: vehicle::VehicleSnapshot,
     sw: SVector<f64, 5>,
     fw: SVector<f64, 7>,
     col: Vector2<f64>,
@@ -447,7 +447,7 @@ impl Plant {
                 self.rediscretise(dt);
             }
             let snap = Snapshot {
-                vehicle: self.vehicle,
+                vehicle: self.vehicle.snapshot(),
                 sw: self.sw.x,
                 fw: self.fw.x,
                 col: self.col_x,
@@ -457,7 +457,7 @@ impl Plant {
             if let Some((status, i)) = self.health() {
                 self.status = status;
                 self.bad_index = i as u32;
-                self.vehicle = snap.vehicle;
+                self.vehicle.restore(&snap.vehicle);
                 self.sw.x = snap.sw;
                 self.fw.x = snap.fw;
                 self.col_x = snap.col;

@@ -230,7 +230,7 @@ impl Tyre {
         let ey_neg = (ey_base * (1.0 + ey_cam)).min(1.0);
         let ky = c.pky1
             * c.fnomin_n
-            * (2.0 * (fz / (c.pky2 * c.fnomin_n * s.lfzo)).atan()).sin()
+            * fastmath::sin(2.0 * fastmath::atan(fz / (c.pky2 * c.fnomin_n * s.lfzo)))
             * (1.0 - c.pky3 * gy.abs())
             * s.lfzo
             * s.lky;
@@ -348,14 +348,10 @@ impl LoadedTyre {
             return 0.0;
         }
         let (alpha, fy) = if self.mirrored { (-alpha_rad, -fy_n) } else { (alpha_rad, fy_n) };
-        let cos_a = alpha.cos();
-        let at = alpha + self.sht;
-        let bat = self.bt * at;
-        let et = (self.et0 * (1.0 + self.et_k * FRAC_2_PI * (self.bt * self.ct * at).atan())).min(1.0);
-        let trail = self.dt * (self.ct * (bat - et * (bat - bat.atan())).atan()).cos() * cos_a;
+        let trail = self.pneumatic_trail_m(alpha);
         let ar = alpha + self.shf;
         let u = self.br * ar;
-        let mzr = self.dr / (1.0 + u * u).sqrt() * cos_a; // cos(atan(u))
+        let mzr = self.dr / (1.0 + u * u).sqrt() * fastmath::cos(alpha); // cos(atan(u)) = 1/sqrt(1 + u^2)
         let mz = -trail * fy + mzr;
         if self.mirrored {
             -mz
@@ -364,16 +360,16 @@ impl LoadedTyre {
         }
     }
 
-    /// Pneumatic trail [m] at slip angle `alpha_rad` (for reporting and tests).
+    /// Pneumatic trail [m] at slip angle `alpha_rad` of the data set's own side (the value is
+    /// the same for a mirrored tyre at the mirrored angle).
     pub fn pneumatic_trail_m(&self, alpha_rad: f64) -> f64 {
         if self.zero {
             return 0.0;
         }
-        let alpha = if self.mirrored { -alpha_rad } else { alpha_rad };
-        let at = alpha + self.sht;
+        let at = alpha_rad + self.sht;
         let bat = self.bt * at;
-        let et = (self.et0 * (1.0 + self.et_k * FRAC_2_PI * (self.bt * self.ct * at).atan())).min(1.0);
-        self.dt * (self.ct * (bat - et * (bat - bat.atan())).atan()).cos() * alpha.cos()
+        let et = (self.et0 * (1.0 + self.et_k * FRAC_2_PI * fastmath::atan(self.bt * self.ct * at))).min(1.0);
+        self.dt * fastmath::cos(self.ct * fastmath::atan(bat - et * (bat - fastmath::atan(bat)))) * fastmath::cos(alpha_rad)
     }
 }
 

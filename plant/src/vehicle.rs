@@ -333,6 +333,20 @@ impl Vehicle {
         self.forces = f;
     }
 
+    /// The dynamic state, enough to restore this instant exactly with [`Vehicle::restore`].
+    pub fn snapshot(&self) -> VehicleSnapshot {
+        VehicleSnapshot { x: self.x, accel_hold_m_s2: self.accel_hold_m_s2, delta_rad: self.fsal.1, drive_nm: self.fsal.2 }
+    }
+
+    /// Returns to a [`Vehicle::snapshot`]: same state, loads and outputs (all recomputed
+    /// deterministically from it).
+    pub fn restore(&mut self, s: &VehicleSnapshot) {
+        self.x = s.x;
+        self.accel_hold_m_s2 = s.accel_hold_m_s2;
+        self.update_loads();
+        self.finish_step(s.delta_rad, s.drive_nm);
+    }
+
     /// Sets the state (tests, restoring a snapshot) and re-evaluates the outputs.
     pub fn set_state(&mut self, x: State, accel_hold_m_s2: (f64, f64), delta_rad: f64) {
         self.x = x;
@@ -350,6 +364,15 @@ impl Vehicle {
     pub fn mechanical_trail_m(&self) -> f64 {
         self.mechanical_trail_m
     }
+}
+
+/// What [`Vehicle::restore`] needs (small, so the plant can take one every step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleSnapshot {
+    x: State,
+    accel_hold_m_s2: (f64, f64),
+    delta_rad: f64,
+    drive_nm: f64,
 }
 
 /// PI speed controller on the total front drive torque (physics.md V8), discrete at the cycle.

@@ -16,20 +16,38 @@ use supervisor::scenario::{Mode, Overrides, Scenario};
 
 fn lane_change(duration_s: f64) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/lane-change.toml");
-    Scenario::load(&path, &Overrides { duration_s: Some(duration_s), ..Default::default() }).expect("scenarios/lane-change.toml")
+    Scenario::load(
+        &path,
+        &Overrides {
+            duration_s: Some(duration_s),
+            ..Default::default()
+        },
+    )
+    .expect("scenarios/lane-change.toml")
 }
 
 fn inprocess(c: &mut Criterion) {
     let sc = lane_change(10.0);
-    let opts = RunOptions { mode: Some(Mode::Inprocess), quiet: true, ..Default::default() };
+    let opts = RunOptions {
+        mode: Some(Mode::Inprocess),
+        quiet: true,
+        ..Default::default()
+    };
     let mut g = c.benchmark_group("inprocess");
     g.sample_size(10);
-    g.bench_function("lane_change_10s", |b| b.iter(|| engine::run(&sc, &opts).unwrap()));
+    g.bench_function("lane_change_10s", |b| {
+        b.iter(|| engine::run(&sc, &opts).unwrap())
+    });
     g.finish();
     let t = Instant::now();
     let o = engine::run(&sc, &opts).unwrap();
     let wall = t.elapsed().as_secs_f64();
-    println!("inprocess: 10 s simulated in {:.4} s = {:.0}x real time ({} cycles)", wall, 10.0 / wall, o.cycles);
+    println!(
+        "inprocess: 10 s simulated in {:.4} s = {:.0}x real time ({} cycles)",
+        wall,
+        10.0 / wall,
+        o.cycles
+    );
 }
 
 fn lockstep(c: &mut Criterion) {
@@ -43,7 +61,9 @@ fn lockstep(c: &mut Criterion) {
     let mut g = c.benchmark_group("lockstep");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(20));
-    g.bench_function("lane_change_2s_whole_run", |b| b.iter(|| engine::run(&sc, &opts).unwrap()));
+    g.bench_function("lane_change_2s_whole_run", |b| {
+        b.iter(|| engine::run(&sc, &opts).unwrap())
+    });
     g.finish();
     let o = engine::run(&sc, &opts).unwrap();
     println!(
@@ -61,18 +81,29 @@ fn handoff(c: &mut Criterion) {
         let p2 = prefix.clone();
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let s2 = stop.clone();
-        let policy = WaitPolicy { spin_ns, slice_ns: 20_000_000 };
+        let policy = WaitPolicy {
+            spin_ns,
+            slice_ns: 20_000_000,
+        };
         let echo = std::thread::spawn(move || {
             let bus = Bus::new(&p2, "echo").unwrap();
             let mut sub = bus.subscriber::<TimingRecord>(Service::Tick).unwrap();
             let w = bus.waker(Service::Tick).unwrap();
-            let mut publ = bus.publisher::<TimingRecord>(Service::Timing, true).unwrap();
+            let mut publ = bus
+                .publisher::<TimingRecord>(Service::Timing, true)
+                .unwrap();
             let mut last = 0;
             while !s2.load(std::sync::atomic::Ordering::Relaxed) {
-                let out = wait_until(&w, policy, monotonic_ns() + 50_000_000, || {
-                    sub.poll();
-                    sub.arrivals() > last
-                }, || true);
+                let out = wait_until(
+                    &w,
+                    policy,
+                    monotonic_ns() + 50_000_000,
+                    || {
+                        sub.poll();
+                        sub.arrivals() > last
+                    },
+                    || true,
+                );
                 if out == WaitOutcome::Ready {
                     last = sub.arrivals();
                     let mut s = *sub.newest().map(|a| &a.sample).unwrap();
@@ -89,27 +120,41 @@ fn handoff(c: &mut Criterion) {
         let mut k = 0u64;
         let mut rtt = |k: &mut u64| {
             *k += 1;
-            let mut s = Sample::new(TimingRecord { cycle: *k, ..Default::default() });
+            let mut s = Sample::new(TimingRecord {
+                cycle: *k,
+                ..Default::default()
+            });
             s.seal(ParticipantId::Supervisor, *k, *k, 0);
             publ.send(&mut s).unwrap();
             publ.notify();
             let want = *k;
-            let out = wait_until(&w, policy, monotonic_ns() + 1_000_000_000, || {
-                sub.poll();
-                sub.newest().is_some_and(|a| a.sample.stamp.cycle == want)
-            }, || true);
+            let out = wait_until(
+                &w,
+                policy,
+                monotonic_ns() + 1_000_000_000,
+                || {
+                    sub.poll();
+                    sub.newest().is_some_and(|a| a.sample.stamp.cycle == want)
+                },
+                || true,
+            );
             assert_eq!(out, WaitOutcome::Ready);
         };
         for _ in 0..100 {
             rtt(&mut k);
         }
-        c.bench_function(&format!("iceoryx2_round_trip_{name}"), |b| b.iter(|| rtt(&mut k)));
+        c.bench_function(&format!("iceoryx2_round_trip_{name}"), |b| {
+            b.iter(|| rtt(&mut k))
+        });
         let n = 2000;
         let t = Instant::now();
         for _ in 0..n {
             rtt(&mut k);
         }
-        println!("iceoryx2 hand-off ({name}): {:.2} us one way (round trip / 2, mean of {n})", t.elapsed().as_secs_f64() * 1e6 / n as f64 / 2.0);
+        println!(
+            "iceoryx2 hand-off ({name}): {:.2} us one way (round trip / 2, mean of {n})",
+            t.elapsed().as_secs_f64() * 1e6 / n as f64 / 2.0
+        );
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         let _ = echo.join();
         drop((publ, sub, w, bus));

@@ -1046,7 +1046,7 @@ fn plot_summary(path: &Path, rows: &[ResultRow]) -> anyhow::Result<()> {
             ("sans-serif", 22),
         )
         .map_err(|e| err(&e))?;
-    let (top, bottom) = root.split_vertically(440);
+    let (top_area, bottom) = root.split_vertically(440);
     let n = faults.len().max(1) as f64;
     let color = |r: &ResultRow| {
         if r.pass {
@@ -1055,28 +1055,29 @@ fn plot_summary(path: &Path, rows: &[ResultRow]) -> anyhow::Result<()> {
             RGBColor(200, 30, 30)
         }
     };
-    // Undetected faults are drawn at -1 cycles so they stay visible.
-    let lat: Vec<(f64, f64, RGBColor)> = faults
+    // Latency + 1 on a log axis (0 cycles = detected in the onset cycle); undetected faults
+    // as crosses along the top edge so they stay visible.
+    let lat: Vec<(f64, Option<f64>, RGBColor)> = faults
         .iter()
         .enumerate()
         .map(|(i, r)| {
             (
                 i as f64,
-                r.detection_latency_cycles.map_or(-1.0, |c| c as f64),
+                r.detection_latency_cycles.map(|c| c as f64 + 1.0),
                 color(r),
             )
         })
         .collect();
-    let lat_max = lat.iter().map(|p| p.1).fold(3.0, f64::max) * 1.1;
-    let mut ch = ChartBuilder::on(&top)
+    let top = lat.iter().filter_map(|p| p.1).fold(10.0, f64::max) * 3.0;
+    let mut ch = ChartBuilder::on(&top_area)
         .caption(
-            "detection latency [cycles] (-1 = not detected)",
+            "detection latency + 1 [cycles] (1 = detected in the onset cycle; x at the top = not detected)",
             ("sans-serif", 16),
         )
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(60)
-        .build_cartesian_2d(-0.5..n - 0.5, -1.5..lat_max)
+        .build_cartesian_2d(-0.5..n - 0.5, (0.8..top).log_scale())
         .map_err(|e| err(&e))?;
     ch.configure_mesh()
         .x_desc("variant")
@@ -1084,7 +1085,13 @@ fn plot_summary(path: &Path, rows: &[ResultRow]) -> anyhow::Result<()> {
         .map_err(|e| err(&e))?;
     ch.draw_series(
         lat.iter()
-            .map(|(x, y, c)| Circle::new((*x, *y), 3, c.filled())),
+            .filter_map(|(x, y, c)| y.map(|y| Circle::new((*x, y), 3, c.filled()))),
+    )
+    .map_err(|e| err(&e))?;
+    ch.draw_series(
+        lat.iter()
+            .filter(|p| p.1.is_none())
+            .map(|(x, _, c)| Cross::new((*x, top / 1.3), 4, c.stroke_width(2))),
     )
     .map_err(|e| err(&e))?;
     let dev: Vec<(f64, f64, RGBColor)> = faults

@@ -20,7 +20,11 @@ pub const EXIT_USAGE: i32 = 2;
 pub const EXIT_ABORTED: i32 = 1;
 
 #[derive(Parser, Debug)]
-#[command(name = "sbw", version, about = "Steer-by-wire co-simulation: plant, ECU and driver as real-time processes over iceoryx2")]
+#[command(
+    name = "sbw",
+    version,
+    about = "Steer-by-wire co-simulation: plant, ECU and driver as real-time processes over iceoryx2"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -40,6 +44,19 @@ enum Cmd {
     },
     /// The bundled scenarios, one line each.
     List,
+    /// Run a campaign (a sweep or Monte-Carlo batch of in-process runs).
+    Campaign {
+        /// Campaign file.
+        campaign: PathBuf,
+        /// Parallel runs (default: one per CPU).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Output directory (default runs/<campaign>-<UTC time>).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Print a tyre characteristic (PAC2002 model of a parameter set) as CSV.
+    TyreCurve(TyreArgs),
     /// Redraw the plots of finished runs (several: overlay).
     Plot {
         /// Run directories.
@@ -94,6 +111,34 @@ struct RunArgs {
 }
 
 #[derive(Args, Debug)]
+struct TyreArgs {
+    /// Parameter set: "unladen", "laden" or a parameter TOML file.
+    #[arg(long, default_value = "unladen")]
+    params: String,
+    /// Axle whose tyre to use.
+    #[arg(long, value_parser = ["front", "rear"], default_value = "front")]
+    axle: String,
+    /// Sweep: lateral (slip angle, in degrees) or longitudinal (slip ratio).
+    #[arg(long, value_parser = ["lateral", "longitudinal"], default_value = "lateral")]
+    kind: String,
+    /// Vertical load [N].
+    #[arg(long, default_value_t = 4000.0)]
+    fz_n: f64,
+    /// Road friction coefficient [-].
+    #[arg(long, default_value_t = 0.9)]
+    mu: f64,
+    /// Sweep from (deg for lateral, - for longitudinal).
+    #[arg(long, allow_negative_numbers = true, default_value_t = -15.0)]
+    min: f64,
+    /// Sweep to.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 15.0)]
+    max: f64,
+    /// Number of points.
+    #[arg(long, default_value_t = 61)]
+    points: usize,
+}
+
+#[derive(Args, Debug)]
 struct ShellArgs {
     /// Run prefix (as printed by the supervisor).
     #[arg(long)]
@@ -137,12 +182,26 @@ pub fn main() -> i32 {
         Ok(c) => c,
         Err(e) => {
             use clap::error::ErrorKind;
-            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand) {
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
                 let _ = e.print();
-                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { EXIT_USAGE } else { 0 };
+                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+                    EXIT_USAGE
+                } else {
+                    0
+                };
             }
             let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or("bad usage").trim_start_matches("error: ").to_string();
+            let first = text
+                .lines()
+                .next()
+                .unwrap_or("bad usage")
+                .trim_start_matches("error: ")
+                .to_string();
             eprintln!("sbw: {first} (see `sbw --help`)");
             return EXIT_USAGE;
         }
@@ -151,6 +210,14 @@ pub fn main() -> i32 {
         Cmd::Run(a) => cmd_run(a),
         Cmd::Check { scenario, set } => cmd_check(&scenario, set),
         Cmd::List => cmd_list(),
+        Cmd::Campaign { campaign, jobs, out } => match crate::campaign::run_command(&campaign, jobs, out.as_deref()) {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("sbw campaign: {}", one_line(&e));
+                EXIT_USAGE
+            }
+        },
+        Cmd::TyreCurve(a) => cmd_tyre_curve(&a),
         Cmd::Plot { runs } => match crate::output::plot_command(&runs) {
             Ok(()) => 0,
             Err(e) => {
@@ -177,7 +244,13 @@ fn load(path: &Path, ov: &Overrides) -> Result<Scenario, i32> {
 }
 
 fn cmd_check(path: &Path, set: Vec<String>) -> i32 {
-    match load(path, &Overrides { set, ..Default::default() }) {
+    match load(
+        path,
+        &Overrides {
+            set,
+            ..Default::default()
+        },
+    ) {
         Ok(sc) => {
             println!(
                 "{}: ok ({}: {} s, {} cycles of {} us, default mode {}, {} faults)",
@@ -197,7 +270,10 @@ fn cmd_check(path: &Path, set: Vec<String>) -> i32 {
 
 /// `YYYYMMDDTHHMMSSZ` of the current UTC time (civil-from-days, no time-zone database).
 pub fn utc_stamp() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0) as i64;
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     // Howard Hinnant's days-to-civil algorithm.
     let z = days + 719_468;
@@ -209,17 +285,31 @@ pub fn utc_stamp() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
 }
 
 fn cmd_run(a: RunArgs) -> i32 {
-    let ov = Overrides { set: a.set, duration_s: a.duration, seed: a.seed };
+    let ov = Overrides {
+        set: a.set,
+        duration_s: a.duration,
+        seed: a.seed,
+    };
     let sc = match load(&a.scenario, &ov) {
         Ok(s) => s,
         Err(c) => return c,
     };
     let mode = a.mode.unwrap_or(sc.timing.mode);
-    let run_dir = a.out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", sc.name, utc_stamp())));
+    if mode != Mode::Inprocess {
+        engine::remove_stale_run_files();
+    }
+    let run_dir = a
+        .out
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", sc.name, utc_stamp())));
     let flag = crate::rt::termination_flag();
     let stop = Arc::new(AtomicBool::new(false));
     // Forward the process-wide signal flag into this run's stop flag.
@@ -254,8 +344,16 @@ fn cmd_run(a: RunArgs) -> i32 {
     match out {
         Ok(o) => {
             let sim_s = o.cycles as f64 * sc.timing.period_us as f64 * 1e-6;
-            let speed = if o.wall_s > 0.0 { sim_s / o.wall_s } else { 0.0 };
-            let misses = if mode == Mode::Realtime { format!(", {} deadline misses", o.deadline_misses) } else { String::new() };
+            let speed = if o.wall_s > 0.0 {
+                sim_s / o.wall_s
+            } else {
+                0.0
+            };
+            let misses = if mode == Mode::Realtime {
+                format!(", {} deadline misses", o.deadline_misses)
+            } else {
+                String::new()
+            };
             let verdict = if o.passed() { "ok" } else { "aborted" };
             println!(
                 "{}: {verdict} in {mode} mode, {} cycles, {sim_s:.3} s simulated in {:.3} s ({speed:.0}x real time){misses}",
@@ -293,7 +391,11 @@ fn one_line(e: &anyhow::Error) -> String {
 /// Errors found before any cycle ran that are the input's fault (bad criteria table, ...).
 fn o_is_input_error(e: &anyhow::Error) -> bool {
     let s = format!("{e:#}");
-    s.contains("criteria") || s.contains("faults:") || s.contains("vehicle.") || s.contains("ecu.") || s.contains("driver.")
+    s.contains("criteria")
+        || s.contains("faults:")
+        || s.contains("vehicle.")
+        || s.contains("ecu.")
+        || s.contains("driver.")
 }
 
 /// The bundled scenarios directory: next to the workspace of this binary.
@@ -316,19 +418,57 @@ fn cmd_list() -> i32 {
         return EXIT_USAGE;
     };
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect())
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .collect()
+        })
         .unwrap_or_default();
     files.sort();
     for f in files {
         let text = std::fs::read_to_string(&f).unwrap_or_default();
-        let first = text
+        let description = toml::from_str::<toml::Table>(&text)
+            .ok()
+            .and_then(|t| t.get("description").and_then(|d| d.as_str().map(str::to_string)));
+        let first = description.unwrap_or_else(|| text
             .lines()
             .map(str::trim)
             .find(|l| l.starts_with('#'))
             .map(|l| l.trim_start_matches('#').trim().to_string())
+            .unwrap_or_default());
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         println!("{name:<34} {first}");
+    }
+    0
+}
+
+fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
+    use plant::tyre::{curve, Axle, Side, SlipKind, Tyre};
+    let params = match plant::params::Params::load(&a.params) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("sbw tyre-curve: --params: {e}");
+            return EXIT_USAGE;
+        }
+    };
+    if a.points < 2 || !(a.fz_n > 0.0) || !(a.mu > 0.0) || !(a.max > a.min) {
+        eprintln!("sbw tyre-curve: need --points >= 2, --fz-n > 0, --mu > 0 and --max > --min");
+        return EXIT_USAGE;
+    }
+    let axle = if a.axle == "rear" { Axle::Rear } else { Axle::Front };
+    let tyre = Tyre::of_vehicle(&params, axle, Side::Left, a.mu);
+    let (kind, scale, unit) = if a.kind == "longitudinal" {
+        (SlipKind::Longitudinal, 1.0, "kappa")
+    } else {
+        (SlipKind::Lateral, std::f64::consts::PI / 180.0, "alpha_deg")
+    };
+    println!("{unit},fx_n,fy_n,mz_nm");
+    for r in curve(&tyre, a.fz_n, kind, a.min * scale, a.max * scale, a.points, 0.0) {
+        println!("{},{},{},{}", r.slip / scale, r.fx_n, r.fy_n, r.mz_nm);
     }
     0
 }
@@ -352,8 +492,15 @@ fn cmd_shell(who: bus_types::ParticipantId, a: ShellArgs) -> i32 {
     let opts = ShellOptions {
         prefix,
         mode: a.mode,
-        wait: WaitPolicy { spin_ns: a.spin_us * 1000, ..WaitPolicy::default() },
-        rt: crate::rt::RtRequest { fifo_priority: a.priority, lock_memory: a.lock_memory, cpu: a.cpu },
+        wait: WaitPolicy {
+            spin_ns: a.spin_us * 1000,
+            ..WaitPolicy::default()
+        },
+        rt: crate::rt::RtRequest {
+            fifo_priority: a.priority,
+            lock_memory: a.lock_memory,
+            cpu: a.cpu,
+        },
         hang_timeout_ns: a.hang_timeout_ms * 1_000_000,
         parent_pid: a.parent,
         release_offset_ns: a.offset_us * 1000,
@@ -375,7 +522,11 @@ fn cmd_shell(who: bus_types::ParticipantId, a: ShellArgs) -> i32 {
     match r {
         Ok(ShellExit::Stopped | ShellExit::Terminated) => 0,
         Err(e) => {
-            eprintln!("sbw {}: {}", crate::participant::role_name(who), one_line(&e));
+            eprintln!(
+                "sbw {}: {}",
+                crate::participant::role_name(who),
+                one_line(&e)
+            );
             EXIT_ABORTED
         }
     }

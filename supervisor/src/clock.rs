@@ -15,7 +15,12 @@ pub fn sleep_until_ns(t_ns: u64) {
     loop {
         // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
         let r = unsafe {
-            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut())
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
         };
         if r != libc::EINTR {
             return;
@@ -44,7 +49,10 @@ pub struct Wake {
 impl Ticker {
     /// A schedule whose cycle 0 is released `lead_ns` from now.
     pub fn starting_in(lead_ns: u64, period_ns: u64) -> Self {
-        Self { t0_ns: now_ns() + lead_ns, period_ns }
+        Self {
+            t0_ns: now_ns() + lead_ns,
+            period_ns,
+        }
     }
 
     /// Release time of cycle `k`.
@@ -62,7 +70,10 @@ impl Ticker {
         let r = self.release_ns(k);
         sleep_until_ns(r);
         let w = now_ns();
-        Wake { wake_ns: w, latency_ns: w.saturating_sub(r) }
+        Wake {
+            wake_ns: w,
+            latency_ns: w.saturating_sub(r),
+        }
     }
 
     /// The cycle whose release window contains `t_ns` (for counting skipped releases).

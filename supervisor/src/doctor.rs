@@ -36,7 +36,9 @@ pub struct Report {
 }
 
 fn read(path: &str) -> Option<String> {
-    std::fs::read_to_string(path).ok().map(|s| s.trim().to_string())
+    std::fs::read_to_string(path)
+        .ok()
+        .map(|s| s.trim().to_string())
 }
 
 fn kernel_version() -> String {
@@ -46,24 +48,34 @@ fn kernel_version() -> String {
         if libc::uname(&mut u) != 0 {
             return String::new();
         }
-        let f = |a: &[libc::c_char]| std::ffi::CStr::from_ptr(a.as_ptr()).to_string_lossy().into_owned();
+        let f = |a: &[libc::c_char]| {
+            std::ffi::CStr::from_ptr(a.as_ptr())
+                .to_string_lossy()
+                .into_owned()
+        };
         format!("{} {}", f(&u.release), f(&u.version))
     }
 }
 
 /// True on a PREEMPT_RT kernel.
 pub fn preempt_rt() -> bool {
-    read("/sys/kernel/realtime").is_some_and(|s| s == "1") || kernel_version().contains("PREEMPT_RT")
+    read("/sys/kernel/realtime").is_some_and(|s| s == "1")
+        || kernel_version().contains("PREEMPT_RT")
 }
 
 /// True when running under a hypervisor (the `hypervisor` CPU flag).
 pub fn virtualised() -> bool {
-    read("/proc/cpuinfo").is_some_and(|s| s.lines().any(|l| l.starts_with("flags") && l.split_whitespace().any(|w| w == "hypervisor")))
+    read("/proc/cpuinfo").is_some_and(|s| {
+        s.lines()
+            .any(|l| l.starts_with("flags") && l.split_whitespace().any(|w| w == "hypervisor"))
+    })
 }
 
 /// Probes SCHED_FIFO on a scratch thread (so the caller's scheduling is untouched).
 pub fn fifo_permitted(priority: u8) -> Result<(), String> {
-    std::thread::spawn(move || crate::rt::set_fifo(priority)).join().unwrap_or_else(|_| Err("probe thread failed".into()))
+    std::thread::spawn(move || crate::rt::set_fifo(priority))
+        .join()
+        .unwrap_or_else(|_| Err("probe thread failed".into()))
 }
 
 /// Tries mlockall and undoes it.
@@ -104,17 +116,27 @@ pub fn checks(priority: u8) -> Vec<Check> {
     v.push(Check {
         name: "PREEMPT_RT kernel",
         ok: rt,
-        detail: if rt { kernel_version() } else { format!("no: {}", kernel_version()) },
+        detail: if rt {
+            kernel_version()
+        } else {
+            format!("no: {}", kernel_version())
+        },
     });
     let vm = virtualised();
     v.push(Check {
         name: "bare metal",
         ok: !vm,
-        detail: if vm { "virtual machine: the hypervisor can stall the guest for milliseconds".into() } else { "yes".into() },
+        detail: if vm {
+            "virtual machine: the hypervisor can stall the guest for milliseconds".into()
+        } else {
+            "yes".into()
+        },
     });
     let mut governors: Vec<String> = Vec::new();
     for cpu in 0..crate::rt::online_cpus() {
-        if let Some(g) = read(&format!("/sys/devices/system/cpu/cpu{cpu}/cpufreq/scaling_governor")) {
+        if let Some(g) = read(&format!(
+            "/sys/devices/system/cpu/cpu{cpu}/cpufreq/scaling_governor"
+        )) {
             if !governors.contains(&g) {
                 governors.push(g);
             }
@@ -126,7 +148,10 @@ pub fn checks(priority: u8) -> Vec<Check> {
         detail: if governors.is_empty() {
             "not exposed (no cpufreq; fixed by the host)".into()
         } else {
-            format!("{} (performance avoids frequency-change stalls)", governors.join(", "))
+            format!(
+                "{} (performance avoids frequency-change stalls)",
+                governors.join(", ")
+            )
         },
     });
     let isolated = read("/sys/devices/system/cpu/isolated").unwrap_or_default();
@@ -143,7 +168,9 @@ pub fn checks(priority: u8) -> Vec<Check> {
     v.push(Check {
         name: "timer slack",
         ok: true,
-        detail: format!("{slack} ns for SCHED_OTHER threads (the runtime sets 1 ns; SCHED_FIFO has none)"),
+        detail: format!(
+            "{slack} ns for SCHED_OTHER threads (the runtime sets 1 ns; SCHED_FIFO has none)"
+        ),
     });
     let rt_runtime = read("/proc/sys/kernel/sched_rt_runtime_us").unwrap_or_default();
     v.push(Check {
@@ -161,7 +188,10 @@ pub fn checks(priority: u8) -> Vec<Check> {
 fn verdict_of(checks: &[Check], probe: Option<&Percentiles>) -> (&'static str, Vec<String>) {
     let mut why = Vec::new();
     for c in checks {
-        let decisive = matches!(c.name, "SCHED_FIFO" | "mlockall" | "PREEMPT_RT kernel" | "bare metal");
+        let decisive = matches!(
+            c.name,
+            "SCHED_FIFO" | "mlockall" | "PREEMPT_RT kernel" | "bare metal"
+        );
         if decisive && !c.ok {
             why.push(match c.name {
                 "PREEMPT_RT kernel" => "not PREEMPT_RT".to_string(),
@@ -175,17 +205,40 @@ fn verdict_of(checks: &[Check], probe: Option<&Percentiles>) -> (&'static str, V
             why.push(format!("timer latency p99.9 {:.0} us", p.p999));
         }
     }
-    (if why.is_empty() { "valid" } else { "indicative" }, why)
+    (
+        if why.is_empty() {
+            "valid"
+        } else {
+            "indicative"
+        },
+        why,
+    )
 }
 
 /// The label of a realtime run: verdict, the scheduling obtained and what limits the host.
 pub fn run_label(st: &RtStatus) -> String {
     let mut c = vec![
-        Check { name: "SCHED_FIFO", ok: st.fifo_priority.is_some(), detail: String::new() },
-        Check { name: "mlockall", ok: st.memory_locked, detail: String::new() },
+        Check {
+            name: "SCHED_FIFO",
+            ok: st.fifo_priority.is_some(),
+            detail: String::new(),
+        },
+        Check {
+            name: "mlockall",
+            ok: st.memory_locked,
+            detail: String::new(),
+        },
     ];
-    c.push(Check { name: "PREEMPT_RT kernel", ok: preempt_rt(), detail: String::new() });
-    c.push(Check { name: "bare metal", ok: !virtualised(), detail: String::new() });
+    c.push(Check {
+        name: "PREEMPT_RT kernel",
+        ok: preempt_rt(),
+        detail: String::new(),
+    });
+    c.push(Check {
+        name: "bare metal",
+        ok: !virtualised(),
+        detail: String::new(),
+    });
     let (verdict, why) = verdict_of(&c, None);
     if why.is_empty() {
         format!("{verdict} ({})", st.label())
@@ -225,14 +278,23 @@ pub fn diagnose(seconds: f64, priority: u8) -> Report {
     let checks = checks(priority);
     let fifo_ok = checks.iter().any(|c| c.name == "SCHED_FIFO" && c.ok);
     let (probe, over) = if seconds > 0.0 {
-        let req = RtRequest { fifo_priority: fifo_ok.then_some(priority), lock_memory: true, cpu: None };
+        let req = RtRequest {
+            fifo_priority: fifo_ok.then_some(priority),
+            lock_memory: true,
+            cpu: None,
+        };
         let (h, over, _) = probe(seconds, 1_000_000, req);
         (Some(h.percentiles()), over)
     } else {
         (None, 0)
     };
     let (verdict, _) = verdict_of(&checks, probe.as_ref());
-    Report { checks, probe, probe_overruns: over, verdict }
+    Report {
+        checks,
+        probe,
+        probe_overruns: over,
+        verdict,
+    }
 }
 
 impl Report {
@@ -240,7 +302,13 @@ impl Report {
     pub fn render(&self, seconds: f64) -> String {
         let mut s = String::new();
         for c in &self.checks {
-            let _ = writeln!(s, "{:<4} {:<18} {}", if c.ok { "ok" } else { "--" }, c.name, c.detail);
+            let _ = writeln!(
+                s,
+                "{:<4} {:<18} {}",
+                if c.ok { "ok" } else { "--" },
+                c.name,
+                c.detail
+            );
         }
         if let Some(p) = &self.probe {
             let _ = writeln!(
@@ -251,7 +319,10 @@ impl Report {
         }
         let (_, why) = verdict_of(&self.checks, self.probe.as_ref());
         if why.is_empty() {
-            let _ = writeln!(s, "verdict: valid: timing figures of realtime runs can be taken as absolute numbers");
+            let _ = writeln!(
+                s,
+                "verdict: valid: timing figures of realtime runs can be taken as absolute numbers"
+            );
         } else {
             let _ = writeln!(
                 s,
@@ -269,15 +340,28 @@ mod tests {
 
     #[test]
     fn verdict_is_valid_only_without_decisive_limits() {
-        let ok = |name| Check { name, ok: true, detail: String::new() };
-        let mut c = vec![ok("SCHED_FIFO"), ok("mlockall"), ok("PREEMPT_RT kernel"), ok("bare metal"), ok("isolated CPUs")];
+        let ok = |name| Check {
+            name,
+            ok: true,
+            detail: String::new(),
+        };
+        let mut c = vec![
+            ok("SCHED_FIFO"),
+            ok("mlockall"),
+            ok("PREEMPT_RT kernel"),
+            ok("bare metal"),
+            ok("isolated CPUs"),
+        ];
         assert_eq!(verdict_of(&c, None).0, "valid");
         c[4].ok = false; // advisory only
         assert_eq!(verdict_of(&c, None).0, "valid");
         c[2].ok = false;
         let (v, why) = verdict_of(&c, None);
         assert_eq!((v, why), ("indicative", vec!["not PREEMPT_RT".to_string()]));
-        let slow = Percentiles { p999: 900.0, ..Default::default() };
+        let slow = Percentiles {
+            p999: 900.0,
+            ..Default::default()
+        };
         c[2].ok = true;
         assert_eq!(verdict_of(&c, Some(&slow)).0, "indicative");
     }

@@ -1227,8 +1227,19 @@ impl FaultAnalyser {
             }
             let ended = f.end_cycle.is_some_and(|e| cycle >= e);
             let left_baseline = state != t.baseline_state && state != EcuState::Init.code();
+            // A process fault shows as the participant's output of the cycle missing from the
+            // record: the supervisor's per-cycle completeness check is what finds it.
+            let output_missing = f.kind.is_process()
+                && cycle > 0
+                && match ParticipantId::try_from(f.target) {
+                    Ok(ParticipantId::Ecu) => row.actuators_cycle != row.cycle,
+                    Ok(ParticipantId::Plant) => row.sensors_cycle != row.cycle,
+                    _ => false,
+                };
             if t.detected.is_none() && !ended {
-                if flags != 0 {
+                if output_missing {
+                    t.detected = Some((cycle, Detector::Supervisor));
+                } else if flags != 0 {
                     t.detected = Some((cycle, Detector::Monitor));
                 } else if left_baseline {
                     t.detected = Some((cycle, Detector::State));
@@ -1338,6 +1349,11 @@ impl FaultAnalyser {
                         .unwrap_or_else(|_| format!("state-{s}")),
                     (None, Some(FailurePolicy::Abort)) => "abort".into(),
                     (None, Some(FailurePolicy::Restart)) => "restart".into(),
+                    // Detected by the supervisor and the run went on: the fault's policy acted.
+                    (None, None) if f.kind.is_process() && t.detected.is_some() => match f.policy {
+                        FailurePolicy::Abort => "abort".into(),
+                        FailurePolicy::Restart => "restart".into(),
+                    },
                     (None, None) => "none".into(),
                 };
                 let peak = |j: usize| t.have_reference.then_some(t.peaks[j]);
@@ -1762,6 +1778,8 @@ mod tests {
             y: 0.0,
             ecu_state: f64::from(state.code()),
             monitor_flags: f64::from(flags),
+            actuators_cycle: cycle as f64,
+            sensors_cycle: cycle as f64,
             ..Default::default()
         }
     }
@@ -1835,7 +1853,7 @@ mod tests {
     }
 
     #[test]
-    fn supervisor_detection_of_a_crash_reports_the_policy() {
+    fn a_crash_is_detected_by_the_missing_output_and_reports_the_policy() {
         let s = FaultSpec {
             policy: Some(FailurePolicy::Restart),
             ..spec("process-crash", "ecu", 0.5, Some(0.1))
@@ -1843,6 +1861,45 @@ mod tests {
         let sched = FaultSchedule::new(&[s], 0, MS).unwrap();
         let mut a = FaultAnalyser::new(sched, None);
         for k in 0..1000 {
+            let mut r = row(
+                k,
+                if k == 0 {
+                    EcuState::Init
+                } else {
+                    EcuState::Normal
+                },
+                0,
+            );
+            if (500..600).contains(&k) {
+                // What the engine records while the ECU is dead: no command of this cycle.
+                r.actuators_cycle = 0.0;
+                r.ecu_state = 0.0;
+            }
+            a.observe(&r);
+        }
+        let r = &a.reports()[0];
+        assert_eq!(r.detection_latency_cycles, Some(0));
+        assert_eq!(r.detected_by.as_deref(), Some("supervisor"));
+        assert_eq!(r.reaction, "restart");
+        assert_eq!(r.recovery_s, Some(0.0));
+    }
+
+    #[test]
+    fn an_abort_reason_counts_as_the_supervisors_detection() {
+        let specs = [
+            spec("process-freeze", "ecu", 0.5, None),
+            spec("sensor-bias", "speed", 0.1, None),
+        ];
+        let specs = [
+            specs[0].clone(),
+            FaultSpec {
+                value: Some(1.0),
+                ..specs[1].clone()
+            },
+        ];
+        let sched = FaultSchedule::new(&specs, 0, MS).unwrap();
+        let mut a = FaultAnalyser::new(sched, None);
+        for k in 0..700 {
             a.observe(&row(
                 k,
                 if k == 0 {
@@ -1852,14 +1909,13 @@ mod tests {
                 },
                 0,
             ));
-            if k == 502 {
-                a.note_supervisor_detection(ParticipantId::Ecu, k, FailurePolicy::Restart);
-            }
         }
-        let r = &a.reports()[0];
-        assert_eq!(r.detection_latency_cycles, Some(2));
-        assert_eq!(r.detected_by.as_deref(), Some("supervisor"));
-        assert_eq!(r.reaction, "restart");
-        assert_eq!(r.recovery_s, Some(0.0));
+        // The plant waits for the frozen ECU and is the one reported hung.
+        a.note_abort("plant did not finish cycle 700 within 2 s (hung)");
+        let r = a.reports();
+        assert_eq!(r[0].detection_latency_cycles, Some(200));
+        assert_eq!(r[0].detected_by.as_deref(), Some("supervisor"));
+        assert_eq!(r[0].reaction, "abort");
+        assert_eq!(r[1].detected_s, None, "not a process fault");
     }
 }

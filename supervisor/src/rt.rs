@@ -60,20 +60,28 @@ pub fn apply(req: &RtRequest) -> RtStatus {
         if r == 0 {
             st.memory_locked = true;
         } else {
-            st.warnings.push(format!("mlockall refused ({}); page faults may add latency", std::io::Error::last_os_error()));
+            st.warnings.push(format!(
+                "mlockall refused ({}); page faults may add latency",
+                std::io::Error::last_os_error()
+            ));
         }
     }
     if let Some(cpu) = req.cpu {
         if pin_to_cpu(cpu) {
             st.cpu = Some(cpu);
         } else {
-            st.warnings.push(format!("cannot pin to cpu {cpu} ({})", std::io::Error::last_os_error()));
+            st.warnings.push(format!(
+                "cannot pin to cpu {cpu} ({})",
+                std::io::Error::last_os_error()
+            ));
         }
     }
     if let Some(p) = req.fifo_priority {
         match set_fifo(p) {
             Ok(()) => st.fifo_priority = Some(p),
-            Err(e) => st.warnings.push(format!("SCHED_FIFO {p} refused ({e}); running SCHED_OTHER, timing is indicative")),
+            Err(e) => st.warnings.push(format!(
+                "SCHED_FIFO {p} refused ({e}); running SCHED_OTHER, timing is indicative"
+            )),
         }
     }
     st
@@ -105,7 +113,9 @@ pub fn pin_to_cpu(cpu: usize) -> bool {
 
 /// Number of online CPUs.
 pub fn online_cpus() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }
 
 /// Asks the kernel to send SIGTERM to this process when its parent dies, and checks the
@@ -113,7 +123,13 @@ pub fn online_cpus() -> usize {
 pub fn die_with_parent(expected_parent: i32) {
     // SAFETY: prctl(PR_SET_PDEATHSIG) takes an integer signal; getppid has no preconditions.
     unsafe {
-        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
         if expected_parent > 0 && libc::getppid() != expected_parent {
             libc::_exit(3);
         }

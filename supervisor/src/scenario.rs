@@ -126,19 +126,31 @@ impl TimingConfig {
 
     fn validate(&self, out: &mut Vec<KeyError>) {
         if !(10..=1_000_000).contains(&self.period_us) {
-            out.push(KeyError::new("timing.period_us", format!("must be 10..=1000000 us, got {}", self.period_us)));
+            out.push(KeyError::new(
+                "timing.period_us",
+                format!("must be 10..=1000000 us, got {}", self.period_us),
+            ));
         }
         if !(1..=99).contains(&self.priority) {
-            out.push(KeyError::new("timing.priority", format!("SCHED_FIFO priority must be 1..=99, got {}", self.priority)));
+            out.push(KeyError::new(
+                "timing.priority",
+                format!("SCHED_FIFO priority must be 1..=99, got {}", self.priority),
+            ));
         }
         let n = crate::rt::online_cpus();
         for (i, c) in self.cpus.iter().enumerate() {
             if *c >= n {
-                out.push(KeyError::new(format!("timing.cpus[{i}]"), format!("cpu {c} does not exist (this machine has {n})")));
+                out.push(KeyError::new(
+                    format!("timing.cpus[{i}]"),
+                    format!("cpu {c} does not exist (this machine has {n})"),
+                ));
             }
         }
         if self.ecu_offset_pct > 80 {
-            out.push(KeyError::new("timing.ecu_offset_pct", format!("must be 0..=80, got {}", self.ecu_offset_pct)));
+            out.push(KeyError::new(
+                "timing.ecu_offset_pct",
+                format!("must be 0..=80, got {}", self.ecu_offset_pct),
+            ));
         }
         if !(self.connect_timeout_s > 0.0 && self.connect_timeout_s.is_finite()) {
             out.push(KeyError::new("timing.connect_timeout_s", "must be > 0"));
@@ -203,7 +215,10 @@ pub struct KeyError {
 
 impl KeyError {
     fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self { key: key.into(), reason: reason.into() }
+        Self {
+            key: key.into(),
+            reason: reason.into(),
+        }
     }
 }
 
@@ -262,13 +277,18 @@ fn apply_set(root: &mut toml::Table, kv: &str) -> Result<(), KeyError> {
     }
     let mut table = root;
     for p in &parts[..parts.len() - 1] {
-        let entry = table.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let entry = table
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         table = match entry {
             toml::Value::Table(t) => t,
             _ => return Err(KeyError::new(key, format!("`{p}` is not a table"))),
         };
     }
-    table.insert(parts[parts.len() - 1].to_string(), parse_value(value.trim()));
+    table.insert(
+        parts[parts.len() - 1].to_string(),
+        parse_value(value.trim()),
+    );
     Ok(())
 }
 
@@ -283,7 +303,12 @@ fn toml_error(text: &str, e: &toml::de::Error) -> KeyError {
         Some(span) => {
             let line = line_of(text, span.start);
             let line_text = text.lines().nth(line - 1).unwrap_or("").trim();
-            let k = line_text.split('=').next().unwrap_or("").trim().trim_matches(|c| c == '[' || c == ']');
+            let k = line_text
+                .split('=')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .trim_matches(|c| c == '[' || c == ']');
             if k.is_empty() {
                 format!("line {line}")
             } else {
@@ -299,7 +324,10 @@ impl Scenario {
     /// Reads, overrides, deserialises and validates a scenario. Every problem found is in the
     /// error.
     pub fn load(path: &Path, ov: &Overrides) -> Result<Scenario, ScenarioError> {
-        let err = |errors: Vec<KeyError>| ScenarioError { file: path.to_path_buf(), errors };
+        let err = |errors: Vec<KeyError>| ScenarioError {
+            file: path.to_path_buf(),
+            errors,
+        };
         let text = std::fs::read_to_string(path)
             .map_err(|e| err(vec![KeyError::new("file", format!("cannot read: {e}"))]))?;
         Self::from_text(&text, path, ov)
@@ -307,8 +335,12 @@ impl Scenario {
 
     /// As [`Scenario::load`], from text already read.
     pub fn from_text(text: &str, path: &Path, ov: &Overrides) -> Result<Scenario, ScenarioError> {
-        let err = |errors: Vec<KeyError>| ScenarioError { file: path.to_path_buf(), errors };
-        let mut root: toml::Table = toml::from_str(text).map_err(|e| err(vec![toml_error(text, &e)]))?;
+        let err = |errors: Vec<KeyError>| ScenarioError {
+            file: path.to_path_buf(),
+            errors,
+        };
+        let mut root: toml::Table =
+            toml::from_str(text).map_err(|e| err(vec![toml_error(text, &e)]))?;
         let mut errors = Vec::new();
         for kv in &ov.set {
             if let Err(e) = apply_set(&mut root, kv) {
@@ -320,7 +352,10 @@ impl Scenario {
         }
         if let Some(s) = ov.seed {
             if s > i64::MAX as u64 {
-                errors.push(KeyError::new("seed", "must be at most 2^63-1 (TOML integers are signed)"));
+                errors.push(KeyError::new(
+                    "seed",
+                    "must be at most 2^63-1 (TOML integers are signed)",
+                ));
             } else {
                 root.insert("seed".into(), toml::Value::Integer(s as i64));
             }
@@ -349,7 +384,10 @@ impl Scenario {
         sc.source_toml = source_toml;
         sc.path = path.to_path_buf();
         if sc.name.is_empty() {
-            sc.name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into());
+            sc.name = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scenario".into());
         }
         let errors = sc.validate();
         if errors.is_empty() {
@@ -363,9 +401,18 @@ impl Scenario {
     pub fn validate(&self) -> Vec<KeyError> {
         let mut out = Vec::new();
         if !(self.duration_s > 0.0 && self.duration_s.is_finite()) {
-            out.push(KeyError::new("duration_s", format!("must be a positive number of seconds, got {}", self.duration_s)));
+            out.push(KeyError::new(
+                "duration_s",
+                format!(
+                    "must be a positive number of seconds, got {}",
+                    self.duration_s
+                ),
+            ));
         } else if self.duration_s > 24.0 * 3600.0 {
-            out.push(KeyError::new("duration_s", "longer than a day; split the run"));
+            out.push(KeyError::new(
+                "duration_s",
+                "longer than a day; split the run",
+            ));
         }
         self.timing.validate(&mut out);
         if let Err(e) = plant::Plant::new(&self.vehicle, self.seed) {
@@ -433,8 +480,12 @@ mod tests {
 
     #[test]
     fn syntax_errors_name_the_line() {
-        let e = Scenario::from_text("duration_s = 1\n[vehicle\nspeed_kmh = 3", Path::new("x.toml"), &Overrides::default())
-            .unwrap_err();
+        let e = Scenario::from_text(
+            "duration_s = 1\n[vehicle\nspeed_kmh = 3",
+            Path::new("x.toml"),
+            &Overrides::default(),
+        )
+        .unwrap_err();
         let s = e.to_string();
         assert!(s.starts_with("x.toml: line 2"), "{s}");
     }

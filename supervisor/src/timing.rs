@@ -67,7 +67,9 @@ impl Default for LatencyHistogram {
 impl LatencyHistogram {
     /// An empty histogram (1 ns .. 10 s).
     pub fn new() -> Self {
-        Self { h: Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("static bounds are valid") }
+        Self {
+            h: Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("static bounds are valid"),
+        }
     }
     /// Records one value [ns].
     pub fn record_ns(&mut self, v: u64) {
@@ -113,14 +115,13 @@ pub struct TimingAccumulator {
 }
 
 impl TimingAccumulator {
-    /// Adds the timing of one recorded cycle. `missed[i]` says participant i's record did not
-    /// reach the supervisor before the deadline (or at all).
-    pub fn add(&mut self, rec: &CycleRecord, missed: [bool; 3]) {
+    /// Adds the timing of one recorded cycle (a deadline miss is the `DeadlineMiss` flag, set
+    /// by the participant when it finished late or by the supervisor when the record came late
+    /// or never).
+    pub fn add(&mut self, rec: &CycleRecord) {
         let mut any = false;
-        for i in 0..3 {
-            let t = &rec.timing[i];
-            let flagged = t.flags & bus_types::TimingFlag::DeadlineMiss.code() != 0;
-            if missed[i] || flagged {
+        for (i, t) in rec.timing.iter().enumerate() {
+            if t.flags & bus_types::TimingFlag::DeadlineMiss.code() != 0 {
                 self.misses[i] += 1;
                 any = true;
             }
@@ -204,23 +205,32 @@ impl HostProbe {
         let stop = Arc::new(AtomicBool::new(false));
         let latest_ns = Arc::new(AtomicU64::new(0));
         let (s, l) = (Arc::clone(&stop), Arc::clone(&latest_ns));
-        let handle = std::thread::Builder::new().name("sbw-host-probe".into()).spawn(move || {
-            crate::rt::minimise_timer_slack();
-            let st = crate::rt::apply(&crate::rt::RtRequest { lock_memory: false, ..rt });
-            let mut h = LatencyHistogram::new();
-            let ticker = crate::clock::Ticker { t0_ns, period_ns };
-            let mut k = 0;
-            while !s.load(Ordering::Relaxed) {
-                let w = ticker.wait(k);
-                h.record_ns(w.latency_ns);
-                l.store(w.latency_ns, Ordering::Relaxed);
-                // Like cyclictest: after a stall, resume at the next future release instead of
-                // recording a burst of artificial back-to-back "latencies".
-                k = ticker.cycle_at(crate::clock::now_ns()) + 1;
-            }
-            (h, st)
-        })?;
-        Ok(Self { stop, latest_ns, handle: Some(handle) })
+        let handle = std::thread::Builder::new()
+            .name("sbw-host-probe".into())
+            .spawn(move || {
+                crate::rt::minimise_timer_slack();
+                let st = crate::rt::apply(&crate::rt::RtRequest {
+                    lock_memory: false,
+                    ..rt
+                });
+                let mut h = LatencyHistogram::new();
+                let ticker = crate::clock::Ticker { t0_ns, period_ns };
+                let mut k = 0;
+                while !s.load(Ordering::Relaxed) {
+                    let w = ticker.wait(k);
+                    h.record_ns(w.latency_ns);
+                    l.store(w.latency_ns, Ordering::Relaxed);
+                    // Like cyclictest: after a stall, resume at the next future release instead of
+                    // recording a burst of artificial back-to-back "latencies".
+                    k = ticker.cycle_at(crate::clock::now_ns()) + 1;
+                }
+                (h, st)
+            })?;
+        Ok(Self {
+            stop,
+            latest_ns,
+            handle: Some(handle),
+        })
     }
 
     /// The newest wake latency [ns].
@@ -231,7 +241,10 @@ impl HostProbe {
     /// Stops the probe and returns its histogram and the scheduling it got.
     pub fn finish(mut self) -> (LatencyHistogram, crate::rt::RtStatus) {
         self.stop.store(true, Ordering::Relaxed);
-        self.handle.take().and_then(|h| h.join().ok()).unwrap_or_default()
+        self.handle
+            .take()
+            .and_then(|h| h.join().ok())
+            .unwrap_or_default()
     }
 }
 
@@ -265,13 +278,18 @@ mod tests {
     #[test]
     fn misses_and_late_cycles_are_counted_separately() {
         let mut acc = TimingAccumulator::default();
+        let miss = bus_types::TimingFlag::DeadlineMiss.code();
         let mut r = CycleRecord::default();
-        acc.add(&r, [false, true, true]);
-        r.timing[0].flags = bus_types::TimingFlag::DeadlineMiss.code();
-        acc.add(&r, [false; 3]);
+        r.timing[1].flags = miss;
+        r.timing[2].flags = miss | bus_types::TimingFlag::InputMissing.code();
+        acc.add(&r);
+        let mut r = CycleRecord::default();
+        r.timing[0].flags = miss;
+        acc.add(&r);
         assert_eq!(acc.misses(0), 1);
         assert_eq!(acc.misses(1), 1);
         assert_eq!(acc.total_misses(), 3);
         assert_eq!(acc.late_cycles, 2);
+        assert_eq!(acc.input_missing(2), 1);
     }
 }

@@ -522,3 +522,276 @@ fn per_cycle_fault_overhead() {
     );
     assert!(analyser.reports().len() == 2);
 }
+
+#[test]
+fn process_fault_campaign_runs_lockstep_with_abort_and_restart_policies() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("proc.toml");
+    std::fs::write(
+        &file,
+        format!(
+            r#"base = "{}"
+set = ["duration_s=1.6", "timing.cycle_timeout_s=0.5"]
+[replace.driver]
+kind = "path-follow"
+path = "single-lane-change"
+[[matrix.faults]]
+kind = "process-freeze"
+target = "ecu"
+start_s = 1.0
+duration_s = 0.02
+policy = "restart"
+detect_within_cycles = 3
+[[matrix.faults]]
+kind = "process-crash"
+target = "ecu"
+start_s = 1.0
+duration_s = 0.02
+policy = "restart"
+detect_within_cycles = 3
+[[matrix.faults]]
+kind = "process-crash"
+target = "ecu"
+start_s = 1.0
+policy = "abort"
+detect_within_cycles = 3
+[pass]
+require_run_ok = false
+"#,
+            lane_change().display()
+        ),
+    )
+    .unwrap();
+    let opts = supervisor::campaign::CampaignOptions {
+        jobs: Some(2),
+        out: Some(dir.path().join("out")),
+        participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
+        quiet: true,
+        ..Default::default()
+    };
+    let o = supervisor::campaign::run_campaign(&file, &opts).unwrap();
+    assert_eq!(o.rows.len(), 4);
+    let by = |label: &str| {
+        o.rows
+            .iter()
+            .find(|r| r.variant.starts_with(label))
+            .unwrap()
+    };
+    for r in &o.rows[1..] {
+        assert_eq!(r.mode, "lockstep", "{r:?}");
+        assert!(r.pass, "{r:?}");
+    }
+    let freeze = by("process-freeze");
+    assert_eq!(
+        (freeze.result.as_str(), freeze.reaction.as_str()),
+        ("ok", "restart"),
+        "{freeze:?}"
+    );
+    let restart = by("process-crash-ecu-at1s-for");
+    assert_eq!(
+        (restart.result.as_str(), restart.reaction.as_str()),
+        ("ok", "restart"),
+        "{restart:?}"
+    );
+    assert!(restart.recovery_s.is_some(), "{restart:?}");
+    let abort = o
+        .rows
+        .iter()
+        .find(|r| r.kind == "process-crash" && r.fault_duration_s.is_none())
+        .unwrap();
+    assert_eq!(
+        (abort.result.as_str(), abort.reaction.as_str()),
+        ("aborted", "abort"),
+        "{abort:?}"
+    );
+}
+
+/// Rows of cycles [from, to) of a run.
+fn window(run: &[SignalRow], from: usize, to: usize) -> &[SignalRow] {
+    &run[from..to]
+}
+
+#[test]
+fn every_sensor_fault_kind_has_its_specified_effect_on_the_measurement() {
+    // Yaw-rate channel (bit 5), window cycles 1000..1500; configured sensor noise is off, so
+    // the fault-free measurement equals the truth and the residual is the fault's effect.
+    let (k0, k1) = (1000usize, 1500usize);
+    let run_kind = |kind: &str, extra: &str| {
+        signals(&scenario(
+            &fault(kind, "yaw-rate", 1.0, 0.5, extra),
+            INPROCESS,
+        ))
+    };
+    let res = |r: &SignalRow| r.yaw_rate_meas - r.yaw_rate;
+
+    let run = run_kind("sensor-dropout", "");
+    for r in window(&run, k0, k1) {
+        assert_eq!((r.sensor_valid_mask as u32) & (1 << 5), 0);
+        assert_eq!(r.yaw_rate_meas, 0.0);
+    }
+    assert_ne!(
+        (run[k1].sensor_valid_mask as u32) & (1 << 5),
+        0,
+        "valid again after the fault"
+    );
+
+    let run = run_kind("sensor-stuck", "");
+    let held = run[k0].yaw_rate;
+    assert!(window(&run, k0, k1).iter().all(|r| r.yaw_rate_meas == held));
+    assert!(
+        window(&run, k0, k1).iter().any(|r| r.yaw_rate != held),
+        "truth moved while stuck"
+    );
+    assert_eq!(res(&run[k1 + 1]), 0.0, "released");
+
+    let run = run_kind("sensor-bias", "value = 0.05");
+    assert!(window(&run, k0, k1)
+        .iter()
+        .all(|r| (res(r) - 0.05).abs() < 1e-12));
+    assert_eq!(res(&run[k0 - 1]), 0.0);
+
+    let run = run_kind("sensor-gain", "gain = 1.5");
+    assert!(window(&run, k0, k1)
+        .iter()
+        .all(|r| (r.yaw_rate_meas - 1.5 * r.yaw_rate).abs() < 1e-12));
+
+    let run = run_kind("sensor-drift", "rate = 0.1");
+    assert!(window(&run, k0, k1)
+        .iter()
+        .all(|r| (res(r) - 0.1 * (r.t - 1.0)).abs() < 1e-9));
+
+    let run = run_kind("sensor-spike", "value = 0.3\nperiod_cycles = 100");
+    for (i, r) in window(&run, k0, k1).iter().enumerate() {
+        let want = if i % 100 == 0 { 0.3 } else { 0.0 };
+        assert!(
+            (res(r) - want).abs() < 1e-12,
+            "cycle {}: {}",
+            k0 + i,
+            res(r)
+        );
+    }
+
+    let run = run_kind("sensor-quantisation", "step = 0.01");
+    assert!(window(&run, k0, k1)
+        .iter()
+        .all(|r| (r.yaw_rate_meas - (r.yaw_rate / 0.01).round() * 0.01).abs() < 1e-12));
+
+    let run = run_kind("sensor-out-of-range", "value = 10.0");
+    assert!(window(&run, k0, k1).iter().all(|r| r.yaw_rate_meas == 10.0));
+
+    let run = run_kind("sensor-noise", "sigma = 0.02");
+    let w: Vec<f64> = window(&run, k0, k1).iter().map(res).collect();
+    let n = w.len() as f64;
+    let mean = w.iter().sum::<f64>() / n;
+    let sd = (w.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    assert!(mean.abs() < 4.0 * 0.02 / n.sqrt(), "mean {mean}");
+    assert!((sd / 0.02 - 1.0).abs() < 0.15, "sd {sd}");
+}
+
+#[test]
+fn every_actuator_fault_kind_has_its_specified_effect_on_the_motor() {
+    // Front-wheel motor during the steering of the lane change, cycles 1500..1700. The first
+    // cycle of the window is skipped: the motor models apply the fault over [t_k, t_k+1].
+    let (k0, k1) = (1501usize, 1700usize);
+    let set = ["driver=path-follow", "timing.mode=inprocess"];
+    let run_kind = |kind: &str, extra: &str| {
+        signals(&scenario(&fault(kind, "fw-motor", 1.5, 0.2, extra), &set))
+    };
+    let reference = signals(&scenario("", &set));
+    assert!(
+        window(&reference, k0, k1)
+            .iter()
+            .any(|r| r.v_w_applied.abs() > 1.0),
+        "motor busy in the window"
+    );
+    assert!(window(&reference, k0, k1)
+        .iter()
+        .any(|r| r.fw_motor_torque.abs() > 0.5));
+
+    let run = run_kind("motor-open-circuit", "");
+    assert!(
+        window(&run, k0 + 1, k1)
+            .iter()
+            .all(|r| r.fw_motor_torque == 0.0),
+        "open circuit: no torque"
+    );
+
+    let run = run_kind("voltage-saturation", "limit = 1.0");
+    assert!(window(&run, k0, k1)
+        .iter()
+        .all(|r| r.v_w_applied.abs() <= 1.0 + 1e-12));
+
+    let run = run_kind("torque-limit", "limit = 0.5");
+    assert!(window(&run, k0 + 1, k1)
+        .iter()
+        .all(|r| r.fw_motor_torque.abs() <= 0.5 + 1e-9));
+
+    // Stuck shaft: the road wheels stay where they were, up to the compliance between motor
+    // and rack, while in the fault-free run the wheels sweep through the second half of the
+    // lane change.
+    let run = run_kind("motor-stuck", "");
+    let rw = |v: &[SignalRow]| {
+        let w = window(v, k0, k1);
+        let lo = w
+            .iter()
+            .map(|r| r.road_wheel_angle)
+            .fold(f64::INFINITY, f64::min);
+        let hi = w
+            .iter()
+            .map(|r| r.road_wheel_angle)
+            .fold(f64::NEG_INFINITY, f64::max);
+        hi - lo
+    };
+    let (stuck, free) = (rw(&run), rw(&reference));
+    assert!(
+        stuck < 0.1 * free,
+        "stuck motor: road wheels moved {stuck} rad (free: {free} rad)"
+    );
+}
+
+#[test]
+fn faults_give_the_same_bits_in_lockstep_and_inprocess() {
+    let faults = fault("sensor-noise", "yaw-rate", 0.2, 0.5, "sigma = 0.02")
+        + &fault("message-loss", "sensors", 0.3, 0.5, "probability = 0.2")
+        + &fault("message-delay", "sensors", 0.9, 0.1, "cycles = 3")
+        + &fault(
+            "bit-flip",
+            "actuators",
+            0.5,
+            0.3,
+            "probability = 0.1\nflips = 3",
+        )
+        + &fault("message-repeat", "driver", 1.0, 0.05, "")
+        + &fault("motor-open-circuit", "sw-motor", 1.1, 0.05, "");
+    let set = ["driver=path-follow", "duration_s=1.5", "seed=3"];
+    let sc = scenario(&faults, &set);
+    let run = |mode: Mode| {
+        let opts = RunOptions {
+            mode: Some(mode),
+            keep_records: true,
+            quiet: true,
+            participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
+            ..Default::default()
+        };
+        let o = engine::run(&sc, &opts).unwrap();
+        assert!(o.abort_reason.is_none(), "{mode}: {:?}", o.abort_reason);
+        o.records
+            .iter()
+            .map(SignalRow::from_record)
+            .collect::<Vec<_>>()
+    };
+    let a = run(Mode::Inprocess);
+    let b = run(Mode::Lockstep);
+    assert_eq!(a.len(), b.len());
+    for (ra, rb) in a.iter().zip(&b) {
+        for (i, (x, y)) in ra.to_array().iter().zip(rb.to_array()).enumerate() {
+            assert_eq!(
+                x.to_bits(),
+                y.to_bits(),
+                "cycle {}: column {}",
+                ra.cycle,
+                SignalRow::COLUMNS[i]
+            );
+        }
+    }
+}

@@ -23,8 +23,16 @@ impl Csv {
     pub fn read(path: &Path) -> std::io::Result<Csv> {
         let text = std::fs::read_to_string(path)?;
         let mut lines = text.lines();
-        let header = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
-        let rows = lines.filter(|l| !l.is_empty()).map(|l| l.split(',').map(str::to_string).collect()).collect();
+        let header = lines
+            .next()
+            .unwrap_or("")
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let rows = lines
+            .filter(|l| !l.is_empty())
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect();
         Ok(Csv { header, rows })
     }
 
@@ -35,7 +43,10 @@ impl Csv {
 
     /// A field parsed as f64 (empty = NaN).
     pub fn f64(&self, row: usize, col: usize) -> f64 {
-        self.rows[row].get(col).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN)
+        self.rows[row]
+            .get(col)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(f64::NAN)
     }
 }
 
@@ -47,14 +58,22 @@ pub fn compare_bits(a: &Csv, b: &Csv, rows: Option<usize>) -> Result<(), String>
     }
     let n = rows.unwrap_or(a.rows.len().max(b.rows.len()));
     if a.rows.len() < n || b.rows.len() < n {
-        return Err(format!("row counts {} and {} (need {n})", a.rows.len(), b.rows.len()));
+        return Err(format!(
+            "row counts {} and {} (need {n})",
+            a.rows.len(),
+            b.rows.len()
+        ));
     }
     for r in 0..n {
         for (c, name) in a.header.iter().enumerate() {
             let (x, y) = (a.f64(r, c), b.f64(r, c));
-            let same = x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan() && a.rows[r][c] == b.rows[r][c]);
+            let same = x.to_bits() == y.to_bits()
+                || (x.is_nan() && y.is_nan() && a.rows[r][c] == b.rows[r][c]);
             if !same {
-                return Err(format!("row {r} column {name}: {} vs {}", a.rows[r][c], b.rows[r][c]));
+                return Err(format!(
+                    "row {r} column {name}: {} vs {}",
+                    a.rows[r][c], b.rows[r][c]
+                ));
             }
         }
     }

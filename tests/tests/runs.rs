@@ -41,17 +41,33 @@ start_s = 0.05
 }
 
 fn sbw(args: &[&str]) -> Output {
-    Command::new(SBW).args(args).output().expect("start sbw-test")
+    Command::new(SBW)
+        .args(args)
+        .output()
+        .expect("start sbw-test")
 }
 
 fn run(scenario: &Path, mode: &str, out: &Path, extra: &[&str]) -> Output {
-    let mut a = vec!["run", scenario.to_str().unwrap(), "--mode", mode, "--out", out.to_str().unwrap(), "-q", "--no-plots"];
+    let mut a = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--mode",
+        mode,
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+        "--no-plots",
+    ];
     a.extend_from_slice(extra);
     sbw(&a)
 }
 
 fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 fn signals(dir: &Path) -> Csv {
@@ -72,13 +88,20 @@ fn lockstep_twice_gives_identical_signals() {
     assert!(oa.status.success(), "{}", text(&oa));
     let ob = run(&sc, "lockstep", &b, &[]);
     assert!(ob.status.success(), "{}", text(&ob));
-    let (sa, sb) = (std::fs::read(a.join("signals.csv")).unwrap(), std::fs::read(b.join("signals.csv")).unwrap());
+    let (sa, sb) = (
+        std::fs::read(a.join("signals.csv")).unwrap(),
+        std::fs::read(b.join("signals.csv")).unwrap(),
+    );
     assert_eq!(signals(&a).rows.len(), 601);
     assert!(sa == sb, "two lockstep runs differ");
     // The car actually did something: the lane change moved it sideways.
     let s = signals(&a);
     let y = s.col("y").unwrap();
-    assert!(s.f64(600, y).abs() > 0.01, "no lateral motion: y = {}", s.f64(600, y));
+    assert!(
+        s.f64(600, y).abs() > 0.01,
+        "no lateral motion: y = {}",
+        s.f64(600, y)
+    );
 }
 
 /// The same step code in one process and in three processes over shared memory: same bits.
@@ -123,7 +146,10 @@ fn realtime_without_misses_equals_lockstep() {
             .filter(|(_, h)| h.ends_with("_deadline_miss") || h.ends_with("_input_missing"))
             .map(|(i, _)| i)
             .collect();
-        assert!(!flag_cols.is_empty(), "timing.csv lacks the deadline/input flag columns");
+        assert!(
+            !flag_cols.is_empty(),
+            "timing.csv lacks the deadline/input flag columns"
+        );
         let first_bad = (0..timing.rows.len())
             .find(|r| flag_cols.iter().any(|c| timing.f64(*r, *c) != 0.0))
             .unwrap_or(timing.rows.len());
@@ -143,14 +169,20 @@ fn realtime_without_misses_equals_lockstep() {
 #[test]
 fn killed_ecu_aborts_the_run_naming_it() {
     let d = tempfile::tempdir().unwrap();
-    let sc = scenario(d.path(), "\n[[faults]]\nkind = \"process-crash\"\ntarget = \"ecu\"\nstart_s = 0.2\n");
+    let sc = scenario(
+        d.path(),
+        "\n[[faults]]\nkind = \"process-crash\"\ntarget = \"ecu\"\nstart_s = 0.2\n",
+    );
     let out = d.path().join("crash");
     let o = run(&sc, "lockstep", &out, &[]);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let s = summary(&out);
     assert_eq!(s["result"], "aborted");
     let reason = s["abort_reason"].as_str().unwrap_or_default().to_string();
-    assert!(reason.contains("ecu") && reason.contains("cycle"), "{reason}");
+    assert!(
+        reason.contains("ecu") && reason.contains("cycle"),
+        "{reason}"
+    );
     assert!(text(&o).contains("ecu"), "{}", text(&o));
 }
 
@@ -161,14 +193,22 @@ fn missing_scenario_file_exits_2_with_one_sentence() {
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
     assert_eq!(e.trim().lines().count(), 1, "{e}");
-    assert!(e.contains("/nonexistent/nothing.toml") && e.contains("cannot read"), "{e}");
+    assert!(
+        e.contains("/nonexistent/nothing.toml") && e.contains("cannot read"),
+        "{e}"
+    );
     assert!(!e.contains("panicked") && !e.contains("backtrace"), "{e}");
 }
 
 /// Bad usage (unknown flag, missing argument, bad mode): exit 2, one line.
 #[test]
 fn bad_usage_exits_2_with_one_sentence() {
-    for args in [&["run"][..], &["run", "x.toml", "--bogus"], &["run", "x.toml", "--mode", "fast"], &["frobnicate"]] {
+    for args in [
+        &["run"][..],
+        &["run", "x.toml", "--bogus"],
+        &["run", "x.toml", "--mode", "fast"],
+        &["frobnicate"],
+    ] {
         let o = sbw(args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
         let e = String::from_utf8_lossy(&o.stderr);
@@ -186,7 +226,10 @@ fn bad_keys_exit_2_naming_file_key_and_reason() {
     let o = sbw(&["check", sc.to_str().unwrap(), "--set", "timing.period_us=3"]);
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("scenario.toml") && e.contains("timing.period_us"), "{e}");
+    assert!(
+        e.contains("scenario.toml") && e.contains("timing.period_us"),
+        "{e}"
+    );
     let o = sbw(&["run", sc.to_str().unwrap(), "--set", "timing.perod_us=1000"]);
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);

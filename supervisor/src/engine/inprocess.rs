@@ -3,7 +3,9 @@
 
 use super::sink::Sink;
 use super::{RunOptions, RunOutcome};
-use crate::participant::{DriverModel, DriverNode, EcuModel, EcuNode, PlantModel, PlantNode, Sealer};
+use crate::participant::{
+    DriverModel, DriverNode, EcuModel, EcuNode, PlantModel, PlantNode, Sealer,
+};
 use crate::record::{CycleRecord, Received, PARTICIPANTS};
 use crate::scenario::{Mode, Scenario};
 use bus_types::{ParticipantId, Tick, TimingRecord};
@@ -27,7 +29,11 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel, D: DriverModel>(
     let mut abort = None;
     sink.start_clock();
     for k in 0..n {
-        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+        if opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+        {
             abort = Some(format!("interrupted in cycle {k}"));
             break;
         }
@@ -44,17 +50,33 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel, D: DriverModel>(
         plant.receive_driver(&tick, Some(&cmd));
         prev_truth = Some(out.truth);
 
-        let timing = PARTICIPANTS.map(|p| TimingRecord { cycle: k, participant: p.code(), ..Default::default() });
+        let timing = PARTICIPANTS.map(|p| TimingRecord {
+            cycle: k,
+            participant: p.code(),
+            ..Default::default()
+        });
         let rec = CycleRecord {
             tick: tick_sample,
-            driver: Received { sample: cmd, receive_time_ns: 0 },
-            sensors: Received { sample: delivered.unwrap_or_default(), receive_time_ns: 0 },
-            actuators: Received { sample: act, receive_time_ns: 0 },
-            truth: Received { sample: out.truth, receive_time_ns: 0 },
+            driver: Received {
+                sample: cmd,
+                receive_time_ns: 0,
+            },
+            sensors: Received {
+                sample: delivered.unwrap_or_default(),
+                receive_time_ns: 0,
+            },
+            actuators: Received {
+                sample: act,
+                receive_time_ns: 0,
+            },
+            truth: Received {
+                sample: out.truth,
+                receive_time_ns: 0,
+            },
             timing,
             host_wake_latency_ns: 0,
         };
-        if let Some(r) = sink.push(rec, [false; 3]) {
+        if let Some(r) = sink.push(rec) {
             abort = Some(r);
             break;
         }

@@ -25,7 +25,12 @@ pub trait Running: Send {
 /// Starts participants.
 pub trait Launcher {
     /// Starts `who` with the shell options and the scenario file it should load.
-    fn launch(&mut self, who: ParticipantId, opts: &ShellOptions, scenario_file: &Path) -> anyhow::Result<Box<dyn Running>>;
+    fn launch(
+        &mut self,
+        who: ParticipantId,
+        opts: &ShellOptions,
+        scenario_file: &Path,
+    ) -> anyhow::Result<Box<dyn Running>>;
 }
 
 /// Starts each participant as `EXE <plant|ecu|driver> --prefix P --scenario F --mode M ...`.
@@ -49,7 +54,10 @@ fn describe(status: std::process::ExitStatus) -> String {
     use std::os::unix::process::ExitStatusExt;
     match (status.code(), status.signal()) {
         (Some(c), _) => format!("exited with status {c}"),
-        (None, Some(s)) => format!("was killed by signal {s}{}", if s == libc::SIGKILL { " (SIGKILL)" } else { "" }),
+        (None, Some(s)) => format!(
+            "was killed by signal {s}{}",
+            if s == libc::SIGKILL { " (SIGKILL)" } else { "" }
+        ),
         _ => "exited".to_string(),
     }
 }
@@ -104,7 +112,12 @@ impl Drop for ChildProcess {
 }
 
 impl Launcher for ProcessLauncher {
-    fn launch(&mut self, who: ParticipantId, opts: &ShellOptions, scenario_file: &Path) -> anyhow::Result<Box<dyn Running>> {
+    fn launch(
+        &mut self,
+        who: ParticipantId,
+        opts: &ShellOptions,
+        scenario_file: &Path,
+    ) -> anyhow::Result<Box<dyn Running>> {
         let mut cmd = Command::new(&self.exe);
         cmd.arg(crate::participant::role_name(who))
             .arg("--prefix")
@@ -127,31 +140,49 @@ impl Launcher for ProcessLauncher {
                 cmd.arg("--cpu").arg(c.to_string());
             }
             if opts.release_offset_ns > 0 {
-                cmd.arg("--offset-us").arg((opts.release_offset_ns / 1000).to_string());
+                cmd.arg("--offset-us")
+                    .arg((opts.release_offset_ns / 1000).to_string());
             }
             if opts.rt.lock_memory {
                 cmd.arg("--lock-memory");
             }
         }
-        cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
-        let child = cmd
-            .spawn()
-            .map_err(|e| anyhow::anyhow!("cannot start the {} process ({}): {e}", crate::participant::role_name(who), self.exe.display()))?;
-        Ok(Box::new(ChildProcess { child, exited: None }))
+        cmd.stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit());
+        let child = cmd.spawn().map_err(|e| {
+            anyhow::anyhow!(
+                "cannot start the {} process ({}): {e}",
+                crate::participant::role_name(who),
+                self.exe.display()
+            )
+        })?;
+        Ok(Box::new(ChildProcess {
+            child,
+            exited: None,
+        }))
     }
 }
 
 /// Participants as threads in this process (tests of the runtime; no process isolation).
 pub struct ThreadLauncher<F>
 where
-    F: FnMut(ParticipantId, ShellOptions, std::sync::Arc<std::sync::atomic::AtomicBool>) -> std::thread::JoinHandle<()>,
+    F: FnMut(
+        ParticipantId,
+        ShellOptions,
+        std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) -> std::thread::JoinHandle<()>,
 {
     spawn: F,
 }
 
 impl<F> ThreadLauncher<F>
 where
-    F: FnMut(ParticipantId, ShellOptions, std::sync::Arc<std::sync::atomic::AtomicBool>) -> std::thread::JoinHandle<()>,
+    F: FnMut(
+        ParticipantId,
+        ShellOptions,
+        std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) -> std::thread::JoinHandle<()>,
 {
     /// `spawn(who, options, stop)` starts one shell thread.
     pub fn new(spawn: F) -> Self {
@@ -198,13 +229,25 @@ impl Running for ThreadParticipant {
 
 impl<F> Launcher for ThreadLauncher<F>
 where
-    F: FnMut(ParticipantId, ShellOptions, std::sync::Arc<std::sync::atomic::AtomicBool>) -> std::thread::JoinHandle<()>,
+    F: FnMut(
+        ParticipantId,
+        ShellOptions,
+        std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) -> std::thread::JoinHandle<()>,
 {
-    fn launch(&mut self, who: ParticipantId, opts: &ShellOptions, _scenario_file: &Path) -> anyhow::Result<Box<dyn Running>> {
+    fn launch(
+        &mut self,
+        who: ParticipantId,
+        opts: &ShellOptions,
+        _scenario_file: &Path,
+    ) -> anyhow::Result<Box<dyn Running>> {
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let mut o = opts.clone();
         o.parent_pid = 0;
         let handle = (self.spawn)(who, o, stop.clone());
-        Ok(Box::new(ThreadParticipant { handle: Some(handle), stop }))
+        Ok(Box::new(ThreadParticipant {
+            handle: Some(handle),
+            stop,
+        }))
     }
 }

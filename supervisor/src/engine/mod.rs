@@ -106,7 +106,8 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome>
                     scenario.path.display()
                 );
             }
-            let plant = plant::Plant::new(&scenario.vehicle, scenario.seed).map_err(|e| anyhow::anyhow!("vehicle.{e}"))?;
+            let plant = plant::Plant::new(&scenario.vehicle, scenario.seed)
+                .map_err(|e| anyhow::anyhow!("vehicle.{e}"))?;
             let ecu = ecu::Ecu::new(&scenario.ecu).map_err(|e| anyhow::anyhow!("ecu.{e}"))?;
             let driver = driver::Driver::new(&scenario.driver, scenario.speed_m_s(), scenario.seed)
                 .map_err(|e| anyhow::anyhow!("driver.{e}"))?;
@@ -125,7 +126,13 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome>
 
 /// Runs `scenario` in process with the given models (tests and benches of the runtime).
 #[doc(hidden)]
-pub fn run_inprocess_with<P, E, D>(scenario: &Scenario, opts: &RunOptions, plant: P, ecu: E, driver: D) -> anyhow::Result<RunOutcome>
+pub fn run_inprocess_with<P, E, D>(
+    scenario: &Scenario,
+    opts: &RunOptions,
+    plant: P,
+    ecu: E,
+    driver: D,
+) -> anyhow::Result<RunOutcome>
 where
     P: crate::participant::PlantModel,
     E: crate::participant::EcuModel,
@@ -137,7 +144,12 @@ where
 /// Runs `scenario` over iceoryx2 with participants started by `launcher` (tests of the runtime
 /// use threads with simple models).
 #[doc(hidden)]
-pub fn run_multi_with(scenario: &Scenario, opts: &RunOptions, mode: Mode, launcher: &mut dyn Launcher) -> anyhow::Result<RunOutcome> {
+pub fn run_multi_with(
+    scenario: &Scenario,
+    opts: &RunOptions,
+    mode: Mode,
+    launcher: &mut dyn Launcher,
+) -> anyhow::Result<RunOutcome> {
     multi::run_with(scenario, opts, mode, launcher)
 }
 
@@ -147,13 +159,37 @@ pub fn fresh_prefix() -> RunPrefix {
     // A per-process counter keeps concurrent runs of one process apart (campaigns, tests).
     static N: AtomicU32 = AtomicU32::new(0);
     let n = N.fetch_add(1, Ordering::Relaxed);
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-    RunPrefix::new(&format!("sbw{}_{}_{:x}_", std::process::id(), n, (nanos & 0xffff_ffff) as u32))
-        .unwrap_or_else(|_| RunPrefix::for_run(std::process::id(), nanos))
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    RunPrefix::new(&format!(
+        "sbw{}_{}_{:x}_",
+        std::process::id(),
+        n,
+        (nanos & 0xffff_ffff) as u32
+    ))
+    .unwrap_or_else(|_| RunPrefix::for_run(std::process::id(), nanos))
 }
 
 /// Removes files this run's prefix left in /dev/shm and /tmp/iceoryx2 (after a participant
 /// was killed, iceoryx2 cannot remove its own resources).
 pub fn remove_run_files(prefix: &RunPrefix) -> usize {
     bus_types::transport::remove_prefix_files(prefix)
+}
+
+/// Removes what earlier runs of `sbw` left behind when their supervisor was killed (SIGKILL
+/// leaves no chance to clean up): files of prefixes `sbw<pid>_...` whose process is gone.
+pub fn remove_stale_run_files() -> usize {
+    bus_types::transport::remove_files_matching(|name| {
+        let Some(rest) = name.strip_prefix("sbw") else { return false };
+        let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+        if digits.is_empty() || !rest[digits.len()..].starts_with('_') {
+            return false;
+        }
+        match digits.parse::<i32>() {
+            Ok(pid) => pid != std::process::id() as i32 && !crate::rt::process_alive(pid),
+            Err(_) => false,
+        }
+    })
 }

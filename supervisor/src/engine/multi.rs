@@ -29,7 +29,8 @@ use bus_types::faults::FaultKind;
 use bus_types::services::{RunPrefix, Service};
 use bus_types::transport::{wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy};
 use bus_types::{
-    ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand, TimingRecord,
+    ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand,
+    TimingRecord,
 };
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -56,7 +57,12 @@ impl Drop for TempFile {
     }
 }
 
-pub(crate) fn run_with(sc: &Scenario, opts: &RunOptions, mode: Mode, launcher: &mut dyn Launcher) -> anyhow::Result<RunOutcome> {
+pub(crate) fn run_with(
+    sc: &Scenario,
+    opts: &RunOptions,
+    mode: Mode,
+    launcher: &mut dyn Launcher,
+) -> anyhow::Result<RunOutcome> {
     let prefix = opts.prefix.clone().unwrap_or_else(fresh_prefix);
     let out = Supervisor::run(sc, opts, mode, launcher, &prefix);
     // Everything of the run is dropped by now; sweep what killed processes left behind.
@@ -70,7 +76,9 @@ pub(crate) fn run_with(sc: &Scenario, opts: &RunOptions, mode: Mode, launcher: &
 fn excluded_by_faults(tick: &Tick, policy: impl Fn(ParticipantId) -> FailurePolicy) -> [bool; 3] {
     let mut ex = [false; 3];
     for f in tick.faults() {
-        let Ok(p) = ParticipantId::try_from(f.target) else { continue };
+        let Ok(p) = ParticipantId::try_from(f.target) else {
+            continue;
+        };
         let Some(i) = index_of(p) else { continue };
         let restart = policy(p) == FailurePolicy::Restart;
         match FaultKind::try_from(f.kind) {
@@ -85,7 +93,13 @@ fn excluded_by_faults(tick: &Tick, policy: impl Fn(ParticipantId) -> FailurePoli
 struct Supervisor;
 
 impl Supervisor {
-    fn run(sc: &Scenario, opts: &RunOptions, mode: Mode, launcher: &mut dyn Launcher, prefix: &RunPrefix) -> anyhow::Result<RunOutcome> {
+    fn run(
+        sc: &Scenario,
+        opts: &RunOptions,
+        mode: Mode,
+        launcher: &mut dyn Launcher,
+        prefix: &RunPrefix,
+    ) -> anyhow::Result<RunOutcome> {
         let mut sink = Sink::new(sc, opts, mode)?;
         let period_ns = sc.timing.period_ns();
         let realtime = mode == Mode::Realtime;
@@ -98,10 +112,17 @@ impl Supervisor {
         let mut act_sub: Subscriber<ActuatorCommand> = bus.subscriber(Service::Actuators)?;
         let mut truth_sub: Subscriber<PlantTruth> = bus.subscriber(Service::Truth)?;
 
-        let scen_file = TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));
+        let scen_file =
+            TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));
         std::fs::write(&scen_file.0, &sc.source_toml)?;
 
-        let wait = WaitPolicy { spin_ns: sc.timing.spin_us * 1000, slice_ns: 20_000_000 };
+        let wait = WaitPolicy {
+            spin_ns: sc.timing.spin_us * 1000,
+            slice_ns: 20_000_000,
+        };
+        // In realtime the supervisor's SCHED_FIFO thread must not spin: on two cores it would
+        // take a CPU from the participants (and the host probe) it is waiting for.
+        let sup_wait = if realtime { WaitPolicy { spin_ns: 0, ..wait } } else { wait };
         let cycle_timeout_ns = (sc.timing.cycle_timeout_s * 1e9) as u64;
         let rt_req = |slot: usize| RtRequest {
             fifo_priority: Some(sc.timing.priority),
@@ -115,7 +136,11 @@ impl Supervisor {
             rt: rt_req(cpu_slot(i)),
             hang_timeout_ns: cycle_timeout_ns,
             parent_pid: std::process::id() as i32,
-            release_offset_ns: if i == ECU { period_ns * sc.timing.ecu_offset_pct as u64 / 100 } else { 0 },
+            release_offset_ns: if i == ECU {
+                period_ns * sc.timing.ecu_offset_pct as u64 / 100
+            } else {
+                0
+            },
         };
         let stop = opts.stop.clone();
         let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
@@ -138,7 +163,10 @@ impl Supervisor {
                 timing_sub.poll();
                 for a in timing_sub.since(timing_mark) {
                     if a.sample.payload.cycle == READY_CYCLE {
-                        if let Some(i) = ParticipantId::try_from(a.sample.payload.participant).ok().and_then(index_of) {
+                        if let Some(i) = ParticipantId::try_from(a.sample.payload.participant)
+                            .ok()
+                            .and_then(index_of)
+                        {
                             ready[i] = true;
                         }
                     }
@@ -161,8 +189,15 @@ impl Supervisor {
             } else if let Some((i, how)) = &died {
                 format!("{} {how} before connecting", role_name(PARTICIPANTS[*i]))
             } else {
-                let missing: Vec<_> = (0..3).filter(|i| !ready[*i]).map(|i| role_name(PARTICIPANTS[i])).collect();
-                format!("{} did not connect within {} s", missing.join(", "), sc.timing.connect_timeout_s)
+                let missing: Vec<_> = (0..3)
+                    .filter(|i| !ready[*i])
+                    .map(|i| role_name(PARTICIPANTS[i]))
+                    .collect();
+                format!(
+                    "{} did not connect within {} s",
+                    missing.join(", "),
+                    sc.timing.connect_timeout_s
+                )
             });
         }
 
@@ -186,7 +221,15 @@ impl Supervisor {
                 // Half a period out of phase with the releases: the probe measures the host,
                 // not its competition with the participants for the two cores.
                 let t0 = ticker.t0_ns + period_ns / 2;
-                probe = HostProbe::start(t0, period_ns, RtRequest { lock_memory: false, ..rt_req(4) }).ok();
+                probe = HostProbe::start(
+                    t0,
+                    period_ns,
+                    RtRequest {
+                        lock_memory: false,
+                        ..rt_req(4)
+                    },
+                )
+                .ok();
             }
         }
 
@@ -195,7 +238,11 @@ impl Supervisor {
         let mut tick_seal = Sealer::default();
         let n = sc.cycles();
         let mut sensor_mark = 0u64;
-        let publish = |k: u64, sink: &mut Sink, tick_pub: &mut Publisher<Tick>, seal: &mut Sealer| -> anyhow::Result<(Tick, bus_types::TickSample)> {
+        let publish = |k: u64,
+                       sink: &mut Sink,
+                       tick_pub: &mut Publisher<Tick>,
+                       seal: &mut Sealer|
+         -> anyhow::Result<(Tick, bus_types::TickSample)> {
             let mut tick = Tick::step(k, period_ns);
             if realtime {
                 tick.release_time_ns = ticker.release_ns(k);
@@ -207,29 +254,46 @@ impl Supervisor {
             tick_pub.notify();
             Ok((tick, s))
         };
-        for w in [&driver_sub as &dyn WarmUp, &sensors_sub, &act_sub, &truth_sub, &timing_sub] {
+        for w in [
+            &driver_sub as &dyn WarmUp,
+            &sensors_sub,
+            &act_sub,
+            &truth_sub,
+            &timing_sub,
+        ] {
             w.warm();
         }
         tick_pub.warm_up();
         sink.start_clock();
-        let mut current = if abort.is_none() { Some(publish(0, &mut sink, &mut tick_pub, &mut tick_seal)?) } else { None };
+        let mut current = if abort.is_none() {
+            Some(publish(0, &mut sink, &mut tick_pub, &mut tick_seal)?)
+        } else {
+            None
+        };
         let mut k = 0u64;
         while let Some((tick, tick_sample)) = current.take() {
             let excluded = excluded_by_faults(&tick, |p| injector.policy_for(p, k));
-            let deadline = if realtime { ticker.deadline_ns(k) } else { now_ns().saturating_add(cycle_timeout_ns) };
+            let deadline = if realtime {
+                ticker.deadline_ns(k)
+            } else {
+                now_ns().saturating_add(cycle_timeout_ns)
+            };
             let mut slots: [Option<(TimingRecord, u64)>; 3] = [None; 3];
             let mut died: Option<(usize, String)> = None;
-            let check_deaths = !realtime || k % 64 == 0;
+            let check_deaths = !realtime || k.is_multiple_of(64);
             let out = wait_until(
                 &timing_waker,
-                wait,
+                sup_wait,
                 deadline,
                 || {
                     timing_sub.poll();
                     for a in timing_sub.since(timing_mark) {
                         let r = a.sample.payload;
                         if r.cycle == k && a.sample.checksum_ok() {
-                            if let Some(i) = ParticipantId::try_from(r.participant).ok().and_then(index_of) {
+                            if let Some(i) = ParticipantId::try_from(r.participant)
+                                .ok()
+                                .and_then(index_of)
+                            {
                                 slots[i] = Some((r, a.receive_time_ns));
                             }
                         }
@@ -251,7 +315,9 @@ impl Supervisor {
                 WaitOutcome::Ready => {}
                 WaitOutcome::Aborted => {
                     abort = Some(match &died {
-                        Some((i, how)) => format!("{} {how} in cycle {k}", role_name(PARTICIPANTS[*i])),
+                        Some((i, how)) => {
+                            format!("{} {how} in cycle {k}", role_name(PARTICIPANTS[*i]))
+                        }
                         None => format!("interrupted by a signal in cycle {k}"),
                     });
                     break;
@@ -262,8 +328,10 @@ impl Supervisor {
                         break;
                     }
                     if !realtime {
-                        let missing: Vec<_> =
-                            (0..3).filter(|i| !excluded[*i] && slots[*i].is_none()).map(|i| role_name(PARTICIPANTS[i])).collect();
+                        let missing: Vec<_> = (0..3)
+                            .filter(|i| !excluded[*i] && slots[*i].is_none())
+                            .map(|i| role_name(PARTICIPANTS[i]))
+                            .collect();
                         abort = Some(format!(
                             "{} did not finish cycle {k} within {} s (hung)",
                             missing.join(", "),
@@ -290,22 +358,24 @@ impl Supervisor {
                 sensors: recv(sensors_sub.newest_since(sensor_mark)),
                 actuators: recv(act_sub.find_cycle(k)),
                 truth: recv(truth_sub.find_cycle(k)),
-                timing: [0, 1, 2].map(|i| slots[i].map(|s| s.0).unwrap_or(TimingRecord {
-                    cycle: k,
-                    participant: PARTICIPANTS[i].code(),
-                    ..Default::default()
-                })),
+                timing: [0, 1, 2].map(|i| {
+                    slots[i].map(|s| s.0).unwrap_or(TimingRecord {
+                        cycle: k,
+                        participant: PARTICIPANTS[i].code(),
+                        ..Default::default()
+                    })
+                }),
                 host_wake_latency_ns: probe.as_ref().map_or(0, |p: &HostProbe| p.latest_ns()),
             };
             sensor_mark = sensors_sub.arrivals();
             let mut rec = rec;
-            for i in 0..3 {
-                // What the supervisor saw (late or missing record) goes into timing.csv too.
-                if missed[i] {
-                    rec.timing[i].flags |= bus_types::TimingFlag::DeadlineMiss.code();
+            for (t, m) in rec.timing.iter_mut().zip(missed) {
+                // What the supervisor saw (a late or missing record) is a miss in timing.csv too.
+                if m {
+                    t.flags |= bus_types::TimingFlag::DeadlineMiss.code();
                 }
             }
-            if let Some(r) = sink.push(rec, missed) {
+            if let Some(r) = sink.push(rec) {
                 abort = Some(r);
                 break;
             }
@@ -328,8 +398,18 @@ impl Supervisor {
                             }
                             bus.cleanup_dead_nodes();
                             procs[i] = Some(launcher.launch(p, &shell_opts(i), &scen_file.0)?);
-                            if let Err(e) = wait_ready(&mut timing_sub, &timing_waker, &mut timing_mark, p, wait, connect_deadline_from_now(sc)) {
-                                abort = Some(format!("{} could not be restarted in cycle {k}: {e}", role_name(p)));
+                            if let Err(e) = wait_ready(
+                                &mut timing_sub,
+                                &timing_waker,
+                                &mut timing_mark,
+                                p,
+                                wait,
+                                connect_deadline_from_now(sc),
+                            ) {
+                                abort = Some(format!(
+                                    "{} could not be restarted in cycle {k}: {e}",
+                                    role_name(p)
+                                ));
                             }
                         }
                     }
@@ -342,7 +422,12 @@ impl Supervisor {
         }
 
         // ---- stop --------------------------------------------------------------------------
-        let mut stop_tick = Tick { cycle: k, command: TickCommand::Stop.code(), period_ns, ..Default::default() };
+        let mut stop_tick = Tick {
+            cycle: k,
+            command: TickCommand::Stop.code(),
+            period_ns,
+            ..Default::default()
+        };
         stop_tick.time_s = k as f64 * period_ns as f64 * 1e-9;
         let mut s = tick_seal.seal(ParticipantId::Supervisor, k, stop_tick);
         let _ = tick_pub.send(&mut s);
@@ -370,9 +455,14 @@ impl<T: bus_types::Payload> WarmUp for Subscriber<T> {
     }
 }
 
-fn recv<T: bus_types::Payload>(a: Option<&bus_types::transport::Arrival<T>>) -> Received<bus_types::Sample<T>> {
+fn recv<T: bus_types::Payload>(
+    a: Option<&bus_types::transport::Arrival<T>>,
+) -> Received<bus_types::Sample<T>> {
     match a {
-        Some(a) => Received { sample: a.sample, receive_time_ns: a.receive_time_ns },
+        Some(a) => Received {
+            sample: a.sample,
+            receive_time_ns: a.receive_time_ns,
+        },
         None => Received::default(),
     }
 }
@@ -398,7 +488,9 @@ fn wait_ready(
         || {
             timing_sub.poll();
             for a in timing_sub.since(*mark) {
-                if a.sample.payload.cycle == READY_CYCLE && a.sample.payload.participant == who.code() {
+                if a.sample.payload.cycle == READY_CYCLE
+                    && a.sample.payload.participant == who.code()
+                {
                     ok = true;
                 }
             }
@@ -415,7 +507,10 @@ fn wait_ready(
 }
 
 /// The first participant (not excluded) that has exited, with how.
-fn first_death(procs: &mut [Option<Box<dyn Running>>], excluded: [bool; 3]) -> Option<(usize, String)> {
+fn first_death(
+    procs: &mut [Option<Box<dyn Running>>],
+    excluded: [bool; 3],
+) -> Option<(usize, String)> {
     for (i, p) in procs.iter_mut().enumerate() {
         if excluded[i] {
             continue;
@@ -423,10 +518,13 @@ fn first_death(procs: &mut [Option<Box<dyn Running>>], excluded: [bool; 3]) -> O
         if let Some(p) = p {
             let pid = p.pid();
             if let Some(how) = p.poll_exit() {
-                return Some((i, match pid {
-                    Some(pid) => format!("(pid {pid}) {how}"),
-                    None => how,
-                }));
+                return Some((
+                    i,
+                    match pid {
+                        Some(pid) => format!("(pid {pid}) {how}"),
+                        None => how,
+                    },
+                ));
             }
         }
     }
@@ -443,9 +541,15 @@ mod tests {
         t.active_faults = 1;
         t.faults[0].kind = FaultKind::ProcessFreeze.code();
         t.faults[0].target = ParticipantId::Ecu.code();
-        assert_eq!(excluded_by_faults(&t, |_| FailurePolicy::Restart), [false, false, true]);
+        assert_eq!(
+            excluded_by_faults(&t, |_| FailurePolicy::Restart),
+            [false, false, true]
+        );
         assert_eq!(excluded_by_faults(&t, |_| FailurePolicy::Abort), [false; 3]);
         t.faults[0].kind = FaultKind::SensorBias.code();
-        assert_eq!(excluded_by_faults(&t, |_| FailurePolicy::Restart), [false; 3]);
+        assert_eq!(
+            excluded_by_faults(&t, |_| FailurePolicy::Restart),
+            [false; 3]
+        );
     }
 }

@@ -35,7 +35,9 @@ impl Sink {
                     period_us: sc.timing.period_us,
                     duration_s: sc.duration_s,
                 };
-                let mut ro = opts.recorder.unwrap_or_else(|| RecorderOptions::for_mode(mode.name()));
+                let mut ro = opts
+                    .recorder
+                    .unwrap_or_else(|| RecorderOptions::for_mode(mode.name()));
                 if opts.quiet {
                     ro.progress = false;
                 }
@@ -80,16 +82,21 @@ impl Sink {
     }
 
     /// Takes one completed cycle; returns an abort reason when the plant state went bad.
-    pub fn push(&mut self, rec: CycleRecord, missed: [bool; 3]) -> Option<String> {
-        self.acc.add(&rec, missed);
-        if rec.timing.iter().any(|t| t.flags & bus_types::TimingFlag::InputMissing.code() != 0) {
+    pub fn push(&mut self, rec: CycleRecord) -> Option<String> {
+        self.acc.add(&rec);
+        if rec
+            .timing
+            .iter()
+            .any(|t| t.flags & bus_types::TimingFlag::InputMissing.code() != 0)
+        {
             self.input_missing += 1;
         }
         self.cycles += 1;
         let truth = rec.truth.sample.payload;
         let k = rec.tick.payload.cycle;
         if !self.analyser.is_empty() {
-            self.analyser.observe(&crate::output::SignalRow::from_record(&rec));
+            self.analyser
+                .observe(&crate::output::SignalRow::from_record(&rec));
         }
         if let Some(v) = &mut self.records {
             v.push(rec);
@@ -105,11 +112,18 @@ impl Sink {
                 Some(format!(
                     "plant state {} ({name}) {} at t = {:.3} s (cycle {k})",
                     i,
-                    if s == PlantStatus::NonFinite { "went non-finite" } else { "left its plausible range" },
+                    if s == PlantStatus::NonFinite {
+                        "went non-finite"
+                    } else {
+                        "left its plausible range"
+                    },
                     truth.time_s
                 ))
             }
-            Err(_) => Some(format!("plant reported an invalid status code {} in cycle {k}", truth.status)),
+            Err(_) => Some(format!(
+                "plant reported an invalid status code {} in cycle {k}",
+                truth.status
+            )),
         }
     }
 
@@ -122,7 +136,11 @@ impl Sink {
     ) -> anyhow::Result<RunOutcome> {
         let wall_s = self.started.elapsed().as_secs_f64();
         let timing = self.acc.report(host);
-        let result = if abort_reason.is_some() { RunResult::Aborted } else { RunResult::Ok };
+        let result = if abort_reason.is_some() {
+            RunResult::Aborted
+        } else {
+            RunResult::Ok
+        };
         let mut extra = serde_json::Map::new();
         extra.insert("deadline_misses".into(), self.acc.total_misses().into());
         extra.insert("late_cycles".into(), self.acc.late_cycles.into());
@@ -136,22 +154,28 @@ impl Sink {
         }
         let faults = self.analyser.reports();
         let data = match self.recorder {
-            Some(mut r) => Some({
-                for e in crate::faults::reaction_events(&faults, self.schedule.period_ns()) {
-                    r.record_event(e);
+            Some(mut r) => Some(
+                {
+                    for e in crate::faults::reaction_events(&faults, self.schedule.period_ns()) {
+                        r.record_event(e);
+                    }
+                    r
                 }
-                r
-            }
-            .finish(SummaryInputs {
-                result: if result == RunResult::Ok { "ok".into() } else { "aborted".into() },
-                abort_reason: abort_reason.clone(),
-                cycles: self.cycles,
-                timing: timing.clone(),
-                faults,
-                timing_label: timing_label.clone(),
-                extra,
-                reference_path: None,
-            })?),
+                .finish(SummaryInputs {
+                    result: if result == RunResult::Ok {
+                        "ok".into()
+                    } else {
+                        "aborted".into()
+                    },
+                    abort_reason: abort_reason.clone(),
+                    cycles: self.cycles,
+                    timing: timing.clone(),
+                    faults,
+                    timing_label: timing_label.clone(),
+                    extra,
+                    reference_path: None,
+                })?,
+            ),
             None => None,
         };
         Ok(RunOutcome {

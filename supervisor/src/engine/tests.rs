@@ -15,7 +15,12 @@ fn scenario(duration_s: f64, extra: &str) -> Scenario {
         "duration_s = {duration_s}\nseed = 3\n[timing]\ncycle_timeout_s = 0.5\nconnect_timeout_s = 5\n{extra}\n\
          [vehicle]\nspeed_kmh = 50\n[driver]\nkind = \"hands-off\"\n"
     );
-    Scenario::from_text(&text, std::path::Path::new("engine-test.toml"), &Overrides::default()).expect("test scenario")
+    Scenario::from_text(
+        &text,
+        std::path::Path::new("engine-test.toml"),
+        &Overrides::default(),
+    )
+    .expect("test scenario")
 }
 
 fn threads<E: EcuModel + Send + Clone + 'static>(ecu: E) -> impl Launcher {
@@ -49,7 +54,11 @@ fn bits(o: &RunOutcome) -> Vec<[u64; 4]> {
 #[test]
 fn lockstep_over_iceoryx2_equals_inprocess_bit_for_bit() {
     let sc = scenario(0.3, "");
-    let opts = RunOptions { keep_records: true, quiet: true, ..Default::default() };
+    let opts = RunOptions {
+        keep_records: true,
+        quiet: true,
+        ..Default::default()
+    };
     let ip = run_inprocess_with(&sc, &opts, LagPlant::default(), PEcu, SineDriver).unwrap();
     let ls = run_multi_with(&sc, &opts, Mode::Lockstep, &mut threads(PEcu)).unwrap();
     assert_eq!(ls.result, RunResult::Ok, "{:?}", ls.abort_reason);
@@ -57,10 +66,20 @@ fn lockstep_over_iceoryx2_equals_inprocess_bit_for_bit() {
     assert_eq!(ls.cycles, 301);
     assert_eq!(bits(&ip), bits(&ls));
     // The loop is closed: the ECU drove the lag plant towards its 0.1 rad reference.
-    let y = ls.records.last().unwrap().truth.sample.payload.road_wheel_angle_rad;
+    let y = ls
+        .records
+        .last()
+        .unwrap()
+        .truth
+        .sample
+        .payload
+        .road_wheel_angle_rad;
     assert!(y > 0.03 && y < 0.1, "y = {y}");
     // Every recorded sample passed its end-to-end check.
-    assert!(ls.records.iter().all(|r| r.truth.sample.checksum_ok() && r.actuators.sample.checksum_ok()));
+    assert!(ls
+        .records
+        .iter()
+        .all(|r| r.truth.sample.checksum_ok() && r.actuators.sample.checksum_ok()));
 }
 
 /// An ECU that stops answering at cycle 40 (as a deadlocked process would).
@@ -78,11 +97,18 @@ impl EcuModel for HangingEcu {
 #[test]
 fn hung_participant_aborts_naming_it_and_the_cycle() {
     let sc = scenario(0.2, "");
-    let opts = RunOptions { keep_records: true, quiet: true, ..Default::default() };
+    let opts = RunOptions {
+        keep_records: true,
+        quiet: true,
+        ..Default::default()
+    };
     let o = run_multi_with(&sc, &opts, Mode::Lockstep, &mut threads(HangingEcu)).unwrap();
     assert_eq!(o.result, RunResult::Aborted);
     let r = o.abort_reason.unwrap();
-    assert!(r.contains("ecu") && r.contains("cycle 40") && r.contains("hung"), "{r}");
+    assert!(
+        r.contains("ecu") && r.contains("cycle 40") && r.contains("hung"),
+        "{r}"
+    );
     assert_eq!(o.cycles, 40);
 }
 
@@ -90,7 +116,11 @@ fn hung_participant_aborts_naming_it_and_the_cycle() {
 fn stop_flag_interrupts_a_run() {
     let sc = scenario(5.0, "");
     let stop = Arc::new(AtomicBool::new(true));
-    let opts = RunOptions { stop: Some(stop), quiet: true, ..Default::default() };
+    let opts = RunOptions {
+        stop: Some(stop),
+        quiet: true,
+        ..Default::default()
+    };
     let o = run_inprocess_with(&sc, &opts, LagPlant::default(), PEcu, SineDriver).unwrap();
     assert_eq!(o.result, RunResult::Aborted);
     assert!(o.abort_reason.unwrap().contains("interrupted"));

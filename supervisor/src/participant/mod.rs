@@ -20,8 +20,8 @@ pub mod shell;
 use bus_types::comm_faults::{CommFaultLayer, Delivery};
 use bus_types::faults::Topic;
 use bus_types::{
-    ActuatorCommand, ActuatorSample, DriverCommand, DriverSample, ParticipantId, PlantOutput, PlantTruth, Sample,
-    SensorFrame, SensorSample, Tick, TruthSample,
+    ActuatorCommand, ActuatorSample, DriverCommand, DriverSample, ParticipantId, PlantOutput,
+    PlantTruth, Sample, SensorFrame, SensorSample, Tick, TruthSample,
 };
 
 /// Lower-case name of a participant: subcommand, file and summary key (`plant`, `ecu`, ...).
@@ -75,7 +75,12 @@ pub struct Sealer {
 
 impl Sealer {
     /// Seals `payload` for `cycle`.
-    pub fn seal<T: bus_types::Payload>(&mut self, source: ParticipantId, cycle: u64, payload: T) -> Sample<T> {
+    pub fn seal<T: bus_types::Payload>(
+        &mut self,
+        source: ParticipantId,
+        cycle: u64,
+        payload: T,
+    ) -> Sample<T> {
         let mut s = Sample::new(payload);
         s.seal(source, cycle, self.next, 0);
         self.next = self.next.wrapping_add(1);
@@ -145,7 +150,9 @@ impl<P: PlantModel> PlantNode<P> {
         let k = tick.cycle;
         let sensor = self.sensor_seal.seal(ParticipantId::Plant, k, out.sensors);
         let truth = self.truth_seal.seal(ParticipantId::Plant, k, out.truth);
-        let sensors = self.sensor_faults.apply(tick, Topic::Sensors, Some(&sensor));
+        let sensors = self
+            .sensor_faults
+            .apply(tick, Topic::Sensors, Some(&sensor));
         PlantCycle { sensors, truth }
     }
 }
@@ -159,7 +166,10 @@ pub struct EcuNode<E: EcuModel> {
 impl<E: EcuModel> EcuNode<E> {
     /// Wraps a model.
     pub fn new(model: E) -> Self {
-        Self { model, seal: Sealer::default() }
+        Self {
+            model,
+            seal: Sealer::default(),
+        }
     }
     /// One ECU cycle.
     pub fn cycle(&mut self, tick: &Tick, sensors: Option<&SensorSample>) -> ActuatorSample {
@@ -177,7 +187,10 @@ pub struct DriverNode<D: DriverModel> {
 impl<D: DriverModel> DriverNode<D> {
     /// Wraps a model.
     pub fn new(model: D) -> Self {
-        Self { model, seal: Sealer::default() }
+        Self {
+            model,
+            seal: Sealer::default(),
+        }
     }
     /// One driver cycle; `truth` is the plant truth of the previous cycle.
     pub fn cycle(&mut self, tick: &Tick, truth: Option<&TruthSample>) -> DriverSample {
@@ -199,13 +212,23 @@ pub mod testing {
         pub y: f64,
     }
     impl PlantModel for LagPlant {
-        fn step(&mut self, tick: &Tick, driver: &DriverCommand, act: &ActuatorCommand) -> PlantOutput {
+        fn step(
+            &mut self,
+            tick: &Tick,
+            driver: &DriverCommand,
+            act: &ActuatorCommand,
+        ) -> PlantOutput {
             if tick.cycle > 0 {
                 let dt = tick.period_s();
-                self.y += dt * (act.fw_motor_voltage_v - self.y) / 0.05 + 1e-3 * driver.driver_torque_nm;
+                self.y +=
+                    dt * (act.fw_motor_voltage_v - self.y) / 0.05 + 1e-3 * driver.driver_torque_nm;
             }
             PlantOutput {
-                sensors: SensorFrame { road_wheel_angle_rad: self.y, valid_mask: u32::MAX, ..Default::default() },
+                sensors: SensorFrame {
+                    road_wheel_angle_rad: self.y,
+                    valid_mask: u32::MAX,
+                    ..Default::default()
+                },
                 truth: PlantTruth {
                     time_s: tick.time_s,
                     road_wheel_angle_rad: self.y,
@@ -222,7 +245,11 @@ pub mod testing {
     impl EcuModel for PEcu {
         fn step(&mut self, _tick: &Tick, sensors: Option<&SensorSample>) -> ActuatorCommand {
             let v = sensors.map_or(0.0, |s| 3.0 * (0.1 - s.payload.road_wheel_angle_rad));
-            ActuatorCommand { fw_motor_voltage_v: v, road_wheel_angle_ref_rad: 0.1, ..Default::default() }
+            ActuatorCommand {
+                fw_motor_voltage_v: v,
+                road_wheel_angle_ref_rad: 0.1,
+                ..Default::default()
+            }
         }
     }
     /// A 0.5 Hz torque sine that also reacts to the truth it sees.

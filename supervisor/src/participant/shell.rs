@@ -16,10 +16,12 @@ use crate::clock::{now_ns, sleep_until_ns};
 use crate::scenario::Mode;
 use anyhow::Context;
 use bus_types::services::{RunPrefix, Service};
-use bus_types::transport::{wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker};
+use bus_types::transport::{
+    wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker,
+};
 use bus_types::{
-    ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand, TimingFlag,
-    TimingRecord,
+    ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand,
+    TimingFlag, TimingRecord,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -63,7 +65,8 @@ struct Common<'a> {
     opts: ShellOptions,
     stop: &'a AtomicBool,
     ticks: Subscriber<Tick>,
-    tick_waker: Waker,
+    /// None: this shell is woken by another topic's event (the ECU in lockstep).
+    tick_waker: Option<Waker>,
     timing: Publisher<TimingRecord>,
     timing_seal: Sealer,
     last_tick_index: u64,
@@ -74,10 +77,10 @@ struct Common<'a> {
 }
 
 impl<'a> Common<'a> {
-    fn new(me: ParticipantId, opts: &ShellOptions, stop: &'a AtomicBool) -> anyhow::Result<Self> {
+    fn new(me: ParticipantId, opts: &ShellOptions, stop: &'a AtomicBool, tick_wake: bool) -> anyhow::Result<Self> {
         let bus = Bus::new(&opts.prefix, super::role_name(me)).context("connect to the bus")?;
         let ticks = bus.subscriber::<Tick>(Service::Tick)?;
-        let tick_waker = bus.waker(Service::Tick)?;
+        let tick_waker = if tick_wake { Some(bus.waker(Service::Tick)?) } else { None };
         let timing = bus.publisher::<TimingRecord>(Service::Timing, true)?;
         Ok(Self {
             bus,
@@ -96,7 +99,8 @@ impl<'a> Common<'a> {
     }
 
     fn alive(&self) -> bool {
-        !self.stop.load(Ordering::Relaxed) && (self.opts.parent_pid <= 0 || crate::rt::process_alive(self.opts.parent_pid))
+        !self.stop.load(Ordering::Relaxed)
+            && (self.opts.parent_pid <= 0 || crate::rt::process_alive(self.opts.parent_pid))
     }
 
     /// Polls the tick topic for a Stop command (checked while waiting for inputs too).
@@ -114,22 +118,37 @@ impl<'a> Common<'a> {
     }
 
     fn ready(&mut self) -> anyhow::Result<()> {
-        let rec = TimingRecord { cycle: READY_CYCLE, participant: self.me.code(), ..Default::default() };
+        let rec = TimingRecord {
+            cycle: READY_CYCLE,
+            participant: self.me.code(),
+            ..Default::default()
+        };
         let mut s = self.timing_seal.seal(self.me, READY_CYCLE, rec);
         self.timing.send(&mut s)?;
         self.timing.notify();
         Ok(())
     }
 
-    /// Waits for the next tick; None when the run is over for this shell.
-    fn next_tick(&mut self) -> Option<Tick> {
-        let policy = WaitPolicy { spin_ns: if self.opts.mode == Mode::Realtime { 0 } else { self.opts.wait.spin_ns }, ..self.opts.wait };
+    /// Waits for the next tick (woken by the tick event, or by `other` when this shell has no
+    /// tick listener); None when the run is over for this shell.
+    fn next_tick(&mut self, other: Option<&Waker>) -> Option<Tick> {
+        let policy = WaitPolicy {
+            spin_ns: if self.opts.mode == Mode::Realtime {
+                0
+            } else {
+                self.opts.wait.spin_ns
+            },
+            ..self.opts.wait
+        };
         let last = self.last_tick_index;
         let ticks = &mut self.ticks;
         let stop = self.stop;
         let parent = self.opts.parent_pid;
+        let Some(waker) = self.tick_waker.as_ref().or(other) else {
+            return None;
+        };
         let out = wait_until(
-            &self.tick_waker,
+            waker,
             policy,
             u64::MAX,
             || {
@@ -180,13 +199,22 @@ impl<'a> Common<'a> {
     fn policy(&self) -> WaitPolicy {
         if self.opts.mode == Mode::Realtime {
             // A SCHED_FIFO spinner starves everything below it on its core: spin briefly.
-            WaitPolicy { spin_ns: self.opts.wait.spin_ns.min(20_000), ..self.opts.wait }
+            WaitPolicy {
+                spin_ns: self.opts.wait.spin_ns.min(10_000),
+                ..self.opts.wait
+            }
         } else {
             self.opts.wait
         }
     }
 
-    fn finish(&mut self, tick: &Tick, wake: (u64, u64), e2e_ns: u64, mut flags: u32) -> anyhow::Result<()> {
+    fn finish(
+        &mut self,
+        tick: &Tick,
+        wake: (u64, u64),
+        e2e_ns: u64,
+        mut flags: u32,
+    ) -> anyhow::Result<()> {
         let burnt = crate::faults::burn_for_overrun(tick, self.me);
         let _ = burnt;
         let end = now_ns();
@@ -215,7 +243,13 @@ pub fn producer_faulted(tick: &Tick, producer: ParticipantId) -> bool {
     use bus_types::faults::FaultKind;
     tick.faults().iter().any(|f| {
         f.target == producer.code()
-            && [FaultKind::ProcessFreeze, FaultKind::ProcessCrash, FaultKind::DriverLoss].iter().any(|k| k.code() == f.kind)
+            && [
+                FaultKind::ProcessFreeze,
+                FaultKind::ProcessCrash,
+                FaultKind::DriverLoss,
+            ]
+            .iter()
+            .any(|k| k.code() == f.kind)
     })
 }
 
@@ -264,21 +298,28 @@ fn setup_rt(opts: &ShellOptions) {
 }
 
 /// The plant's shell.
-pub fn run_plant<P: PlantModel>(opts: &ShellOptions, model: P, stop: &AtomicBool) -> anyhow::Result<ShellExit> {
-    let mut c = Common::new(ParticipantId::Plant, opts, stop)?;
+pub fn run_plant<P: PlantModel>(
+    opts: &ShellOptions,
+    model: P,
+    stop: &AtomicBool,
+) -> anyhow::Result<ShellExit> {
+    let mut c = Common::new(ParticipantId::Plant, opts, stop, true)?;
     let mut driver_in = c.bus.subscriber::<DriverCommand>(Service::Driver)?;
     let driver_waker = c.bus.waker(Service::Driver)?;
     let mut act_in = c.bus.subscriber::<ActuatorCommand>(Service::Actuators)?;
     let act_waker = c.bus.waker(Service::Actuators)?;
     let mut sensors_out = c.bus.publisher::<SensorFrame>(Service::Sensors, true)?;
-    let mut truth_out = c.bus.publisher::<PlantTruth>(Service::Truth, true)?;
+    // In lockstep the driver never waits for the truth (it is on the bus before the next tick),
+    // so no wake-up is sent; in realtime it may be late and the driver blocks on it.
+    let realtime = opts.mode == Mode::Realtime;
+    let mut truth_out = c.bus.publisher::<PlantTruth>(Service::Truth, realtime)?;
     let mut node = PlantNode::new(model);
     setup_rt(opts);
     c.ready()?;
     let mut prev_tick: Option<Tick> = None;
     let mut last_act_index = 0u64;
     let mut last_driver_index = 0u64;
-    while let Some(tick) = c.next_tick() {
+    while let Some(tick) = c.next_tick(None) {
         if prev_tick.is_none() {
             // Every peer is up once the first tick arrives: connect now, in the lead time
             // before the first release, instead of inside cycle 0.
@@ -290,12 +331,26 @@ pub fn run_plant<P: PlantModel>(opts: &ShellOptions, model: P, stop: &AtomicBool
         }
         let wake = c.wake(&tick);
         let deadline = c.input_deadline(&tick);
-        let driver_deadline = if producer_faulted(&tick, ParticipantId::Driver) { 0 } else { deadline };
-        let ecu_deadline = if producer_faulted(&tick, ParticipantId::Ecu) { 0 } else { deadline };
+        let driver_deadline = if producer_faulted(&tick, ParticipantId::Driver) {
+            0
+        } else {
+            deadline
+        };
+        let ecu_deadline = if producer_faulted(&tick, ParticipantId::Ecu) {
+            0
+        } else {
+            deadline
+        };
         let mut flags = 0;
         // The driver command of the previous cycle, through the comm-fault layer.
         if let Some(pt) = prev_tick {
-            let (got, exact) = wait_input(&mut c, &mut driver_in, &driver_waker, pt.cycle, driver_deadline);
+            let (got, exact) = wait_input(
+                &mut c,
+                &mut driver_in,
+                &driver_waker,
+                pt.cycle,
+                driver_deadline,
+            );
             if !exact {
                 flags |= TimingFlag::InputMissing.code();
             }
@@ -342,21 +397,31 @@ pub fn run_plant<P: PlantModel>(opts: &ShellOptions, model: P, stop: &AtomicBool
 }
 
 /// The ECU's shell.
-pub fn run_ecu<E: EcuModel>(opts: &ShellOptions, model: E, stop: &AtomicBool) -> anyhow::Result<ShellExit> {
-    let mut c = Common::new(ParticipantId::Ecu, opts, stop)?;
+pub fn run_ecu<E: EcuModel>(
+    opts: &ShellOptions,
+    model: E,
+    stop: &AtomicBool,
+) -> anyhow::Result<ShellExit> {
+    // In lockstep the ECU has nothing to do before the plant's frame: it is woken by the
+    // sensor event (tick k is on the bus before the plant starts k), which saves the tick
+    // wake-up of one process per cycle.
+    let lockstep = opts.mode != Mode::Realtime;
+    let mut c = Common::new(ParticipantId::Ecu, opts, stop, !lockstep)?;
     let mut sensors_in = c.bus.subscriber::<SensorFrame>(Service::Sensors)?;
     let sensors_waker = c.bus.waker(Service::Sensors)?;
     // Only the cycle number of the truth is used: it tells the ECU that the plant has sent
     // everything it will send this cycle (zero frames under message loss, several when
     // babbling). The ECU never reads the truth's content.
     let mut plant_done = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
-    let mut act_out = c.bus.publisher::<ActuatorCommand>(Service::Actuators, true)?;
+    let mut act_out = c
+        .bus
+        .publisher::<ActuatorCommand>(Service::Actuators, true)?;
     let mut node = EcuNode::new(model);
     setup_rt(opts);
     c.ready()?;
     let mut mark = 0u64;
     let mut first = true;
-    while let Some(tick) = c.next_tick() {
+    while let Some(tick) = c.next_tick(Some(&sensors_waker)) {
         if first {
             c.timing.warm_up();
             act_out.warm_up();
@@ -365,7 +430,11 @@ pub fn run_ecu<E: EcuModel>(opts: &ShellOptions, model: E, stop: &AtomicBool) ->
             first = false;
         }
         let wake = c.wake(&tick);
-        let deadline = if producer_faulted(&tick, ParticipantId::Plant) { 0 } else { c.input_deadline(&tick) };
+        let deadline = if producer_faulted(&tick, ParticipantId::Plant) {
+            0
+        } else {
+            c.input_deadline(&tick)
+        };
         let policy = c.policy();
         let k = tick.cycle;
         let out = wait_until(
@@ -374,7 +443,9 @@ pub fn run_ecu<E: EcuModel>(opts: &ShellOptions, model: E, stop: &AtomicBool) ->
             deadline,
             || {
                 plant_done.poll();
-                plant_done.newest().is_some_and(|a| a.sample.stamp.cycle >= k)
+                plant_done
+                    .newest()
+                    .is_some_and(|a| a.sample.stamp.cycle >= k)
             },
             || c.alive() && !c.stop_seen(),
         );
@@ -397,16 +468,21 @@ pub fn run_ecu<E: EcuModel>(opts: &ShellOptions, model: E, stop: &AtomicBool) ->
 }
 
 /// The driver's shell.
-pub fn run_driver<D: DriverModel>(opts: &ShellOptions, model: D, stop: &AtomicBool) -> anyhow::Result<ShellExit> {
-    let mut c = Common::new(ParticipantId::Driver, opts, stop)?;
+pub fn run_driver<D: DriverModel>(
+    opts: &ShellOptions,
+    model: D,
+    stop: &AtomicBool,
+) -> anyhow::Result<ShellExit> {
+    let mut c = Common::new(ParticipantId::Driver, opts, stop, true)?;
     let mut truth_in = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
     let truth_waker = c.bus.waker(Service::Truth)?;
-    let mut cmd_out = c.bus.publisher::<DriverCommand>(Service::Driver, true)?;
+    // As for the truth: only in realtime can the plant find the command late and block on it.
+    let mut cmd_out = c.bus.publisher::<DriverCommand>(Service::Driver, opts.mode == Mode::Realtime)?;
     let mut node = DriverNode::new(model);
     setup_rt(opts);
     c.ready()?;
     let mut first = true;
-    while let Some(tick) = c.next_tick() {
+    while let Some(tick) = c.next_tick(None) {
         if first {
             c.timing.warm_up();
             cmd_out.warm_up();
@@ -414,12 +490,22 @@ pub fn run_driver<D: DriverModel>(opts: &ShellOptions, model: D, stop: &AtomicBo
             first = false;
         }
         let wake = c.wake(&tick);
-        let deadline = if producer_faulted(&tick, ParticipantId::Plant) { 0 } else { c.input_deadline(&tick) };
+        let deadline = if producer_faulted(&tick, ParticipantId::Plant) {
+            0
+        } else {
+            c.input_deadline(&tick)
+        };
         let mut flags = 0;
         let truth = if tick.cycle == 0 {
             None
         } else {
-            let (got, exact) = wait_input(&mut c, &mut truth_in, &truth_waker, tick.cycle - 1, deadline);
+            let (got, exact) = wait_input(
+                &mut c,
+                &mut truth_in,
+                &truth_waker,
+                tick.cycle - 1,
+                deadline,
+            );
             if !exact {
                 flags |= TimingFlag::InputMissing.code();
             }
