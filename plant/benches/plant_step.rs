@@ -7,10 +7,19 @@ use plant::{Plant, PlantConfig};
 
 fn bench(c: &mut Criterion) {
     for steering in ["sbw", "conventional"] {
-        let cfg: PlantConfig = toml::from_str(&format!("speed_kmh = 100.0\nsteering = \"{steering}\"\n")).unwrap();
+        let cfg: PlantConfig =
+            toml::from_str(&format!("speed_kmh = 100.0\nsteering = \"{steering}\"\n")).unwrap();
         let mut plant = Plant::new(&cfg, 1).unwrap();
-        let drv = DriverCommand { driver_torque_nm: 1.5, speed_target_m_s: 100.0 / 3.6, ..Default::default() };
-        let act = ActuatorCommand { sw_motor_voltage_v: -0.5, fw_motor_voltage_v: 2.0, ..Default::default() };
+        let drv = DriverCommand {
+            driver_torque_nm: 1.5,
+            speed_target_m_s: 100.0 / 3.6,
+            ..Default::default()
+        };
+        let act = ActuatorCommand {
+            sw_motor_voltage_v: -0.5,
+            fw_motor_voltage_v: 2.0,
+            ..Default::default()
+        };
         let mut k = 0u64;
         // Into a turn first, so the tyres work off zero slip.
         for _ in 0..1000 {
@@ -21,10 +30,25 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 k += 1;
                 // Stay in a bounded manoeuvre however many iterations criterion runs.
-                let sign = if (k / 2000) % 2 == 0 { 1.0 } else { -1.0 };
-                let d = DriverCommand { driver_torque_nm: 1.5 * sign, ..drv };
-                let a = ActuatorCommand { fw_motor_voltage_v: 2.0 * sign, ..act };
-                let out = plant.step(black_box(&Tick::step(k, 1_000_000)), black_box(&d), black_box(&a));
+                let sign = if (k / 2000).is_multiple_of(2) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let d = DriverCommand {
+                    driver_torque_nm: 1.5 * sign,
+                    ..drv
+                };
+                let a = ActuatorCommand {
+                    sw_motor_voltage_v: -0.5 * sign,
+                    fw_motor_voltage_v: 2.0 * sign,
+                    ..act
+                };
+                let out = plant.step(
+                    black_box(&Tick::step(k, 1_000_000)),
+                    black_box(&d),
+                    black_box(&a),
+                );
                 assert_eq!(out.truth.status, 0);
                 out
             })
@@ -33,7 +57,6 @@ fn bench(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench);
-
 
 fn parts(c: &mut Criterion) {
     use plant::params::Params;

@@ -47,11 +47,15 @@ fn atan_unit(x: f64) -> f64 {
     x * (r0 + r1 * z8 + A[16] * (z8 * z8))
 }
 
-/// Arc tangent [rad], |error| < 1e-14; no division for |x| <= 1 (the usual tyre arguments).
+/// Arc tangent \[rad\], |error| < 1e-14; no division for |x| <= 1 (the usual tyre arguments).
 #[inline(always)]
 pub fn atan(x: f64) -> f64 {
     let a = x.abs();
-    let r = if a <= 1.0 { atan_unit(a) } else { core::f64::consts::FRAC_PI_2 - atan_unit(1.0 / a) };
+    let r = if a <= 1.0 {
+        atan_unit(a)
+    } else {
+        core::f64::consts::FRAC_PI_2 - atan_unit(1.0 / a)
+    };
     if x.is_nan() {
         x
     } else if x < 0.0 {
@@ -81,7 +85,7 @@ const S: [f64; 10] = [
 pub fn sin(x: f64) -> f64 {
     use core::f64::consts::{FRAC_PI_2, PI};
     let a = x.abs();
-    if !(a <= PI) {
+    if a.is_nan() || a > PI {
         return x.sin();
     }
     let r = if a > FRAC_PI_2 { PI - a } else { a };
@@ -103,7 +107,7 @@ pub fn sin(x: f64) -> f64 {
 #[inline(always)]
 pub fn cos(x: f64) -> f64 {
     let a = x.abs();
-    if !(a <= 1.5 * core::f64::consts::PI) {
+    if a.is_nan() || a > 1.5 * core::f64::consts::PI {
         return x.cos();
     }
     sin(core::f64::consts::FRAC_PI_2 - a)

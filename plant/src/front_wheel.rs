@@ -2,8 +2,8 @@
 //!
 //! State `[p18, p22, p29, p34, q25, q32, delta]`: motor flux linkage L_wa i_w [V s], motor shaft
 //! momentum [N m s], rack momentum [N s], steer momentum of the (lumped, physics.md F5) front
-//! wheels [N m s], motor-shaft twist [rad], tie-rod twist [rad], and the added road-wheel angle
-//! [rad] (physics.md F4: delta_w = p34/I_w is a *rate*). Inputs `[v_w, T_a]`.
+//! wheels [N m s], motor-shaft twist \[rad\], tie-rod twist \[rad\], and the added road-wheel angle
+//! \[rad\] (physics.md F4: delta_w = p34/I_w is a *rate*). Inputs `[v_w, T_a]`.
 //!
 //! Deviations from eq 41-49, each from physics.md:
 //! * F3: the aligning torque enters eq 43 (and B_w's second column) with a minus sign, so that
@@ -33,9 +33,15 @@ pub const Q32: usize = 5;
 pub const ANGLE: usize = 6;
 
 /// `(A_w, B_w, C_w)` of eq 48-50 with the resolutions above.
-pub fn matrices(p: &FrontWheelParams) -> (SMatrix<f64, 6, 6>, SMatrix<f64, 6, 2>, SMatrix<f64, 1, 6>) {
+pub fn matrices(
+    p: &FrontWheelParams,
+) -> (SMatrix<f64, 6, 6>, SMatrix<f64, 6, 2>, SMatrix<f64, 1, 6>) {
     let gr = p.steering_arm_m;
-    let a36 = if p.eq41_corrected { -1.0 / (gr * p.c_tr_rad_nm) } else { -gr / p.c_tr_rad_nm };
+    let a36 = if p.eq41_corrected {
+        -1.0 / (gr * p.c_tr_rad_nm)
+    } else {
+        -gr / p.c_tr_rad_nm
+    };
     let iw = p.steer_inertia_kg_m2;
     #[rustfmt::skip]
     let a = SMatrix::<f64, 6, 6>::from_row_slice(&[

@@ -43,8 +43,8 @@ use lti::Zoh;
 use motor::{MotorDrive, MotorFaults, MotorOutput};
 use nalgebra::{SVector, Vector2};
 use params::Params;
-use serde::Deserialize;
 use sensors::{SensorConfig, Sensors};
+use serde::Deserialize;
 use vehicle::{ix, SpeedController, Vehicle};
 
 /// Scenario section `[vehicle]`.
@@ -90,7 +90,10 @@ impl PlantConfig {
         if !(self.speed_kmh.is_finite() && (0.0..=300.0).contains(&self.speed_kmh)) {
             return Err(ConfigError {
                 key: "vehicle.speed_kmh".into(),
-                reason: format!("must be a finite speed in 0..=300 km/h, got {}", self.speed_kmh),
+                reason: format!(
+                    "must be a finite speed in 0..=300 km/h, got {}",
+                    self.speed_kmh
+                ),
             });
         }
         if !(self.mu.is_finite() && self.mu > 0.0 && self.mu <= 2.0) {
@@ -168,7 +171,7 @@ const STATE_LIMITS: [f64; 27] = [
     1.0, 10.0, 50.0, 1.0, 1000.0, // SW: flux (3700 A), momenta, twist, angle (160 turns)
     1.0, 10.0, 1e3, 1e3, 1.0, 1.0, 1.5, // FW: flux (1900 A), ..., road wheel 86 deg
     1000.0, 500.0, // column
-    1e6, // integrator (clamped anyway)
+    1e6,   // integrator (clamped anyway)
 ];
 
 /// Dynamic state that a failed step rolls back to.
@@ -203,7 +206,7 @@ pub struct Plant {
     driver_torque_nm: f64,
 }
 
-/// Default cycle period until a tick says otherwise [s].
+/// Default cycle period until a tick says otherwise \[s\].
 const DEFAULT_PERIOD_S: f64 = 1e-3;
 
 impl Plant {
@@ -249,7 +252,8 @@ impl Plant {
         );
         let (col_a, col_b) = conventional::matrices(&params.conventional);
         let col = Zoh::new::<4>(&col_a, &col_b, dt);
-        let speed_ctl = SpeedController::new(&params.speed_control, vehicle.steady_drive_torque_nm());
+        let speed_ctl =
+            SpeedController::new(&params.speed_control, vehicle.steady_drive_torque_nm());
         let mut plant = Plant {
             steering: cfg.steering,
             dt_s: dt,
@@ -314,14 +318,20 @@ impl Plant {
     fn road_wheel_angle_rad(&self) -> f64 {
         match self.steering {
             SteeringKind::Sbw => self.fw.x[front_wheel::ANGLE],
-            SteeringKind::Conventional => self.col_x[0] / self.params.conventional.overall_steering_ratio,
+            SteeringKind::Conventional => {
+                self.col_x[0] / self.params.conventional.overall_steering_ratio
+            }
         }
     }
 
     fn road_wheel_rate_rad_s(&self) -> f64 {
         match self.steering {
-            SteeringKind::Sbw => self.fw.x[front_wheel::P34] / self.params.front_wheel.steer_inertia_kg_m2,
-            SteeringKind::Conventional => self.col_x[1] / self.params.conventional.overall_steering_ratio,
+            SteeringKind::Sbw => {
+                self.fw.x[front_wheel::P34] / self.params.front_wheel.steer_inertia_kg_m2
+            }
+            SteeringKind::Conventional => {
+                self.col_x[1] / self.params.conventional.overall_steering_ratio
+            }
         }
     }
 
@@ -341,7 +351,8 @@ impl Plant {
                 let p = &self.params.steering_wheel;
                 let u = Vector2::new(self.driver_torque_nm, self.vehicle.aligning_torque_nm);
                 let acc = (self.col_a * self.col_x + self.col_b * u)[1];
-                let torque = self.driver_torque_nm - p.j_sw_kg_m2 * acc - p.b_sw_nms_rad * self.col_x[1];
+                let torque =
+                    self.driver_torque_nm - p.j_sw_kg_m2 * acc - p.b_sw_nms_rad * self.col_x[1];
                 (self.col_x[0], self.col_x[1], torque)
             }
         }
@@ -389,28 +400,42 @@ impl Plant {
             self.sw_out.current_a,
             self.fw_out.current_a,
         ];
-        let period = if tick.period_ns > 0 { tick.period_s() } else { self.dt_s };
-        self.sensors.measure(&truth, tick.faults(), tick.cycle, tick.time_s, period)
+        let period = if tick.period_ns > 0 {
+            tick.period_s()
+        } else {
+            self.dt_s
+        };
+        self.sensors
+            .measure(&truth, tick.faults(), tick.cycle, tick.time_s, period)
     }
 
     fn motor_faults(tick: &Tick) -> (MotorFaults, MotorFaults) {
         let mut f = [MotorFaults::NONE; 2];
         for s in tick.faults() {
-            let Ok(kind) = FaultKind::try_from(s.kind) else { continue };
+            let Ok(kind) = FaultKind::try_from(s.kind) else {
+                continue;
+            };
             if !kind.is_actuator() {
                 continue;
             }
-            let Ok(target) = Actuator::try_from(s.target) else { continue };
+            let Ok(target) = Actuator::try_from(s.target) else {
+                continue;
+            };
             let m = &mut f[target.code() as usize];
             match kind {
                 FaultKind::MotorOpenCircuit => m.open_circuit = true,
                 FaultKind::MotorStuck => m.stuck = true,
-                FaultKind::VoltageSaturation => m.voltage_limit_v = m.voltage_limit_v.min(s.param0.abs()),
+                FaultKind::VoltageSaturation => {
+                    m.voltage_limit_v = m.voltage_limit_v.min(s.param0.abs())
+                }
                 FaultKind::TorqueLimit => m.torque_limit_nm = m.torque_limit_nm.min(s.param0.abs()),
                 _ => {}
             }
         }
-        (f[Actuator::SwMotor.code() as usize], f[Actuator::FwMotor.code() as usize])
+        (
+            f[Actuator::SwMotor.code() as usize],
+            f[Actuator::FwMotor.code() as usize],
+        )
     }
 
     fn rediscretise(&mut self, dt: f64) {
@@ -426,15 +451,24 @@ impl Plant {
         if let Some(i) = s.iter().position(|v| !v.is_finite()) {
             return Some((PlantStatus::NonFinite, i));
         }
-        let outputs_finite = self.vehicle.ay_m_s2.is_finite() && self.vehicle.aligning_torque_nm.is_finite();
+        let outputs_finite =
+            self.vehicle.ay_m_s2.is_finite() && self.vehicle.aligning_torque_nm.is_finite();
         if !outputs_finite {
             return Some((PlantStatus::NonFinite, ix::VY));
         }
-        s.iter().zip(STATE_LIMITS.iter()).position(|(v, l)| v.abs() > *l).map(|i| (PlantStatus::Exploded, i))
+        s.iter()
+            .zip(STATE_LIMITS.iter())
+            .position(|(v, l)| v.abs() > *l)
+            .map(|i| (PlantStatus::Exploded, i))
     }
 
     /// One cycle (see the crate doc for the data flow).
-    pub fn step(&mut self, tick: &Tick, driver: &DriverCommand, act: &ActuatorCommand) -> PlantOutput {
+    pub fn step(
+        &mut self,
+        tick: &Tick,
+        driver: &DriverCommand,
+        act: &ActuatorCommand,
+    ) -> PlantOutput {
         if self.status != PlantStatus::Ok {
             // Frozen: repeat the last good state with the status, at the new time.
             let mut out = self.last;
@@ -495,7 +529,9 @@ impl Plant {
             }
         }
         let delta1 = self.road_wheel_angle_rad();
-        let drive = self.speed.torque_nm(driver.speed_target_m_s, self.vehicle.x[ix::VX], dt);
+        let drive = self
+            .speed
+            .torque_nm(driver.speed_target_m_s, self.vehicle.x[ix::VX], dt);
         self.vehicle.step(dt, delta0, delta1, drive);
     }
 }

@@ -31,7 +31,10 @@ impl<const N: usize, const M: usize> Zoh<N, M> {
         aug.fixed_view_mut::<N, N>(0, 0).copy_from(&(a * h_s));
         aug.fixed_view_mut::<N, M>(0, N).copy_from(&(b * h_s));
         let e = aug.exp();
-        Self { phi: e.fixed_view::<N, N>(0, 0).into_owned(), gamma: e.fixed_view::<N, M>(0, N).into_owned() }
+        Self {
+            phi: e.fixed_view::<N, N>(0, 0).into_owned(),
+            gamma: e.fixed_view::<N, M>(0, N).into_owned(),
+        }
     }
 
     /// One step with input `u` held over it.
@@ -59,7 +62,11 @@ pub fn with_integrator<const N: usize, const N1: usize, const M: usize>(
 /// Removes state `i` from the dynamics (its row and column and its input row set to zero), so it
 /// stays at whatever value it holds (set to 0 by the caller) and influences nothing: used for an
 /// open motor circuit (current state) and a stuck motor shaft (momentum state).
-pub fn freeze_state<const N: usize, const M: usize>(a: &mut SMatrix<f64, N, N>, b: &mut SMatrix<f64, N, M>, i: usize) {
+pub fn freeze_state<const N: usize, const M: usize>(
+    a: &mut SMatrix<f64, N, N>,
+    b: &mut SMatrix<f64, N, M>,
+    i: usize,
+) {
     a.row_mut(i).fill(0.0);
     a.column_mut(i).fill(0.0);
     b.row_mut(i).fill(0.0);

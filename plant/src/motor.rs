@@ -18,7 +18,7 @@ pub struct MotorFaults {
     pub open_circuit: bool,
     /// `MotorStuck` active.
     pub stuck: bool,
-    /// `VoltageSaturation` limit [V] (infinite = none).
+    /// `VoltageSaturation` limit \[V\] (infinite = none).
     pub voltage_limit_v: f64,
     /// `TorqueLimit` [N m] (infinite = none).
     pub torque_limit_nm: f64,
@@ -26,8 +26,12 @@ pub struct MotorFaults {
 
 impl MotorFaults {
     /// No fault.
-    pub const NONE: MotorFaults =
-        MotorFaults { open_circuit: false, stuck: false, voltage_limit_v: f64::INFINITY, torque_limit_nm: f64::INFINITY };
+    pub const NONE: MotorFaults = MotorFaults {
+        open_circuit: false,
+        stuck: false,
+        voltage_limit_v: f64::INFINITY,
+        torque_limit_nm: f64::INFINITY,
+    };
 }
 
 /// Motor subsystem with `N` states, 2 inputs `[voltage, load]`; `T = N + 2`.
@@ -53,9 +57,9 @@ pub struct MotorDrive<const N: usize, const T: usize> {
 /// What the motor did in a step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MotorOutput {
-    /// Voltage actually applied at the terminals [V].
+    /// Voltage actually applied at the terminals \[V\].
     pub voltage_v: f64,
-    /// Current [A].
+    /// Current \[A\].
     pub current_a: f64,
     /// Electromagnetic torque on the shaft [N m].
     pub torque_nm: f64,
@@ -82,7 +86,10 @@ where
         let mut d = Self {
             a,
             b,
-            variants: [Zoh { phi: SMatrix::zeros(), gamma: SMatrix::zeros() }; 4],
+            variants: [Zoh {
+                phi: SMatrix::zeros(),
+                gamma: SMatrix::zeros(),
+            }; 4],
             dt_s,
             x: SVector::zeros(),
             current_index,
@@ -112,7 +119,7 @@ where
         self.dt_s = dt_s;
     }
 
-    /// The step the discretisation is for [s].
+    /// The step the discretisation is for \[s\].
     pub fn dt_s(&self) -> f64 {
         self.dt_s
     }
@@ -120,7 +127,11 @@ where
     /// Motor current and torque at the present state.
     pub fn output(&self, voltage_v: f64) -> MotorOutput {
         let current_a = self.x[self.current_index] * self.current_per_state;
-        MotorOutput { voltage_v, current_a, torque_nm: self.torque_per_amp * current_a }
+        MotorOutput {
+            voltage_v,
+            current_a,
+            torque_nm: self.torque_per_amp * current_a,
+        }
     }
 
     /// Advances one step with commanded `voltage_v` and load input `load` held, under `faults`;
@@ -148,7 +159,8 @@ where
         let k = faults.open_circuit as usize | (faults.stuck as usize) << 1;
         self.x = self.variants[k].step(&self.x, &SVector::<f64, 2>::new(v, load));
         if faults.torque_limit_nm.is_finite() {
-            let max_state = (faults.torque_limit_nm / (self.torque_per_amp * self.current_per_state)).abs();
+            let max_state =
+                (faults.torque_limit_nm / (self.torque_per_amp * self.current_per_state)).abs();
             let i = self.current_index;
             self.x[i] = self.x[i].clamp(-max_state, max_state);
         }

@@ -152,10 +152,10 @@ macro_rules! tyre_params {
     };
 }
 tyre_params!(
-    pcx1, pdx1, pdx2, pdx3, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, pcy1, pdy1,
-    pdy2, pdy3, pey1, pey2, pey3, pey4, pky1, pky2, pky3, phy1, phy2, phy3, pvy1, pvy2, pvy3, pvy4, qbz1,
-    qbz2, qbz3, qbz4, qbz5, qbz9, qbz10, qcz1, qdz1, qdz2, qdz3, qdz4, qdz6, qdz7, qdz8, qdz9, qez1, qez2,
-    qez3, qez4, qez5, qhz1, qhz2, qhz3, qhz4,
+    pcx1, pdx1, pdx2, pdx3, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, pcy1,
+    pdy1, pdy2, pdy3, pey1, pey2, pey3, pey4, pky1, pky2, pky3, phy1, phy2, phy3, pvy1, pvy2, pvy3,
+    pvy4, qbz1, qbz2, qbz3, qbz4, qbz5, qbz9, qbz10, qcz1, qdz1, qdz2, qdz3, qdz4, qdz6, qdz7,
+    qdz8, qdz9, qez1, qez2, qez3, qez4, qez5, qhz1, qhz2, qhz3, qhz4,
 );
 
 impl Params {
@@ -194,7 +194,10 @@ impl Params {
         positive("vehicle.mass_kg", v.mass_kg)?;
         positive("vehicle.sprung_mass_kg", v.sprung_mass_kg)?;
         if v.sprung_mass_kg > v.mass_kg {
-            return Err(err("vehicle.sprung_mass_kg", "must not exceed vehicle.mass_kg"));
+            return Err(err(
+                "vehicle.sprung_mass_kg",
+                "must not exceed vehicle.mass_kg",
+            ));
         }
         positive("vehicle.yaw_inertia_kg_m2", v.yaw_inertia_kg_m2)?;
         positive("vehicle.roll_inertia_kg_m2", v.roll_inertia_kg_m2)?;
@@ -204,17 +207,41 @@ impl Params {
         positive("vehicle.track_m", v.track_m)?;
         positive("vehicle.cg_height_m", v.cg_height_m)?;
         positive("vehicle.roll_arm_m", v.roll_arm_m)?;
-        positive("vehicle.wheel_spin_inertia_kg_m2", v.wheel_spin_inertia_kg_m2)?;
+        positive(
+            "vehicle.wheel_spin_inertia_kg_m2",
+            v.wheel_spin_inertia_kg_m2,
+        )?;
         positive("vehicle.wheel_radius_m", v.wheel_radius_m)?;
-        positive("vehicle.roll_stiffness_front_nm_rad", v.roll_stiffness_front_nm_rad)?;
-        positive("vehicle.roll_stiffness_rear_nm_rad", v.roll_stiffness_rear_nm_rad)?;
-        non_negative("vehicle.roll_damping_front_nms_rad", v.roll_damping_front_nms_rad)?;
-        non_negative("vehicle.roll_damping_rear_nms_rad", v.roll_damping_rear_nms_rad)?;
+        positive(
+            "vehicle.roll_stiffness_front_nm_rad",
+            v.roll_stiffness_front_nm_rad,
+        )?;
+        positive(
+            "vehicle.roll_stiffness_rear_nm_rad",
+            v.roll_stiffness_rear_nm_rad,
+        )?;
+        non_negative(
+            "vehicle.roll_damping_front_nms_rad",
+            v.roll_damping_front_nms_rad,
+        )?;
+        non_negative(
+            "vehicle.roll_damping_rear_nms_rad",
+            v.roll_damping_rear_nms_rad,
+        )?;
         positive("vehicle.gravity_m_s2", v.gravity_m_s2)?;
         non_negative("vehicle.rolling_resistance", v.rolling_resistance)?;
-        positive("vehicle.axle_cornering_stiffness_front_n_rad", v.axle_cornering_stiffness_front_n_rad)?;
-        positive("vehicle.axle_cornering_stiffness_rear_n_rad", v.axle_cornering_stiffness_rear_n_rad)?;
-        positive("vehicle.low_speed_slip_floor_m_s", v.low_speed_slip_floor_m_s)?;
+        positive(
+            "vehicle.axle_cornering_stiffness_front_n_rad",
+            v.axle_cornering_stiffness_front_n_rad,
+        )?;
+        positive(
+            "vehicle.axle_cornering_stiffness_rear_n_rad",
+            v.axle_cornering_stiffness_rear_n_rad,
+        )?;
+        positive(
+            "vehicle.low_speed_slip_floor_m_s",
+            v.low_speed_slip_floor_m_s,
+        )?;
         let roll_k = v.roll_stiffness_front_nm_rad + v.roll_stiffness_rear_nm_rad;
         if roll_k <= v.sprung_mass_kg * v.gravity_m_s2 * v.roll_arm_m {
             return Err(err(
@@ -264,7 +291,10 @@ impl Params {
         non_negative("conventional.k_s_nm_rad", c.k_s_nm_rad)?;
         positive("conventional.k_bd", c.k_bd)?;
         non_negative("conventional.k_a", c.k_a)?;
-        positive("conventional.overall_steering_ratio", c.overall_steering_ratio)?;
+        positive(
+            "conventional.overall_steering_ratio",
+            c.overall_steering_ratio,
+        )?;
 
         let t = &self.tyre;
         positive("tyre.fnomin_n", t.fnomin_n)?;
@@ -290,14 +320,20 @@ impl Params {
 }
 
 fn err(key: &str, reason: &str) -> ConfigError {
-    ConfigError { key: key.into(), reason: reason.into() }
+    ConfigError {
+        key: key.into(),
+        reason: reason.into(),
+    }
 }
 
 pub(crate) fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(ConfigError { key: key.into(), reason: format!("must be finite, got {v}") })
+        Err(ConfigError {
+            key: key.into(),
+            reason: format!("must be finite, got {v}"),
+        })
     }
 }
 
@@ -305,7 +341,10 @@ pub(crate) fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(ConfigError { key: key.into(), reason: format!("must be finite and > 0, got {v}") })
+        Err(ConfigError {
+            key: key.into(),
+            reason: format!("must be finite and > 0, got {v}"),
+        })
     }
 }
 
@@ -313,7 +352,10 @@ pub(crate) fn non_negative(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(ConfigError { key: key.into(), reason: format!("must be finite and >= 0, got {v}") })
+        Err(ConfigError {
+            key: key.into(),
+            reason: format!("must be finite and >= 0, got {v}"),
+        })
     }
 }
 

@@ -93,8 +93,14 @@ impl SensorConfig {
     /// Checks that every sigma and step is finite and >= 0; keys like `vehicle.sensors.yaw_rate.noise_sigma`.
     pub fn validate(&self) -> Result<(), crate::ConfigError> {
         for (name, c) in CHANNEL_NAMES.iter().zip(self.channels()) {
-            crate::params::non_negative(&format!("vehicle.sensors.{name}.noise_sigma"), c.noise_sigma)?;
-            crate::params::non_negative(&format!("vehicle.sensors.{name}.quantisation"), c.quantisation)?;
+            crate::params::non_negative(
+                &format!("vehicle.sensors.{name}.noise_sigma"),
+                c.noise_sigma,
+            )?;
+            crate::params::non_negative(
+                &format!("vehicle.sensors.{name}.quantisation"),
+                c.quantisation,
+            )?;
         }
         Ok(())
     }
@@ -125,11 +131,22 @@ impl Sensors {
         // A distinct stream from any other user of the run seed.
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(0x5e75);
-        Self { channels: cfg.channels(), rng, stuck: [(0, 0.0); N_CHANNELS] }
+        Self {
+            channels: cfg.channels(),
+            rng,
+            stuck: [(0, 0.0); N_CHANNELS],
+        }
     }
 
     /// Measures `truth` in cycle `cycle` at time `time_s` under the sensor faults in `faults`.
-    pub fn measure(&mut self, truth: &TrueValues, faults: &[FaultSlot], cycle: u64, time_s: f64, period_s: f64) -> SensorFrame {
+    pub fn measure(
+        &mut self,
+        truth: &TrueValues,
+        faults: &[FaultSlot],
+        cycle: u64,
+        time_s: f64,
+        period_s: f64,
+    ) -> SensorFrame {
         let mut v = [0.0; N_CHANNELS];
         let mut valid = SensorChannel::ALL_VALID;
         for ch in 0..N_CHANNELS {
@@ -148,18 +165,24 @@ impl Sensors {
             let tag = self.stuck[ch].0;
             if tag != 0
                 && !faults.iter().any(|f| {
-                    f.kind == FaultKind::SensorStuck.code() && f.target as usize == ch && f.schedule_index + 1 == tag
+                    f.kind == FaultKind::SensorStuck.code()
+                        && f.target as usize == ch
+                        && f.schedule_index + 1 == tag
                 })
             {
                 self.stuck[ch] = (0, 0.0);
             }
         }
         for f in faults {
-            let Ok(kind) = FaultKind::try_from(f.kind) else { continue };
+            let Ok(kind) = FaultKind::try_from(f.kind) else {
+                continue;
+            };
             if !kind.is_sensor() {
                 continue;
             }
-            let Ok(channel) = SensorChannel::try_from(f.target) else { continue };
+            let Ok(channel) = SensorChannel::try_from(f.target) else {
+                continue;
+            };
             let ch = channel.code() as usize;
             let since = cycle.saturating_sub(f.start_cycle);
             let x = &mut v[ch];
@@ -181,18 +204,22 @@ impl Sensors {
                     r.set_word_pos(since as u128 * 4);
                     *x += f.param0 * std_normal(&mut r);
                 }
-                FaultKind::SensorDrift => *x += f.param0 * (time_s - f.start_cycle as f64 * period_s),
+                FaultKind::SensorDrift => {
+                    *x += f.param0 * (time_s - f.start_cycle as f64 * period_s)
+                }
                 FaultKind::SensorSpike => {
                     let every = f.param1;
-                    let fire = if every >= 1.0 { since % (every as u64) == 0 } else { since == 0 };
+                    let fire = if every >= 1.0 {
+                        since % (every as u64) == 0
+                    } else {
+                        since == 0
+                    };
                     if fire {
                         *x += f.param0;
                     }
                 }
-                FaultKind::SensorQuantisation => {
-                    if f.param0 > 0.0 {
-                        *x = (*x / f.param0).round() * f.param0;
-                    }
+                FaultKind::SensorQuantisation if f.param0 > 0.0 => {
+                    *x = (*x / f.param0).round() * f.param0;
                 }
                 FaultKind::SensorOutOfRange => *x = f.param0,
                 _ => {}

@@ -2,7 +2,7 @@
 //!
 //! State `[p14, p10, p2, q5, theta_sw]`: motor flux linkage L_sa i_s [V s], motor shaft momentum
 //! [N m s], steering-wheel momentum [N m s], column twist (series compliance of column and motor
-//! shaft, eq 26) [rad], and the added steering-wheel angle [rad] (physics.md S1: the paper's output
+//! shaft, eq 26) \[rad\], and the added steering-wheel angle \[rad\] (physics.md S1: the paper's output
 //! delta_s = p2/J_sw is a *rate*; theta_sw integrates it). Inputs `[v_s, T_d]`.
 //! A_s and B_s are exactly eq 33/34 as printed; they reproduce Table 3 with its n/m labels swapped
 //! (physics.md S2). The motor sign of eq 27/28 is kept (physics.md S3): +v_s drives a negative
@@ -23,7 +23,9 @@ pub const Q5: usize = 3;
 pub const ANGLE: usize = 4;
 
 /// The paper's `(A_s, B_s, C_s)` (eq 33-35) from Table 6 values.
-pub fn matrices(p: &SteeringWheelParams) -> (SMatrix<f64, 4, 4>, SMatrix<f64, 4, 2>, SMatrix<f64, 1, 4>) {
+pub fn matrices(
+    p: &SteeringWheelParams,
+) -> (SMatrix<f64, 4, 4>, SMatrix<f64, 4, 2>, SMatrix<f64, 1, 4>) {
     let g = p.gear_ratio;
     let cs = p.c_sw_rad_nm + p.c_sm_rad_nm * g * g;
     #[rustfmt::skip]
@@ -48,7 +50,7 @@ pub fn matrices(p: &SteeringWheelParams) -> (SMatrix<f64, 4, 4>, SMatrix<f64, 4,
 pub struct Readout;
 
 impl Readout {
-    /// Steering-wheel angle [rad].
+    /// Steering-wheel angle \[rad\].
     pub fn angle_rad(x: &nalgebra::SVector<f64, 5>) -> f64 {
         x[ANGLE]
     }

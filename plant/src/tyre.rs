@@ -118,9 +118,9 @@ impl Scaling {
 /// Forces and moment of one tyre in the wheel frame (ISO: x forward, y left, z up).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct TyreForces {
-    /// Longitudinal force [N].
+    /// Longitudinal force \[N\].
     pub fx_n: f64,
-    /// Lateral force [N].
+    /// Lateral force \[N\].
     pub fy_n: f64,
     /// Aligning moment [N m].
     pub mz_nm: f64,
@@ -164,7 +164,7 @@ pub struct LoadedTyre {
     ny_per_slip: f64,
     /// Cornering stiffness dFy/dalpha at alpha = -SHy [N/rad] (negative in ISO).
     pub ky_n_rad: f64,
-    /// Longitudinal slip stiffness [N] (per unit slip ratio).
+    /// Longitudinal slip stiffness \[N\] (per unit slip ratio).
     pub kx_n: f64,
     // Mz
     sht: f64,
@@ -181,7 +181,11 @@ pub struct LoadedTyre {
 impl Tyre {
     /// A tyre from its data set, scaling and side.
     pub fn new(coeffs: &TyreParams, scaling: Scaling, side: Side) -> Self {
-        Self { coeffs: *coeffs, scaling, side }
+        Self {
+            coeffs: *coeffs,
+            scaling,
+            side,
+        }
     }
 
     /// The tyre the vehicle mounts at `axle`/`side` of parameter set `p` on road friction `mu`
@@ -196,8 +200,12 @@ impl Tyre {
         let c = &self.coeffs;
         let s = &self.scaling;
         let mirrored = self.side == Side::Right;
-        if !(fz_n > 0.0) {
-            return LoadedTyre { mirrored, zero: true, ..Default::default() };
+        if fz_n.is_nan() || fz_n <= 0.0 {
+            return LoadedTyre {
+                mirrored,
+                zero: true,
+                ..Default::default()
+            };
         }
         let fz = fz_n;
         let gamma = if mirrored { -gamma_rad } else { gamma_rad };
@@ -239,16 +247,24 @@ impl Tyre {
         // Aligning moment.
         let gz = gamma * s.lgaz;
         let sht = c.qhz1 + c.qhz2 * dfz + (c.qhz3 + c.qhz4 * dfz) * gz;
-        let bt = (c.qbz1 + c.qbz2 * dfz + c.qbz3 * dfz * dfz) * (1.0 + c.qbz4 * gz + c.qbz5 * gz.abs()) * s.lky
+        let bt = (c.qbz1 + c.qbz2 * dfz + c.qbz3 * dfz * dfz)
+            * (1.0 + c.qbz4 * gz + c.qbz5 * gz.abs())
+            * s.lky
             / s.lmuy;
         let ct = c.qcz1;
-        let dt = fz * (c.qdz1 + c.qdz2 * dfz) * (1.0 + c.qdz3 * gz + c.qdz4 * gz * gz) * (c.unloaded_radius_m / fz0p)
+        let dt = fz
+            * (c.qdz1 + c.qdz2 * dfz)
+            * (1.0 + c.qdz3 * gz + c.qdz4 * gz * gz)
+            * (c.unloaded_radius_m / fz0p)
             * s.ltr;
         let et0 = c.qez1 + c.qez2 * dfz + c.qez3 * dfz * dfz;
         let et_k = c.qez4 + c.qez5 * gz;
         let shf = shy + svy / ky;
         let br = c.qbz9 * s.lky / s.lmuy + c.qbz10 * by * cy;
-        let dr = fz * ((c.qdz6 + c.qdz7 * dfz) * s.lres + (c.qdz8 + c.qdz9 * dfz) * gz) * c.unloaded_radius_m * s.lmuy;
+        let dr = fz
+            * ((c.qdz6 + c.qdz7 * dfz) * s.lres + (c.qdz8 + c.qdz9 * dfz) * gz)
+            * c.unloaded_radius_m
+            * s.lmuy;
 
         LoadedTyre {
             mirrored,
@@ -287,7 +303,11 @@ impl Tyre {
     pub fn forces(&self, fz_n: f64, kappa: f64, alpha_rad: f64) -> TyreForces {
         let t = self.at_load(fz_n, 0.0);
         let (fx_n, fy_n) = t.fx_fy(kappa, alpha_rad);
-        TyreForces { fx_n, fy_n, mz_nm: t.mz(alpha_rad, fy_n) }
+        TyreForces {
+            fx_n,
+            fy_n,
+            mz_nm: t.mz(alpha_rad, fy_n),
+        }
     }
 }
 
@@ -299,7 +319,7 @@ fn magic(b: f64, c: f64, d: f64, e: f64, x: f64) -> f64 {
 }
 
 impl LoadedTyre {
-    /// Pure-slip `(Fx0(kappa), Fy0(alpha))` [N] (each force as if the other slip were zero).
+    /// Pure-slip `(Fx0(kappa), Fy0(alpha))` \[N\] (each force as if the other slip were zero).
     #[inline]
     pub fn pure(&self, kappa: f64, alpha_rad: f64) -> (f64, f64) {
         if self.zero {
@@ -315,7 +335,7 @@ impl LoadedTyre {
         (fx0, if self.mirrored { -fy0 } else { fy0 })
     }
 
-    /// Combined-slip Fx and Fy [N] at slip ratio `kappa` and slip angle `alpha_rad` (normalised
+    /// Combined-slip Fx and Fy \[N\] at slip ratio `kappa` and slip angle `alpha_rad` (normalised
     /// slip method, see the module doc).
     #[inline(always)]
     pub fn fx_fy(&self, kappa: f64, alpha_rad: f64) -> (f64, f64) {
@@ -332,8 +352,16 @@ impl LoadedTyre {
         if rho > 1e-12 {
             let k_eq = ks.signum() * rho / self.nx_per_slip;
             let a_eq = a_s.signum() * rho / self.ny_per_slip;
-            let ex = if k_eq >= 0.0 { self.ex_pos } else { self.ex_neg };
-            let ey = if a_eq >= 0.0 { self.ey_pos } else { self.ey_neg };
+            let ex = if k_eq >= 0.0 {
+                self.ex_pos
+            } else {
+                self.ex_neg
+            };
+            let ey = if a_eq >= 0.0 {
+                self.ey_pos
+            } else {
+                self.ey_neg
+            };
             fx += magic(self.bx, self.cx, self.dx, ex, k_eq) * (nx.abs() / rho);
             fy += magic(self.by, self.cy, self.dy, ey, a_eq) * (ny.abs() / rho);
         }
@@ -347,7 +375,11 @@ impl LoadedTyre {
         if self.zero {
             return 0.0;
         }
-        let (alpha, fy) = if self.mirrored { (-alpha_rad, -fy_n) } else { (alpha_rad, fy_n) };
+        let (alpha, fy) = if self.mirrored {
+            (-alpha_rad, -fy_n)
+        } else {
+            (alpha_rad, fy_n)
+        };
         let trail = self.pneumatic_trail_m(alpha);
         let ar = alpha + self.shf;
         let u = self.br * ar;
@@ -360,7 +392,7 @@ impl LoadedTyre {
         }
     }
 
-    /// Pneumatic trail [m] at slip angle `alpha_rad` of the data set's own side (the value is
+    /// Pneumatic trail \[m\] at slip angle `alpha_rad` of the data set's own side (the value is
     /// the same for a mirrored tyre at the mirrored angle).
     pub fn pneumatic_trail_m(&self, alpha_rad: f64) -> f64 {
         if self.zero {
@@ -368,8 +400,12 @@ impl LoadedTyre {
         }
         let at = alpha_rad + self.sht;
         let bat = self.bt * at;
-        let et = (self.et0 * (1.0 + self.et_k * FRAC_2_PI * fastmath::atan(self.bt * self.ct * at))).min(1.0);
-        self.dt * fastmath::cos(self.ct * fastmath::atan(bat - et * (bat - fastmath::atan(bat)))) * fastmath::cos(alpha_rad)
+        let et = (self.et0
+            * (1.0 + self.et_k * FRAC_2_PI * fastmath::atan(self.bt * self.ct * at)))
+        .min(1.0);
+        self.dt
+            * fastmath::cos(self.ct * fastmath::atan(bat - et * (bat - fastmath::atan(bat))))
+            * fastmath::cos(alpha_rad)
     }
 }
 
@@ -378,27 +414,35 @@ impl LoadedTyre {
 pub enum SlipKind {
     /// Slip ratio kappa [-], slip angle held.
     Longitudinal,
-    /// Slip angle alpha [rad], slip ratio held.
+    /// Slip angle alpha \[rad\], slip ratio held.
     Lateral,
 }
 
 /// One row of a tyre curve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CurveRow {
-    /// The swept slip (kappa [-] or alpha [rad]).
+    /// The swept slip (kappa [-] or alpha \[rad\]).
     pub slip: f64,
-    /// Longitudinal force [N].
+    /// Longitudinal force \[N\].
     pub fx_n: f64,
-    /// Lateral force [N].
+    /// Lateral force \[N\].
     pub fy_n: f64,
     /// Aligning moment [N m].
     pub mz_nm: f64,
 }
 
 /// A tyre curve: `points` rows (>= 2) from `slip_min` to `slip_max` of `kind`, at load `fz_n`, with
-/// the other slip held at `other_slip` (alpha [rad] for a longitudinal sweep, kappa otherwise).
+/// the other slip held at `other_slip` (alpha \[rad\] for a longitudinal sweep, kappa otherwise).
 /// Pure function, for the `sbw tyre-curve` command and for tests.
-pub fn curve(tyre: &Tyre, fz_n: f64, kind: SlipKind, slip_min: f64, slip_max: f64, points: usize, other_slip: f64) -> Vec<CurveRow> {
+pub fn curve(
+    tyre: &Tyre,
+    fz_n: f64,
+    kind: SlipKind,
+    slip_min: f64,
+    slip_max: f64,
+    points: usize,
+    other_slip: f64,
+) -> Vec<CurveRow> {
     let n = points.max(2);
     let loaded = tyre.at_load(fz_n, 0.0);
     (0..n)
@@ -409,7 +453,12 @@ pub fn curve(tyre: &Tyre, fz_n: f64, kind: SlipKind, slip_min: f64, slip_max: f6
                 SlipKind::Lateral => (other_slip, slip),
             };
             let (fx_n, fy_n) = loaded.fx_fy(kappa, alpha);
-            CurveRow { slip, fx_n, fy_n, mz_nm: loaded.mz(alpha, fy_n) }
+            CurveRow {
+                slip,
+                fx_n,
+                fy_n,
+                mz_nm: loaded.mz(alpha, fy_n),
+            }
         })
         .collect()
 }
@@ -429,9 +478,21 @@ mod tests {
     fn ky_of_book_tyre_matches_table_1_3() {
         let t = book(Side::Left);
         // physics.md 1.3 table, |Ky| per tyre [kN/rad], given to 3 significant digits.
-        for (fz, ky_k) in [(2000.0, 26.6), (2934.0, 36.8), (3443.0, 41.5), (3877.0, 45.1), (3971.0, 45.8), (4000.0, 46.0), (5000.0, 52.2), (6000.0, 56.3)] {
+        for (fz, ky_k) in [
+            (2000.0, 26.6),
+            (2934.0, 36.8),
+            (3443.0, 41.5),
+            (3877.0, 45.1),
+            (3971.0, 45.8),
+            (4000.0, 46.0),
+            (5000.0, 52.2),
+            (6000.0, 56.3),
+        ] {
             let ky = -t.at_load(fz, 0.0).ky_n_rad / 1000.0;
-            assert!((ky - ky_k).abs() < 0.051, "Fz {fz}: Ky {ky} kN/rad, table {ky_k}");
+            assert!(
+                (ky - ky_k).abs() < 0.051,
+                "Fz {fz}: Ky {ky} kN/rad, table {ky_k}"
+            );
         }
     }
 
@@ -440,9 +501,16 @@ mod tests {
         let t = book(Side::Left);
         // physics.md: |Fy| peak 3312 N at 14.2 deg (alpha > 0, where SVy subtracts from Dy).
         let rows = curve(&t, 3443.0, SlipKind::Lateral, 0.0, 0.5, 5001, 0.0);
-        let peak = rows.iter().min_by(|a, b| a.fy_n.total_cmp(&b.fy_n)).unwrap();
+        let peak = rows
+            .iter()
+            .min_by(|a, b| a.fy_n.total_cmp(&b.fy_n))
+            .unwrap();
         assert!((peak.fy_n + 3312.0).abs() < 10.0, "peak {}", peak.fy_n);
-        assert!((peak.slip.to_degrees().abs() - 14.2).abs() < 0.2, "at {} deg", peak.slip.to_degrees());
+        assert!(
+            (peak.slip.to_degrees().abs() - 14.2).abs() < 0.2,
+            "at {} deg",
+            peak.slip.to_degrees()
+        );
         let l = t.at_load(3443.0, 0.0);
         assert!((l.pneumatic_trail_m(0.0) - 0.0269).abs() < 0.0002);
         assert!((l.kx_n / 1000.0 - 71.6).abs() < 0.1, "Kx {}", l.kx_n);
@@ -450,7 +518,11 @@ mod tests {
             .iter()
             .map(|r| r.fx_n)
             .fold(0.0, f64::max);
-        assert!((fx_peak / 3443.0 - 1.22).abs() < 0.005, "mu_x {}", fx_peak / 3443.0);
+        assert!(
+            (fx_peak / 3443.0 - 1.22).abs() < 0.005,
+            "mu_x {}",
+            fx_peak / 3443.0
+        );
     }
 
     #[test]
@@ -468,7 +540,11 @@ mod tests {
             ] {
                 let t = Tyre::new(&p.tyre, Scaling::for_axle(&p.tyre, axle, 0.9), Side::Left);
                 let ky = -t.at_load(fz, 0.0).ky_n_rad;
-                assert!((2.0 * ky / c - 1.0).abs() < 2e-4, "{set} {axle:?}: 2 Ky = {}", 2.0 * ky);
+                assert!(
+                    (2.0 * ky / c - 1.0).abs() < 2e-4,
+                    "{set} {axle:?}: 2 Ky = {}",
+                    2.0 * ky
+                );
             }
         }
     }
@@ -507,11 +583,20 @@ mod tests {
                 let u = ((fx - lt.svx) / lt.dx).powi(2) + ((fy - lt.svy) / lt.dy).powi(2);
                 assert!(u <= 1.0 + 1e-9, "k {k} a {a}: {u}");
                 // Combining never adds force to either direction.
-                assert!((fx - lt.svx).abs() <= (fx0 - lt.svx).abs() + 1e-6, "k {k} a {a}: {fx} vs {fx0}");
-                assert!((fy - lt.svy).abs() <= (fy0 - lt.svy).abs() + 1e-6, "k {k} a {a}: {fy} vs {fy0}");
+                assert!(
+                    (fx - lt.svx).abs() <= (fx0 - lt.svx).abs() + 1e-6,
+                    "k {k} a {a}: {fx} vs {fx0}"
+                );
+                assert!(
+                    (fy - lt.svy).abs() <= (fy0 - lt.svy).abs() + 1e-6,
+                    "k {k} a {a}: {fy} vs {fy0}"
+                );
                 // A spinning/locked wheel loses most of its side force.
                 if k.abs() >= 0.3 && a != 0.0 && a.abs() <= 0.1 {
-                    assert!((fy - lt.svy).abs() < 0.3 * (fy0 - lt.svy).abs(), "k {k} a {a}: {fy} vs {fy0}");
+                    assert!(
+                        (fy - lt.svy).abs() < 0.3 * (fy0 - lt.svy).abs(),
+                        "k {k} a {a}: {fy} vs {fy0}"
+                    );
                 }
             }
         }
@@ -522,10 +607,17 @@ mod tests {
         for &k in &[-0.2, -0.03, 0.04, 0.3] {
             assert!((lt.fx_fy(k, -lt.shy).0 - lt.pure(k, -lt.shy).0).abs() < 1e-9);
         }
-        let mut s = Scaling::default();
-        s.lmuy = 0.5;
+        let s = Scaling {
+            lmuy: 0.5,
+            ..Default::default()
+        };
         let half = Tyre::new(&t.coeffs, s, Side::Left);
-        let peak = |ty: &Tyre| curve(ty, fz, SlipKind::Lateral, 0.0, -0.8, 4001, 0.0).iter().map(|r| r.fy_n).fold(0.0, f64::max);
+        let peak = |ty: &Tyre| {
+            curve(ty, fz, SlipKind::Lateral, 0.0, -0.8, 4001, 0.0)
+                .iter()
+                .map(|r| r.fy_n)
+                .fold(0.0, f64::max)
+        };
         let ratio = peak(&half) / peak(&t);
         assert!((ratio - 0.5).abs() < 0.01, "{ratio}");
         assert_eq!(t.forces(0.0, 0.1, 0.1), TyreForces::default());

@@ -43,11 +43,11 @@ pub const RR: usize = 3;
 pub const NX: usize = 12;
 /// State indices.
 pub mod ix {
-    /// Global x of the CG [m].
+    /// Global x of the CG \[m\].
     pub const X: usize = 0;
-    /// Global y of the CG [m].
+    /// Global y of the CG \[m\].
     pub const Y: usize = 1;
-    /// Heading [rad].
+    /// Heading \[rad\].
     pub const PSI: usize = 2;
     /// Body longitudinal velocity [m/s].
     pub const VX: usize = 3;
@@ -55,7 +55,7 @@ pub mod ix {
     pub const VY: usize = 4;
     /// Yaw rate [rad/s].
     pub const R: usize = 5;
-    /// Roll angle [rad].
+    /// Roll angle \[rad\].
     pub const PHI: usize = 6;
     /// Roll rate [rad/s].
     pub const PHI_DOT: usize = 7;
@@ -69,19 +69,19 @@ pub type State = SVector<f64, NX>;
 /// Per-wheel and whole-car quantities at one instant.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Forces {
-    /// Body-frame force sums [N].
+    /// Body-frame force sums \[N\].
     pub sum_fx_n: f64,
-    /// Body-frame lateral force sum [N].
+    /// Body-frame lateral force sum \[N\].
     pub sum_fy_n: f64,
     /// Yaw moment [N m].
     pub sum_mz_nm: f64,
-    /// Wheel-frame tyre forces [N].
+    /// Wheel-frame tyre forces \[N\].
     pub fxw_n: [f64; 4],
-    /// Wheel-frame lateral forces [N].
+    /// Wheel-frame lateral forces \[N\].
     pub fyw_n: [f64; 4],
     /// Slip ratios [-].
     pub kappa: [f64; 4],
-    /// Slip angles [rad].
+    /// Slip angles \[rad\].
     pub alpha_rad: [f64; 4],
 }
 
@@ -109,7 +109,7 @@ pub struct Vehicle {
     /// State (see [`ix`]). Read freely; to change it use [`Vehicle::set_state`] or call
     /// [`Vehicle::state_changed`] afterwards (the cached first RK4 stage depends on it).
     pub x: State,
-    /// Vertical loads used in the current step [N].
+    /// Vertical loads used in the current step \[N\].
     pub fz_n: [f64; 4],
     /// `sum Fx / m`, `sum Fy / m` of the last RK4 stage of the last step [m/s^2]: the
     /// accelerations the vertical loads of the next step are computed from.
@@ -222,11 +222,15 @@ impl Vehicle {
         }
     }
 
-    /// Corner position (x_i, y_i) in the body frame [m].
+    /// Corner position (x_i, y_i) in the body frame \[m\].
     #[inline]
     fn corner(&self, i: usize) -> (f64, f64) {
         let x = if i < 2 { self.lf } else { -self.lr };
-        let y = if i % 2 == 0 { self.half_track } else { -self.half_track };
+        let y = if i.is_multiple_of(2) {
+            self.half_track
+        } else {
+            -self.half_track
+        };
         (x, y)
     }
 
@@ -239,18 +243,30 @@ impl Vehicle {
         let cd = crate::fastmath::sin(core::f64::consts::FRAC_PI_2 - delta.abs());
         let mut f = Forces::default();
         let mut dx = State::zeros();
+        // Three passes over the wheels so the four (independent, latency-bound) tyre evaluations
+        // sit next to each other and the CPU can overlap them.
+        let mut rot = [(0.0, 1.0); 4];
         for i in 0..4 {
             let (xi, yi) = self.corner(i);
             let vxc = vx - r * yi;
             let vyc = vy + r * xi;
             let (s, c) = if i < 2 { (sd, cd) } else { (0.0, 1.0) };
+            rot[i] = (s, c);
             let vxw = vxc * c + vyc * s;
             let vyw = -vxc * s + vyc * c;
             let denom = vxw.abs().max(self.eps);
-            let omega = x[ix::OMEGA + i];
-            let kappa = (self.rw * omega - vxw) / denom;
-            let alpha = crate::fastmath::atan(vyw / vxw.abs().max(1e-9)); // = atan2(vyw, |vxw|)
-            let (fxw, fyw) = self.loaded[i].fx_fy(kappa, alpha);
+            f.kappa[i] = (self.rw * x[ix::OMEGA + i] - vxw) / denom;
+            f.alpha_rad[i] = crate::fastmath::atan(vyw / vxw.abs().max(1e-9)); // atan2(vyw, |vxw|)
+        }
+        let t0 = self.loaded[0].fx_fy(f.kappa[0], f.alpha_rad[0]);
+        let t1 = self.loaded[1].fx_fy(f.kappa[1], f.alpha_rad[1]);
+        let t2 = self.loaded[2].fx_fy(f.kappa[2], f.alpha_rad[2]);
+        let t3 = self.loaded[3].fx_fy(f.kappa[3], f.alpha_rad[3]);
+        let tyre = [t0, t1, t2, t3];
+        for i in 0..4 {
+            let (xi, yi) = self.corner(i);
+            let (s, c) = rot[i];
+            let (fxw, fyw) = tyre[i];
             let fxb = fxw * c - fyw * s;
             let fyb = fxw * s + fyw * c;
             f.sum_fx_n += fxb;
@@ -258,18 +274,24 @@ impl Vehicle {
             f.sum_mz_nm += xi * fyb - yi * fxb;
             f.fxw_n[i] = fxw;
             f.fyw_n[i] = fyw;
-            f.kappa[i] = kappa;
-            f.alpha_rad[i] = alpha;
+            let omega = x[ix::OMEGA + i];
             let t_drive = if i < 2 { 0.5 * drive_nm } else { 0.0 };
             // Smooth sgn(omega) (algebraic, cheaper than tanh), 1 rad/s wide.
-            let t_roll = self.fr * self.fz_n[i].max(0.0) * self.rw * omega / (1.0 + omega * omega).sqrt();
+            let t_roll =
+                self.fr * self.fz_n[i].max(0.0) * self.rw * omega / (1.0 + omega * omega).sqrt();
             dx[ix::OMEGA + i] = (t_drive - self.rw * fxw - t_roll) / self.iw;
         }
-        let sum_mx = self.ms_g_hs * crate::fastmath::sin(phi) - self.roll_k * phi - self.roll_c * phid;
-        let rhs = Vector3::new(f.sum_fy_n - self.m * r * vx, f.sum_mz_nm, sum_mx + self.ms_hs * vx * r);
+        let sum_mx =
+            self.ms_g_hs * crate::fastmath::sin(phi) - self.roll_k * phi - self.roll_c * phid;
+        let rhs = Vector3::new(
+            f.sum_fy_n - self.m * r * vx,
+            f.sum_mz_nm,
+            sum_mx + self.ms_hs * vx * r,
+        );
         let acc = self.inv_mass3 * rhs;
         let (vyd, rd, phidd) = (acc[0], acc[1], acc[2]);
-        let vxd = (f.sum_fx_n + self.m * r * vy - self.ms_hs * (rd * phi + 2.0 * r * phid)) / self.m;
+        let vxd =
+            (f.sum_fx_n + self.m * r * vy - self.ms_hs * (rd * phi + 2.0 * r * phid)) / self.m;
         let (sp, cp) = x[ix::PSI].sin_cos();
         dx[ix::X] = vx * cp - vy * sp;
         dx[ix::Y] = vx * sp + vy * cp;
@@ -335,7 +357,12 @@ impl Vehicle {
 
     /// The dynamic state, enough to restore this instant exactly with [`Vehicle::restore`].
     pub fn snapshot(&self) -> VehicleSnapshot {
-        VehicleSnapshot { x: self.x, accel_hold_m_s2: self.accel_hold_m_s2, delta_rad: self.fsal.1, drive_nm: self.fsal.2 }
+        VehicleSnapshot {
+            x: self.x,
+            accel_hold_m_s2: self.accel_hold_m_s2,
+            delta_rad: self.fsal.1,
+            drive_nm: self.fsal.2,
+        }
     }
 
     /// Returns to a [`Vehicle::snapshot`]: same state, loads and outputs (all recomputed
@@ -360,7 +387,7 @@ impl Vehicle {
         self.fsal.1 = f64::NAN;
     }
 
-    /// Mechanical trail used for T_a [m].
+    /// Mechanical trail used for T_a \[m\].
     pub fn mechanical_trail_m(&self) -> f64 {
         self.mechanical_trail_m
     }

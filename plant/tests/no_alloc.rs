@@ -43,13 +43,24 @@ fn faulted_tick(k: u64, period_ns: u64) -> Tick {
     let mut t = Tick::step(k, period_ns);
     let slots = [
         (FaultKind::SensorNoise, SensorChannel::YawRate.code(), 0.01),
-        (FaultKind::SensorStuck, SensorChannel::SteerWheelAngle.code(), 0.0),
+        (
+            FaultKind::SensorStuck,
+            SensorChannel::SteerWheelAngle.code(),
+            0.0,
+        ),
         (FaultKind::SensorDropout, SensorChannel::Speed.code(), 0.0),
         (FaultKind::TorqueLimit, Actuator::SwMotor.code(), 0.1),
         (FaultKind::MotorOpenCircuit, Actuator::FwMotor.code(), 0.0),
     ];
     for (i, (kind, target, p0)) in slots.iter().enumerate() {
-        t.faults[i] = FaultSlot { kind: kind.code(), target: *target, param0: *p0, start_cycle: 10, seed: 3, ..Default::default() };
+        t.faults[i] = FaultSlot {
+            kind: kind.code(),
+            target: *target,
+            param0: *p0,
+            start_cycle: 10,
+            seed: 3,
+            ..Default::default()
+        };
     }
     t.active_faults = slots.len() as u32;
     t
@@ -57,20 +68,37 @@ fn faulted_tick(k: u64, period_ns: u64) -> Tick {
 
 #[test]
 fn step_allocates_nothing() {
-    let text = "speed_kmh = 100.0\n[sensors.lateral_accel]\nnoise_sigma = 0.05\nquantisation = 0.01\n";
+    let text =
+        "speed_kmh = 100.0\n[sensors.lateral_accel]\nnoise_sigma = 0.05\nquantisation = 0.01\n";
     for steering in ["sbw", "conventional"] {
-        let cfg: PlantConfig = toml::from_str(&format!("steering = \"{steering}\"\n{text}")).unwrap();
+        let cfg: PlantConfig =
+            toml::from_str(&format!("steering = \"{steering}\"\n{text}")).unwrap();
         let mut plant = Plant::new(&cfg, 1).unwrap();
-        let drv = DriverCommand { driver_torque_nm: 2.0, speed_target_m_s: 27.0, ..Default::default() };
-        let act = ActuatorCommand { sw_motor_voltage_v: 1.0, fw_motor_voltage_v: 5.0, ..Default::default() };
+        let drv = DriverCommand {
+            driver_torque_nm: 2.0,
+            speed_target_m_s: 27.0,
+            ..Default::default()
+        };
+        let act = ActuatorCommand {
+            sw_motor_voltage_v: 1.0,
+            fw_motor_voltage_v: 5.0,
+            ..Default::default()
+        };
         let before = allocations();
         for k in 0..500 {
-            let t = if k % 2 == 0 { Tick::step(k, 1_000_000) } else { faulted_tick(k, 1_000_000) };
+            let t = if k % 2 == 0 {
+                Tick::step(k, 1_000_000)
+            } else {
+                faulted_tick(k, 1_000_000)
+            };
             std::hint::black_box(plant.step(&t, &drv, &act));
         }
         // Period change (re-discretisation) and the frozen path.
         std::hint::black_box(plant.step(&Tick::step(500, 500_000), &drv, &act));
-        let nan = DriverCommand { driver_torque_nm: f64::NAN, ..drv };
+        let nan = DriverCommand {
+            driver_torque_nm: f64::NAN,
+            ..drv
+        };
         std::hint::black_box(plant.step(&Tick::step(501, 500_000), &nan, &act));
         std::hint::black_box(plant.step(&Tick::step(502, 500_000), &drv, &act));
         assert_eq!(allocations() - before, 0, "{steering}: step allocated");

@@ -12,12 +12,24 @@ fn cfg(text: &str) -> PlantConfig {
 }
 
 fn drv(td: f64, kmh: f64) -> DriverCommand {
-    DriverCommand { driver_torque_nm: td, speed_target_m_s: kmh / 3.6, ..Default::default() }
+    DriverCommand {
+        driver_torque_nm: td,
+        speed_target_m_s: kmh / 3.6,
+        ..Default::default()
+    }
 }
 
 fn with_fault(cycle: u64, kind: FaultKind, target: u32, p0: f64, p1: f64, start: u64) -> Tick {
     let mut t = Tick::step(cycle, T);
-    t.faults[0] = FaultSlot { kind: kind.code(), target, start_cycle: start, param0: p0, param1: p1, seed: 42, ..Default::default() };
+    t.faults[0] = FaultSlot {
+        kind: kind.code(),
+        target,
+        start_cycle: start,
+        param0: p0,
+        param1: p1,
+        seed: 42,
+        ..Default::default()
+    };
     t.active_faults = 1;
     t
 }
@@ -26,14 +38,28 @@ fn with_fault(cycle: u64, kind: FaultKind, target: u32, p0: f64, p1: f64, start:
 fn prime_cycle_publishes_the_initial_state_without_integrating() {
     let mut p = Plant::new(&PlantConfig::at_speed(100.0), 0).unwrap();
     let before = p.state();
-    let out = p.step(&Tick::step(0, T), &drv(5.0, 100.0), &ActuatorCommand { sw_motor_voltage_v: 12.0, ..Default::default() });
+    let out = p.step(
+        &Tick::step(0, T),
+        &drv(5.0, 100.0),
+        &ActuatorCommand {
+            sw_motor_voltage_v: 12.0,
+            ..Default::default()
+        },
+    );
     assert_eq!(p.state(), before);
     assert_eq!(out.truth.time_s, 0.0);
     assert!((out.truth.vx_m_s - 100.0 / 3.6).abs() < 1e-12);
     assert!((out.sensors.speed_m_s - 100.0 / 3.6).abs() < 1e-12);
     assert_eq!(out.sensors.valid_mask, SensorChannel::ALL_VALID);
-    let out = p.step(&Tick::step(1, T), &drv(5.0, 100.0), &ActuatorCommand::default());
-    assert!(out.truth.steer_wheel_rate_rad_s > 0.0, "cycle 1 integrates with the held driver torque");
+    let out = p.step(
+        &Tick::step(1, T),
+        &drv(5.0, 100.0),
+        &ActuatorCommand::default(),
+    );
+    assert!(
+        out.truth.steer_wheel_rate_rad_s > 0.0,
+        "cycle 1 integrates with the held driver torque"
+    );
     assert!((out.truth.time_s - 1e-3).abs() < 1e-15);
 }
 
@@ -48,9 +74,16 @@ fn non_finite_input_is_reported_as_status_and_the_state_freezes() {
     let out = p.step(&Tick::step(10, T), &drv(f64::NAN, 60.0), &act);
     assert_eq!(out.truth.status, PlantStatus::NonFinite.code());
     let name = STATE_NAMES[out.truth.bad_state_index as usize];
-    assert!(name.starts_with("sw_"), "NaN driver torque enters the steering-wheel subsystem first: {name}");
+    assert!(
+        name.starts_with("sw_"),
+        "NaN driver torque enters the steering-wheel subsystem first: {name}"
+    );
     assert_eq!(p.state(), good, "state frozen at the last good value");
-    for v in [out.truth.vx_m_s, out.truth.yaw_rate_rad_s, out.truth.steer_wheel_angle_rad] {
+    for v in [
+        out.truth.vx_m_s,
+        out.truth.yaw_rate_rad_s,
+        out.truth.steer_wheel_angle_rad,
+    ] {
         assert!(v.is_finite());
     }
     let later = p.step(&Tick::step(11, T), &drv(1.0, 60.0), &act);
@@ -62,15 +95,28 @@ fn non_finite_input_is_reported_as_status_and_the_state_freezes() {
 #[test]
 fn implausible_state_is_reported_as_exploded() {
     let mut p = Plant::new(&PlantConfig::at_speed(60.0), 0).unwrap();
-    p.step(&Tick::step(0, T), &drv(0.0, 60.0), &ActuatorCommand::default());
+    p.step(
+        &Tick::step(0, T),
+        &drv(0.0, 60.0),
+        &ActuatorCommand::default(),
+    );
     let i = STATE_NAMES.iter().position(|n| *n == "vy_m_s").unwrap();
     p.set_state_variable(i, 80.0);
-    let out = p.step(&Tick::step(1, T), &drv(0.0, 60.0), &ActuatorCommand::default());
+    let out = p.step(
+        &Tick::step(1, T),
+        &drv(0.0, 60.0),
+        &ActuatorCommand::default(),
+    );
     assert_eq!(out.truth.status, PlantStatus::Exploded.code());
     assert_eq!(out.truth.bad_state_index as usize, i);
 }
 
-fn run(p: &mut Plant, n: u64, d: &DriverCommand, a: &ActuatorCommand) -> Vec<bus_types::PlantOutput> {
+fn run(
+    p: &mut Plant,
+    n: u64,
+    d: &DriverCommand,
+    a: &ActuatorCommand,
+) -> Vec<bus_types::PlantOutput> {
     (0..n).map(|k| p.step(&Tick::step(k, T), d, a)).collect()
 }
 
@@ -78,17 +124,29 @@ fn run(p: &mut Plant, n: u64, d: &DriverCommand, a: &ActuatorCommand) -> Vec<bus
 fn same_seed_same_bits_with_sensor_noise() {
     let text = "speed_kmh = 80.0\n[sensors.yaw_rate]\nnoise_sigma = 0.01\nquantisation = 0.001\n";
     let d = drv(2.0, 80.0);
-    let a = ActuatorCommand { sw_motor_voltage_v: -1.0, fw_motor_voltage_v: 3.0, ..Default::default() };
+    let a = ActuatorCommand {
+        sw_motor_voltage_v: -1.0,
+        fw_motor_voltage_v: 3.0,
+        ..Default::default()
+    };
     let r1 = run(&mut Plant::new(&cfg(text), 7).unwrap(), 300, &d, &a);
     let r2 = run(&mut Plant::new(&cfg(text), 7).unwrap(), 300, &d, &a);
     let r3 = run(&mut Plant::new(&cfg(text), 8).unwrap(), 300, &d, &a);
-    let bits = |r: &[bus_types::PlantOutput]| r.iter().map(|o| o.sensors.yaw_rate_rad_s.to_bits() ^ o.truth.y_m.to_bits()).collect::<Vec<_>>();
+    let bits = |r: &[bus_types::PlantOutput]| {
+        r.iter()
+            .map(|o| o.sensors.yaw_rate_rad_s.to_bits() ^ o.truth.y_m.to_bits())
+            .collect::<Vec<_>>()
+    };
     assert_eq!(bits(&r1), bits(&r2));
     assert_ne!(bits(&r1), bits(&r3));
     // Noise is there, quantised to the resolution.
     let noisy = &r1[200].sensors.yaw_rate_rad_s;
     assert!((noisy / 0.001 - (noisy / 0.001).round()).abs() < 1e-9);
-    let dev: f64 = r1.iter().map(|o| (o.sensors.yaw_rate_rad_s - o.truth.yaw_rate_rad_s).powi(2)).sum::<f64>() / 300.0;
+    let dev: f64 = r1
+        .iter()
+        .map(|o| (o.sensors.yaw_rate_rad_s - o.truth.yaw_rate_rad_s).powi(2))
+        .sum::<f64>()
+        / 300.0;
     assert!((dev.sqrt() - 0.01).abs() < 0.002, "sigma {}", dev.sqrt());
 }
 
@@ -97,13 +155,22 @@ fn conventional_steering_follows_the_column_and_self_centres() {
     let c = cfg("speed_kmh = 60.0\nsteering = \"conventional\"\n");
     assert_eq!(c.steering, SteeringKind::Conventional);
     let mut p = Plant::new(&c, 0).unwrap();
-    let act = ActuatorCommand { sw_motor_voltage_v: 12.0, fw_motor_voltage_v: 42.0, ..Default::default() };
+    let act = ActuatorCommand {
+        sw_motor_voltage_v: 12.0,
+        fw_motor_voltage_v: 42.0,
+        ..Default::default()
+    };
     let mut last = None;
     for k in 0..3000 {
         let td = if k < 1500 { 3.0 } else { 0.0 };
         let o = p.step(&Tick::step(k, T), &drv(td, 60.0), &act);
-        assert!((o.truth.road_wheel_angle_rad - o.truth.steer_wheel_angle_rad / 17.4).abs() < 1e-12);
-        assert_eq!(o.truth.sw_motor_torque_nm, 0.0, "no motors in a conventional car");
+        assert!(
+            (o.truth.road_wheel_angle_rad - o.truth.steer_wheel_angle_rad / 17.4).abs() < 1e-12
+        );
+        assert_eq!(
+            o.truth.sw_motor_torque_nm, 0.0,
+            "no motors in a conventional car"
+        );
         if k == 1499 {
             // Driver torque balanced by the aligning torque through k_a: a steady turn.
             assert!(o.truth.yaw_rate_rad_s > 0.05 && o.truth.aligning_torque_nm > 0.0);
@@ -114,7 +181,11 @@ fn conventional_steering_follows_the_column_and_self_centres() {
     }
     // Released: the aligning torque brings the wheel back towards centre.
     let o = last.unwrap();
-    assert!(o.truth.steer_wheel_angle_rad.abs() < 0.05, "{}", o.truth.steer_wheel_angle_rad);
+    assert!(
+        o.truth.steer_wheel_angle_rad.abs() < 0.05,
+        "{}",
+        o.truth.steer_wheel_angle_rad
+    );
 }
 
 #[test]
@@ -128,57 +199,121 @@ fn sensor_faults_act_on_their_channel() {
     let yaw = SensorChannel::YawRate.code();
     let swa = SensorChannel::SteerWheelAngle.code();
     // Dropout: invalid bit cleared and value zeroed, others untouched.
-    let o = p.step(&with_fault(100, FaultKind::SensorDropout, swa, 0.0, 0.0, 100), &d, &a);
-    assert_eq!(o.sensors.valid_mask, SensorChannel::ALL_VALID & !SensorChannel::SteerWheelAngle.bit());
+    let o = p.step(
+        &with_fault(100, FaultKind::SensorDropout, swa, 0.0, 0.0, 100),
+        &d,
+        &a,
+    );
+    assert_eq!(
+        o.sensors.valid_mask,
+        SensorChannel::ALL_VALID & !SensorChannel::SteerWheelAngle.bit()
+    );
     assert_eq!(o.sensors.steer_wheel_angle_rad, 0.0);
     assert!(o.truth.steer_wheel_angle_rad > 0.0);
     assert_eq!(o.sensors.yaw_rate_rad_s, o.truth.yaw_rate_rad_s);
     // Bias, gain, out of range.
-    let o = p.step(&with_fault(101, FaultKind::SensorBias, yaw, 0.5, 0.0, 101), &d, &a);
+    let o = p.step(
+        &with_fault(101, FaultKind::SensorBias, yaw, 0.5, 0.0, 101),
+        &d,
+        &a,
+    );
     assert!((o.sensors.yaw_rate_rad_s - o.truth.yaw_rate_rad_s - 0.5).abs() < 1e-12);
-    let o = p.step(&with_fault(102, FaultKind::SensorGain, swa, 2.0, 0.0, 102), &d, &a);
+    let o = p.step(
+        &with_fault(102, FaultKind::SensorGain, swa, 2.0, 0.0, 102),
+        &d,
+        &a,
+    );
     assert!((o.sensors.steer_wheel_angle_rad - 2.0 * o.truth.steer_wheel_angle_rad).abs() < 1e-12);
-    let o = p.step(&with_fault(103, FaultKind::SensorOutOfRange, yaw, 99.0, 0.0, 103), &d, &a);
+    let o = p.step(
+        &with_fault(103, FaultKind::SensorOutOfRange, yaw, 99.0, 0.0, 103),
+        &d,
+        &a,
+    );
     assert_eq!(o.sensors.yaw_rate_rad_s, 99.0);
     // Stuck: holds the onset value while the truth moves on.
-    let onset = p.step(&with_fault(104, FaultKind::SensorStuck, swa, 0.0, 0.0, 104), &d, &a);
+    let onset = p.step(
+        &with_fault(104, FaultKind::SensorStuck, swa, 0.0, 0.0, 104),
+        &d,
+        &a,
+    );
     let mut o = onset;
     for k in 105..200 {
-        o = p.step(&with_fault(k, FaultKind::SensorStuck, swa, 0.0, 0.0, 104), &d, &a);
+        o = p.step(
+            &with_fault(k, FaultKind::SensorStuck, swa, 0.0, 0.0, 104),
+            &d,
+            &a,
+        );
     }
-    assert_eq!(o.sensors.steer_wheel_angle_rad, onset.sensors.steer_wheel_angle_rad);
+    assert_eq!(
+        o.sensors.steer_wheel_angle_rad,
+        onset.sensors.steer_wheel_angle_rad
+    );
     assert!(o.truth.steer_wheel_angle_rad > onset.truth.steer_wheel_angle_rad + 0.1);
     // Released when the fault ends.
     let o = p.step(&Tick::step(200, T), &d, &a);
-    assert_eq!(o.sensors.steer_wheel_angle_rad, o.truth.steer_wheel_angle_rad);
+    assert_eq!(
+        o.sensors.steer_wheel_angle_rad,
+        o.truth.steer_wheel_angle_rad
+    );
     // Drift: param0 per second since onset.
-    let o = p.step(&with_fault(300, FaultKind::SensorDrift, yaw, 0.2, 0.0, 200), &d, &a);
+    let o = p.step(
+        &with_fault(300, FaultKind::SensorDrift, yaw, 0.2, 0.0, 200),
+        &d,
+        &a,
+    );
     assert!((o.sensors.yaw_rate_rad_s - o.truth.yaw_rate_rad_s - 0.02).abs() < 1e-9);
     // Spike every 10 cycles.
-    let s = p.step(&with_fault(310, FaultKind::SensorSpike, yaw, 1.0, 10.0, 300), &d, &a);
-    let n = p.step(&with_fault(311, FaultKind::SensorSpike, yaw, 1.0, 10.0, 300), &d, &a);
+    let s = p.step(
+        &with_fault(310, FaultKind::SensorSpike, yaw, 1.0, 10.0, 300),
+        &d,
+        &a,
+    );
+    let n = p.step(
+        &with_fault(311, FaultKind::SensorSpike, yaw, 1.0, 10.0, 300),
+        &d,
+        &a,
+    );
     assert!((s.sensors.yaw_rate_rad_s - s.truth.yaw_rate_rad_s - 1.0).abs() < 1e-12);
     assert_eq!(n.sensors.yaw_rate_rad_s, n.truth.yaw_rate_rad_s);
     // Quantisation.
-    let o = p.step(&with_fault(312, FaultKind::SensorQuantisation, swa, 0.1, 0.0, 312), &d, &a);
-    assert!((o.sensors.steer_wheel_angle_rad / 0.1 - (o.sensors.steer_wheel_angle_rad / 0.1).round()).abs() < 1e-9);
+    let o = p.step(
+        &with_fault(312, FaultKind::SensorQuantisation, swa, 0.1, 0.0, 312),
+        &d,
+        &a,
+    );
+    assert!(
+        (o.sensors.steer_wheel_angle_rad / 0.1 - (o.sensors.steer_wheel_angle_rad / 0.1).round())
+            .abs()
+            < 1e-9
+    );
     // Noise: seeded by the fault's seed and cycle offset (reproducible, zero mean, param0 sigma).
     let mut sum = 0.0;
     let mut sq = 0.0;
     for k in 313..1313 {
-        let o = p.step(&with_fault(k, FaultKind::SensorNoise, yaw, 0.05, 0.0, 313), &d, &a);
+        let o = p.step(
+            &with_fault(k, FaultKind::SensorNoise, yaw, 0.05, 0.0, 313),
+            &d,
+            &a,
+        );
         let e = o.sensors.yaw_rate_rad_s - o.truth.yaw_rate_rad_s;
         sum += e;
         sq += e * e;
     }
     let (mean, sd) = (sum / 1000.0, (sq / 1000.0 - (sum / 1000.0).powi(2)).sqrt());
-    assert!(mean.abs() < 0.006 && (sd - 0.05).abs() < 0.006, "noise mean {mean} sd {sd}");
+    assert!(
+        mean.abs() < 0.006 && (sd - 0.05).abs() < 0.006,
+        "noise mean {mean} sd {sd}"
+    );
 }
 
 #[test]
 fn actuator_faults_act_on_their_motor() {
     let d = drv(0.0, 60.0);
-    let a = ActuatorCommand { sw_motor_voltage_v: 5.0, fw_motor_voltage_v: 20.0, ..Default::default() };
+    let a = ActuatorCommand {
+        sw_motor_voltage_v: 5.0,
+        fw_motor_voltage_v: 20.0,
+        ..Default::default()
+    };
     let fw = Actuator::FwMotor.code();
     let sw = Actuator::SwMotor.code();
     let go = |f: Option<(FaultKind, u32, f64)>| {
@@ -198,8 +333,14 @@ fn actuator_faults_act_on_their_motor() {
     let open = go(Some((FaultKind::MotorOpenCircuit, fw, 0.0)));
     assert_eq!(open.fw_motor_torque_nm, 0.0);
     assert_eq!(open.fw_motor_voltage_v, 0.0);
-    assert!(open.road_wheel_angle_rad.abs() < 1e-3, "open front motor: wheels stay centred");
-    assert!((open.sw_motor_voltage_v - 5.0).abs() < 1e-12, "the other motor is unaffected");
+    assert!(
+        open.road_wheel_angle_rad.abs() < 1e-3,
+        "open front motor: wheels stay centred"
+    );
+    assert!(
+        (open.sw_motor_voltage_v - 5.0).abs() < 1e-12,
+        "the other motor is unaffected"
+    );
     let stuck = go(Some((FaultKind::MotorStuck, fw, 0.0)));
     assert!(stuck.road_wheel_angle_rad.abs() < 1e-3 && stuck.fw_motor_torque_nm.abs() > 1.0);
     let sat = go(Some((FaultKind::VoltageSaturation, fw, 4.0)));
@@ -208,24 +349,46 @@ fn actuator_faults_act_on_their_motor() {
     let lim = go(Some((FaultKind::TorqueLimit, sw, 0.2)));
     assert!(lim.sw_motor_torque_nm.abs() <= 0.2 + 1e-9);
     let healthy_sw = healthy.sw_motor_torque_nm.abs();
-    assert!(healthy_sw > 0.2, "the limit is active: healthy {healthy_sw}");
+    assert!(
+        healthy_sw > 0.2,
+        "the limit is active: healthy {healthy_sw}"
+    );
     // Supply clamps of physics.md S6.
-    let big = ActuatorCommand { sw_motor_voltage_v: 100.0, fw_motor_voltage_v: -100.0, ..Default::default() };
+    let big = ActuatorCommand {
+        sw_motor_voltage_v: 100.0,
+        fw_motor_voltage_v: -100.0,
+        ..Default::default()
+    };
     let mut p = Plant::new(&PlantConfig::at_speed(60.0), 0).unwrap();
     p.step(&Tick::step(0, T), &d, &big);
     let o = p.step(&Tick::step(1, T), &d, &big);
-    assert_eq!((o.truth.sw_motor_voltage_v, o.truth.fw_motor_voltage_v), (12.0, -42.0));
+    assert_eq!(
+        (o.truth.sw_motor_voltage_v, o.truth.fw_motor_voltage_v),
+        (12.0, -42.0)
+    );
 }
 
 #[test]
 fn configuration_errors_name_the_key() {
-    let e = Plant::new(&cfg("speed_kmh = 60.0\nmu = -1.0\n"), 0).err().unwrap();
+    let e = Plant::new(&cfg("speed_kmh = 60.0\nmu = -1.0\n"), 0)
+        .err()
+        .unwrap();
     assert_eq!(e.key, "vehicle.mu");
     let e = Plant::new(&cfg("speed_kmh = 1e9\n"), 0).err().unwrap();
     assert_eq!(e.key, "vehicle.speed_kmh");
-    let e = Plant::new(&cfg("speed_kmh = 60.0\n[sensors.speed]\nnoise_sigma = -1.0\n"), 0).err().unwrap();
+    let e = Plant::new(
+        &cfg("speed_kmh = 60.0\n[sensors.speed]\nnoise_sigma = -1.0\n"),
+        0,
+    )
+    .err()
+    .unwrap();
     assert_eq!(e.key, "vehicle.sensors.speed.noise_sigma");
-    let e = Plant::new(&cfg("speed_kmh = 60.0\nparams = \"no/such/file.toml\"\n"), 0).err().unwrap();
+    let e = Plant::new(
+        &cfg("speed_kmh = 60.0\nparams = \"no/such/file.toml\"\n"),
+        0,
+    )
+    .err()
+    .unwrap();
     assert_eq!(e.key, "vehicle.params");
     assert!(toml::from_str::<PlantConfig>("speed_kmh = 60.0\nsensors = { yaw = {} }\n").is_err());
     // A parameter file given by path works from anywhere.
@@ -240,7 +403,11 @@ fn period_change_is_followed() {
     let mut p = Plant::new(&PlantConfig::at_speed(36.0), 0).unwrap();
     let mut o = None;
     for k in 0..=100 {
-        o = Some(p.step(&Tick::step(k, 2_000_000), &drv(0.0, 36.0), &ActuatorCommand::default()));
+        o = Some(p.step(
+            &Tick::step(k, 2_000_000),
+            &drv(0.0, 36.0),
+            &ActuatorCommand::default(),
+        ));
     }
     let t = o.unwrap().truth;
     assert!((t.time_s - 0.2).abs() < 1e-12);
@@ -254,7 +421,12 @@ mod robustness {
     use proptest::prelude::*;
 
     fn any_f64() -> impl Strategy<Value = f64> {
-        prop_oneof![-1e4..1e4f64, Just(f64::NAN), Just(f64::INFINITY), Just(-1e300)]
+        prop_oneof![
+            -1e4..1e4f64,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(-1e300)
+        ]
     }
 
     proptest! {

@@ -21,7 +21,11 @@ fn charpoly<const N: usize>(a: &SMatrix<f64, N, N>) -> Vec<f64> {
 }
 
 /// Numerator of `c (sI - A)^-1 b` (D = 0): charpoly(A - b c) - charpoly(A).
-fn numerator<const N: usize>(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, 1>, c: &SMatrix<f64, 1, N>) -> Vec<f64> {
+fn numerator<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SMatrix<f64, N, 1>,
+    c: &SMatrix<f64, 1, N>,
+) -> Vec<f64> {
     let p0 = charpoly(a);
     let p1 = charpoly(&(a - b * c));
     p1.iter().zip(&p0).map(|(x, y)| x - y).collect()
@@ -52,7 +56,10 @@ fn table3_coefficients_from_the_implemented_matrices() {
     }
     assert!(sig4(m_vs[4], -6.9063e8), "m4 {}", m_vs[4]);
     let (dc_v, dc_t) = steering_wheel::dc_gains(&p.steering_wheel);
-    assert!(sig4(dc_t, 3.4576) && sig4(dc_v, -1.8845), "DC gains {dc_t} {dc_v}");
+    assert!(
+        sig4(dc_t, 3.4576) && sig4(dc_v, -1.8845),
+        "DC gains {dc_t} {dc_v}"
+    );
 }
 
 fn sorted_eigs<const N: usize>(a: &SMatrix<f64, N, N>) -> Vec<Complex<f64>> {
@@ -77,7 +84,12 @@ fn steering_wheel_eigenvalues_match_physics_5_1() {
     let (a, _, _) = steering_wheel::matrices(&p.steering_wheel);
     assert_eigs(
         &sorted_eigs(&a),
-        &[(-604.914, 0.0), (-13.6432, 295.954), (-13.6432, -295.954), (-6.90211, 0.0)],
+        &[
+            (-604.914, 0.0),
+            (-13.6432, 295.954),
+            (-13.6432, -295.954),
+            (-6.90211, 0.0),
+        ],
         0.5e-4,
     );
 }
@@ -89,7 +101,14 @@ fn front_wheel_eigenvalues_match_physics_5_2_both_variants() {
     // G_r = 0.128 m, eq 41 corrected (the bundled choice); physics.md gives 3 significant digits.
     assert_eigs(
         &sorted_eigs(&a),
-        &[(-22.2, 2902.0), (-22.2, -2902.0), (-191.0, 864.0), (-191.0, -864.0), (-20.7, 79.6), (-20.7, -79.6)],
+        &[
+            (-22.2, 2902.0),
+            (-22.2, -2902.0),
+            (-191.0, 864.0),
+            (-191.0, -864.0),
+            (-20.7, 79.6),
+            (-20.7, -79.6),
+        ],
         2e-3,
     );
     // As printed: G_r = 1, eq 41 as printed.
@@ -98,10 +117,21 @@ fn front_wheel_eigenvalues_match_physics_5_2_both_variants() {
     let (a, _, _) = front_wheel::matrices(&p.front_wheel);
     assert_eigs(
         &sorted_eigs(&a),
-        &[(-22.29, 2833.0), (-22.29, -2833.0), (-202.2, 836.6), (-202.2, -836.6), (-9.682, 83.39), (-9.682, -83.39)],
+        &[
+            (-22.29, 2833.0),
+            (-22.29, -2833.0),
+            (-202.2, 836.6),
+            (-202.2, -836.6),
+            (-9.682, 83.39),
+            (-9.682, -83.39),
+        ],
         5e-4,
     );
-    assert!((front_wheel::motor_to_wheel_ratio(&Params::load("unladen").unwrap().front_wheel) - 17.375).abs() < 0.01);
+    assert!(
+        (front_wheel::motor_to_wheel_ratio(&Params::load("unladen").unwrap().front_wheel) - 17.375)
+            .abs()
+            < 0.01
+    );
 }
 
 /// Runs the by-wire plant open loop (both motors at 0 V) with a driver-torque step of `td` from
@@ -109,14 +139,25 @@ fn front_wheel_eigenvalues_match_physics_5_2_both_variants() {
 fn open_loop(td: f64, fw_voltage: f64, period_ns: u64, seconds: f64) -> Vec<(f64, f64, f64)> {
     let cfg = PlantConfig::at_speed(30.0);
     let mut plant = Plant::new(&cfg, 0).unwrap();
-    let drv = DriverCommand { driver_torque_nm: td, speed_target_m_s: 30.0 / 3.6, ..Default::default() };
-    let act = ActuatorCommand { fw_motor_voltage_v: fw_voltage, ..Default::default() };
+    let drv = DriverCommand {
+        driver_torque_nm: td,
+        speed_target_m_s: 30.0 / 3.6,
+        ..Default::default()
+    };
+    let act = ActuatorCommand {
+        fw_motor_voltage_v: fw_voltage,
+        ..Default::default()
+    };
     let n = (seconds / (period_ns as f64 * 1e-9)).round() as u64;
     (0..=n)
         .map(|k| {
             let o = plant.step(&Tick::step(k, period_ns), &drv, &act);
             assert_eq!(o.truth.status, 0);
-            (o.truth.time_s, o.truth.steer_wheel_rate_rad_s, o.truth.road_wheel_angle_rad)
+            (
+                o.truth.time_s,
+                o.truth.steer_wheel_rate_rad_s,
+                o.truth.road_wheel_angle_rad,
+            )
         })
         .collect()
 }
@@ -127,7 +168,12 @@ fn table3_step_response(td: f64, seconds: f64) -> Vec<f64> {
     let d = [6.391e2, 1.0864e5, 5.3816e7, 3.6648e8];
     let n = [25.0, 1.5837e4, 2.5259e6, 1.2671e9];
     let f = |z: &[f64; 4]| -> [f64; 4] {
-        [z[1], z[2], z[3], td - d[3] * z[0] - d[2] * z[1] - d[1] * z[2] - d[0] * z[3]]
+        [
+            z[1],
+            z[2],
+            z[3],
+            td - d[3] * z[0] - d[2] * z[1] - d[1] * z[2] - d[0] * z[3],
+        ]
     };
     let out = |z: &[f64; 4]| n[3] * z[0] + n[2] * z[1] + n[1] * z[2] + n[0] * z[3];
     let h = 1e-6;
@@ -136,7 +182,14 @@ fn table3_step_response(td: f64, seconds: f64) -> Vec<f64> {
     let steps = (seconds * 1000.0).round() as usize;
     for _ in 0..steps {
         for _ in 0..1000 {
-            let add = |a: &[f64; 4], k: &[f64; 4], s: f64| [a[0] + s * k[0], a[1] + s * k[1], a[2] + s * k[2], a[3] + s * k[3]];
+            let add = |a: &[f64; 4], k: &[f64; 4], s: f64| {
+                [
+                    a[0] + s * k[0],
+                    a[1] + s * k[1],
+                    a[2] + s * k[2],
+                    a[3] + s * k[3],
+                ]
+            };
             let k1 = f(&z);
             let k2 = f(&add(&z, &k1, h / 2.0));
             let k3 = f(&add(&z, &k2, h / 2.0));
@@ -163,7 +216,10 @@ fn open_loop_steering_wheel_rate_follows_table3() {
     // Table 3 has 5 significant digits: agreement to 0.1 % of the DC gain.
     assert!(worst < 1e-3 * 3.4576, "max deviation {worst} rad/s");
     let final_rate = run.last().unwrap().1;
-    assert!((final_rate / td - 3.4576).abs() < 5e-4 * 3.4576, "DC gain {final_rate}");
+    assert!(
+        (final_rate / td - 3.4576).abs() < 5e-4 * 3.4576,
+        "DC gain {final_rate}"
+    );
     // Lightly damped 47 Hz mode: the rate overshoots early (the reference shows it too).
     let peak = run.iter().take(100).map(|r| r.1).fold(f64::MIN, f64::max);
     assert!(peak > 0.0);
@@ -186,5 +242,8 @@ fn zoh_halving_the_step_changes_nothing_beyond_tolerance() {
     let (da, db) = (a.last().unwrap().2, b.last().unwrap().2);
     eprintln!("zoh: SW rate diff {worst_rate:.3e} rad/s; road wheel {da:.6e} vs {db:.6e} rad");
     assert!(da.abs() > 1e-3, "front motor moved the wheel: {da}");
-    assert!((da - db).abs() < 1e-3 * da.abs(), "road-wheel angle {da} vs {db}");
+    assert!(
+        (da - db).abs() < 1e-3 * da.abs(),
+        "road-wheel angle {da} vs {db}"
+    );
 }

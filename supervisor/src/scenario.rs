@@ -95,6 +95,12 @@ pub struct TimingConfig {
     /// How long a waiting process spins before it blocks [us] (lockstep speed vs CPU use).
     #[serde(default = "d_spin")]
     pub spin_us: u64,
+    /// Lockstep: run the supervisor and the participants SCHED_FIFO at this priority (absent =
+    /// SCHED_OTHER). Keeps lockstep fast on a machine busy with other work; the waiting
+    /// processes spin at most `spin_us` before blocking, and the kernel's RT throttling still
+    /// leaves other tasks 5% of the CPU.
+    #[serde(default)]
+    pub lockstep_priority: Option<u8>,
     /// Realtime: the ECU wakes this far into the cycle [% of the period], after the plant has
     /// published the sensor frame (time-triggered schedule).
     #[serde(default = "d_ecu_offset")]
@@ -114,6 +120,7 @@ impl Default for TimingConfig {
             cycle_timeout_s: d_cycle_timeout(),
             spin_us: d_spin(),
             ecu_offset_pct: d_ecu_offset(),
+            lockstep_priority: None,
         }
     }
 }
@@ -144,6 +151,11 @@ impl TimingConfig {
                     format!("timing.cpus[{i}]"),
                     format!("cpu {c} does not exist (this machine has {n})"),
                 ));
+            }
+        }
+        if let Some(p) = self.lockstep_priority {
+            if !(1..=99).contains(&p) {
+                out.push(KeyError::new("timing.lockstep_priority", format!("SCHED_FIFO priority must be 1..=99, got {p}")));
             }
         }
         if self.ecu_offset_pct > 80 {
@@ -189,9 +201,10 @@ pub struct Scenario {
     /// Scheduled faults.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
-    /// Pass/fail criteria, evaluated by the recorder (`output::Criteria`) at the end of a run.
-    #[serde(default)]
-    pub criteria: toml::Table,
+    /// Pass/fail criteria as written; [`Scenario::criteria`] parses them. Kept raw here so that
+    /// a bad entry is reported by `output::Criteria` with its own key (`criteria.max_ay: ...`).
+    #[serde(default, rename = "criteria")]
+    pub criteria_table: toml::Table,
     /// The scenario as run (overrides applied), for `scenario.toml` in the run directory.
     #[serde(skip)]
     pub source_toml: String,
@@ -424,12 +437,20 @@ impl Scenario {
         if let Err(e) = driver::Driver::new(&self.driver, self.speed_m_s(), self.seed) {
             out.push(KeyError::new(prefixed("driver", &e.key), e.reason));
         }
+        if let Err(e) = crate::output::Criteria::from_table(&self.criteria_table) {
+            out.push(KeyError::new(e.key, e.reason));
+        }
         if self.timing.period_us > 0 {
             if let Err(es) = FaultSchedule::new(&self.faults, self.seed, self.timing.period_ns()) {
                 out.extend(es.into_iter().map(|e| KeyError::new(e.key, e.reason)));
             }
         }
         out
+    }
+
+    /// The pass/fail criteria (validated at load).
+    pub fn criteria(&self) -> crate::output::Criteria {
+        crate::output::Criteria::from_table(&self.criteria_table).unwrap_or_default()
     }
 
     /// Initial speed [m/s].

@@ -394,10 +394,18 @@ fn step_steer_at_30_km_h_matches_the_linear_bicycle() {
     // After the release the yaw rate returns to zero (physics.md: by about 1.1-1.2 s after the
     // hold ends; the arm and the feel model add their own return).
     let late = max_abs(
-        &rows.iter().filter(|r| r.t > 2.8).copied().collect::<Vec<_>>(),
+        &rows
+            .iter()
+            .filter(|r| r.t > 2.8)
+            .copied()
+            .collect::<Vec<_>>(),
         |r| r.yaw_rate,
     );
-    assert!(late < 0.5 / DEG, "yaw rate {:.2} deg/s at the end", late * DEG);
+    assert!(
+        late < 0.5 / DEG,
+        "yaw rate {:.2} deg/s at the end",
+        late * DEG
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -417,13 +425,16 @@ fn every_bundled_scenario_passes_check() {
         .collect();
     found.sort();
     for name in BUNDLED {
-        assert!(found.iter().any(|f| f == name), "scenarios/{name}.toml missing");
+        assert!(
+            found.iter().any(|f| f == name),
+            "scenarios/{name}.toml missing"
+        );
         let sc = load(name, &[]);
         assert_eq!(sc.name, name);
         assert!(!sc.description.is_empty(), "{name}: no description");
         let text = std::fs::read_to_string(scenario_path(name)).unwrap();
         assert!(text.starts_with('#'), "{name}: no comment header");
-        let c = Criteria::from_table(&sc.criteria).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let c = Criteria::from_table(&sc.criteria_table).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(!c.is_empty(), "{name}: no criteria");
     }
 }
@@ -479,20 +490,24 @@ fn in_process_scenarios_pass_their_own_criteria() {
             .map(|c| c.describe())
             .collect();
         assert!(failed.is_empty(), "{name}: {failed:?}");
-        assert!(run.outcome.passed(), "{name}: {:?}", run.outcome.abort_reason);
+        assert!(
+            run.outcome.passed(),
+            "{name}: {:?}",
+            run.outcome.abort_reason
+        );
     }
 }
 
 /// The sensor dropout is seen in its onset cycle and handled by hold-and-ramp; the car still
-/// completes the lane change like the fault-free one (paths within 0.3 m).
+/// completes the lane change like the fault-free one: paths within 5 cm (docs/faults.md expects
+/// "a few centimetres").
 #[test]
 fn sensor_dropout_is_detected_at_once_and_the_lane_change_completes() {
     let run = cached("sensor-dropout", &[]);
     let f = &run.outcome.data.as_ref().unwrap();
-    let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(f.run_dir.join("summary.json")).unwrap(),
-    )
-    .unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(f.run_dir.join("summary.json")).unwrap())
+            .unwrap();
     let fault = &summary["faults"][0];
     assert_eq!(fault["reaction"], "hold-and-ramp", "{fault}");
     assert!(
@@ -505,12 +520,15 @@ fn sensor_dropout_is_detected_at_once_and_the_lane_change_completes() {
         .zip(&laden().rows)
         .map(|(a, b)| (a.y - b.y).abs())
         .fold(0.0, f64::max);
-    assert!(dy < 0.3, "path differs from the fault-free run by {dy:.2} m");
+    assert!(
+        dy < 0.05,
+        "path differs from the fault-free run by {dy:.2} m"
+    );
 }
 
 /// The ECU process killed mid-manoeuvre (lockstep, three OS processes): the supervisor restarts
-/// it, the run completes and passes its criteria, and the car ends the lane change within 0.5 m
-/// of the fault-free in-process run.
+/// it, the run completes and passes its criteria, and the car stays within 0.25 m of the path of
+/// the fault-free in-process run.
 #[test]
 fn ecu_crash_scenario_restarts_the_ecu_and_completes_in_lockstep() {
     let sc = load("ecu-crash", &[]);
@@ -527,5 +545,8 @@ fn ecu_crash_scenario_restarts_the_ecu_and_completes_in_lockstep() {
         .zip(&laden().rows)
         .map(|(a, b)| (a.y - b.y).abs())
         .fold(0.0, f64::max);
-    assert!(dy < 0.5, "path differs from the fault-free run by {dy:.2} m");
+    assert!(
+        dy < 0.25,
+        "path differs from the fault-free run by {dy:.2} m"
+    );
 }

@@ -132,10 +132,10 @@ impl Launcher for ProcessLauncher {
             .arg((opts.wait.spin_ns / 1000).to_string())
             .arg("--hang-timeout-ms")
             .arg((opts.hang_timeout_ns / 1_000_000).to_string());
+        if let Some(p) = opts.rt.fifo_priority {
+            cmd.arg("--priority").arg(p.to_string());
+        }
         if opts.mode == Mode::Realtime {
-            if let Some(p) = opts.rt.fifo_priority {
-                cmd.arg("--priority").arg(p.to_string());
-            }
             if let Some(c) = opts.rt.cpu {
                 cmd.arg("--cpu").arg(c.to_string());
             }

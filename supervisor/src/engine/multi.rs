@@ -133,7 +133,11 @@ impl Supervisor {
             prefix: prefix.clone(),
             mode,
             wait,
-            rt: rt_req(cpu_slot(i)),
+            rt: if realtime {
+                rt_req(cpu_slot(i))
+            } else {
+                RtRequest { fifo_priority: sc.timing.lockstep_priority, ..RtRequest::default() }
+            },
             hang_timeout_ns: cycle_timeout_ns,
             parent_pid: std::process::id() as i32,
             release_offset_ns: if i == ECU {
@@ -203,6 +207,13 @@ impl Supervisor {
 
         let lead_ns = (20 * period_ns).max(20_000_000);
         let ticker = Ticker::starting_in(lead_ns, period_ns);
+
+        if !realtime && abort.is_none() {
+            if let Some(p) = sc.timing.lockstep_priority {
+                let st = crate::rt::apply(&RtRequest { fifo_priority: Some(p), ..RtRequest::default() });
+                sink.warnings.extend(st.warnings);
+            }
+        }
 
         // ---- real-time set-up --------------------------------------------------------------
         let mut probe = None;

@@ -288,7 +288,9 @@ fn exit_of(c: &Common<'_>) -> ShellExit {
 }
 
 fn setup_rt(opts: &ShellOptions) {
-    if opts.mode == Mode::Realtime {
+    // Realtime always; lockstep only when the scenario asks for a priority (`timing.
+    // lockstep_priority`), which keeps a lockstep run fast on a machine busy with other work.
+    if opts.mode == Mode::Realtime || opts.rt.fifo_priority.is_some() {
         crate::rt::minimise_timer_slack();
         let st = crate::rt::apply(&opts.rt);
         for w in &st.warnings {

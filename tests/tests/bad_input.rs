@@ -1,0 +1,411 @@
+//! Bad input never gets past the front door as a crash (issue 7, item 7): scenario and
+//! parameter files with syntax errors, wrong types, NaN, negative or absurd physical values,
+//! unknown keys, missing files, binary garbage, an unwritable output directory and a full disk
+//! all end with exit status 2 and one line per problem naming the file and the key, never a
+//! panic backtrace; a bad scenario is refused before anything is started (no run directory).
+//!
+//! Also here: the sample checksum against a million seeded random corruptions, and the
+//! properties of the cargo-fuzz targets (`fuzz/src/lib.rs`, included below) over seeded random
+//! inputs, so they are checked by `cargo test` where no fuzzer is installed.
+
+mod common_rel;
+
+#[path = "../../fuzz/src/lib.rs"]
+#[allow(dead_code)]
+mod fuzz_props;
+
+use common_rel::SBW;
+use rand::{Rng, RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// A valid short scenario; cases below replace parts of it.
+const BASE: &str = r#"# bad-input base
+duration_s = 0.2
+seed = 1
+
+[timing]
+mode = "lockstep"
+
+[vehicle]
+params = "laden"
+speed_kmh = 100.0
+mu = 0.9
+
+[driver]
+kind = "torque-step"
+amplitude_nm = 2.0
+start_s = 0.05
+"#;
+
+fn sbw(args: &[&str]) -> Output {
+    Command::new(SBW)
+        .args(args)
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .expect("start sbw-test")
+}
+
+fn all_text(o: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}--- stderr\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Exit 2, no backtrace, every stderr line names `file`, and `key` appears.
+fn assert_refused(o: &Output, file: &str, key: &str, what: &str) {
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{what}: {}", all_text(o));
+    assert!(
+        !e.contains("panicked") && !e.contains("stack backtrace") && !e.contains("RUST_BACKTRACE"),
+        "{what}: a panic: {e}"
+    );
+    let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert!(!lines.is_empty(), "{what}: no message");
+    for l in &lines {
+        assert!(l.contains(file), "{what}: a message line without the file {file}: {l:?}\n{e}");
+    }
+    assert!(e.contains(key), "{what}: the key {key:?} is not named: {e}");
+}
+
+/// `check` and `run` of `text` (with `args`): both refused naming `key`; `run` creates no run
+/// directory (refused before anything started).
+fn refused_both_ways(dir: &Path, name: &str, text: &[u8], args: &[&str], key: &str) {
+    let file = dir.join(format!("{name}.toml"));
+    std::fs::write(&file, text).unwrap();
+    let f = file.to_str().unwrap();
+    let mut check = vec!["check", f];
+    check.extend_from_slice(args);
+    assert_refused(&sbw(&check), f, key, &format!("check {name}"));
+    let out = dir.join(format!("{name}-run"));
+    let mut run = vec!["run", f, "--out", out.to_str().unwrap(), "-q", "--no-plots"];
+    run.extend_from_slice(args);
+    assert_refused(&sbw(&run), f, key, &format!("run {name}"));
+    assert!(!out.exists(), "run {name}: a run directory was created for bad input");
+}
+
+#[test]
+fn base_scenario_is_valid() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("base.toml");
+    std::fs::write(&f, BASE).unwrap();
+    let o = sbw(&["check", f.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", all_text(&o));
+}
+
+/// Wrong types, NaN, infinities, negative and absurd physical values, unknown keys and
+/// sections, missing required keys, bad overrides: exit 2, file and key named.
+#[test]
+fn bad_values_and_keys_exit_2_naming_file_and_key() {
+    let d = tempfile::tempdir().unwrap();
+    let cases: &[(&str, String, &[&str], &str)] = &[
+        ("wrong-type", BASE.replace("speed_kmh = 100.0", "speed_kmh = \"fast\""), &[], "speed_kmh"),
+        ("nan-speed", BASE.replace("speed_kmh = 100.0", "speed_kmh = nan"), &[], "vehicle.speed_kmh"),
+        ("nan-mu-set", BASE.to_string(), &["--set", "vehicle.mu=nan"], "vehicle.mu"),
+        ("inf-duration", BASE.replace("duration_s = 0.2", "duration_s = inf"), &[], "duration_s"),
+        ("negative-speed", BASE.replace("speed_kmh = 100.0", "speed_kmh = -10.0"), &[], "vehicle.speed_kmh"),
+        ("negative-duration", BASE.replace("duration_s = 0.2", "duration_s = -1.0"), &[], "duration_s"),
+        ("absurd-speed", BASE.replace("speed_kmh = 100.0", "speed_kmh = 1e9"), &[], "vehicle.speed_kmh"),
+        ("absurd-mu", BASE.replace("mu = 0.9", "mu = 50.0"), &[], "vehicle.mu"),
+        ("zero-mu", BASE.replace("mu = 0.9", "mu = 0.0"), &[], "vehicle.mu"),
+        ("absurd-duration", BASE.replace("duration_s = 0.2", "duration_s = 1e12"), &[], "duration_s"),
+        ("zero-period", BASE.to_string(), &["--set", "timing.period_us=0"], "timing.period_us"),
+        ("absurd-priority", BASE.to_string(), &["--set", "timing.priority=1000"], "priority"),
+        ("nan-torque", BASE.replace("amplitude_nm = 2.0", "amplitude_nm = nan"), &[], "amplitude_nm"),
+        ("unknown-key", BASE.replace("speed_kmh", "sped_kmh"), &[], "sped_kmh"),
+        ("unknown-section", format!("{BASE}\n[vehicel]\nmu = 1.0\n"), &[], "vehicel"),
+        ("unknown-set-key", BASE.to_string(), &["--set", "timing.perod_us=1000"], "perod_us"),
+        ("set-without-value", BASE.to_string(), &["--set", "novalue"], "novalue"),
+        ("missing-duration", BASE.replace("duration_s = 0.2", ""), &[], "duration_s"),
+        ("empty-file", String::new(), &[], "duration_s"),
+        ("unknown-mode", BASE.replace("mode = \"lockstep\"", "mode = \"fast\""), &[], "mode"),
+        ("unknown-driver", BASE.replace("torque-step", "torque-stepp"), &[], "kind"),
+        (
+            "bad-fault-target",
+            format!("{BASE}\n[[faults]]\nkind = \"sensor-bias\"\ntarget = \"nope\"\nvalue = 1.0\nstart_s = 0.1\n"),
+            &[],
+            "faults[0].target",
+        ),
+        (
+            "missing-params-file",
+            BASE.replace("params = \"laden\"", "params = \"/nonexistent/params.toml\""),
+            &[],
+            "vehicle.params",
+        ),
+    ];
+    for (name, text, args, key) in cases {
+        refused_both_ways(d.path(), name, text.as_bytes(), args, key);
+    }
+}
+
+/// A TOML syntax error is one line naming file, line and key (the parser's own message
+/// spans two lines; it must be joined).
+#[test]
+fn syntax_error_is_one_line_naming_file_and_line() {
+    let d = tempfile::tempdir().unwrap();
+    for (name, text, key) in [
+        ("bad-header", BASE.replace("[vehicle]", "[vehicle"), "line 7"),
+        ("bad-value", BASE.replace("mu = 0.9", "mu = 0.9.1"), "mu"),
+        ("unterminated-string", BASE.replace("\"laden\"", "\"laden"), "params"),
+    ] {
+        refused_both_ways(d.path(), name, text.as_bytes(), &[], key);
+    }
+}
+
+/// Missing files, a directory, binary garbage (as the scenario and as its parameter file):
+/// exit 2 naming the file.
+#[test]
+fn missing_and_garbage_files_exit_2_naming_the_file() {
+    let d = tempfile::tempdir().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut garbage = vec![0u8; 4096];
+    rng.fill_bytes(&mut garbage);
+    refused_both_ways(d.path(), "garbage", &garbage, &[], "garbage.toml");
+    // Valid UTF-8 but nonsense.
+    let words: String = (0..500)
+        .map(|_| char::from(rng.gen_range(b' '..=b'~')))
+        .collect();
+    refused_both_ways(d.path(), "ascii-garbage", words.as_bytes(), &[], "ascii-garbage.toml");
+    // A parameter file of garbage.
+    let pfile = d.path().join("params-garbage.toml");
+    std::fs::write(&pfile, &garbage).unwrap();
+    let text = BASE.replace("\"laden\"", &format!("{:?}", pfile.to_str().unwrap()));
+    refused_both_ways(d.path(), "with-garbage-params", text.as_bytes(), &[], "vehicle.params");
+    // Missing scenario and a directory given as the scenario.
+    for (path, key) in [("/nonexistent/nothing.toml", "cannot read"), ("/tmp", "cannot read")] {
+        for cmd in ["check", "run"] {
+            let o = sbw(&[cmd, path]);
+            assert_refused(&o, path, key, &format!("{cmd} {path}"));
+            assert_eq!(String::from_utf8_lossy(&o.stderr).trim().lines().count(), 1);
+        }
+    }
+}
+
+fn base_file(dir: &Path) -> PathBuf {
+    let f = dir.join("base.toml");
+    std::fs::write(&f, BASE).unwrap();
+    f
+}
+
+/// An output directory that cannot be created (under a regular file): exit 2, the
+/// directory named.
+#[test]
+fn unwritable_output_directory_exits_2_naming_it() {
+    let d = tempfile::tempdir().unwrap();
+    let f = base_file(d.path());
+    let blocker = d.path().join("a-file");
+    std::fs::write(&blocker, "x").unwrap();
+    let out = blocker.join("run");
+    for mode in ["inprocess", "lockstep"] {
+        let o = sbw(&[
+            "run",
+            f.to_str().unwrap(),
+            "--mode",
+            mode,
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+            "--no-plots",
+        ]);
+        assert_refused(&o, out.to_str().unwrap(), "run directory", mode);
+    }
+}
+
+/// Mounts a tmpfs of `size` at `dir` (root only); None where mounting is not possible.
+fn tiny_tmpfs(dir: &Path, size: &str) -> Option<Mount> {
+    std::fs::create_dir_all(dir).ok()?;
+    let ok = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(dir)
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    ok.then(|| Mount(dir.to_path_buf()))
+}
+
+struct Mount(PathBuf);
+impl Drop for Mount {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).output();
+    }
+}
+
+/// A full disk, at the start (no room for the files) and during the run (room for a few
+/// hundred rows): exit 2, the file and the reason named. Uses a tiny tmpfs (root), and without
+/// root a run directory whose signals.csv is a symlink to /dev/full.
+#[test]
+fn full_disk_exits_2_naming_the_file() {
+    let d = tempfile::tempdir().unwrap();
+    let f = base_file(d.path());
+    let f = f.to_str().unwrap();
+    // /dev/full: every write fails with ENOSPC (works for any user).
+    let out = d.path().join("devfull");
+    std::fs::create_dir_all(&out).unwrap();
+    std::os::unix::fs::symlink("/dev/full", out.join("signals.csv")).unwrap();
+    let o = sbw(&["run", f, "--mode", "inprocess", "--out", out.to_str().unwrap(), "-q", "--no-plots"]);
+    assert_refused(&o, "signals.csv", "No space left", "/dev/full");
+    for (size, duration) in [("8k", "0.2"), ("256k", "20")] {
+        let mnt = d.path().join(format!("tmpfs-{size}"));
+        let Some(_m) = tiny_tmpfs(&mnt, size) else {
+            eprintln!("note: cannot mount a tmpfs here (not root?); full-disk-by-tmpfs case skipped");
+            return;
+        };
+        let out = mnt.join("run");
+        let o = sbw(&[
+            "run", f, "--mode", "inprocess", "--out", out.to_str().unwrap(), "--duration", duration, "-q",
+            "--no-plots",
+        ]);
+        assert_refused(&o, out.to_str().unwrap(), "No space left", &format!("tmpfs {size}"));
+        // What was written is whole rows.
+        let sig = out.join("signals.csv");
+        if sig.exists() {
+            common_rel::whole_csv(&sig);
+        }
+    }
+}
+
+/// The checksum detects every one of a million seeded random corruptions of sealed samples
+/// of every bus type: 1 to 8 flipped bits anywhere in the protected bytes, or a random burst
+/// of overwritten bytes.
+#[test]
+fn checksum_detects_a_million_random_corruptions() {
+    use bus_types::*;
+    fn corrupt<T: Payload>(rng: &mut ChaCha8Rng) -> bool {
+        let mut p = T::default();
+        rng.fill_bytes(p.as_bytes_mut());
+        let mut s = Sample::new(p);
+        s.seal(ParticipantId::Plant, rng.next_u64(), rng.next_u64(), rng.next_u64());
+        assert!(s.checksum_ok());
+        // Protected bytes: stamp cycle, sequence, source, checksum, payload.
+        let n_bits = (24 + core::mem::size_of::<T>()) * 8;
+        let mut c = s;
+        if rng.gen_bool(0.8) {
+            let flips = rng.gen_range(1..=8);
+            let mut bits: Vec<usize> = Vec::with_capacity(flips);
+            while bits.len() < flips {
+                let b = rng.gen_range(0..n_bits);
+                if !bits.contains(&b) {
+                    bits.push(b);
+                }
+            }
+            for b in bits {
+                c = flipped(c, b);
+            }
+        } else {
+            // A burst: overwrite up to 16 consecutive payload bytes with different ones.
+            let bytes = c.payload.as_bytes_mut();
+            let len = rng.gen_range(1..=16.min(bytes.len()));
+            let at = rng.gen_range(0..=bytes.len() - len);
+            for b in &mut bytes[at..at + len] {
+                *b ^= rng.gen_range(1..=255u8);
+            }
+        }
+        let changed = c.stamp != s.stamp || c.payload.as_bytes() != s.payload.as_bytes();
+        assert!(changed, "the corruption changed nothing");
+        !c.checksum_ok()
+    }
+    fn flipped<T: Payload>(mut s: Sample<T>, bit: usize) -> Sample<T> {
+        let (byte, mask) = (bit / 8, 1u8 << (bit % 8));
+        match byte {
+            0..=7 => s.stamp.cycle ^= u64::from(mask) << (8 * byte),
+            8..=15 => s.stamp.sequence ^= u64::from(mask) << (8 * (byte - 8)),
+            16..=19 => s.stamp.source ^= u32::from(mask) << (8 * (byte - 16)),
+            20..=23 => s.stamp.checksum ^= u32::from(mask) << (8 * (byte - 20)),
+            b => s.payload.as_bytes_mut()[b - 24] ^= mask,
+        }
+        s
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(0x5B_C0DE);
+    let mut undetected = 0u64;
+    let n = 1_000_000u64;
+    for i in 0..n {
+        let ok = match i % 6 {
+            0 => corrupt::<Tick>(&mut rng),
+            1 => corrupt::<DriverCommand>(&mut rng),
+            2 => corrupt::<SensorFrame>(&mut rng),
+            3 => corrupt::<ActuatorCommand>(&mut rng),
+            4 => corrupt::<PlantTruth>(&mut rng),
+            _ => corrupt::<TimingRecord>(&mut rng),
+        };
+        if !ok {
+            undetected += 1;
+        }
+    }
+    eprintln!("checksum: {undetected} of {n} random corruptions undetected");
+    assert_eq!(undetected, 0);
+}
+
+/// The sample-decoding fuzz properties over 20 000 seeded random buffers (and sealed,
+/// plausible ones): no panic, enum codes, E2E verdicts, consumers.
+#[test]
+fn sample_decoding_properties_hold_on_random_bytes() {
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    for i in 0..20_000usize {
+        let len = match i % 4 {
+            0 => rng.gen_range(0..64),
+            _ => rng.gen_range(400..600),
+        };
+        let mut buf = vec![0u8; len];
+        rng.fill_bytes(&mut buf);
+        if i % 3 == 0 {
+            // Small integers where the enums sit, so decoding succeeds sometimes too.
+            for b in buf.iter_mut().step_by(4) {
+                *b %= 8;
+            }
+        }
+        fuzz_props::sample_bytes(&buf);
+    }
+}
+
+/// The scenario-parser fuzz properties over mutations of every bundled scenario and of the
+/// base scenario: random byte edits, truncations, and random `--set` overrides.
+#[test]
+fn scenario_parser_properties_hold_on_mutated_scenarios() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut seeds: Vec<Vec<u8>> = vec![BASE.as_bytes().to_vec()];
+    if let Ok(rd) = std::fs::read_dir(&dir) {
+        for e in rd.flatten() {
+            if e.path().extension().is_some_and(|x| x == "toml") {
+                seeds.push(std::fs::read(e.path()).unwrap());
+            }
+        }
+    }
+    let keys = [
+        "duration_s", "seed", "timing.period_us", "timing.mode", "timing.priority", "vehicle.mu",
+        "vehicle.speed_kmh", "vehicle.params", "ecu.mode", "driver.kind", "driver.amplitude_nm",
+        "timing.cycle_timeout_s", "faults", "criteria.x", "a.b.c",
+    ];
+    let values = ["1", "-1", "0", "nan", "inf", "1e308", "\"x\"", "[1,2]", "{a=1}", "true", "", "=", "1.5"];
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for i in 0..3000usize {
+        let mut text = seeds[i % seeds.len()].clone();
+        for _ in 0..rng.gen_range(0..4) {
+            if text.is_empty() {
+                break;
+            }
+            let at = rng.gen_range(0..text.len());
+            match rng.gen_range(0..4) {
+                0 => text[at] = rng.gen_range(b' '..=b'~'),
+                1 => {
+                    text.remove(at);
+                }
+                2 => text.insert(at, *b"=[]\".#\n0-e".get(rng.gen_range(0..11)).unwrap()),
+                _ => text.truncate(at),
+            }
+        }
+        for _ in 0..rng.gen_range(0..3) {
+            text.push(0);
+            let kv = format!(
+                "{}={}",
+                keys[rng.gen_range(0..keys.len())],
+                values[rng.gen_range(0..values.len())]
+            );
+            text.extend_from_slice(kv.as_bytes());
+        }
+        fuzz_props::scenario_text(&text);
+    }
+}
