@@ -190,6 +190,12 @@ fn ecu_config() -> ecu::EcuConfig {
 ///
 /// Panics (the fuzzer's finding) when a property fails.
 pub fn sample_bytes(data: &[u8]) {
+    sample_bytes_with(data, true);
+}
+
+/// As [`sample_bytes`]; `consumers = false` skips the ECU, driver and plant steps (which build
+/// a model per input and dominate the cost in an unoptimised test build).
+pub fn sample_bytes_with(data: &[u8], consumers: bool) {
     // Each type reads the front of the input; what follows the longest (the tick) steers the
     // E2E expectation and the corrupted bit.
     let tail = data
@@ -242,6 +248,10 @@ pub fn sample_bytes(data: &[u8]) {
 
     // Consumers, with a sane tick and garbage inputs: no panic, whatever the bytes.
     let sane = Tick::step(1, 1_000_000);
+    if !consumers {
+        check_row(tick, driver, sensors, act, truth, timing);
+        return;
+    }
     if let Some(s) = &sensors {
         let mut e = ecu::Ecu::new(&ecu_config()).expect("default ECU");
         let mut sealed = *s;
@@ -271,7 +281,18 @@ pub fn sample_bytes(data: &[u8]) {
         let _ = PlantStatus::try_from(out.truth.status);
     }
 
-    // The recorder: a garbage cycle becomes one whole row with every column.
+    check_row(tick, driver, sensors, act, truth, timing);
+}
+
+/// The recorder: a garbage cycle becomes one whole row with every column.
+fn check_row(
+    tick: Option<Sample<Tick>>,
+    driver: Option<Sample<DriverCommand>>,
+    sensors: Option<Sample<SensorFrame>>,
+    act: Option<Sample<ActuatorCommand>>,
+    truth: Option<Sample<PlantTruth>>,
+    timing: Option<Sample<TimingRecord>>,
+) {
     let rec = CycleRecord {
         tick: tick.unwrap_or_default(),
         driver: Received {

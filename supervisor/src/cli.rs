@@ -375,7 +375,7 @@ fn cmd_run(a: RunArgs) -> i32 {
         }
         Err(e) => {
             eprintln!("sbw run: {}", one_line(&e));
-            if o_is_input_error(&e) {
+            if engine::is_input_error(&e) {
                 EXIT_USAGE
             } else {
                 EXIT_ABORTED
@@ -384,18 +384,13 @@ fn cmd_run(a: RunArgs) -> i32 {
     }
 }
 
+/// The error chain on one line, without the [`engine::InputError`] marker.
 fn one_line(e: &anyhow::Error) -> String {
-    format!("{e:#}").replace('\n', "; ")
-}
-
-/// Errors found before any cycle ran that are the input's fault (bad criteria table, ...).
-fn o_is_input_error(e: &anyhow::Error) -> bool {
-    let s = format!("{e:#}");
-    s.contains("criteria")
-        || s.contains("faults:")
-        || s.contains("vehicle.")
-        || s.contains("ecu.")
-        || s.contains("driver.")
+    e.chain()
+        .filter(|c| c.to_string() != engine::InputError.to_string())
+        .map(|c| c.to_string().replace('\n', "; "))
+        .collect::<Vec<_>>()
+        .join(": ")
 }
 
 /// The bundled scenarios directory: next to the workspace of this binary.

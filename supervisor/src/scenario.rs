@@ -227,10 +227,15 @@ pub struct KeyError {
 }
 
 impl KeyError {
-    fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
+    /// A problem; key and reason are made one line each (a message is one line per problem).
+    pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
+        fn one_line(s: String) -> String {
+            s.split('\n').map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join("; ")
+        }
+        let (key, reason) = (one_line(key.into()), one_line(reason.into()));
         Self {
-            key: key.into(),
-            reason: reason.into(),
+            key: if key.is_empty() { "scenario".into() } else { key },
+            reason: if reason.is_empty() { "invalid".into() } else { reason },
         }
     }
 }
@@ -390,7 +395,7 @@ impl Scenario {
                         k
                     }
                 };
-                ke.reason = ke.reason.replace('\n', " ");
+                ke = KeyError::new(ke.key, ke.reason);
                 return Err(err(vec![ke]));
             }
         };

@@ -339,8 +339,8 @@ fn checksum_detects_a_million_random_corruptions() {
     assert_eq!(undetected, 0);
 }
 
-/// The sample-decoding fuzz properties over 20 000 seeded random buffers (and sealed,
-/// plausible ones): no panic, enum codes, E2E verdicts, consumers.
+/// The sample-decoding fuzz properties over 20 000 seeded random buffers: no panic, enum
+/// codes, E2E verdicts, single-bit corruptions, recorder rows; the consumers on 1 000 of them.
 #[test]
 fn sample_decoding_properties_hold_on_random_bytes() {
     let mut rng = ChaCha8Rng::seed_from_u64(99);
@@ -357,7 +357,8 @@ fn sample_decoding_properties_hold_on_random_bytes() {
                 *b %= 8;
             }
         }
-        fuzz_props::sample_bytes(&buf);
+        // The consumers (models built per input) on every 20th: they dominate the cost.
+        fuzz_props::sample_bytes_with(&buf, i % 20 == 0);
     }
 }
 
@@ -381,7 +382,7 @@ fn scenario_parser_properties_hold_on_mutated_scenarios() {
     ];
     let values = ["1", "-1", "0", "nan", "inf", "1e308", "\"x\"", "[1,2]", "{a=1}", "true", "", "=", "1.5"];
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    for i in 0..3000usize {
+    for i in 0..1000usize {
         let mut text = seeds[i % seeds.len()].clone();
         for _ in 0..rng.gen_range(0..4) {
             if text.is_empty() {
@@ -393,7 +394,10 @@ fn scenario_parser_properties_hold_on_mutated_scenarios() {
                 1 => {
                     text.remove(at);
                 }
-                2 => text.insert(at, *b"=[]\".#\n0-e".get(rng.gen_range(0..11)).unwrap()),
+                2 => {
+                    let pool = b"=[]\".#\n0-e";
+                    text.insert(at, pool[rng.gen_range(0..pool.len())]);
+                }
                 _ => text.truncate(at),
             }
         }

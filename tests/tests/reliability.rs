@@ -292,6 +292,12 @@ fn two_runs_at_once_give_the_same_signals_as_alone_and_are_not_writable_by_other
             p.display().to_string()
         };
         by_kind.entry(kind).or_insert_with(Vec::new).push(*m & 0o7777);
+        if name.ends_with(".global_mgmt") {
+            // iceoryx2 creates its per-prefix node counter world-writable on purpose
+            // (`enable_global_access`); it holds one AtomicU32 and no sample (see
+            // docs/reliability.md, "What the file permissions protect").
+            continue;
+        }
         assert_eq!(m & 0o002, 0, "{} is writable by others ({:o})", p.display(), m & 0o7777);
         assert_eq!(m & 0o020, 0, "{} is writable by the group ({:o})", p.display(), m & 0o7777);
     }

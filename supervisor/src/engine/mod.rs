@@ -28,6 +28,22 @@ use std::sync::Arc;
 
 pub use launch::{Launcher, ProcessLauncher, Running};
 
+/// Marks an error as the user's input or environment (exit status 2): the run directory
+/// cannot be written, or the scenario cannot run in the requested mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InputError;
+
+impl std::fmt::Display for InputError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("bad input")
+    }
+}
+
+/// True if `e` is (or wraps) an [`InputError`].
+pub fn is_input_error(e: &anyhow::Error) -> bool {
+    e.downcast_ref::<InputError>().is_some()
+}
+
 /// How to run a scenario.
 #[derive(Clone, Default)]
 pub struct RunOptions {
@@ -101,10 +117,11 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome>
     match mode {
         Mode::Inprocess => {
             if scenario.fault_schedule().needs_processes() {
-                anyhow::bail!(
+                return Err(anyhow::anyhow!(
                     "{}: faults: process faults (freeze, crash, driver loss) need separate processes; run with --mode lockstep or realtime",
                     scenario.path.display()
-                );
+                )
+                .context(InputError));
             }
             let plant = plant::Plant::new(&scenario.vehicle, scenario.seed)
                 .map_err(|e| anyhow::anyhow!("vehicle.{e}"))?;

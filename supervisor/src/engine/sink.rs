@@ -7,6 +7,7 @@ use crate::output::{Recorder, RecorderOptions, RunMeta, SummaryInputs};
 use crate::record::CycleRecord;
 use crate::scenario::{Mode, Scenario};
 use crate::timing::{LatencyHistogram, TimingAccumulator};
+use anyhow::Context;
 use bus_types::PlantStatus;
 
 pub(crate) struct Sink {
@@ -41,7 +42,7 @@ impl Sink {
                 if opts.quiet {
                     ro.progress = false;
                 }
-                Some(Recorder::start_with(dir, &meta, ro)?)
+                Some(Recorder::start_with(dir, &meta, ro).context(super::InputError)?)
             }
             None => None,
         };
@@ -174,7 +175,8 @@ impl Sink {
                     timing_label: timing_label.clone(),
                     extra,
                     reference_path: None,
-                })?,
+                })
+                .context(super::InputError)?,
             ),
             None => None,
         };

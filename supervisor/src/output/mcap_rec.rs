@@ -2,8 +2,10 @@
 //! participants' timing records and the fault events, in the MCAP container (opens in
 //! Foxglove; read with the `mcap` crate or `mcap` CLI).
 //!
-//! One channel per topic, JSON-encoded with a JSON schema (self-describing; Foxglove plots
-//! any field). Channels: `/tick`, `/driver`, `/sensors`, `/actuators`, `/truth`,
+//! One channel per topic, `cdr`-encoded (little-endian XCDR1, as ROS 2) with a `ros2msg`
+//! schema: Foxglove decodes it natively and plots any field, and a binary body is a memcpy
+//! per field where JSON text formatting was the recorder's largest cost.
+//! [`decode_cdr`] turns a message back into JSON for scripts and tests. Channels: `/tick`, `/driver`, `/sensors`, `/actuators`, `/truth`,
 //! `/timing/driver`, `/timing/plant`, `/timing/ecu` (one message per cycle each) and
 //! `/faults` (one per fault event). Every message body carries the raw E2E stamp
 //! (`stamp.cycle`, `stamp.sequence`, `stamp.publish_time_ns`, `stamp.source`,
@@ -22,13 +24,13 @@ use super::{FaultEvent, RunMeta};
 use crate::record::{CycleRecord, PARTICIPANTS};
 use anyhow::Context;
 use bus_types::{
-    ActuatorCommand, DriverCommand, Payload, PlantTruth, Sample, SensorFrame, Stamp, TimingRecord,
+    ActuatorCommand, DriverCommand, Payload, PlantTruth, Sample, SensorFrame, Stamp, Tick,
+    TimingRecord,
 };
 use mcap::records::MessageHeader;
 use mcap::{Channel, Schema, WriteOptions, Writer};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
@@ -54,100 +56,93 @@ const TRUTH_CH: usize = 4;
 const TIMING_CH0: usize = 5;
 const FAULTS_CH: usize = 8;
 
-/// A small JSON builder that appends to one reused buffer (no serde tree per message).
+/// ros2msg names of the nested types, as referenced in the schemas.
+const STAMP_TYPE: &str = "sbw/Stamp";
+const FAULT_SLOT_TYPE: &str = "sbw/FaultSlot";
+/// The separator between nested definitions in a ros2msg schema.
+const MSG_SEPARATOR: &str =
+    "================================================================================";
+
+/// A CDR (XCDR1, little endian) message builder over one reused buffer. Every primitive is
+/// aligned to its own size, counted from the end of the 4-byte encapsulation header, as
+/// ROS 2 / Foxglove readers expect.
 #[derive(Default)]
-struct Json {
-    s: String,
-    first: bool,
+struct Cdr {
+    b: Vec<u8>,
 }
 
-impl Json {
+impl Cdr {
     fn begin(&mut self) {
-        self.s.clear();
-        self.s.push('{');
-        self.first = true;
+        self.b.clear();
+        // Encapsulation header: CDR_LE, options 0.
+        self.b.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
     }
-    fn key(&mut self, k: &str) {
-        if !self.first {
-            self.s.push(',');
-        }
-        self.first = false;
-        self.s.push('"');
-        self.s.push_str(k);
-        self.s.push_str("\":");
+    #[inline]
+    fn align(&mut self, n: usize) {
+        let pad = (n - (self.b.len() - 4) % n) % n;
+        self.b.extend(std::iter::repeat_n(0u8, pad));
     }
-    fn f(&mut self, k: &str, v: f64) {
-        self.key(k);
-        if v.is_finite() {
-            let _ = write!(self.s, "{v:?}");
-        } else {
-            self.s.push_str("null"); // JSON has no NaN/inf
-        }
+    #[inline]
+    fn f(&mut self, v: f64) {
+        self.align(8);
+        self.b.extend_from_slice(&v.to_le_bytes());
     }
-    fn u(&mut self, k: &str, v: u64) {
-        self.key(k);
-        let _ = write!(self.s, "{v}");
+    #[inline]
+    fn u64(&mut self, v: u64) {
+        self.align(8);
+        self.b.extend_from_slice(&v.to_le_bytes());
     }
-    fn b(&mut self, k: &str, v: bool) {
-        self.key(k);
-        self.s.push_str(if v { "true" } else { "false" });
+    #[inline]
+    fn u32(&mut self, v: u32) {
+        self.align(4);
+        self.b.extend_from_slice(&v.to_le_bytes());
     }
-    fn str(&mut self, k: &str, v: &str) {
-        self.key(k);
-        self.s
-            .push_str(&serde_json::to_string(v).unwrap_or_else(|_| "\"\"".into()));
+    fn bool(&mut self, v: bool) {
+        self.b.push(v as u8);
     }
-    fn open(&mut self, k: &str, bracket: char) {
-        self.key(k);
-        self.s.push(bracket);
-        self.first = true;
+    /// CDR string: length including the terminating NUL, bytes, NUL.
+    fn str(&mut self, v: &str) {
+        self.u32(v.len() as u32 + 1);
+        self.b.extend_from_slice(v.as_bytes());
+        self.b.push(0);
     }
-    fn open_anon(&mut self) {
-        if !self.first {
-            self.s.push(',');
-        }
-        self.s.push('{');
-        self.first = true;
-    }
-    fn close(&mut self, bracket: char) {
-        self.s.push(bracket);
-        self.first = false;
-    }
-    fn end(&mut self) -> &[u8] {
-        self.s.push('}');
-        self.s.as_bytes()
+    fn bytes(&self) -> &[u8] {
+        &self.b
     }
 }
 
-/// A payload's fields, for the JSON body and the JSON schema.
-trait JsonFields {
-    /// (name, JSON type) of every field.
+/// A payload's fields, for the CDR body and the ros2msg schema (one table per payload, so
+/// the schema and the encoder cannot disagree).
+trait CdrFields {
+    /// (name, ros2msg type) of every field, in wire order.
     const FIELDS: &'static [(&'static str, &'static str)];
-    fn write(&self, j: &mut Json);
+    fn write(&self, c: &mut Cdr);
 }
 
-macro_rules! json_fields {
+macro_rules! cdr_fields {
     ($ty:ty { $($field:ident : $kind:ident),* $(,)? }) => {
-        impl JsonFields for $ty {
+        impl CdrFields for $ty {
             const FIELDS: &'static [(&'static str, &'static str)] =
-                &[$((stringify!($field), json_fields!(@t $kind))),*];
-            fn write(&self, j: &mut Json) {
-                $( json_fields!(@w j, $kind, stringify!($field), self.$field); )*
+                &[$((stringify!($field), cdr_fields!(@t $kind))),*];
+            fn write(&self, c: &mut Cdr) {
+                $( cdr_fields!(@w c, $kind, self.$field); )*
             }
         }
     };
-    (@t f) => { "number" };
-    (@t u) => { "integer" };
-    (@w $j:ident, f, $k:expr, $v:expr) => { $j.f($k, $v) };
-    (@w $j:ident, u, $k:expr, $v:expr) => { $j.u($k, $v as u64) };
+    (@t f) => { "float64" };
+    (@t u32) => { "uint32" };
+    (@t u64) => { "uint64" };
+    (@w $c:ident, f, $v:expr) => { $c.f($v) };
+    (@w $c:ident, u32, $v:expr) => { $c.u32($v) };
+    (@w $c:ident, u64, $v:expr) => { $c.u64($v) };
 }
 
-json_fields!(DriverCommand {
+cdr_fields!(DriverCommand {
     driver_torque_nm: f,
     steer_wheel_angle_target_rad: f,
     speed_target_m_s: f
 });
-json_fields!(SensorFrame {
+cdr_fields!(SensorFrame {
     steer_wheel_angle_rad: f,
     steer_wheel_rate_rad_s: f,
     column_torque_nm: f,
@@ -159,10 +154,10 @@ json_fields!(SensorFrame {
     aligning_torque_nm: f,
     sw_motor_current_a: f,
     fw_motor_current_a: f,
-    valid_mask: u,
-    reserved: u,
+    valid_mask: u32,
+    reserved: u32,
 });
-json_fields!(ActuatorCommand {
+cdr_fields!(ActuatorCommand {
     sw_motor_voltage_v: f,
     fw_motor_voltage_v: f,
     yaw_rate_ref_rad_s: f,
@@ -170,12 +165,12 @@ json_fields!(ActuatorCommand {
     road_wheel_angle_ref_rad: f,
     afs_correction_rad: f,
     lateral_velocity_est_m_s: f,
-    ecu_state: u,
-    ecu_mode: u,
-    monitor_flags: u,
-    reserved: u,
+    ecu_state: u32,
+    ecu_mode: u32,
+    monitor_flags: u32,
+    reserved: u32,
 });
-json_fields!(PlantTruth {
+cdr_fields!(PlantTruth {
     time_s: f,
     x_m: f,
     y_m: f,
@@ -194,74 +189,99 @@ json_fields!(PlantTruth {
     aligning_torque_nm: f,
     sw_motor_voltage_v: f,
     fw_motor_voltage_v: f,
-    status: u,
-    bad_state_index: u,
+    status: u32,
+    bad_state_index: u32,
 });
-json_fields!(TimingRecord {
-    cycle: u,
-    wake_time_ns: u,
-    wake_latency_ns: u,
-    exec_ns: u,
-    e2e_latency_ns: u,
-    participant: u,
-    flags: u,
+cdr_fields!(TimingRecord {
+    cycle: u64,
+    wake_time_ns: u64,
+    wake_latency_ns: u64,
+    exec_ns: u64,
+    e2e_latency_ns: u64,
+    participant: u32,
+    flags: u32,
+});
+cdr_fields!(bus_types::FaultSlot {
+    kind: u32,
+    target: u32,
+    schedule_index: u32,
+    start_cycle: u64,
+    param0: f,
+    param1: f,
+    seed: u64,
 });
 
-/// Fields of the tick body (written by hand: the fault slots are an array).
-const TICK_FIELDS: &[(&str, &str)] = &[
-    ("cycle", "integer"),
-    ("time_s", "number"),
-    ("period_ns", "integer"),
-    ("release_time_ns", "integer"),
-    ("command", "integer"),
-    ("active_faults", "integer"),
+const STAMP_FIELDS: &[(&str, &str)] = &[
+    ("cycle", "uint64"),
+    ("sequence", "uint64"),
+    ("publish_time_ns", "uint64"),
+    ("source", "uint32"),
+    ("checksum", "uint32"),
+    ("checksum_ok", "bool"),
 ];
-const FAULT_SLOT_FIELDS: &[(&str, &str)] = &[
-    ("kind", "integer"),
-    ("target", "integer"),
-    ("schedule_index", "integer"),
-    ("start_cycle", "integer"),
-    ("param0", "number"),
-    ("param1", "number"),
-    ("seed", "integer"),
+/// Fields of the tick body after `t` and `stamp` (the fault slots are a sequence).
+const TICK_FIELDS: &[(&str, &str)] = &[
+    ("cycle", "uint64"),
+    ("time_s", "float64"),
+    ("period_ns", "uint64"),
+    ("release_time_ns", "uint64"),
+    ("command", "uint32"),
+    ("active_faults", "uint32"),
 ];
 const EVENT_FIELDS: &[(&str, &str)] = &[
-    ("cycle", "integer"),
-    ("time_s", "number"),
+    ("cycle", "uint64"),
+    ("time_s", "float64"),
     ("event", "string"),
     ("kind", "string"),
     ("target", "string"),
     ("detail", "string"),
 ];
 
-fn props(fields: &[(&str, &str)]) -> serde_json::Map<String, serde_json::Value> {
-    fields
-        .iter()
-        .map(|(n, t)| (n.to_string(), serde_json::json!({ "type": t })))
-        .collect()
+fn push_fields(s: &mut String, fields: &[(&str, &str)]) {
+    for (name, ty) in fields {
+        s.push_str(ty);
+        s.push(' ');
+        s.push_str(name);
+        s.push('\n');
+    }
 }
 
-/// JSON schema of a stamped sample with `fields`.
-fn sample_schema(title: &str, fields: &[(&str, &str)], stamped: bool) -> Vec<u8> {
-    let mut p = props(fields);
-    p.insert(
-        "t".into(),
-        serde_json::json!({"type": "number", "description": "simulated time [s]"}),
-    );
+fn push_nested(s: &mut String, name: &str, fields: &[(&str, &str)]) {
+    s.push_str(MSG_SEPARATOR);
+    s.push_str("\nMSG: ");
+    s.push_str(name);
+    s.push('\n');
+    push_fields(s, fields);
+}
+
+/// ros2msg schema of a message: `float64 t`, for stamped samples the stamp and
+/// `receive_time_ns`, then `fields`; nested definitions follow.
+fn sample_schema(fields: &[(&str, &str)], stamped: bool) -> Vec<u8> {
+    let mut s = String::from("# simulated time [s]\nfloat64 t\n");
     if stamped {
-        p.insert(
-            "stamp".into(),
-            serde_json::json!({"type": "object", "properties": props(&[
-                ("cycle", "integer"), ("sequence", "integer"), ("publish_time_ns", "integer"),
-                ("source", "integer"), ("checksum", "integer"), ("checksum_ok", "boolean")])}),
-        );
-        p.insert(
-            "receive_time_ns".into(),
-            serde_json::json!({"type": "integer"}),
-        );
+        s.push_str(STAMP_TYPE);
+        s.push_str(" stamp\nuint64 receive_time_ns\n");
     }
-    serde_json::to_vec(&serde_json::json!({"title": title, "type": "object", "properties": p}))
-        .unwrap_or_default()
+    push_fields(&mut s, fields);
+    if stamped {
+        push_nested(&mut s, STAMP_TYPE, STAMP_FIELDS);
+    }
+    s.into_bytes()
+}
+
+fn tick_schema() -> Vec<u8> {
+    let mut s = format!("# simulated time [s]\nfloat64 t\n{STAMP_TYPE} stamp\n");
+    push_fields(&mut s, TICK_FIELDS);
+    s.push_str(FAULT_SLOT_TYPE);
+    s.push_str("[] faults\n");
+    push_nested(&mut s, STAMP_TYPE, STAMP_FIELDS);
+    push_nested(&mut s, FAULT_SLOT_TYPE, bus_types::FaultSlot::FIELDS);
+    s.into_bytes()
+}
+
+/// ros2msg schema name of a payload type (`sbw::PlantTruth` -> `sbw/PlantTruth`).
+fn schema_name(type_name: &str) -> String {
+    type_name.replace("::", "/")
 }
 
 /// The MCAP writer of one run.
@@ -273,7 +293,7 @@ pub struct McapRecorder {
     /// log_time minus simulated time of the newest tick, to place fault events on the
     /// same time axis as the samples.
     clock_offset_ns: i128,
-    json: Json,
+    cdr: Cdr,
 }
 
 impl McapRecorder {
@@ -281,67 +301,54 @@ impl McapRecorder {
     pub fn create(path: &Path, meta: &RunMeta) -> anyhow::Result<McapRecorder> {
         let file =
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        // LZ4 chunks: zstd (the crate's default, multithreaded) cost more CPU than all the
+        // step code of a run on a 2-core machine; LZ4 is several times cheaper and every
+        // MCAP reader supports it.
         let mut writer = WriteOptions::new()
             .profile("sbw-cosim")
-            .create(BufWriter::with_capacity(1 << 16, file))
+            .compression(Some(mcap::Compression::Lz4))
+            .create(BufWriter::with_capacity(1 << 20, file))
             .with_context(|| format!("cannot write {}", path.display()))?;
-        let slot_schema = props(FAULT_SLOT_FIELDS);
-        let mut tick_props = props(TICK_FIELDS);
-        tick_props.insert("t".into(), serde_json::json!({"type": "number"}));
-        tick_props.insert(
-            "faults".into(),
-            serde_json::json!({"type": "array", "items": {"type": "object", "properties": slot_schema}}),
-        );
-        tick_props.insert("stamp".into(), serde_json::json!({"type": "object"}));
-        let tick_schema = serde_json::to_vec(
-            &serde_json::json!({"title": "sbw::Tick", "type": "object", "properties": tick_props}),
-        )?;
+        let timing = || {
+            (
+                schema_name(TimingRecord::TYPE_NAME),
+                sample_schema(TimingRecord::FIELDS, false),
+            )
+        };
         let schemas: [(String, Vec<u8>); TOPICS.len()] = [
-            ("sbw::Tick".into(), tick_schema),
+            (schema_name(Tick::TYPE_NAME), tick_schema()),
             (
-                DriverCommand::TYPE_NAME.into(),
-                sample_schema(DriverCommand::TYPE_NAME, DriverCommand::FIELDS, true),
+                schema_name(DriverCommand::TYPE_NAME),
+                sample_schema(DriverCommand::FIELDS, true),
             ),
             (
-                SensorFrame::TYPE_NAME.into(),
-                sample_schema(SensorFrame::TYPE_NAME, SensorFrame::FIELDS, true),
+                schema_name(SensorFrame::TYPE_NAME),
+                sample_schema(SensorFrame::FIELDS, true),
             ),
             (
-                ActuatorCommand::TYPE_NAME.into(),
-                sample_schema(ActuatorCommand::TYPE_NAME, ActuatorCommand::FIELDS, true),
+                schema_name(ActuatorCommand::TYPE_NAME),
+                sample_schema(ActuatorCommand::FIELDS, true),
             ),
             (
-                PlantTruth::TYPE_NAME.into(),
-                sample_schema(PlantTruth::TYPE_NAME, PlantTruth::FIELDS, true),
+                schema_name(PlantTruth::TYPE_NAME),
+                sample_schema(PlantTruth::FIELDS, true),
             ),
-            (
-                TimingRecord::TYPE_NAME.into(),
-                sample_schema(TimingRecord::TYPE_NAME, TimingRecord::FIELDS, false),
-            ),
-            (
-                TimingRecord::TYPE_NAME.into(),
-                sample_schema(TimingRecord::TYPE_NAME, TimingRecord::FIELDS, false),
-            ),
-            (
-                TimingRecord::TYPE_NAME.into(),
-                sample_schema(TimingRecord::TYPE_NAME, TimingRecord::FIELDS, false),
-            ),
-            (
-                "sbw::FaultEvent".into(),
-                sample_schema("sbw::FaultEvent", EVENT_FIELDS, false),
-            ),
+            timing(),
+            timing(),
+            timing(),
+            ("sbw/FaultEvent".into(), sample_schema(EVENT_FIELDS, false)),
         ];
         let mut channels = [0u16; TOPICS.len()];
         for (i, (topic, (name, data))) in TOPICS.iter().zip(schemas).enumerate() {
             let schema = Arc::new(Schema {
                 name,
-                encoding: "jsonschema".into(),
+                encoding: "ros2msg".into(),
                 data: Cow::Owned(data),
             });
             channels[i] = writer.add_channel(&Channel {
                 topic: topic.to_string(),
                 schema: Some(schema),
-                message_encoding: "json".into(),
+                message_encoding: "cdr".into(),
                 metadata: BTreeMap::new(),
             })?;
         }
@@ -366,7 +373,9 @@ impl McapRecorder {
             channels,
             last_log: [0; TOPICS.len()],
             clock_offset_ns: 0,
-            json: Json::default(),
+            cdr: Cdr {
+                b: Vec::with_capacity(512),
+            },
         })
     }
 
@@ -385,24 +394,21 @@ impl McapRecorder {
             log_time,
             publish_time,
         };
-        let body = self.json.end();
         let w = self.writer.as_mut().context("recording already closed")?;
-        w.write_to_known_channel(&header, body)?;
+        w.write_to_known_channel(&header, self.cdr.bytes())?;
         Ok(())
     }
 
-    fn stamp_json(j: &mut Json, s: &Stamp, checksum_ok: bool) {
-        j.open("stamp", '{');
-        j.u("cycle", s.cycle);
-        j.u("sequence", s.sequence);
-        j.u("publish_time_ns", s.publish_time_ns);
-        j.u("source", s.source as u64);
-        j.u("checksum", s.checksum as u64);
-        j.b("checksum_ok", checksum_ok);
-        j.close('}');
+    fn stamp_cdr(c: &mut Cdr, s: &Stamp, checksum_ok: bool) {
+        c.u64(s.cycle);
+        c.u64(s.sequence);
+        c.u64(s.publish_time_ns);
+        c.u32(s.source);
+        c.u32(s.checksum);
+        c.bool(checksum_ok);
     }
 
-    fn write_sample<T: Payload + JsonFields>(
+    fn write_sample<T: Payload + CdrFields>(
         &mut self,
         ch: usize,
         s: &Sample<T>,
@@ -412,12 +418,12 @@ impl McapRecorder {
     ) -> anyhow::Result<()> {
         let publish = nonzero_or(s.stamp.publish_time_ns, sim_ns);
         let log = nonzero_or(receive_time_ns, publish);
-        let j = &mut self.json;
-        j.begin();
-        j.f("t", t);
-        Self::stamp_json(j, &s.stamp, s.checksum_ok());
-        j.u("receive_time_ns", receive_time_ns);
-        s.payload.write(j);
+        let c = &mut self.cdr;
+        c.begin();
+        c.f(t);
+        Self::stamp_cdr(c, &s.stamp, s.checksum_ok());
+        c.u64(receive_time_ns);
+        s.payload.write(c);
         self.emit(ch, s.stamp.sequence, log, publish)
     }
 
@@ -433,29 +439,21 @@ impl McapRecorder {
         );
         self.clock_offset_ns = tick_pub as i128 - sim_ns as i128;
         {
-            let j = &mut self.json;
-            j.begin();
-            j.f("t", t);
-            Self::stamp_json(j, &r.tick.stamp, r.tick.checksum_ok());
-            j.u("cycle", tick.cycle);
-            j.f("time_s", tick.time_s);
-            j.u("period_ns", tick.period_ns);
-            j.u("release_time_ns", tick.release_time_ns);
-            j.u("command", tick.command as u64);
-            j.u("active_faults", tick.active_faults as u64);
-            j.open("faults", '[');
-            for f in tick.faults() {
-                j.open_anon();
-                j.u("kind", f.kind as u64);
-                j.u("target", f.target as u64);
-                j.u("schedule_index", f.schedule_index as u64);
-                j.u("start_cycle", f.start_cycle);
-                j.f("param0", f.param0);
-                j.f("param1", f.param1);
-                j.u("seed", f.seed);
-                j.close('}');
+            let c = &mut self.cdr;
+            c.begin();
+            c.f(t);
+            Self::stamp_cdr(c, &r.tick.stamp, r.tick.checksum_ok());
+            c.u64(tick.cycle);
+            c.f(tick.time_s);
+            c.u64(tick.period_ns);
+            c.u64(tick.release_time_ns);
+            c.u32(tick.command);
+            c.u32(tick.active_faults);
+            let faults = tick.faults();
+            c.u32(faults.len() as u32);
+            for f in faults {
+                f.write(c);
             }
-            j.close(']');
         }
         self.emit(TICK, r.tick.stamp.sequence, tick_pub, tick_pub)?;
         self.write_sample(
@@ -493,10 +491,10 @@ impl McapRecorder {
             } else {
                 sim_ns
             };
-            let j = &mut self.json;
-            j.begin();
-            j.f("t", t);
-            rec.write(j);
+            let c = &mut self.cdr;
+            c.begin();
+            c.f(t);
+            rec.write(c);
             self.emit(TIMING_CH0 + i, tick.cycle, done, done)?;
         }
         Ok(())
@@ -506,15 +504,15 @@ impl McapRecorder {
     pub fn write_event(&mut self, ev: &FaultEvent, meta: &RunMeta) -> anyhow::Result<()> {
         let sim_ns = ev.cycle.saturating_mul(meta.period_ns()) as i128;
         let log = (sim_ns + self.clock_offset_ns).clamp(0, u64::MAX as i128) as u64;
-        let j = &mut self.json;
-        j.begin();
-        j.f("t", ev.time_s);
-        j.u("cycle", ev.cycle);
-        j.f("time_s", ev.time_s);
-        j.str("event", &ev.event);
-        j.str("kind", &ev.kind);
-        j.str("target", &ev.target);
-        j.str("detail", &ev.detail);
+        let c = &mut self.cdr;
+        c.begin();
+        c.f(ev.time_s);
+        c.u64(ev.cycle);
+        c.f(ev.time_s);
+        c.str(&ev.event);
+        c.str(&ev.kind);
+        c.str(&ev.target);
+        c.str(&ev.detail);
         self.emit(FAULTS_CH, ev.cycle, log, log)
     }
 
@@ -560,5 +558,119 @@ fn nonzero_or(v: u64, fallback: u64) -> u64 {
         v
     } else {
         fallback
+    }
+}
+
+/// Decodes a `cdr` message of this recording into JSON, walking its `ros2msg` schema text
+/// (the `data` of the channel's schema). Supports the types the recorder writes:
+/// `float64`, `float32`, `uint64`/`int64`, `uint32`/`int32`, `uint8`/`bool`, `string`,
+/// nested `pkg/Type` and unbounded sequences `T[]`.
+pub fn decode_cdr(schema: &str, data: &[u8]) -> anyhow::Result<serde_json::Value> {
+    let mut defs: BTreeMap<String, Vec<(String, String)>> = BTreeMap::new();
+    let mut current = String::new();
+    for line in schema.lines() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        if line.starts_with("===") {
+            continue;
+        }
+        if let Some(name) = line.strip_prefix("MSG:") {
+            current = name.trim().to_string();
+            continue;
+        }
+        let mut it = line.split_whitespace();
+        let (Some(ty), Some(name)) = (it.next(), it.next()) else {
+            anyhow::bail!("bad schema line {line:?}");
+        };
+        defs.entry(current.clone())
+            .or_default()
+            .push((ty.to_string(), name.to_string()));
+    }
+    anyhow::ensure!(
+        data.len() >= 4 && data[..2] == [0x00, 0x01],
+        "not a little-endian CDR message"
+    );
+    let mut r = CdrReader { d: data, pos: 4 };
+    let v = r.message(&defs, "")?;
+    Ok(v)
+}
+
+struct CdrReader<'a> {
+    d: &'a [u8],
+    pos: usize,
+}
+
+impl CdrReader<'_> {
+    fn take<const N: usize>(&mut self) -> anyhow::Result<[u8; N]> {
+        // Alignment counts from the end of the encapsulation header.
+        self.pos += (N - (self.pos - 4) % N) % N;
+        let b = self
+            .d
+            .get(self.pos..self.pos + N)
+            .context("CDR message too short")?;
+        self.pos += N;
+        Ok(b.try_into().expect("N bytes"))
+    }
+
+    fn message(
+        &mut self,
+        defs: &BTreeMap<String, Vec<(String, String)>>,
+        name: &str,
+    ) -> anyhow::Result<serde_json::Value> {
+        let fields = defs
+            .get(name)
+            .with_context(|| format!("schema lacks the definition of {name:?}"))?;
+        let mut obj = serde_json::Map::new();
+        for (ty, field) in fields {
+            let v = if let Some(elem) = ty.strip_suffix("[]") {
+                let n = u32::from_le_bytes(self.take::<4>()?) as usize;
+                let mut a = Vec::with_capacity(n.min(1024));
+                for _ in 0..n {
+                    a.push(self.value(defs, elem)?);
+                }
+                serde_json::Value::Array(a)
+            } else {
+                self.value(defs, ty)?
+            };
+            obj.insert(field.clone(), v);
+        }
+        Ok(serde_json::Value::Object(obj))
+    }
+
+    fn value(
+        &mut self,
+        defs: &BTreeMap<String, Vec<(String, String)>>,
+        ty: &str,
+    ) -> anyhow::Result<serde_json::Value> {
+        use serde_json::Value;
+        Ok(match ty {
+            "float64" => {
+                let v = f64::from_le_bytes(self.take::<8>()?);
+                serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number)
+            }
+            "float32" => {
+                let v = f32::from_le_bytes(self.take::<4>()?) as f64;
+                serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number)
+            }
+            "uint64" => u64::from_le_bytes(self.take::<8>()?).into(),
+            "int64" => i64::from_le_bytes(self.take::<8>()?).into(),
+            "uint32" => u32::from_le_bytes(self.take::<4>()?).into(),
+            "int32" => i32::from_le_bytes(self.take::<4>()?).into(),
+            "uint8" => self.take::<1>()?[0].into(),
+            "bool" => (self.take::<1>()?[0] != 0).into(),
+            "string" => {
+                let n = u32::from_le_bytes(self.take::<4>()?) as usize;
+                let b = self
+                    .d
+                    .get(self.pos..self.pos + n)
+                    .context("CDR string too short")?;
+                self.pos += n;
+                let text = b.strip_suffix(&[0]).unwrap_or(b);
+                String::from_utf8_lossy(text).into_owned().into()
+            }
+            nested => self.message(defs, nested)?,
+        })
     }
 }

@@ -42,6 +42,8 @@ const SIZE: (u32, u32) = (1100, 650);
 /// Most points drawn per line (min/max decimation keeps the peaks).
 const MAX_POINTS: usize = 4000;
 const FONT: &str = "sans-serif";
+/// Most threads drawing figures at once.
+const PLOT_THREADS: usize = 4;
 
 /// Tableau-10 colours: distinct on screen and in print.
 const COLORS: [RGBColor; 10] = [
@@ -749,8 +751,10 @@ fn draw_bars(
 
 fn draw_figure(dir: &Path, f: &Figure) -> anyhow::Result<PathBuf> {
     let path = dir.join(&f.file);
+    let (w, h) = SIZE;
+    let mut rgb = vec![0u8; w as usize * h as usize * 3];
     {
-        let root = BitMapBackend::new(&path, SIZE).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let root = root.titled(&f.title, (FONT, 22)).map_err(err)?;
         let cols = f.cols.max(1);
@@ -765,18 +769,69 @@ fn draw_figure(dir: &Path, f: &Figure) -> anyhow::Result<PathBuf> {
         }
         root.present().map_err(err)?;
     }
+    write_png(&path, &rgb, SIZE)?;
     Ok(path)
 }
 
+/// Encodes an RGB image as PNG. The encoder's default (zlib level 6, adaptive filters) was
+/// half the cost of a figure; `Fast` (fdeflate) with the `Up` filter is several times
+/// quicker and, on plots that are mostly flat colour, about as small.
+fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> anyhow::Result<()> {
+    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::with_capacity(1 << 16, file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Fast);
+    enc.set_filter(png::FilterType::Up);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::NonAdaptive);
+    let mut wr = enc
+        .write_header()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    wr.write_image_data(rgb)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    wr.finish()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
 /// Draws a list of figures into `dir`; a figure that fails is reported, the others drawn.
+/// The figures are independent: they are drawn on up to [`PLOT_THREADS`] threads (each
+/// loads the font once), results kept in the list's order.
 fn draw_all(dir: &Path, figs: &[Figure]) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, PLOT_THREADS)
+        .min(figs.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<Option<anyhow::Result<PathBuf>>> = (0..figs.len()).map(|_| None).collect();
+    let work = || {
+        let mut done = Vec::new();
+        loop {
+            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(f) = figs.get(i) else { break };
+            done.push((i, draw_figure(dir, f)));
+        }
+        done
+    };
+    let per_thread: Vec<Vec<(usize, anyhow::Result<PathBuf>)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (1..threads).map(|_| s.spawn(work)).collect();
+        let mut all = vec![work()];
+        for h in handles {
+            all.push(h.join().unwrap_or_default());
+        }
+        all
+    });
+    for (i, r) in per_thread.into_iter().flatten() {
+        results[i] = Some(r);
+    }
     let mut files = Vec::new();
     let mut warnings = Vec::new();
-    for f in figs {
-        match draw_figure(dir, f) {
-            Ok(p) => files.push(p),
-            Err(e) => warnings.push(format!("{}: {e:#}", dir.join(&f.file).display())),
+    for (f, r) in figs.iter().zip(results) {
+        match r {
+            Some(Ok(p)) => files.push(p),
+            Some(Err(e)) => warnings.push(format!("{}: {e:#}", dir.join(&f.file).display())),
+            None => warnings.push(format!("{}: drawing thread failed", dir.join(&f.file).display())),
         }
     }
     if files.is_empty() && !figs.is_empty() {

@@ -5,7 +5,6 @@
 use crate::record::{CycleRecord, DRIVER, ECU, PLANT};
 use anyhow::{bail, Context};
 use bus_types::TimingFlag;
-use std::io::Write;
 use std::path::Path;
 
 /// Declares a row struct of `f64` columns with their names, units and descriptions.
@@ -273,11 +272,21 @@ impl TimingRow {
 /// Writes `v` in the shortest text that parses back to the same bits: integers without a
 /// fraction (codes and counters read naturally), everything else as Rust's shortest
 /// round-trip form (`0.1`, `1e-7`, `NaN`, `inf`), which Python, pandas and Rust all parse.
+///
+/// `itoa`/`ryu` instead of `write!`: the formatting machinery was the largest cost of a
+/// recorded in-process run; both print the same shortest round-trip digits.
+#[inline]
 pub fn write_f64(buf: &mut Vec<u8>, v: f64) {
     if v.fract() == 0.0 && v.abs() < 1e15 && !(v == 0.0 && v.is_sign_negative()) {
-        let _ = write!(buf, "{}", v as i64);
+        buf.extend_from_slice(itoa::Buffer::new().format(v as i64).as_bytes());
+    } else if v.is_finite() {
+        buf.extend_from_slice(ryu::Buffer::new().format_finite(v).as_bytes());
+    } else if v.is_nan() {
+        buf.extend_from_slice(b"NaN");
+    } else if v > 0.0 {
+        buf.extend_from_slice(b"inf");
     } else {
-        let _ = write!(buf, "{v:?}");
+        buf.extend_from_slice(b"-inf");
     }
 }
 

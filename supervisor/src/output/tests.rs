@@ -322,7 +322,7 @@ fn summary_json_has_the_contract_keys() {
     assert_eq!(s["timing_label"], "SCHED_FIFO 80 (test)");
 }
 
-/// Reads every message of an MCAP file: (topic, log_time, publish_time, json body).
+/// Reads every message of an MCAP file: (topic, log_time, publish_time, body decoded to JSON).
 fn read_mcap(bytes: &[u8], lenient: bool) -> Vec<(String, u64, u64, Value)> {
     let stream = if lenient {
         mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
@@ -337,7 +337,13 @@ fn read_mcap(bytes: &[u8], lenient: bool) -> Vec<(String, u64, u64, Value)> {
                 m.channel.topic.clone(),
                 m.log_time,
                 m.publish_time,
-                serde_json::from_slice(&m.data).unwrap(),
+                {
+                    let schema = m.channel.schema.as_ref().expect("every channel has a schema");
+                    assert_eq!(schema.encoding, "ros2msg");
+                    assert_eq!(m.channel.message_encoding, "cdr");
+                    mcap_rec::decode_cdr(std::str::from_utf8(&schema.data).unwrap(), &m.data)
+                        .unwrap()
+                },
             )),
             Err(e) if lenient => {
                 let _ = e; // an unfinished file ends in a torn record
@@ -1138,4 +1144,105 @@ fn a_run_aborted_before_its_first_cycle_still_leaves_a_summary_and_report() {
             .len(),
         0
     );
+}
+
+#[test]
+fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
+    //! Foxglove decodes the bodies from the ros2msg schema by the CDR rules, not by our
+    //! decoder: read one /truth and one /tick message at hand-computed offsets (4-byte
+    //! header, then every primitive aligned to its size counted after the header).
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::start_with(
+        dir.path(),
+        &meta("x", "realtime", ""),
+        quiet(RecorderOptions {
+            plots: false,
+            report: false,
+            ..Default::default()
+        }),
+    )
+    .unwrap();
+    let mut c = synth(7);
+    c.truth.sample.payload.status = 3;
+    c.truth.sample.payload.bad_state_index = 11;
+    c.tick.payload.active_faults = 1;
+    c.tick.payload.faults[0] = bus_types::FaultSlot {
+        kind: 2,
+        target: 5,
+        schedule_index: 1,
+        reserved: 0,
+        start_cycle: 4,
+        param0: 0.125,
+        param1: -3.5,
+        seed: 99,
+    };
+    rec.record(c);
+    rec.finish(SummaryInputs {
+        result: "ok".into(),
+        cycles: 1,
+        ..Default::default()
+    })
+    .unwrap();
+    let bytes = std::fs::read(dir.path().join("recording.mcap")).unwrap();
+    let mut truth = None;
+    let mut tick = None;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "/truth" => truth = Some((m.data.to_vec(), m.channel.schema.clone().unwrap())),
+            "/tick" => tick = Some(m.data.to_vec()),
+            _ => {}
+        }
+    }
+    let (b, schema) = truth.unwrap();
+    let schema = std::str::from_utf8(&schema.data).unwrap().to_string();
+    assert!(schema.starts_with("# simulated time [s]\nfloat64 t\nsbw/Stamp stamp\n"));
+    assert!(schema.contains("\nMSG: sbw/Stamp\nuint64 cycle\n"));
+    let f64_at = |b: &[u8], rel: usize| f64::from_le_bytes(b[4 + rel..12 + rel].try_into().unwrap());
+    let u64_at = |b: &[u8], rel: usize| u64::from_le_bytes(b[4 + rel..12 + rel].try_into().unwrap());
+    let u32_at = |b: &[u8], rel: usize| u32::from_le_bytes(b[4 + rel..8 + rel].try_into().unwrap());
+    assert_eq!(b[..4], [0x00, 0x01, 0x00, 0x00]);
+    let tr = &c.truth.sample.payload;
+    assert_eq!(f64_at(&b, 0), c.tick.payload.time_s); // t
+    assert_eq!(u64_at(&b, 8), c.truth.sample.stamp.cycle);
+    assert_eq!(u64_at(&b, 16), c.truth.sample.stamp.sequence);
+    assert_eq!(u64_at(&b, 24), c.truth.sample.stamp.publish_time_ns);
+    assert_eq!(u32_at(&b, 32), c.truth.sample.stamp.source);
+    assert_eq!(u32_at(&b, 36), c.truth.sample.stamp.checksum);
+    assert_eq!(b[4 + 40], c.truth.sample.checksum_ok() as u8);
+    // bool at 40, so receive_time_ns pads to 48.
+    assert_eq!(u64_at(&b, 48), c.truth.receive_time_ns);
+    let fields = [
+        tr.time_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_m_s, tr.vy_m_s, tr.yaw_rate_rad_s,
+        tr.ay_m_s2, tr.roll_rad, tr.driver_torque_nm, tr.steer_wheel_angle_rad,
+        tr.steer_wheel_rate_rad_s, tr.road_wheel_angle_rad, tr.sw_motor_torque_nm,
+        tr.fw_motor_torque_nm, tr.aligning_torque_nm, tr.sw_motor_voltage_v,
+        tr.fw_motor_voltage_v,
+    ];
+    for (i, v) in fields.iter().enumerate() {
+        assert_eq!(f64_at(&b, 56 + 8 * i).to_bits(), v.to_bits(), "field {i}");
+    }
+    assert_eq!(u32_at(&b, 200), 3);
+    assert_eq!(u32_at(&b, 204), 11);
+    assert_eq!(b.len(), 4 + 208);
+    // The tick: ... command u32 at 80, active_faults at 84, sequence length at 88, then
+    // the slot: kind 92, target 96, schedule_index 100, start_cycle aligned to 104.
+    let t = tick.unwrap();
+    assert_eq!(u64_at(&t, 48), 7); // cycle
+    assert_eq!(u32_at(&t, 84), 1);
+    assert_eq!(u32_at(&t, 88), 1);
+    assert_eq!(
+        (u32_at(&t, 92), u32_at(&t, 96), u32_at(&t, 100)),
+        (2, 5, 1)
+    );
+    assert_eq!(u64_at(&t, 104), 4);
+    assert_eq!(f64_at(&t, 112), 0.125);
+    assert_eq!(f64_at(&t, 120), -3.5);
+    assert_eq!(u64_at(&t, 128), 99);
+    assert_eq!(t.len(), 4 + 136);
+    // And the generic decoder reads the same values by name.
+    let v = mcap_rec::decode_cdr(&schema, &b).unwrap();
+    assert_eq!(v["stamp"]["cycle"], c.truth.sample.stamp.cycle);
+    assert_eq!(v["bad_state_index"], 11);
+    assert_eq!(v["x_m"].as_f64().unwrap(), tr.x_m);
 }
