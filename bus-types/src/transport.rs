@@ -467,14 +467,20 @@ pub fn remove_prefix_files(prefix: &RunPrefix) -> usize {
 /// (see [`remove_prefix_files`]). Returns how many were removed.
 pub fn remove_files_matching(matches: impl Fn(&str) -> bool) -> usize {
     fn sweep(dir: &std::path::Path, matches: &dyn Fn(&str) -> bool, depth: u32, n: &mut usize) {
-        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
         for e in rd.flatten() {
             let p = e.path();
             let name = e.file_name();
             let name = name.to_string_lossy();
             let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
             if matches(&name) {
-                let r = if is_dir { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+                let r = if is_dir {
+                    std::fs::remove_dir_all(&p)
+                } else {
+                    std::fs::remove_file(&p)
+                };
                 if r.is_ok() {
                     *n += 1;
                 }

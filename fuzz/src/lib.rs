@@ -57,7 +57,10 @@ pub fn scenario_text(data: &[u8]) {
             assert!(!e.errors.is_empty(), "an error without a problem in it");
             for ke in &e.errors {
                 assert!(!ke.key.is_empty(), "a problem without a key: {ke:?}");
-                assert!(!ke.reason.trim().is_empty(), "a problem without a reason: {ke:?}");
+                assert!(
+                    !ke.reason.trim().is_empty(),
+                    "a problem without a reason: {ke:?}"
+                );
                 assert!(
                     !ke.key.contains('\n') && !ke.reason.contains('\n'),
                     "a problem that is not one line: {ke:?}"
@@ -91,14 +94,18 @@ pub fn scenario_text(data: &[u8]) {
             let _ = sc.fault_schedule();
             // The run directory's scenario.toml is what the participant processes load: it
             // must load again, to the very same text (no drift across a restart).
-            let again = Scenario::from_text(&sc.source_toml, Path::new(FILE), &Overrides::default())
-                .unwrap_or_else(|e| {
-                    panic!(
-                        "the scenario as run does not load again: {e}\n--- text ---\n{}",
-                        sc.source_toml
-                    )
-                });
-            assert_eq!(again.source_toml, sc.source_toml, "scenario text drifts on reload");
+            let again =
+                Scenario::from_text(&sc.source_toml, Path::new(FILE), &Overrides::default())
+                    .unwrap_or_else(|e| {
+                        panic!(
+                            "the scenario as run does not load again: {e}\n--- text ---\n{}",
+                            sc.source_toml
+                        )
+                    });
+            assert_eq!(
+                again.source_toml, sc.source_toml,
+                "scenario text drifts on reload"
+            );
             assert_eq!(again.seed, sc.seed);
             assert_eq!(again.duration_s.to_bits(), sc.duration_s.to_bits());
         }
@@ -172,9 +179,16 @@ fn check_sample<T: Payload>(s: &Sample<T>, tail: &[u8]) {
     // Seal the garbage as a publisher would, then corrupt one bit: always detected.
     let mut sealed = *s;
     let source = ParticipantId::try_from(s.stamp.source).unwrap_or(ParticipantId::Plant);
-    sealed.seal(source, s.stamp.cycle, s.stamp.sequence, s.stamp.publish_time_ns);
+    sealed.seal(
+        source,
+        s.stamp.cycle,
+        s.stamp.sequence,
+        s.stamp.publish_time_ns,
+    );
     assert!(sealed.checksum_ok());
-    let bit = tail.get(8..10).map_or(0, |b| usize::from(b[0]) | usize::from(b[1]) << 8);
+    let bit = tail
+        .get(8..10)
+        .map_or(0, |b| usize::from(b[0]) | usize::from(b[1]) << 8);
     assert!(
         corruption_detected(&sealed, bit),
         "single-bit corruption {bit} of {} undetected",
@@ -267,7 +281,10 @@ pub fn sample_bytes_with(data: &[u8], consumers: bool) {
             "kind = \"path-follow\"",
         ] {
             let cfg: Result<driver::DriverConfig, _> = toml::from_str(text);
-            if let Ok(mut d) = cfg.map_err(|_| ()).and_then(|c| driver::Driver::new(&c, 20.0, 1).map_err(|_| ())) {
+            if let Ok(mut d) = cfg
+                .map_err(|_| ())
+                .and_then(|c| driver::Driver::new(&c, 20.0, 1).map_err(|_| ()))
+            {
                 let _ = d.step(&sane, Some(&s.payload));
                 let _ = d.step(&Tick::step(2, 1_000_000), Some(&s.payload));
             }
@@ -314,7 +331,10 @@ fn check_row(
         timing: [timing.map(|t| t.payload).unwrap_or_default(); 3],
         host_wake_latency_ns: timing.map_or(0, |t| t.stamp.publish_time_ns),
     };
-    let header_cols = supervisor::output::rows::SignalRow::header().trim_end().split(',').count();
+    let header_cols = supervisor::output::rows::SignalRow::header()
+        .trim_end()
+        .split(',')
+        .count();
     let mut buf = Vec::new();
     supervisor::output::rows::SignalRow::from_record(&rec).write_csv(&mut buf);
     let row = String::from_utf8(buf).expect("CSV rows are ASCII");

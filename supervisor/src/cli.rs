@@ -210,7 +210,11 @@ pub fn main() -> i32 {
         Cmd::Run(a) => cmd_run(a),
         Cmd::Check { scenario, set } => cmd_check(&scenario, set),
         Cmd::List => cmd_list(),
-        Cmd::Campaign { campaign, jobs, out } => match crate::campaign::run_command(&campaign, jobs, out.as_deref()) {
+        Cmd::Campaign {
+            campaign,
+            jobs,
+            out,
+        } => match crate::campaign::run_command(&campaign, jobs, out.as_deref()) {
             Ok(code) => code,
             Err(e) => {
                 eprintln!("sbw campaign: {}", one_line(&e));
@@ -423,15 +427,17 @@ fn cmd_list() -> i32 {
     files.sort();
     for f in files {
         let text = std::fs::read_to_string(&f).unwrap_or_default();
-        let description = toml::from_str::<toml::Table>(&text)
-            .ok()
-            .and_then(|t| t.get("description").and_then(|d| d.as_str().map(str::to_string)));
-        let first = description.unwrap_or_else(|| text
-            .lines()
-            .map(str::trim)
-            .find(|l| l.starts_with('#'))
-            .map(|l| l.trim_start_matches('#').trim().to_string())
-            .unwrap_or_default());
+        let description = toml::from_str::<toml::Table>(&text).ok().and_then(|t| {
+            t.get("description")
+                .and_then(|d| d.as_str().map(str::to_string))
+        });
+        let first = description.unwrap_or_else(|| {
+            text.lines()
+                .map(str::trim)
+                .find(|l| l.starts_with('#'))
+                .map(|l| l.trim_start_matches('#').trim().to_string())
+                .unwrap_or_default()
+        });
         let name = f
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -450,11 +456,22 @@ fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
             return EXIT_USAGE;
         }
     };
-    if a.points < 2 || !(a.fz_n > 0.0) || !(a.mu > 0.0) || !(a.max > a.min) {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if a.points < 2
+        || !positive(a.fz_n)
+        || !positive(a.mu)
+        || !a.min.is_finite()
+        || !a.max.is_finite()
+        || a.max <= a.min
+    {
         eprintln!("sbw tyre-curve: need --points >= 2, --fz-n > 0, --mu > 0 and --max > --min");
         return EXIT_USAGE;
     }
-    let axle = if a.axle == "rear" { Axle::Rear } else { Axle::Front };
+    let axle = if a.axle == "rear" {
+        Axle::Rear
+    } else {
+        Axle::Front
+    };
     let tyre = Tyre::of_vehicle(&params, axle, Side::Left, a.mu);
     let (kind, scale, unit) = if a.kind == "longitudinal" {
         (SlipKind::Longitudinal, 1.0, "kappa")
@@ -462,7 +479,15 @@ fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
         (SlipKind::Lateral, std::f64::consts::PI / 180.0, "alpha_deg")
     };
     println!("{unit},fx_n,fy_n,mz_nm");
-    for r in curve(&tyre, a.fz_n, kind, a.min * scale, a.max * scale, a.points, 0.0) {
+    for r in curve(
+        &tyre,
+        a.fz_n,
+        kind,
+        a.min * scale,
+        a.max * scale,
+        a.points,
+        0.0,
+    ) {
         println!("{},{},{},{}", r.slip / scale, r.fx_n, r.fy_n, r.mz_nm);
     }
     0

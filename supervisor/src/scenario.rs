@@ -155,7 +155,10 @@ impl TimingConfig {
         }
         if let Some(p) = self.lockstep_priority {
             if !(1..=99).contains(&p) {
-                out.push(KeyError::new("timing.lockstep_priority", format!("SCHED_FIFO priority must be 1..=99, got {p}")));
+                out.push(KeyError::new(
+                    "timing.lockstep_priority",
+                    format!("SCHED_FIFO priority must be 1..=99, got {p}"),
+                ));
             }
         }
         if self.ecu_offset_pct > 80 {
@@ -230,12 +233,24 @@ impl KeyError {
     /// A problem; key and reason are made one line each (a message is one line per problem).
     pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
         fn one_line(s: String) -> String {
-            s.split('\n').map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join("; ")
+            s.split('\n')
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect::<Vec<_>>()
+                .join("; ")
         }
         let (key, reason) = (one_line(key.into()), one_line(reason.into()));
         Self {
-            key: if key.is_empty() { "scenario".into() } else { key },
-            reason: if reason.is_empty() { "invalid".into() } else { reason },
+            key: if key.is_empty() {
+                "scenario".into()
+            } else {
+                key
+            },
+            reason: if reason.is_empty() {
+                "invalid".into()
+            } else {
+                reason
+            },
         }
     }
 }

@@ -40,7 +40,11 @@ fn check_run_dir_whole(out: &Path) -> usize {
     let ccol = th.iter().position(|h| h == "cycle").expect("cycle column");
     let period_s = s["period_us"].as_f64().unwrap_or(1000.0) * 1e-6;
     for (i, r) in trows.iter().enumerate() {
-        assert_eq!(r[ccol], i.to_string(), "timing.csv row {i} is not cycle {i}");
+        assert_eq!(
+            r[ccol],
+            i.to_string(),
+            "timing.csv row {i} is not cycle {i}"
+        );
     }
     if let Some(last) = srows.last() {
         let t: f64 = last[tcol].parse().expect("t is a number");
@@ -48,7 +52,10 @@ fn check_run_dir_whole(out: &Path) -> usize {
         assert!((t - want).abs() < 1e-9, "last t = {t}, want {want}");
     }
     let (topics, finished) = mcap_topics(&out.join("recording.mcap"));
-    assert!(finished, "recording.mcap has no summary section (not closed)");
+    assert!(
+        finished,
+        "recording.mcap has no summary section (not closed)"
+    );
     assert_eq!(
         topics.get("/tick").copied().unwrap_or(0),
         cycles,
@@ -83,9 +90,15 @@ fn kill_participant(role: &str, mode: &str) {
     let s = summary(&out);
     assert_eq!(s["result"], "aborted", "{s}");
     let reason = s["abort_reason"].as_str().unwrap_or_default().to_string();
-    assert!(reason.contains(role), "abort_reason does not name the {role}: {reason}");
+    assert!(
+        reason.contains(role),
+        "abort_reason does not name the {role}: {reason}"
+    );
     let k = cycle_in(&reason).unwrap_or_else(|| panic!("no cycle in: {reason}"));
-    assert!(k as usize >= rows_before, "aborted in cycle {k} before the kill (row {rows_before})");
+    assert!(
+        k as usize >= rows_before,
+        "aborted in cycle {k} before the kill (row {rows_before})"
+    );
     assert!(fin.stderr.contains(role), "{}", fin.text());
     let cycles = check_run_dir_whole(&out);
     eprintln!("[{mode}/{role}] abort: {reason}; {cycles} whole rows kept");
@@ -95,7 +108,11 @@ fn kill_participant(role: &str, mode: &str) {
     );
     let all: Vec<i32> = parts.pids.values().copied().collect();
     let gone = wait_gone(&all, Instant::now(), Duration::from_secs(1));
-    assert!(gone.iter().all(Option::is_some), "participants still running after sbw exited: {:?}", parts.pids);
+    assert!(
+        gone.iter().all(Option::is_some),
+        "participants still running after sbw exited: {:?}",
+        parts.pids
+    );
     let left = leftovers(&parts.prefix, &nodes);
     assert!(left.is_empty(), "files of the run left behind: {left:?}");
 }
@@ -149,9 +166,17 @@ fn sigkill_of_sbw_ends_every_participant_within_1s_and_the_next_run_cleans_up() 
     let pids: Vec<i32> = parts.pids.values().copied().collect();
     let gone = wait_gone(&pids, t_kill, Duration::from_secs(10));
     for ((role, pid), g) in parts.pids.iter().zip(&gone) {
-        let g = g.unwrap_or_else(|| panic!("the {role} (pid {pid}) still runs 10 s after sbw died"));
-        eprintln!("[sbw killed] {role} (pid {pid}) gone after {:.3} s", secs(g));
-        assert!(secs(g) <= 1.0 * MARGIN, "{role} took {:.3} s (issue: 1 s)", secs(g));
+        let g =
+            g.unwrap_or_else(|| panic!("the {role} (pid {pid}) still runs 10 s after sbw died"));
+        eprintln!(
+            "[sbw killed] {role} (pid {pid}) gone after {:.3} s",
+            secs(g)
+        );
+        assert!(
+            secs(g) <= 1.0 * MARGIN,
+            "{role} took {:.3} s (issue: 1 s)",
+            secs(g)
+        );
     }
     // A run that is alive while the next one starts: its files must survive the clean-up.
     let sc_live = scenario_file(d.path(), "live.toml", 3.0, "lockstep", "");
@@ -168,7 +193,12 @@ fn sigkill_of_sbw_ends_every_participant_within_1s_and_the_next_run_cleans_up() 
     assert_eq!(summary(&next_out)["result"], "ok");
     let left = leftovers(&parts.prefix, &nodes);
     let fl = live.wait(Duration::from_secs(300));
-    assert_eq!(fl.status.code(), Some(0), "the live run was disturbed: {}", fl.text());
+    assert_eq!(
+        fl.status.code(),
+        Some(0),
+        "the live run was disturbed: {}",
+        fl.text()
+    );
     assert_eq!(whole_csv(&live_out.join("signals.csv")).1.len(), 3001);
     assert!(leftovers(&live_parts.prefix, &[]).is_empty());
     assert!(
@@ -204,9 +234,15 @@ fn stop_participant(role: &str, mode: &str) {
     assert_eq!(s["result"], "aborted", "{s}");
     let reason = s["abort_reason"].as_str().unwrap_or_default().to_string();
     eprintln!("[{mode}/{role} stopped] abort: {reason}");
-    assert!(reason.contains(role), "abort_reason does not name the {role}: {reason}");
+    assert!(
+        reason.contains(role),
+        "abort_reason does not name the {role}: {reason}"
+    );
     let k = cycle_in(&reason).unwrap_or_else(|| panic!("no cycle in: {reason}"));
-    assert!(k as usize >= rows_before, "aborted in cycle {k} before the stop (row {rows_before})");
+    assert!(
+        k as usize >= rows_before,
+        "aborted in cycle {k} before the stop (row {rows_before})"
+    );
     let cycles = check_run_dir_whole(&out);
     if mode == "realtime" {
         // Every cycle from the first miss on is flagged as a miss of the stopped participant,
@@ -219,17 +255,29 @@ fn stop_participant(role: &str, mode: &str) {
             .expect("deadline miss column");
         let first = (rows_before..trows.len())
             .find(|r| trows[*r][mcol] != "0")
-            .unwrap_or_else(|| panic!("no deadline miss of the {role} recorded after row {rows_before}"));
+            .unwrap_or_else(|| {
+                panic!("no deadline miss of the {role} recorded after row {rows_before}")
+            });
         for r in first..trows.len() {
-            assert_ne!(trows[r][mcol], "0", "cycle {r} after the hang is not flagged");
+            assert_ne!(
+                trows[r][mcol], "0",
+                "cycle {r} after the hang is not flagged"
+            );
         }
         let allowed = (0.2 / 2e-3) as usize * 2 + 64;
         eprintln!("[{mode}/{role} stopped] first miss in cycle {first}, abort in cycle {k} ({cycles} rows)");
-        assert!(k as usize - first <= allowed, "abort {k} long after the first miss {first}");
+        assert!(
+            k as usize - first <= allowed,
+            "abort {k} long after the first miss {first}"
+        );
     }
     let pids: Vec<i32> = parts.pids.values().copied().collect();
     let gone = wait_gone(&pids, Instant::now(), Duration::from_secs(1));
-    assert!(gone.iter().all(Option::is_some), "participants still running: {:?}", parts.pids);
+    assert!(
+        gone.iter().all(Option::is_some),
+        "participants still running: {:?}",
+        parts.pids
+    );
     let left = leftovers(&parts.prefix, &nodes);
     assert!(left.is_empty(), "files of the run left behind: {left:?}");
 }
@@ -268,6 +316,7 @@ fn two_runs_at_once_give_the_same_signals_as_alone_and_are_not_writable_by_other
     assert_ne!(pb.prefix, pc.prefix, "two runs share an iceoryx2 prefix");
     b.wait_rows(20, Duration::from_secs(60));
     let modes = modes_of(&pb.prefix);
+    let intruder = intrude_as_nobody(&pb.prefix, &sc);
     let fb = b.wait(Duration::from_secs(300));
     let fc = c.wait(Duration::from_secs(300));
     assert_eq!(fb.status.code(), Some(0), "{}", fb.text());
@@ -278,28 +327,78 @@ fn two_runs_at_once_give_the_same_signals_as_alone_and_are_not_writable_by_other
     assert_eq!(whole_csv(&alone.join("signals.csv")).1.len(), 2001);
     assert!(sa == sb, "run b (concurrent) differs from the run alone");
     assert!(sa == scc, "run c (concurrent) differs from the run alone");
+    match intruder {
+        Some((status, err)) => {
+            eprintln!(
+                "[permissions] a plant started as user nobody on run b's prefix: {status:?}: {}",
+                err.trim()
+            );
+            assert!(!status.success(), "another user joined run b");
+        }
+        None => eprintln!("note: not root; the other-user intrusion check was skipped"),
+    }
 
     // Permissions of what iceoryx2 created for run b (the report in docs/reliability.md).
-    assert!(modes.iter().any(|(p, _)| p.starts_with("/dev/shm")), "no shm file seen: {modes:?}");
+    assert!(
+        modes.iter().any(|(p, _)| p.starts_with("/dev/shm")),
+        "no shm file seen: {modes:?}"
+    );
     let mut by_kind = std::collections::BTreeMap::new();
     for (p, m) in &modes {
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        // Node directories are named by node id: show them as one kind.
+        let shown = p.display().to_string();
+        let shown = match shown.strip_prefix("/tmp/iceoryx2/nodes/") {
+            Some(rest)
+                if rest
+                    .split('/')
+                    .next()
+                    .is_some_and(|d| d.chars().all(|c| c.is_ascii_digit())) =>
+            {
+                let tail = rest.split_once('/').map(|(_, t)| t.to_string());
+                match tail {
+                    Some(t) => format!("/tmp/iceoryx2/nodes/<node id>/{t}"),
+                    None => "/tmp/iceoryx2/nodes/<node id>".to_string(),
+                }
+            }
+            _ => shown,
+        };
+        let p = Path::new(&shown);
         let kind = if p.starts_with("/dev/shm") {
             format!("/dev/shm/*.{}", name.rsplit('.').next().unwrap_or(""))
         } else if name.contains('.') {
-            format!("{}/*.{}", p.parent().unwrap().display(), name.rsplit('.').next().unwrap())
+            format!(
+                "{}/*.{}",
+                p.parent().unwrap().display(),
+                name.rsplit('.').next().unwrap()
+            )
         } else {
             p.display().to_string()
         };
-        by_kind.entry(kind).or_insert_with(Vec::new).push(*m & 0o7777);
+        by_kind
+            .entry(kind)
+            .or_insert_with(Vec::new)
+            .push(*m & 0o7777);
         if name.ends_with(".global_mgmt") {
             // iceoryx2 creates its per-prefix node counter world-writable on purpose
             // (`enable_global_access`); it holds one AtomicU32 and no sample (see
             // docs/reliability.md, "What the file permissions protect").
             continue;
         }
-        assert_eq!(m & 0o002, 0, "{} is writable by others ({:o})", p.display(), m & 0o7777);
-        assert_eq!(m & 0o020, 0, "{} is writable by the group ({:o})", p.display(), m & 0o7777);
+        assert_eq!(
+            m & 0o002,
+            0,
+            "{} is writable by others ({:o})",
+            p.display(),
+            m & 0o7777
+        );
+        assert_eq!(
+            m & 0o020,
+            0,
+            "{} is writable by the group ({:o})",
+            p.display(),
+            m & 0o7777
+        );
     }
     for (k, ms) in &by_kind {
         let mut ms = ms.clone();
@@ -342,11 +441,49 @@ fn exploding_plant_aborts_at_that_cycle_naming_the_state_and_keeps_the_data() {
         for r in &rows[..k] {
             for v in r {
                 let x: f64 = v.parse().unwrap_or(0.0);
-                assert!(x.is_finite(), "non-finite value before the abort cycle: {r:?}");
+                assert!(
+                    x.is_finite(),
+                    "non-finite value before the abort cycle: {r:?}"
+                );
             }
         }
         outs.push((reason, std::fs::read(out.join("signals.csv")).unwrap()));
     }
-    assert_eq!(outs[0].0, outs[1].0, "lockstep and in-process abort differently");
-    assert!(outs[0].1 == outs[1].1, "lockstep and in-process signals differ");
+    assert_eq!(
+        outs[0].0, outs[1].0,
+        "lockstep and in-process abort differently"
+    );
+    assert!(
+        outs[0].1 == outs[1].1,
+        "lockstep and in-process signals differ"
+    );
+}
+
+/// Starts a plant as user `nobody` on `prefix` (a second plant publishing into another
+/// user's run) and returns how it ended; None when this process cannot switch users.
+fn intrude_as_nobody(prefix: &str, scenario: &Path) -> Option<(std::process::ExitStatus, String)> {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return None;
+    }
+    // The scenario must be readable by nobody, so that the attempt gets as far as iceoryx2.
+    let copy = std::env::temp_dir().join(format!("{prefix}intruder.toml"));
+    std::fs::copy(scenario, &copy).ok()?;
+    let _ = std::fs::set_permissions(&copy, std::os::unix::fs::PermissionsExt::from_mode(0o644));
+    let out = std::process::Command::new(SBW)
+        .args(["plant", "--prefix", prefix, "--scenario"])
+        .arg(&copy)
+        .args(["--mode", "lockstep", "--hang-timeout-ms", "2000"])
+        .uid(65534)
+        .gid(65534)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .ok();
+    let _ = std::fs::remove_file(&copy);
+    let out = out?;
+    Some((
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    ))
 }

@@ -199,7 +199,9 @@ pub fn remove_run_files(prefix: &RunPrefix) -> usize {
 /// leaves no chance to clean up): files of prefixes `sbw<pid>_...` whose process is gone.
 pub fn remove_stale_run_files() -> usize {
     bus_types::transport::remove_files_matching(|name| {
-        let Some(rest) = name.strip_prefix("sbw") else { return false };
+        let Some(rest) = name.strip_prefix("sbw") else {
+            return false;
+        };
         let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
         if digits.is_empty() || !rest[digits.len()..].starts_with('_') {
             return false;

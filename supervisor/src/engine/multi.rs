@@ -122,7 +122,11 @@ impl Supervisor {
         };
         // In realtime the supervisor's SCHED_FIFO thread must not spin: on two cores it would
         // take a CPU from the participants (and the host probe) it is waiting for.
-        let sup_wait = if realtime { WaitPolicy { spin_ns: 0, ..wait } } else { wait };
+        let sup_wait = if realtime {
+            WaitPolicy { spin_ns: 0, ..wait }
+        } else {
+            wait
+        };
         let cycle_timeout_ns = (sc.timing.cycle_timeout_s * 1e9) as u64;
         let rt_req = |slot: usize| RtRequest {
             fifo_priority: Some(sc.timing.priority),
@@ -136,7 +140,10 @@ impl Supervisor {
             rt: if realtime {
                 rt_req(cpu_slot(i))
             } else {
-                RtRequest { fifo_priority: sc.timing.lockstep_priority, ..RtRequest::default() }
+                RtRequest {
+                    fifo_priority: sc.timing.lockstep_priority,
+                    ..RtRequest::default()
+                }
             },
             hang_timeout_ns: cycle_timeout_ns,
             parent_pid: std::process::id() as i32,
@@ -210,7 +217,10 @@ impl Supervisor {
 
         if !realtime && abort.is_none() {
             if let Some(p) = sc.timing.lockstep_priority {
-                let st = crate::rt::apply(&RtRequest { fifo_priority: Some(p), ..RtRequest::default() });
+                let st = crate::rt::apply(&RtRequest {
+                    fifo_priority: Some(p),
+                    ..RtRequest::default()
+                });
                 sink.warnings.extend(st.warnings);
             }
         }
@@ -282,6 +292,8 @@ impl Supervisor {
             None
         };
         let mut k = 0u64;
+        // Realtime: (first cycle, deadline) since which a participant sent no record.
+        let mut silent_since: [Option<(u64, u64)>; 3] = [None; 3];
         while let Some((tick, tick_sample)) = current.take() {
             let excluded = excluded_by_faults(&tick, |p| injector.policy_for(p, k));
             let deadline = if realtime {
@@ -339,8 +351,22 @@ impl Supervisor {
                         break;
                     }
                     if !realtime {
+                        let mut silent: [bool; 3] =
+                            [0, 1, 2].map(|i| !excluded[i] && slots[i].is_none());
+                        // Name the one that hangs, not the one waiting for it: a plant that
+                        // has published its truth is only waiting for the ECU's command; an
+                        // ECU whose plant has not published is only waiting for the plant.
+                        truth_sub.poll();
+                        let plant_done = truth_sub.find_cycle(k).is_some();
+                        if silent[PLANT] && silent[ECU] {
+                            if plant_done {
+                                silent[PLANT] = false;
+                            } else {
+                                silent[ECU] = false;
+                            }
+                        }
                         let missing: Vec<_> = (0..3)
-                            .filter(|i| !excluded[*i] && slots[*i].is_none())
+                            .filter(|i| silent[*i])
                             .map(|i| role_name(PARTICIPANTS[i]))
                             .collect();
                         abort = Some(format!(
@@ -353,9 +379,24 @@ impl Supervisor {
                 }
             }
             let mut missed = [false; 3];
+            let mut hung: Option<String> = None;
             if realtime {
                 for i in 0..3 {
                     missed[i] = !excluded[i] && slots[i].is_none_or(|(_, t)| t > deadline);
+                    // No record at all for `cycle_timeout_s`: the participant hangs; the
+                    // failure policy (abort) applies as in lockstep.
+                    if slots[i].is_some() || excluded[i] {
+                        silent_since[i] = None;
+                    } else {
+                        let (first, since) = *silent_since[i].get_or_insert((k, deadline));
+                        if hung.is_none() && now_ns().saturating_sub(since) > cycle_timeout_ns {
+                            hung = Some(format!(
+                                "{} sent nothing from cycle {first} to cycle {k} ({} s, hung)",
+                                role_name(PARTICIPANTS[i]),
+                                sc.timing.cycle_timeout_s
+                            ));
+                        }
+                    }
                 }
             }
             // ---- collect the cycle ---------------------------------------------------------
@@ -388,6 +429,10 @@ impl Supervisor {
             }
             if let Some(r) = sink.push(rec) {
                 abort = Some(r);
+                break;
+            }
+            if let Some(h) = hung {
+                abort = Some(h);
                 break;
             }
             k += 1;
@@ -443,12 +488,18 @@ impl Supervisor {
         let mut s = tick_seal.seal(ParticipantId::Supervisor, k, stop_tick);
         let _ = tick_pub.send(&mut s);
         tick_pub.notify();
+        // One second in all for a clean exit on the Stop tick, then SIGTERM, then SIGKILL (a
+        // stopped or hung participant answers neither).
+        let grace_end = std::time::Instant::now() + Duration::from_secs(1);
         for p in procs.iter_mut().flatten() {
-            if !p.wait_exit(Duration::from_secs(2)) {
+            let left = grace_end.saturating_duration_since(std::time::Instant::now());
+            if !p.wait_exit(left) {
                 p.terminate();
-                if !p.wait_exit(Duration::from_secs(1)) {
-                    p.kill();
-                }
+            }
+        }
+        for p in procs.iter_mut().flatten() {
+            if !p.wait_exit(Duration::from_millis(300)) {
+                p.kill();
             }
         }
         let host = probe.map(|p| p.finish().0);

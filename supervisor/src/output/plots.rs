@@ -773,25 +773,53 @@ fn draw_figure(dir: &Path, f: &Figure) -> anyhow::Result<PathBuf> {
     Ok(path)
 }
 
-/// Encodes an RGB image as PNG. The encoder's default (zlib level 6, adaptive filters) was
-/// half the cost of a figure; `Fast` (fdeflate) with the `Up` filter is several times
-/// quicker and, on plots that are mostly flat colour, about as small.
-fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> anyhow::Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::with_capacity(1 << 16, file), w, h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::Fast);
-    enc.set_filter(png::FilterType::Up);
-    enc.set_adaptive_filter(png::AdaptiveFilterType::NonAdaptive);
-    let mut wr = enc
-        .write_header()
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    wr.write_image_data(rgb)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    wr.finish()
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+/// Writes an 8-bit RGB image as PNG.
+fn write_png(path: &Path, rgb: &[u8], size: (u32, u32)) -> anyhow::Result<()> {
+    std::fs::write(path, encode_png(rgb, size))
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Encodes an 8-bit RGB image (rows top to bottom) as PNG, written by hand for speed: the
+/// PNG crate's default (adaptive filter per row, zlib level 6) was half the cost of a
+/// figure and its fast mode gave files 4-8x larger. One fixed filter (`Up`: plots are mostly
+/// horizontal runs of flat colour) and deflate level 2 are several times quicker than the
+/// default and give files of about the same size.
+pub(crate) fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Vec<u8> {
+    let stride = w as usize * 3;
+    assert_eq!(
+        rgb.len(),
+        stride * h as usize,
+        "RGB buffer of the wrong size"
+    );
+    let mut filtered = Vec::with_capacity((stride + 1) * h as usize);
+    let zero = vec![0u8; stride];
+    let mut prev: &[u8] = &zero;
+    for row in rgb.chunks_exact(stride.max(1)).take(h as usize) {
+        filtered.push(2); // filter type Up
+        filtered.extend(row.iter().zip(prev).map(|(c, p)| c.wrapping_sub(*p)));
+        prev = row;
+    }
+    let idat = miniz_oxide::deflate::compress_to_vec_zlib(&filtered, 2);
+    let mut out = Vec::with_capacity(idat.len() + 64);
+    out.extend_from_slice(b"\x89PNG\r\n\x1a\n");
+    let mut ihdr = Vec::with_capacity(13);
+    ihdr.extend_from_slice(&w.to_be_bytes());
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    // Bit depth 8, colour type 2 (RGB), deflate, adaptive filtering method, no interlace.
+    ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
+    png_chunk(&mut out, b"IHDR", &ihdr);
+    png_chunk(&mut out, b"IDAT", &idat);
+    png_chunk(&mut out, b"IEND", &[]);
+    out
+}
+
+fn png_chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
+    out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+    let start = out.len();
+    out.extend_from_slice(kind);
+    out.extend_from_slice(data);
+    let crc = crc32fast::hash(&out[start..]);
+    out.extend_from_slice(&crc.to_be_bytes());
 }
 
 /// Draws a list of figures into `dir`; a figure that fails is reported, the others drawn.
@@ -831,7 +859,10 @@ fn draw_all(dir: &Path, figs: &[Figure]) -> anyhow::Result<(Vec<PathBuf>, Vec<St
         match r {
             Some(Ok(p)) => files.push(p),
             Some(Err(e)) => warnings.push(format!("{}: {e:#}", dir.join(&f.file).display())),
-            None => warnings.push(format!("{}: drawing thread failed", dir.join(&f.file).display())),
+            None => warnings.push(format!(
+                "{}: drawing thread failed",
+                dir.join(&f.file).display()
+            )),
         }
     }
     if files.is_empty() && !figs.is_empty() {

@@ -333,18 +333,16 @@ fn read_mcap(bytes: &[u8], lenient: bool) -> Vec<(String, u64, u64, Value)> {
     let mut out = Vec::new();
     for m in stream {
         match m {
-            Ok(m) => out.push((
-                m.channel.topic.clone(),
-                m.log_time,
-                m.publish_time,
-                {
-                    let schema = m.channel.schema.as_ref().expect("every channel has a schema");
-                    assert_eq!(schema.encoding, "ros2msg");
-                    assert_eq!(m.channel.message_encoding, "cdr");
-                    mcap_rec::decode_cdr(std::str::from_utf8(&schema.data).unwrap(), &m.data)
-                        .unwrap()
-                },
-            )),
+            Ok(m) => out.push((m.channel.topic.clone(), m.log_time, m.publish_time, {
+                let schema = m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .expect("every channel has a schema");
+                assert_eq!(schema.encoding, "ros2msg");
+                assert_eq!(m.channel.message_encoding, "cdr");
+                mcap_rec::decode_cdr(std::str::from_utf8(&schema.data).unwrap(), &m.data).unwrap()
+            })),
             Err(e) if lenient => {
                 let _ = e; // an unfinished file ends in a torn record
                 break;
@@ -1198,8 +1196,10 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
     let schema = std::str::from_utf8(&schema.data).unwrap().to_string();
     assert!(schema.starts_with("# simulated time [s]\nfloat64 t\nsbw/Stamp stamp\n"));
     assert!(schema.contains("\nMSG: sbw/Stamp\nuint64 cycle\n"));
-    let f64_at = |b: &[u8], rel: usize| f64::from_le_bytes(b[4 + rel..12 + rel].try_into().unwrap());
-    let u64_at = |b: &[u8], rel: usize| u64::from_le_bytes(b[4 + rel..12 + rel].try_into().unwrap());
+    let f64_at =
+        |b: &[u8], rel: usize| f64::from_le_bytes(b[4 + rel..12 + rel].try_into().unwrap());
+    let u64_at =
+        |b: &[u8], rel: usize| u64::from_le_bytes(b[4 + rel..12 + rel].try_into().unwrap());
     let u32_at = |b: &[u8], rel: usize| u32::from_le_bytes(b[4 + rel..8 + rel].try_into().unwrap());
     assert_eq!(b[..4], [0x00, 0x01, 0x00, 0x00]);
     let tr = &c.truth.sample.payload;
@@ -1213,10 +1213,23 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
     // bool at 40, so receive_time_ns pads to 48.
     assert_eq!(u64_at(&b, 48), c.truth.receive_time_ns);
     let fields = [
-        tr.time_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_m_s, tr.vy_m_s, tr.yaw_rate_rad_s,
-        tr.ay_m_s2, tr.roll_rad, tr.driver_torque_nm, tr.steer_wheel_angle_rad,
-        tr.steer_wheel_rate_rad_s, tr.road_wheel_angle_rad, tr.sw_motor_torque_nm,
-        tr.fw_motor_torque_nm, tr.aligning_torque_nm, tr.sw_motor_voltage_v,
+        tr.time_s,
+        tr.x_m,
+        tr.y_m,
+        tr.psi_rad,
+        tr.vx_m_s,
+        tr.vy_m_s,
+        tr.yaw_rate_rad_s,
+        tr.ay_m_s2,
+        tr.roll_rad,
+        tr.driver_torque_nm,
+        tr.steer_wheel_angle_rad,
+        tr.steer_wheel_rate_rad_s,
+        tr.road_wheel_angle_rad,
+        tr.sw_motor_torque_nm,
+        tr.fw_motor_torque_nm,
+        tr.aligning_torque_nm,
+        tr.sw_motor_voltage_v,
         tr.fw_motor_voltage_v,
     ];
     for (i, v) in fields.iter().enumerate() {
@@ -1231,10 +1244,7 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
     assert_eq!(u64_at(&t, 48), 7); // cycle
     assert_eq!(u32_at(&t, 84), 1);
     assert_eq!(u32_at(&t, 88), 1);
-    assert_eq!(
-        (u32_at(&t, 92), u32_at(&t, 96), u32_at(&t, 100)),
-        (2, 5, 1)
-    );
+    assert_eq!((u32_at(&t, 92), u32_at(&t, 96), u32_at(&t, 100)), (2, 5, 1));
     assert_eq!(u64_at(&t, 104), 4);
     assert_eq!(f64_at(&t, 112), 0.125);
     assert_eq!(f64_at(&t, 120), -3.5);
@@ -1245,4 +1255,31 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
     assert_eq!(v["stamp"]["cycle"], c.truth.sample.stamp.cycle);
     assert_eq!(v["bad_state_index"], 11);
     assert_eq!(v["x_m"].as_f64().unwrap(), tr.x_m);
+}
+
+#[test]
+fn hand_written_png_decodes_to_the_same_pixels() {
+    //! The figures' PNG encoder is ours: decode with the `png` crate (an independent
+    //! implementation) and compare every pixel, for a plot-like and a noisy image.
+    for (w, h) in [(1u32, 1u32), (7, 5), (300, 200)] {
+        let mut rgb = vec![255u8; (w * h * 3) as usize];
+        let mut x = 0x2545_f491u32;
+        for (i, p) in rgb.iter_mut().enumerate() {
+            if i % 11 < 4 {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                *p = x as u8;
+            }
+        }
+        let bytes = super::plots::encode_png(&rgb, (w, h));
+        let dec = png::Decoder::new(std::io::Cursor::new(bytes));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size()];
+        let info = r.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (w, h));
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        assert_eq!(info.bit_depth, png::BitDepth::Eight);
+        assert_eq!(&buf[..info.buffer_size()], &rgb[..]);
+    }
 }

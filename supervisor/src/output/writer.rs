@@ -15,6 +15,8 @@ use std::time::Duration;
 
 /// Most records formatted into one batch before it is written.
 const MAX_BATCH: usize = 1000;
+/// Most rows reserved in advance (about 4 min at 1 kHz, ~130 MB of rows; longer runs grow).
+const MAX_RESERVE_ROWS: usize = 1 << 18;
 
 /// The open output files.
 pub(super) struct Files {
@@ -89,17 +91,25 @@ pub(super) fn run(
     keep_rows: usize,
 ) -> WriterOutput {
     demote_to_normal_priority();
+    // Reserve the whole run up front (when its length is known): growing two Vecs of
+    // 60 000 rows by doubling copied tens of MB and was a visible share of the writer's time.
+    let expected = if meta.duration_s.is_finite() && meta.duration_s > 0.0 && meta.period_us > 0 {
+        ((meta.duration_s * 1e6 / meta.period_us as f64).round() as usize).saturating_add(1)
+    } else {
+        0
+    };
+    let reserve = expected.min(keep_rows).min(MAX_RESERVE_ROWS);
     let mut out = WriterOutput {
-        signals: Vec::new(),
-        timing: Vec::new(),
+        signals: Vec::with_capacity(reserve),
+        timing: Vec::with_capacity(reserve),
         rows_written: 0,
         truncated: false,
         events: Vec::new(),
         mcap: None,
         errors: Vec::new(),
     };
-    let mut sig_buf = Vec::with_capacity(1 << 16);
-    let mut tim_buf = Vec::with_capacity(1 << 15);
+    let mut sig_buf = Vec::with_capacity(1 << 20);
+    let mut tim_buf = Vec::with_capacity(1 << 17);
     let mut since_mcap_flush = 0u64;
     let mut csv_ok = true;
     let mut mcap_ok = true;

@@ -77,10 +77,19 @@ struct Common<'a> {
 }
 
 impl<'a> Common<'a> {
-    fn new(me: ParticipantId, opts: &ShellOptions, stop: &'a AtomicBool, tick_wake: bool) -> anyhow::Result<Self> {
+    fn new(
+        me: ParticipantId,
+        opts: &ShellOptions,
+        stop: &'a AtomicBool,
+        tick_wake: bool,
+    ) -> anyhow::Result<Self> {
         let bus = Bus::new(&opts.prefix, super::role_name(me)).context("connect to the bus")?;
         let ticks = bus.subscriber::<Tick>(Service::Tick)?;
-        let tick_waker = if tick_wake { Some(bus.waker(Service::Tick)?) } else { None };
+        let tick_waker = if tick_wake {
+            Some(bus.waker(Service::Tick)?)
+        } else {
+            None
+        };
         let timing = bus.publisher::<TimingRecord>(Service::Timing, true)?;
         Ok(Self {
             bus,
@@ -144,9 +153,7 @@ impl<'a> Common<'a> {
         let ticks = &mut self.ticks;
         let stop = self.stop;
         let parent = self.opts.parent_pid;
-        let Some(waker) = self.tick_waker.as_ref().or(other) else {
-            return None;
-        };
+        let waker = self.tick_waker.as_ref().or(other)?;
         let out = wait_until(
             waker,
             policy,
@@ -479,7 +486,9 @@ pub fn run_driver<D: DriverModel>(
     let mut truth_in = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
     let truth_waker = c.bus.waker(Service::Truth)?;
     // As for the truth: only in realtime can the plant find the command late and block on it.
-    let mut cmd_out = c.bus.publisher::<DriverCommand>(Service::Driver, opts.mode == Mode::Realtime)?;
+    let mut cmd_out = c
+        .bus
+        .publisher::<DriverCommand>(Service::Driver, opts.mode == Mode::Realtime)?;
     let mut node = DriverNode::new(model);
     setup_rt(opts);
     c.ready()?;

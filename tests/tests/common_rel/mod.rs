@@ -97,7 +97,12 @@ pub fn cmdline(pid: i32) -> Vec<String> {
 pub fn signal(pid: i32, sig: i32) {
     // SAFETY: kill() with a pid we own; no memory is involved.
     let r = unsafe { libc::kill(pid, sig) };
-    assert_eq!(r, 0, "kill({pid}, {sig}): {}", std::io::Error::last_os_error());
+    assert_eq!(
+        r,
+        0,
+        "kill({pid}, {sig}): {}",
+        std::io::Error::last_os_error()
+    );
 }
 
 /// The participants of one run: role -> pid, and the iceoryx2 prefix they were given.
@@ -135,7 +140,10 @@ pub struct Finished {
 impl Finished {
     /// stdout and stderr, for assertion messages.
     pub fn text(&self) -> String {
-        format!("status {:?}\n--- stdout\n{}--- stderr\n{}", self.status, self.stdout, self.stderr)
+        format!(
+            "status {:?}\n--- stdout\n{}--- stderr\n{}",
+            self.status, self.stdout, self.stderr
+        )
     }
 }
 
@@ -200,7 +208,11 @@ impl Run {
                     std::fs::read_to_string(&self.stderr).unwrap_or_default()
                 );
             }
-            if let Some(st) = self.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
+            if let Some(st) = self
+                .child
+                .as_mut()
+                .and_then(|c| c.try_wait().ok().flatten())
+            {
                 panic!(
                     "sbw exited ({st:?}) before its participants were seen; stderr: {}",
                     std::fs::read_to_string(&self.stderr).unwrap_or_default()
@@ -222,7 +234,11 @@ impl Run {
             if Instant::now() > end {
                 panic!("signals.csv reached only {n} rows within {timeout:?}");
             }
-            if let Some(st) = self.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
+            if let Some(st) = self
+                .child
+                .as_mut()
+                .and_then(|c| c.try_wait().ok().flatten())
+            {
                 panic!(
                     "sbw exited ({st:?}) after {n} rows, before {rows}; stderr: {}",
                     std::fs::read_to_string(&self.stderr).unwrap_or_default()
@@ -310,7 +326,9 @@ pub fn data_lines(path: &Path) -> usize {
 /// `prefix`, and every iceoryx2 node directory in `node_dirs` that still exists.
 pub fn leftovers(prefix: &str, node_dirs: &[PathBuf]) -> Vec<PathBuf> {
     fn walk(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
-        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
         for e in rd.flatten() {
             let p = e.path();
             if e.file_name().to_string_lossy().starts_with(prefix) {
@@ -364,7 +382,11 @@ pub fn modes_of(prefix: &str) -> Vec<(PathBuf, u32)> {
             out.push((d, m.mode()));
         }
     }
-    for d in ["/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+    for d in [
+        "/tmp/iceoryx2",
+        "/tmp/iceoryx2/nodes",
+        "/tmp/iceoryx2/services",
+    ] {
         if let Ok(m) = std::fs::metadata(d) {
             out.push((PathBuf::from(d), m.mode()));
         }
