@@ -12,6 +12,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::Path;
 use std::time::{Duration, Instant};
 use supervisor::engine::{self, RunOptions};
+use supervisor::participant::testing::{LagPlant, PEcu, SineDriver};
 use supervisor::scenario::{Mode, Overrides, Scenario};
 
 fn lane_change(duration_s: f64) -> Scenario {
@@ -37,6 +38,13 @@ fn inprocess(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("lane_change_10s", |b| {
         b.iter(|| engine::run(&sc, &opts).unwrap())
+    });
+    // The runtime alone (sealing, comm-fault layers, records, timing) around trivial models:
+    // what the loop costs besides the plant, ECU and driver step functions.
+    g.bench_function("runtime_only_10s", |b| {
+        b.iter(|| {
+            engine::run_inprocess_with(&sc, &opts, LagPlant::default(), PEcu, SineDriver).unwrap()
+        })
     });
     g.finish();
     let t = Instant::now();

@@ -62,6 +62,9 @@ fn d_spin() -> u64 {
 fn d_ecu_offset() -> u8 {
     10
 }
+fn d_driver_offset() -> u8 {
+    5
+}
 
 /// Scenario section `[timing]`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -101,6 +104,11 @@ pub struct TimingConfig {
     /// leaves other tasks 5% of the CPU.
     #[serde(default)]
     pub lockstep_priority: Option<u8>,
+    /// Realtime: the driver wakes this far into the cycle [% of the period], after the plant,
+    /// so that the two do not contend for one CPU at the release instant (its command is only
+    /// used in the next cycle, so the offset does not change the data flow).
+    #[serde(default = "d_driver_offset")]
+    pub driver_offset_pct: u8,
     /// Realtime: the ECU wakes this far into the cycle [% of the period], after the plant has
     /// published the sensor frame (time-triggered schedule).
     #[serde(default = "d_ecu_offset")]
@@ -120,6 +128,7 @@ impl Default for TimingConfig {
             cycle_timeout_s: d_cycle_timeout(),
             spin_us: d_spin(),
             ecu_offset_pct: d_ecu_offset(),
+            driver_offset_pct: d_driver_offset(),
             lockstep_priority: None,
         }
     }
@@ -160,6 +169,12 @@ impl TimingConfig {
                     format!("SCHED_FIFO priority must be 1..=99, got {p}"),
                 ));
             }
+        }
+        if self.driver_offset_pct > 80 {
+            out.push(KeyError::new(
+                "timing.driver_offset_pct",
+                format!("must be 0..=80, got {}", self.driver_offset_pct),
+            ));
         }
         if self.ecu_offset_pct > 80 {
             out.push(KeyError::new(

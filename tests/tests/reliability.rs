@@ -258,12 +258,16 @@ fn stop_participant(role: &str, mode: &str) {
             .unwrap_or_else(|| {
                 panic!("no deadline miss of the {role} recorded after row {rows_before}")
             });
-        for r in first..trows.len() {
-            assert_ne!(
-                trows[r][mcol], "0",
-                "cycle {r} after the hang is not flagged"
-            );
+        for (r, row) in trows.iter().enumerate().skip(first) {
+            assert_ne!(row[mcol], "0", "cycle {r} after the hang is not flagged");
         }
+        // "Within a few cycles": the rows on disk lag the bus by a few cycles, and the VM
+        // stalls for up to ~7 cycles of 2 ms.
+        assert!(
+            first - rows_before <= 50,
+            "first miss in cycle {first}, {} cycles after the stop (row {rows_before})",
+            first - rows_before
+        );
         let allowed = (0.2 / 2e-3) as usize * 2 + 64;
         eprintln!("[{mode}/{role} stopped] first miss in cycle {first}, abort in cycle {k} ({cycles} rows)");
         assert!(

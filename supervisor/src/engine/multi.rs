@@ -147,11 +147,13 @@ impl Supervisor {
             },
             hang_timeout_ns: cycle_timeout_ns,
             parent_pid: std::process::id() as i32,
-            release_offset_ns: if i == ECU {
-                period_ns * sc.timing.ecu_offset_pct as u64 / 100
-            } else {
-                0
-            },
+            release_offset_ns: period_ns
+                * match i {
+                    ECU => sc.timing.ecu_offset_pct as u64,
+                    PLANT => 0,
+                    _ => sc.timing.driver_offset_pct as u64,
+                }
+                / 100,
         };
         let stop = opts.stop.clone();
         let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));

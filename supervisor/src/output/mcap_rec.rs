@@ -18,7 +18,9 @@
 //!
 //! Metadata records: `scenario` (name, mode, seed, period, the scenario TOML as run) at the
 //! start, `summary` (summary.json) at the end. Chunks are closed every
-//! [`MCAP_FLUSH_CYCLES`](super::MCAP_FLUSH_CYCLES) cycles, so a crash loses at most one.
+//! [`MCAP_FLUSH_CYCLES`](super::MCAP_FLUSH_CYCLES) cycles in real time
+//! ([`MCAP_FLUSH_CYCLES_FAST`](super::MCAP_FLUSH_CYCLES_FAST) otherwise), so a crash loses
+//! at most one; chunks are LZ4-compressed.
 
 use super::{FaultEvent, RunMeta};
 use crate::record::{CycleRecord, PARTICIPANTS};

@@ -28,7 +28,8 @@
 //! in-process runs, which have no wall clock to keep up with, wait for the writer instead
 //! ([`RecorderOptions::backpressure`]). Formatting and file I/O happen on a writer thread
 //! (SCHED_OTHER even when spawned from a real-time thread). It writes each batch of rows with
-//! one `write` call and closes the MCAP chunk every [`MCAP_FLUSH_CYCLES`] cycles and whenever
+//! one `write` call and closes the MCAP chunk every [`MCAP_FLUSH_CYCLES`] cycles
+//! ([`MCAP_FLUSH_CYCLES_FAST`] in the modes faster than real time) and whenever
 //! it goes idle, so a crash of the supervisor loses at most the records still in the channel
 //! and the open chunk, never half a CSV row.
 //!
@@ -94,6 +95,12 @@ pub const DECIMATED_ROWS: u64 = 200_000;
 /// The MCAP chunk is closed and flushed every this many cycles (100 ms at 1 kHz): a crash
 /// loses at most one chunk of the recording; the CSV files lose nothing that was written.
 pub const MCAP_FLUSH_CYCLES: u64 = 100;
+
+/// The same for the lockstep and in-process modes, which run many times faster than real
+/// time: 2000 cycles are still only tens of ms of wall time there, and chunks of 100 cycles
+/// (600 per minute simulated, each with its own compressor, index and seek) cost more than
+/// compressing the data.
+pub const MCAP_FLUSH_CYCLES_FAST: u64 = 2000;
 
 /// What the run is, for the files' headers, the summary and the report.
 #[derive(Debug, Clone, Default, PartialEq)]

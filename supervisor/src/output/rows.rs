@@ -269,6 +269,9 @@ impl TimingRow {
     }
 }
 
+/// Most bytes `ryu::raw::format64` writes (its documented buffer size).
+const RYU_MAX_LEN: usize = 24;
+
 /// Writes `v` in the shortest text that parses back to the same bits: integers without a
 /// fraction (codes and counters read naturally), everything else as Rust's shortest
 /// round-trip form (`0.1`, `1e-7`, `NaN`, `inf`), which Python, pandas and Rust all parse.
@@ -280,7 +283,16 @@ pub fn write_f64(buf: &mut Vec<u8>, v: f64) {
     if v.fract() == 0.0 && v.abs() < 1e15 && !(v == 0.0 && v.is_sign_negative()) {
         buf.extend_from_slice(itoa::Buffer::new().format(v as i64).as_bytes());
     } else if v.is_finite() {
-        buf.extend_from_slice(ryu::Buffer::new().format_finite(v).as_bytes());
+        // Straight into the row buffer: a copy from ryu's own buffer was a libc memmove
+        // call per value.
+        buf.reserve(RYU_MAX_LEN);
+        let len = buf.len();
+        // SAFETY: `reserve` made room for RYU_MAX_LEN bytes after `len`, the most
+        // `format64` writes for a finite value; it returns how many it wrote, all ASCII.
+        unsafe {
+            let n = ryu::raw::format64(v, buf.as_mut_ptr().add(len));
+            buf.set_len(len + n);
+        }
     } else if v.is_nan() {
         buf.extend_from_slice(b"NaN");
     } else if v > 0.0 {

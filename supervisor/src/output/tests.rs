@@ -1283,3 +1283,48 @@ fn hand_written_png_decodes_to_the_same_pixels() {
         assert_eq!(&buf[..info.buffer_size()], &rgb[..]);
     }
 }
+
+#[test]
+fn csv_numbers_parse_back_to_the_same_bits() {
+    //! The CSV contract: every value reads back bit for bit (ryu/itoa fast path), and the
+    //! text is what Rust's own shortest formatting would give for the same value.
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let mut vals = vec![
+        0.0,
+        -0.0,
+        1.0,
+        -3.0,
+        0.1,
+        1e-7,
+        123456.789,
+        1e15,
+        -1e15,
+        9.999e14,
+        f64::MIN_POSITIVE,
+        5e-324,
+        f64::MAX,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+    ];
+    for _ in 0..50_000 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        vals.push(f64::from_bits(x));
+        vals.push((x >> 11) as f64 * 1e-6);
+    }
+    let mut buf = Vec::new();
+    for v in vals {
+        buf.clear();
+        rows::write_f64(&mut buf, v);
+        let text = std::str::from_utf8(&buf).unwrap();
+        let back: f64 = text.parse().unwrap();
+        if v.is_nan() {
+            assert!(back.is_nan(), "{text}");
+        } else {
+            assert_eq!(back.to_bits(), v.to_bits(), "{v:?} -> {text}");
+        }
+        assert!(text.len() <= format!("{v:?}").len() + 2, "{v:?} -> {text}");
+    }
+}

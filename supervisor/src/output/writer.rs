@@ -3,7 +3,7 @@
 
 use super::mcap_rec::McapRecorder;
 use super::rows::{SignalRow, TimingRow};
-use super::{FaultEvent, Msg, RunMeta, Shared, MCAP_FLUSH_CYCLES};
+use super::{FaultEvent, Msg, RunMeta, Shared, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
 use anyhow::Context;
 use crossbeam::channel::{Receiver, RecvTimeoutError};
 use std::fs::File;
@@ -111,6 +111,11 @@ pub(super) fn run(
     let mut sig_buf = Vec::with_capacity(1 << 20);
     let mut tim_buf = Vec::with_capacity(1 << 17);
     let mut since_mcap_flush = 0u64;
+    let flush_cycles = if meta.mode == "realtime" {
+        MCAP_FLUSH_CYCLES
+    } else {
+        MCAP_FLUSH_CYCLES_FAST
+    };
     let mut csv_ok = true;
     let mut mcap_ok = true;
     let mut open = true;
@@ -187,9 +192,7 @@ pub(super) fn run(
         }
         sig_buf.clear();
         tim_buf.clear();
-        if since_mcap_flush >= MCAP_FLUSH_CYCLES
-            || (first_is_timeout(batch) && since_mcap_flush > 0)
-        {
+        if since_mcap_flush >= flush_cycles || (first_is_timeout(batch) && since_mcap_flush > 0) {
             if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
                 if let Err(e) = m.flush() {
                     out.errors.push(format!("recording.mcap: {e}"));

@@ -448,9 +448,10 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-/// The number after the word "cycle" in an abort reason.
+/// The number after the last word "cycle" in an abort reason (the cycle the run ended in:
+/// "sent nothing from cycle 305 to cycle 405" ends in 405).
 pub fn cycle_in(reason: &str) -> Option<u64> {
-    let i = reason.find("cycle ")?;
+    let i = reason.rfind("cycle ")?;
     reason[i + 6..]
         .split(|c: char| !c.is_ascii_digit())
         .next()?
