@@ -8,7 +8,8 @@ use crate::{Payload, Sample};
 
 // Slice-by-16 tables: about 4x faster than the byte-wise table on 100-byte payloads; the ECU
 // checks a CRC every cycle.
-const CRC: crc::Crc<u32, crc::Table<16>> = crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_AUTOSAR);
+const CRC: crc::Crc<u32, crc::Table<16>> =
+    crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_AUTOSAR);
 
 /// CRC-32/AUTOSAR over data id, cycle, sequence, source and payload bytes.
 pub fn checksum(data_id: u32, cycle: u64, sequence: u64, source: u32, payload: &[u8]) -> u32 {

@@ -153,9 +153,9 @@ fn c_header_matches_rust_layout() {
     for (expr, _) in &layout {
         prog.push_str(&format!("  printf(\"%zu\\n\", (size_t)({expr}));\n"));
     }
-    prog.push_str(&format!(
-        "  printf(\"%u\\n\", SBW_BUS_LAYOUT_VERSION);\n  printf(\"%u %u\\n\", SBW_DATA_ID_SENSOR_FRAME, SBW_DATA_ID_ACTUATOR_COMMAND);\n  return 0;\n}}\n"
-    ));
+    prog.push_str(
+        "  printf(\"%u\\n\", SBW_BUS_LAYOUT_VERSION);\n  printf(\"%u %u\\n\", SBW_DATA_ID_SENSOR_FRAME, SBW_DATA_ID_ACTUATOR_COMMAND);\n  return 0;\n}\n",
+    );
     let src = dir.join("layout.c");
     let exe = dir.join("layout");
     std::fs::write(&src, prog).unwrap();
