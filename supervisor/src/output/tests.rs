@@ -1258,9 +1258,9 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
 }
 
 #[test]
-fn hand_written_png_decodes_to_the_same_pixels() {
-    //! The figures' PNG encoder is ours: decode with the `png` crate (an independent
-    //! implementation) and compare every pixel, for a plot-like and a noisy image.
+fn figure_png_decodes_to_the_same_pixels() {
+    //! The figures are encoded with a fixed filter and fast deflate: decode them again and
+    //! compare every pixel, for a plot-like and a noisy image.
     for (w, h) in [(1u32, 1u32), (7, 5), (300, 200)] {
         let mut rgb = vec![255u8; (w * h * 3) as usize];
         let mut x = 0x2545_f491u32;
@@ -1272,7 +1272,7 @@ fn hand_written_png_decodes_to_the_same_pixels() {
                 *p = x as u8;
             }
         }
-        let bytes = super::plots::encode_png(&rgb, (w, h));
+        let bytes = super::plots::encode_png(&rgb, (w, h)).unwrap();
         let dec = png::Decoder::new(std::io::Cursor::new(bytes));
         let mut r = dec.read_info().unwrap();
         let mut buf = vec![0; r.output_buffer_size()];
