@@ -5,6 +5,7 @@
 use crate::record::{CycleRecord, DRIVER, ECU, PLANT};
 use anyhow::{bail, Context};
 use bus_types::TimingFlag;
+use std::io::Write;
 use std::path::Path;
 
 /// Declares a row struct of `f64` columns with their names, units and descriptions.
@@ -282,23 +283,24 @@ const RYU_MAX_LEN: usize = 24;
 pub fn write_f64(buf: &mut Vec<u8>, v: f64) {
     if v.fract() == 0.0 && v.abs() < 1e15 && !(v == 0.0 && v.is_sign_negative()) {
         buf.extend_from_slice(itoa::Buffer::new().format(v as i64).as_bytes());
-    } else if v.is_finite() {
+    } else if (1e-4..1e13).contains(&v.abs()) {
+        // In this range ryu prints the same text as Rust's `{:?}` (same shortest digits,
+        // plain decimals). Outside it they differ: `0.00001` vs `1e-5` below, and above
+        // ~1e14, where a value can lie exactly between two shortest candidates, the tie is
+        // broken differently. The rare rest keeps the std formatter, so files stay
+        // byte-identical to those of earlier versions.
         // Straight into the row buffer: a copy from ryu's own buffer was a libc memmove
         // call per value.
         buf.reserve(RYU_MAX_LEN);
         let len = buf.len();
         // SAFETY: `reserve` made room for RYU_MAX_LEN bytes after `len`, the most
-        // `format64` writes for a finite value; it returns how many it wrote, all ASCII.
+        // `format64` writes (v is finite here); it returns how many it wrote, all ASCII.
         unsafe {
             let n = ryu::raw::format64(v, buf.as_mut_ptr().add(len));
             buf.set_len(len + n);
         }
-    } else if v.is_nan() {
-        buf.extend_from_slice(b"NaN");
-    } else if v > 0.0 {
-        buf.extend_from_slice(b"inf");
     } else {
-        buf.extend_from_slice(b"-inf");
+        let _ = write!(buf, "{v:?}");
     }
 }
 

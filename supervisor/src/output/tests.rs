@@ -1287,7 +1287,7 @@ fn figure_png_decodes_to_the_same_pixels() {
 #[test]
 fn csv_numbers_parse_back_to_the_same_bits() {
     //! The CSV contract: every value reads back bit for bit (ryu/itoa fast path), and the
-    //! text is what Rust's own shortest formatting would give for the same value.
+    //! text of non-integers is exactly what `{:?}` gives (files byte-identical to before).
     let mut x = 0x9e37_79b9_7f4a_7c15u64;
     let mut vals = vec![
         0.0,
@@ -1313,6 +1313,11 @@ fn csv_numbers_parse_back_to_the_same_bits() {
         x ^= x << 17;
         vals.push(f64::from_bits(x));
         vals.push((x >> 11) as f64 * 1e-6);
+        // Every decade the signals cover, around both ends of the fast path.
+        let m = (x >> 12) as f64 / (1u64 << 52) as f64;
+        vals.push((m + 1.0) * 10f64.powi((x % 40) as i32 - 20));
+        vals.push(-(m * 1e13));
+        vals.push(m * 2e-4);
     }
     let mut buf = Vec::new();
     for v in vals {
@@ -1325,6 +1330,8 @@ fn csv_numbers_parse_back_to_the_same_bits() {
         } else {
             assert_eq!(back.to_bits(), v.to_bits(), "{v:?} -> {text}");
         }
-        assert!(text.len() <= format!("{v:?}").len() + 2, "{v:?} -> {text}");
+        if v.fract() != 0.0 || v.abs() >= 1e15 {
+            assert_eq!(text, format!("{v:?}"), "same text as the std formatter");
+        }
     }
 }
