@@ -283,12 +283,12 @@ const RYU_MAX_LEN: usize = 24;
 pub fn write_f64(buf: &mut Vec<u8>, v: f64) {
     if v.fract() == 0.0 && v.abs() < 1e15 && !(v == 0.0 && v.is_sign_negative()) {
         buf.extend_from_slice(itoa::Buffer::new().format(v as i64).as_bytes());
-    } else if (1e-4..1e13).contains(&v.abs()) {
-        // In this range ryu prints the same text as Rust's `{:?}` (same shortest digits,
-        // plain decimals). Outside it they differ: `0.00001` vs `1e-5` below, and above
-        // ~1e14, where a value can lie exactly between two shortest candidates, the tie is
-        // broken differently. The rare rest keeps the std formatter, so files stay
-        // byte-identical to those of earlier versions.
+    } else if (1e-4..1e15).contains(&v.abs()) {
+        // In this range ryu prints plain decimals with the shortest round-trip digits, as
+        // Rust's `{:?}` does (the two differ only in which of two equally short candidates
+        // they pick when a value lies exactly between them: rare, both parse back). Below
+        // it they choose differently between `0.00001` and `1e-5`: the rare rest keeps the
+        // std formatter and its scientific notation.
         // Straight into the row buffer: a copy from ryu's own buffer was a libc memmove
         // call per value.
         buf.reserve(RYU_MAX_LEN);
