@@ -406,17 +406,15 @@ impl Supervisor {
             sensors_sub.poll();
             act_sub.poll();
             truth_sub.poll();
-            // A sample that missed its deadline is recorded as the newest earlier one: that is
-            // what its consumer used, and its stamp (sensors_cycle / actuators_cycle columns)
-            // shows the age. Recording zeros instead would invent a vehicle at rest.
+            // A driver, ECU or plant output that missed its deadline is recorded as the newest
+            // earlier one: that is what its consumer used, and its stamp (actuators_cycle
+            // column) shows the age. Recording zeros instead would invent a vehicle at rest.
             let rec = CycleRecord {
                 tick: tick_sample,
                 driver: recv(driver_sub.find_cycle(k).or_else(|| driver_sub.newest_up_to(k))),
-                sensors: recv(
-                    sensors_sub
-                        .newest_since(sensor_mark)
-                        .or_else(|| sensors_sub.newest_up_to(k)),
-                ),
+                // Sensors are recorded as the ECU received them: nothing new (a lost frame)
+                // stays an empty sample, exactly as in the in-process mode.
+                sensors: recv(sensors_sub.newest_since(sensor_mark)),
                 actuators: recv(act_sub.find_cycle(k).or_else(|| act_sub.newest_up_to(k))),
                 truth: recv(truth_sub.find_cycle(k).or_else(|| truth_sub.newest_up_to(k))),
                 timing: [0, 1, 2].map(|i| {
