@@ -462,8 +462,10 @@ fn every_bundled_scenario_runs_briefly_in_process() {
                 assert!(last.x > 0.0 && last.vx.is_finite(), "{name}: {last:?}");
             }
             Err(e) => {
-                assert!(needs_processes, "{name}: {e}");
-                assert!(e.to_string().contains("lockstep"), "{name}: {e}");
+                // The whole chain: the outer context is the error class, the cause names the mode.
+                let msg = format!("{e:#}");
+                assert!(needs_processes, "{name}: {msg}");
+                assert!(msg.contains("lockstep"), "{name}: {msg}");
             }
         }
     }
