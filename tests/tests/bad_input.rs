@@ -291,7 +291,6 @@ fn full_disk_at_start_exits_2_naming_the_file() {
 /// A disk that fills up during the run (a 256 kB tmpfs, room for a few hundred rows): exit 2
 /// naming the file and the reason, and the rows written before are whole.
 #[test]
-#[ignore = "recorder bug (supervisor/src/output/writer.rs, not this test's to fix): a failed batch write leaves a partial row in signals.csv, and an MCAP write error loses its cause (\"I/O error from writing\" without \"No space left\")"]
 fn full_disk_mid_run_exits_2_keeping_whole_rows() {
     let d = tempfile::tempdir().unwrap();
     full_tmpfs_run(d.path(), "256k", "20");

@@ -411,12 +411,20 @@ impl Supervisor {
             // column) shows the age. Recording zeros instead would invent a vehicle at rest.
             let rec = CycleRecord {
                 tick: tick_sample,
-                driver: recv(driver_sub.find_cycle(k).or_else(|| driver_sub.newest_up_to(k))),
+                driver: recv(
+                    driver_sub
+                        .find_cycle(k)
+                        .or_else(|| driver_sub.newest_up_to(k)),
+                ),
                 // Sensors are recorded as the ECU received them: nothing new (a lost frame)
                 // stays an empty sample, exactly as in the in-process mode.
                 sensors: recv(sensors_sub.newest_since(sensor_mark)),
                 actuators: recv(act_sub.find_cycle(k).or_else(|| act_sub.newest_up_to(k))),
-                truth: recv(truth_sub.find_cycle(k).or_else(|| truth_sub.newest_up_to(k))),
+                truth: recv(
+                    truth_sub
+                        .find_cycle(k)
+                        .or_else(|| truth_sub.newest_up_to(k)),
+                ),
                 timing: [0, 1, 2].map(|i| {
                     slots[i].map(|s| s.0).unwrap_or(TimingRecord {
                         cycle: k,

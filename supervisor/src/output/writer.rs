@@ -22,8 +22,12 @@ const MAX_RESERVE_ROWS: usize = 1 << 18;
 pub(super) struct Files {
     signals: File,
     signals_path: PathBuf,
+    /// Bytes of whole rows (and the header) in signals.csv.
+    signals_len: u64,
     timing: File,
     timing_path: PathBuf,
+    /// Bytes of whole rows (and the header) in timing.csv.
+    timing_len: u64,
     mcap: Option<McapRecorder>,
 }
 
@@ -48,8 +52,10 @@ impl Files {
         Ok(Files {
             signals,
             signals_path,
+            signals_len: SignalRow::header().len() as u64,
             timing,
             timing_path,
+            timing_len: TimingRow::header().len() as u64,
             mcap,
         })
     }
@@ -148,7 +154,7 @@ pub(super) fn run(
                     }
                     if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
                         if let Err(e) = m.write_cycle(&rec, &meta) {
-                            out.errors.push(format!("recording.mcap: {e}"));
+                            out.errors.push(format!("recording.mcap: {e:#}"));
                             mcap_ok = false;
                         }
                     }
@@ -158,7 +164,7 @@ pub(super) fn run(
                 Msg::Event(ev) => {
                     if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
                         if let Err(e) = m.write_event(&ev, &meta) {
-                            out.errors.push(format!("recording.mcap: {e}"));
+                            out.errors.push(format!("recording.mcap: {e:#}"));
                             mcap_ok = false;
                         }
                     }
@@ -186,8 +192,15 @@ pub(super) fn run(
                         .with_context(|| format!("cannot write {}", files.timing_path.display()))
                 });
             if let Err(e) = r {
+                // A failed write (disk full) may have left part of a row: cut both files back
+                // to the last whole batch so every reader sees only complete rows.
+                let _ = files.signals.set_len(files.signals_len);
+                let _ = files.timing.set_len(files.timing_len);
                 out.errors.push(format!("{e:#}"));
                 csv_ok = false;
+            } else {
+                files.signals_len += sig_buf.len() as u64;
+                files.timing_len += tim_buf.len() as u64;
             }
         }
         sig_buf.clear();
@@ -195,7 +208,7 @@ pub(super) fn run(
         if since_mcap_flush >= flush_cycles || (first_is_timeout(batch) && since_mcap_flush > 0) {
             if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
                 if let Err(e) = m.flush() {
-                    out.errors.push(format!("recording.mcap: {e}"));
+                    out.errors.push(format!("recording.mcap: {e:#}"));
                     mcap_ok = false;
                 } else {
                     shared
@@ -212,7 +225,7 @@ pub(super) fn run(
     if let Some(m) = files.mcap.as_mut() {
         if mcap_ok {
             if let Err(e) = m.flush() {
-                out.errors.push(format!("recording.mcap: {e}"));
+                out.errors.push(format!("recording.mcap: {e:#}"));
             }
         }
     }
