@@ -23,6 +23,7 @@
 //! -> ECU `ActuatorCommand{k}` (computed from `SensorFrame{k}`) -> plant consumes
 //! `ActuatorCommand{k}` and `DriverCommand{k}` in cycle `k+1`.
 
+pub mod alloc_count;
 pub mod comm_faults;
 pub mod e2e;
 pub mod faults;

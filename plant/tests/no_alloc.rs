@@ -6,37 +6,13 @@
 use bus_types::faults::{Actuator, FaultKind, SensorChannel};
 use bus_types::{ActuatorCommand, DriverCommand, FaultSlot, Tick};
 use plant::{Plant, PlantConfig};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: bus_types::alloc_count::CountingAllocator =
+    bus_types::alloc_count::CountingAllocator;
 
 fn allocations() -> u64 {
-    ALLOCS.with(|c| c.get())
+    bus_types::alloc_count::allocations()
 }
 
 fn faulted_tick(k: u64, period_ns: u64) -> Tick {

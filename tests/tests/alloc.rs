@@ -7,38 +7,16 @@ use bus_types::transport::{
     monotonic_ns, remove_prefix_files, wait_until, Bus, WaitOutcome, WaitPolicy,
 };
 use bus_types::{ParticipantId, Sample, SensorFrame, Tick};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::path::Path;
 use supervisor::participant::{DriverNode, EcuNode, PlantNode};
 use supervisor::scenario::{Overrides, Scenario};
 
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-// SAFETY: forwards to the system allocator; only adds a thread-local counter.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same layout contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: p came from System.alloc with layout l.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: as for realloc's contract.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 #[global_allocator]
-static A: Counting = Counting;
+static GLOBAL: bus_types::alloc_count::CountingAllocator =
+    bus_types::alloc_count::CountingAllocator;
 
 fn allocs() -> u64 {
-    ALLOCS.with(|c| c.get())
+    bus_types::alloc_count::allocations()
 }
 
 fn lane_change() -> Scenario {
