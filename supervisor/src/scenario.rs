@@ -219,6 +219,10 @@ pub struct Scenario {
     /// Scheduled faults.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// Also run the same scenario without its faults (in process, before the run) and report
+    /// each fault's effect as the peak difference from that fault-free run.
+    #[serde(default)]
+    pub compare_fault_free: bool,
     /// Pass/fail criteria as written; [`Scenario::criteria`] parses them. Kept raw here so that
     /// a bad entry is reported by `output::Criteria` with its own key (`criteria.max_ay: ...`).
     #[serde(default, rename = "criteria")]

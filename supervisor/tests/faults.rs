@@ -795,3 +795,36 @@ fn faults_give_the_same_bits_in_lockstep_and_inprocess() {
         }
     }
 }
+
+/// `compare_fault_free = true` makes a single run measure its fault's effect against the same
+/// scenario without faults: the bundled sensor-dropout scenario reports a small but non-zero
+/// lateral deviation (the car stays controllable) and detection within 3 cycles.
+#[test]
+fn single_run_compares_against_an_automatic_fault_free_run() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/sensor-dropout.toml"
+    );
+    let sc =
+        Scenario::load(Path::new(path), &Overrides::default()).expect("bundled scenario loads");
+    assert!(sc.compare_fault_free);
+    let dir = std::env::temp_dir().join(format!("sbw_cmp_ref_{}", std::process::id()));
+    let opts = RunOptions {
+        mode: Some(Mode::Inprocess),
+        run_dir: Some(dir.clone()),
+        quiet: true,
+        ..Default::default()
+    };
+    let o = engine::run(&sc, &opts).unwrap();
+    assert!(o.abort_reason.is_none(), "{:?}", o.abort_reason);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let f = &summary["faults"][0];
+    let dev = f["peak_lateral_deviation_m"]
+        .as_f64()
+        .expect("deviation vs reference reported");
+    assert!(dev > 0.0 && dev < 0.5, "peak lateral deviation {dev} m");
+    let latency = f["detection_latency_cycles"].as_u64().expect("detected");
+    assert!(latency <= 3, "detected after {latency} cycles");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -46,13 +46,20 @@ impl Sink {
             }
             None => None,
         };
+        // The fault-free reference run, made before this run starts so the realtime loop
+        // only compares against rows already in memory.
+        let reference = if sc.compare_fault_free && !sc.faults.is_empty() {
+            Some(crate::faults::reference_signals(sc).context("fault-free reference run")?)
+        } else {
+            None
+        };
         let n = sc.cycles() as usize;
         Ok(Self {
             recorder,
             records: opts.keep_records.then(|| Vec::with_capacity(n)),
             acc: TimingAccumulator::default(),
             schedule: sc.fault_schedule(),
-            analyser: crate::faults::FaultAnalyser::new(sc.fault_schedule(), None),
+            analyser: crate::faults::FaultAnalyser::new(sc.fault_schedule(), reference),
             cycles: 0,
             input_missing: 0,
             mode,
