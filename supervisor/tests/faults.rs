@@ -828,3 +828,82 @@ fn single_run_compares_against_an_automatic_fault_free_run() {
     assert!(latency <= 3, "detected after {latency} cycles");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// An ECU crash during a *realtime* run, under both failure policies: with `restart` the run
+/// completes and the crash is reported as detected within a few cycles; with `abort` the run
+/// stops with a reason naming the ECU. In both cases no process of the run and no iceoryx2 file
+/// of its prefix is left behind.
+#[test]
+fn ecu_crash_in_realtime_under_both_policies_leaves_nothing_behind() {
+    use supervisor::faults::FailurePolicy;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/ecu-crash.toml");
+    for policy in [FailurePolicy::Restart, FailurePolicy::Abort] {
+        let ov = Overrides {
+            set: vec!["duration_s=3.0".into()],
+            ..Default::default()
+        };
+        let mut sc = Scenario::load(Path::new(path), &ov).expect("bundled scenario loads");
+        sc.faults[0].policy = Some(policy);
+        let prefix = format!("sbwtcr{}{}_", std::process::id(), policy as u8);
+        let dir = std::env::temp_dir().join(format!("sbw_{prefix}"));
+        let opts = RunOptions {
+            mode: Some(Mode::Realtime),
+            run_dir: Some(dir.clone()),
+            recorder: Some(supervisor::output::RecorderOptions::campaign()),
+            prefix: Some(bus_types::services::RunPrefix::new(&prefix).unwrap()),
+            participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
+            quiet: true,
+            ..Default::default()
+        };
+        let o = engine::run(&sc, &opts).unwrap();
+        match policy {
+            FailurePolicy::Restart => {
+                assert!(o.abort_reason.is_none(), "restart: {:?}", o.abort_reason);
+                let summary: serde_json::Value = serde_json::from_str(
+                    &std::fs::read_to_string(dir.join("summary.json")).unwrap(),
+                )
+                .unwrap();
+                let f = &summary["faults"][0];
+                let detected = f["detected_s"].as_f64().expect("crash detected");
+                let start = f["start_s"].as_f64().unwrap();
+                // "within a few cycles": 10 ms is ten 1 ms cycles, generous on a noisy VM.
+                assert!(
+                    detected - start <= 0.010,
+                    "detected {detected} s, crash {start} s"
+                );
+            }
+            FailurePolicy::Abort => {
+                let why = o.abort_reason.clone().expect("abort policy stops the run");
+                assert!(
+                    why.contains("ecu"),
+                    "abort reason should name the ECU: {why}"
+                );
+            }
+        }
+        let leftovers: Vec<_> = ["/dev/shm", "/tmp/iceoryx2"]
+            .iter()
+            .flat_map(|d| walk(Path::new(d)))
+            .filter(|p| p.to_string_lossy().contains(&prefix))
+            .collect();
+        assert!(
+            leftovers.is_empty(),
+            "{policy:?}: left behind {leftovers:?}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// Every file below `dir` (empty if it does not exist).
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                out.extend(walk(&p));
+            }
+            out.push(p);
+        }
+    }
+    out
+}
