@@ -4,7 +4,7 @@
 //! [`CountingAllocator`] as its global allocator and reads [`allocations`] before and after the
 //! code under test. The counter is per thread, so the test harness's other threads do not count.
 //!
-//! ```ignore
+//! ```text
 //! #[global_allocator]
 //! static GLOBAL: bus_types::alloc_count::CountingAllocator = bus_types::alloc_count::CountingAllocator;
 //! let before = bus_types::alloc_count::allocations();
