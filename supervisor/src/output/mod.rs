@@ -631,7 +631,8 @@ fn build_summary(
         "metrics": metrics.to_json(),
         "criteria": Value::Object(crit),
         "timing_label": inputs.timing_label,
-        "duration_s": inputs.cycles as f64 * meta.period_us as f64 * 1e-6,
+        // Divide (not multiply by 1e-6) so 5001 cycles of 1000 us print as 5.001, not 5.0009999999999994.
+        "duration_s": (inputs.cycles as f64 * meta.period_us as f64) / 1e6,
         "recorder": {"recorded_cycles": recorded, "dropped_records": dropped, "in_memory_stride": stride},
         "sbw_version": env!("CARGO_PKG_VERSION"),
     });
