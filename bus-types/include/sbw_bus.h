@@ -8,7 +8,8 @@
  * An ECU written against iceoryx2's C/C++ bindings subscribes to "<prefix>/sensors" with
  * payload type name "sbw::Sample<SensorFrame>" (see services.rs) and publishes
  * "<prefix>/actuators"; each sample is an sbw_stamp_t followed by the payload. The checksum is
- * CRC-32/AUTOSAR over data id, cycle, sequence, source (little-endian) and the payload bytes.
+ * CRC-32/AUTOSAR over data id, cycle, sequence, source (little-endian) and the payload bytes
+ * (for sbw_tick_t only the bytes up to the end of faults[active_faults - 1]).
  */
 #ifndef SBW_BUS_H
 #define SBW_BUS_H

@@ -197,6 +197,12 @@ pub unsafe trait Payload: Copy + Default + ZeroCopySend + fmt::Debug + 'static {
         }
     }
 
+    /// The bytes the checksum protects: all of them, except where a payload has an unused
+    /// tail that no consumer reads (the empty fault slots of a [`Tick`]).
+    fn protected_bytes(&self) -> &[u8] {
+        self.as_bytes()
+    }
+
     /// Mutable bytes, for fault injection (bit flips).
     fn as_bytes_mut(&mut self) -> &mut [u8] {
         // SAFETY: as above; every bit pattern of f64/u32/u64 is a valid value, so any write
@@ -258,7 +264,7 @@ impl<T: Payload> Sample<T> {
             self.stamp.cycle,
             self.stamp.sequence,
             self.stamp.source,
-            self.payload.as_bytes(),
+            self.payload.protected_bytes(),
         )
     }
 
@@ -515,7 +521,21 @@ macro_rules! impl_payload {
         }
     };
 }
-impl_payload!(Tick, 0x5B01);
+// SAFETY: as for impl_payload! (repr(C), 8/4-byte fields in pairs, size asserted).
+unsafe impl Payload for Tick {
+    const DATA_ID: u32 = 0x5B01;
+    const TYPE_NAME: &'static str = "sbw::Tick";
+    const SAMPLE_TYPE_NAME: &'static str = "sbw::Sample<Tick>";
+
+    /// The header and the active fault slots only: consumers read no slot past
+    /// `active_faults` (itself protected), and skipping the usually empty 384 bytes makes the
+    /// tick's CRC, computed five times per cycle, about ten times cheaper.
+    fn protected_bytes(&self) -> &[u8] {
+        let n = (self.active_faults as usize).min(MAX_ACTIVE_FAULTS);
+        let len = core::mem::offset_of!(Tick, faults) + n * core::mem::size_of::<FaultSlot>();
+        &self.as_bytes()[..len]
+    }
+}
 impl_payload!(DriverCommand, 0x5B02);
 impl_payload!(SensorFrame, 0x5B03);
 impl_payload!(ActuatorCommand, 0x5B04);
@@ -586,5 +606,25 @@ mod tests {
         let mut c = s;
         c.stamp.cycle += 1;
         assert!(!c.checksum_ok());
+    }
+
+    #[test]
+    fn tick_checksum_covers_header_and_active_slots_only() {
+        let mut t = Tick::step(5, 1_000_000);
+        t.active_faults = 1;
+        t.faults[0].kind = faults::FaultKind::SensorDropout.code();
+        let mut s = Sample::new(t);
+        s.seal(ParticipantId::Supervisor, 5, 5, 0);
+        let active_end = core::mem::offset_of!(Tick, faults) + core::mem::size_of::<FaultSlot>();
+        for i in 0..active_end {
+            let mut c = s;
+            c.payload.as_bytes_mut()[i] ^= 0x01;
+            assert!(!c.checksum_ok(), "flip in protected byte {i} not detected");
+        }
+        // An unused slot is not read by anyone (Tick::faults stops at active_faults).
+        let mut c = s;
+        c.payload.faults[3].param0 = 1.0;
+        assert!(c.checksum_ok());
+        assert_eq!(c.payload.faults().len(), 1);
     }
 }
