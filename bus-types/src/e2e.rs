@@ -6,20 +6,41 @@
 
 use crate::{Payload, Sample};
 
-// Slice-by-16 tables: about 4x faster than the byte-wise table on 100-byte payloads; the ECU
-// checks a CRC every cycle.
-const CRC: crc::Crc<u32, crc::Table<16>> =
-    crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_AUTOSAR);
+/// Bytes of the protected header: data id, cycle, sequence, source.
+const HEADER_BYTES: usize = 4 + 8 + 8 + 4;
+/// Largest payload checksummed in one contiguous buffer (every payload of the bus fits).
+const MAX_PAYLOAD_BYTES: usize = 488;
 
-/// CRC-32/AUTOSAR over data id, cycle, sequence, source and payload bytes.
+/// CRC-32/AUTOSAR over data id, cycle, sequence, source and payload bytes (little endian, in
+/// that order).
+///
+/// Header and payload are copied into one stack buffer and checksummed in a single call:
+/// crc-fast's carry-less-multiply folding needs contiguous 16-byte blocks, and eight
+/// checksums per cycle made the table-driven `crc` crate (one update per field) the largest
+/// cost of the in-process loop after the plant.
 pub fn checksum(data_id: u32, cycle: u64, sequence: u64, source: u32, payload: &[u8]) -> u32 {
-    let mut d = CRC.digest();
-    d.update(&data_id.to_le_bytes());
-    d.update(&cycle.to_le_bytes());
-    d.update(&sequence.to_le_bytes());
-    d.update(&source.to_le_bytes());
-    d.update(payload);
-    d.finalize()
+    let mut header = [0u8; HEADER_BYTES];
+    header[0..4].copy_from_slice(&data_id.to_le_bytes());
+    header[4..12].copy_from_slice(&cycle.to_le_bytes());
+    header[12..20].copy_from_slice(&sequence.to_le_bytes());
+    header[20..24].copy_from_slice(&source.to_le_bytes());
+    if payload.len() <= MAX_PAYLOAD_BYTES {
+        let mut buf = [0u8; HEADER_BYTES + MAX_PAYLOAD_BYTES];
+        let n = HEADER_BYTES + payload.len();
+        buf[..HEADER_BYTES].copy_from_slice(&header);
+        buf[HEADER_BYTES..n].copy_from_slice(payload);
+        crc32_autosar(&buf[..n])
+    } else {
+        let mut d = crc_fast::Digest::new(crc_fast::CrcAlgorithm::Crc32Autosar);
+        d.update(&header);
+        d.update(payload);
+        d.finalize() as u32
+    }
+}
+
+/// CRC-32/AUTOSAR of `bytes` (check value of "123456789": 0x1697D06A).
+pub fn crc32_autosar(bytes: &[u8]) -> u32 {
+    crc_fast::checksum(crc_fast::CrcAlgorithm::Crc32Autosar, bytes) as u32
 }
 
 /// Verdict on one sample (or its absence).
@@ -108,6 +129,26 @@ impl E2eMonitor {
 mod tests {
     use super::*;
     use crate::{ParticipantId, SensorFrame};
+
+    #[test]
+    fn crc_is_crc32_autosar_by_check_value_and_by_an_independent_table_implementation() {
+        // Check value from the CRC catalogue (AUTOSAR SWS E2E Library, profile 4 CRC).
+        assert_eq!(crc32_autosar(b"123456789"), 0x1697_D06A);
+        // Byte-wise table implementation of the `crc` crate as the reference, over every
+        // length the bus uses and the SIMD block boundaries around them.
+        let reference = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
+        let bytes: Vec<u8> = (0..1200u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+        for len in (0..=MAX_PAYLOAD_BYTES + 40).step_by(7).chain([15, 16, 17, 63, 64, 65, 488, 489]) {
+            let payload = &bytes[3..3 + len];
+            let mut d = reference.digest();
+            d.update(&0x5B03u32.to_le_bytes());
+            d.update(&77u64.to_le_bytes());
+            d.update(&78u64.to_le_bytes());
+            d.update(&2u32.to_le_bytes());
+            d.update(payload);
+            assert_eq!(checksum(0x5B03, 77, 78, 2, payload), d.finalize(), "length {len}");
+        }
+    }
 
     fn sample(cycle: u64, seq: u64) -> Sample<SensorFrame> {
         let mut s = Sample::new(SensorFrame {

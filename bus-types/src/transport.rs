@@ -12,6 +12,11 @@
 //!   the process it waits for on a 2-core machine), then blocks in `ppoll` on the listener's
 //!   file descriptor. `ppoll` takes an hrtimer timeout; the listener's own `timed_wait` uses a
 //!   socket timeout in jiffies (4 ms at HZ=250), too coarse for 1 ms deadlines.
+//! - A notify is a datagram per listener (a syscall of a few microseconds on a VM, about the
+//!   plant's whole step), wasted when the receiver is spinning. A run-wide [`WaitBoard`] in
+//!   shared memory counts the waiters blocked on each topic; a publisher notifies only when
+//!   the count is non-zero. Waiter (count up, fence, re-check data) and notifier (send, fence,
+//!   read count) are ordered by SeqCst fences, so one of the two always sees the other.
 //! - Sealing (sequence, checksum) happens in the participant logic, which is pure and shared
 //!   with the in-process mode; the transport only writes the CLOCK_MONOTONIC publish time,
 //!   which the checksum deliberately does not cover.
@@ -21,7 +26,9 @@
 
 use crate::services::{RunPrefix, Service};
 use crate::{Payload, Sample};
+use core::sync::atomic::{fence, AtomicU32, Ordering};
 use iceoryx2::port::listener::Listener;
+use std::sync::Arc;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -30,8 +37,9 @@ use iceoryx2::prelude::*;
 
 /// Samples a subscriber keeps (also the iceoryx2 subscriber buffer size). Large enough for a
 /// babbling producer's burst to leave the newest sample in place and for a consumer to find
-/// the sample of the previous cycle next to the current one.
-pub const RING: usize = 8;
+/// the sample of the previous cycle next to the current one, and for a lockstep supervisor
+/// collecting behind the participants to find three timing records per cycle in flight.
+pub const RING: usize = 16;
 
 /// Error of setting up the transport (never returned from the hot path).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -71,10 +79,86 @@ pub fn run_config(prefix: &RunPrefix) -> Result<Config, TransportError> {
     Ok(config)
 }
 
+/// Counts of waiters blocked on each topic of a run, one `AtomicU32` per [`Service`] in a
+/// page of shared memory (`/dev/shm/<prefix>waiters`, removed with the run's other files).
+/// A waiter that dies while counted only makes notifiers send wake-ups nobody needs.
+pub struct WaitBoard {
+    base: *mut AtomicU32,
+}
+
+// SAFETY: the mapping is only accessed through atomics and lives until Drop.
+unsafe impl Send for WaitBoard {}
+// SAFETY: as above.
+unsafe impl Sync for WaitBoard {}
+
+const BOARD_BYTES: usize = 4096;
+
+impl WaitBoard {
+    /// Opens (or creates, zeroed) the board of run `prefix`.
+    pub fn open(prefix: &RunPrefix) -> Result<Self, TransportError> {
+        use std::os::fd::AsRawFd;
+        let path = format!("/dev/shm/{}waiters", prefix.as_str());
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(|e| terr(format!("open {path}"), e))?;
+        // Every process sets the same length, so a racing creator never loses counts.
+        file.set_len(BOARD_BYTES as u64)
+            .map_err(|e| terr(format!("size {path}"), e))?;
+        // SAFETY: a fresh shared mapping of a file we hold open; checked for MAP_FAILED. The
+        // mapping stays valid after the file is closed.
+        let base = unsafe {
+            libc::mmap(
+                core::ptr::null_mut(),
+                BOARD_BYTES,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                file.as_raw_fd(),
+                0,
+            )
+        };
+        if base == libc::MAP_FAILED {
+            return Err(terr(
+                format!("map {path}"),
+                std::io::Error::last_os_error(),
+            ));
+        }
+        Ok(Self {
+            base: base.cast::<AtomicU32>(),
+        })
+    }
+
+    fn slot(&self, service: Service) -> &AtomicU32 {
+        let i = Service::ALL
+            .iter()
+            .position(|s| *s == service)
+            .unwrap_or(0);
+        // SAFETY: i < 6 slots of 4 bytes inside the 4 KiB page-aligned mapping, which lives
+        // as long as `self`; AtomicU32 has the layout of u32.
+        unsafe { &*self.base.add(i) }
+    }
+
+    /// Waiters currently blocked on `service`.
+    pub fn blocked(&self, service: Service) -> u32 {
+        self.slot(service).load(Ordering::Relaxed)
+    }
+}
+
+impl Drop for WaitBoard {
+    fn drop(&mut self) {
+        // SAFETY: unmaps exactly the mapping made in `open`.
+        unsafe { libc::munmap(self.base.cast(), BOARD_BYTES) };
+    }
+}
+
 /// One participant's connection to the bus.
 pub struct Bus {
     node: Node<ipc::Service>,
     prefix: RunPrefix,
+    board: Arc<WaitBoard>,
 }
 
 impl Bus {
@@ -91,6 +175,7 @@ impl Bus {
         Ok(Self {
             node,
             prefix: prefix.clone(),
+            board: Arc::new(WaitBoard::open(prefix)?),
         })
     }
 
@@ -174,6 +259,8 @@ impl Bus {
         Ok(Publisher {
             port,
             notifier,
+            board: self.board.clone(),
+            service,
             sent: 0,
         })
     }
@@ -207,7 +294,12 @@ impl Bus {
         // SAFETY: the descriptor belongs to the listener, which lives as long as the Waker;
         // we only poll it and never close it.
         let fd = unsafe { listener.file_descriptor().native_handle() };
-        Ok(Waker { listener, fd })
+        Ok(Waker {
+            listener,
+            fd,
+            board: self.board.clone(),
+            service,
+        })
     }
 
     /// Removes the resources of dead nodes of this run; returns how many were cleaned.
@@ -220,6 +312,8 @@ impl Bus {
 pub struct Publisher<T: Payload> {
     port: IoxPublisher<ipc::Service, Sample<T>, ()>,
     notifier: Option<Notifier<ipc::Service>>,
+    board: Arc<WaitBoard>,
+    service: Service,
     sent: u64,
 }
 
@@ -237,9 +331,16 @@ impl<T: Payload> Publisher<T> {
         Ok(t)
     }
 
-    /// Wakes the listeners of this topic (no-op for a publisher without a notifier).
+    /// Wakes the listeners of this topic if any is blocked (no-op for a publisher without a
+    /// notifier, or when every waiter is spinning and will see the sample by itself).
     pub fn notify(&self) {
         if let Some(n) = &self.notifier {
+            // Pairs with the fence in `Waker::announce`: our send is visible to a waiter that
+            // counted itself before this fence; one that counts itself after sees the sample.
+            fence(Ordering::SeqCst);
+            if self.board.blocked(self.service) == 0 {
+                return;
+            }
             // A failed notify only costs the receiver its wake-up; its timeout still fires.
             let _ = n.notify();
         }
@@ -351,9 +452,29 @@ impl<T: Payload> Subscriber<T> {
 pub struct Waker {
     listener: Listener<ipc::Service>,
     fd: i32,
+    board: Arc<WaitBoard>,
+    service: Service,
+}
+
+/// A waiter counted as blocked on the [`WaitBoard`] until dropped.
+pub struct Announced<'a>(&'a AtomicU32);
+
+impl Drop for Announced<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 impl Waker {
+    /// Counts this waiter as blocked: from now on producers send wake-ups. Re-check the
+    /// condition after this and before blocking.
+    pub fn announce(&self) -> Announced<'_> {
+        let slot = self.board.slot(self.service);
+        slot.fetch_add(1, Ordering::SeqCst);
+        fence(Ordering::SeqCst);
+        Announced(slot)
+    }
+
     /// Blocks until notified or until `timeout_ns` has passed (hrtimer precision), then
     /// drains pending notifications. Returns true if woken by a notification.
     pub fn wait_ns(&self, timeout_ns: u64) -> bool {
@@ -422,21 +543,17 @@ pub fn wait_until(
     }
     let start = monotonic_ns();
     let spin_end = start.saturating_add(policy.spin_ns).min(deadline_ns);
-    let mut polls = 0u32;
     loop {
         let now = monotonic_ns();
         if now >= spin_end {
             break;
         }
-        polls += 1;
-        if polls.is_multiple_of(16) {
-            // Let a peer on the same core run: with more processes than cores pure spinning
-            // would take the CPU from the very process being waited for.
-            // SAFETY: sched_yield has no preconditions.
-            unsafe { libc::sched_yield() };
-        } else {
-            core::hint::spin_loop();
-        }
+        // Yield after every poll: with more processes than cores (four on two here) a spinner
+        // that keeps its CPU for even a few polls takes it from the very process it waits
+        // for. Measured on the 2-vCPU VM, lockstep lane change: yielding every 16th poll
+        // 8-11x real time, every poll 29-37x (SCHED_OTHER, machine busy).
+        // SAFETY: sched_yield has no preconditions.
+        unsafe { libc::sched_yield() };
         if ready() {
             return WaitOutcome::Ready;
         }
@@ -451,6 +568,10 @@ pub fn wait_until(
         }
         if !alive() {
             return WaitOutcome::Aborted;
+        }
+        let _counted = waker.announce();
+        if ready() {
+            return WaitOutcome::Ready;
         }
         waker.wait_ns((deadline_ns - now).min(policy.slice_ns));
     }

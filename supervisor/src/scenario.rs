@@ -59,6 +59,9 @@ fn d_cycle_timeout() -> f64 {
 fn d_spin() -> u64 {
     200
 }
+fn d_window() -> u8 {
+    4
+}
 fn d_ecu_offset() -> u8 {
     10
 }
@@ -104,6 +107,12 @@ pub struct TimingConfig {
     /// leaves other tasks 5% of the CPU.
     #[serde(default)]
     pub lockstep_priority: Option<u8>,
+    /// Lockstep: how many ticks may be on the bus at once (1 = tick k+1 only after cycle k is
+    /// collected). With more, the participants run on their data dependencies alone and the
+    /// supervisor collects behind them, off the critical path. Scenarios with communication or
+    /// process faults always run with 1 (see engine/multi.rs).
+    #[serde(default = "d_window")]
+    pub lockstep_window: u8,
     /// Realtime: the driver wakes this far into the cycle [% of the period], after the plant,
     /// so that the two do not contend for one CPU at the release instant (its command is only
     /// used in the next cycle, so the offset does not change the data flow).
@@ -130,6 +139,7 @@ impl Default for TimingConfig {
             ecu_offset_pct: d_ecu_offset(),
             driver_offset_pct: d_driver_offset(),
             lockstep_priority: None,
+            lockstep_window: d_window(),
         }
     }
 }
@@ -169,6 +179,16 @@ impl TimingConfig {
                     format!("SCHED_FIFO priority must be 1..=99, got {p}"),
                 ));
             }
+        }
+        if !(1..=crate::engine::MAX_LOCKSTEP_WINDOW).contains(&self.lockstep_window) {
+            out.push(KeyError::new(
+                "timing.lockstep_window",
+                format!(
+                    "must be 1..={}, got {}",
+                    crate::engine::MAX_LOCKSTEP_WINDOW,
+                    self.lockstep_window
+                ),
+            ));
         }
         if self.driver_offset_pct > 80 {
             out.push(KeyError::new(

@@ -28,6 +28,12 @@ use std::sync::Arc;
 
 pub use launch::{Launcher, ProcessLauncher, Running};
 
+/// Most ticks a lockstep run keeps on the bus at once (`timing.lockstep_window`); bounded by
+/// the subscribers' ring ([`bus_types::transport::RING`]), which must hold three timing
+/// records per cycle in flight.
+pub const MAX_LOCKSTEP_WINDOW: u8 = 4;
+const _: () = assert!(3 * MAX_LOCKSTEP_WINDOW as usize <= bus_types::transport::RING);
+
 /// Marks an error as the user's input or environment (exit status 2): the run directory
 /// cannot be written, or the scenario cannot run in the requested mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

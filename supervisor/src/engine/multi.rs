@@ -4,8 +4,13 @@
 //! cycle k (each is sent after the participant's outputs, so a record means "my part of cycle k
 //! is on the bus"), collects the cycle's samples for the recorder, then publishes Tick k+1.
 //!
-//! - lockstep: Tick k+1 goes out as soon as cycle k is complete; a record missing for
-//!   `cycle_timeout_s` means a participant hangs (abort, exit 1).
+//! - lockstep: ticks go out as fast as the cycles complete; a record missing for
+//!   `cycle_timeout_s` means a participant hangs (abort, exit 1). Up to
+//!   `timing.lockstep_window` ticks are on the bus at once: each participant waits for its
+//!   inputs of the exact cycle anyway (the data flow of participant/mod.rs), so releasing ahead
+//!   changes no bit of the result, and the supervisor's collection and recording move off the
+//!   critical path plant -> ECU -> plant. Communication and process faults need a window of 1
+//!   (see [`lockstep_window`]).
 //! - realtime: Tick k carries the absolute release `t0 + k T`; participants sleep until it
 //!   themselves. The supervisor waits for cycle k's records until its deadline `t0 + (k+1) T`;
 //!   what is missing then is a deadline miss of that participant, counted, and the run goes
@@ -16,7 +21,7 @@
 
 use super::launch::{Launcher, Running};
 use super::sink::Sink;
-use super::{fresh_prefix, remove_run_files, RunOptions, RunOutcome};
+use super::{fresh_prefix, remove_run_files, RunOptions, RunOutcome, MAX_LOCKSTEP_WINDOW};
 use crate::clock::{now_ns, Ticker};
 use crate::faults::{FailurePolicy, ProcessFaultInjector, ProcessRequest};
 use crate::participant::shell::{ShellOptions, READY_CYCLE};
@@ -261,21 +266,26 @@ impl Supervisor {
         let mut tick_seal = Sealer::default();
         let n = sc.cycles();
         let mut sensor_mark = 0u64;
+        // Ticks released ahead of the cycle being collected (lockstep only; 1 = none ahead).
+        let window = lockstep_window(sc, realtime);
         let publish = |k: u64,
-                       sink: &mut Sink,
+                       sink: &Sink,
                        tick_pub: &mut Publisher<Tick>,
                        seal: &mut Sealer|
-         -> anyhow::Result<(Tick, bus_types::TickSample)> {
+         -> anyhow::Result<Released> {
             let mut tick = Tick::step(k, period_ns);
             if realtime {
                 tick.release_time_ns = ticker.release_ns(k);
             }
             let edges = sink.schedule().fill_tick(&mut tick);
-            sink.fault_edges(k, edges);
             let mut s = seal.seal(ParticipantId::Supervisor, k, tick);
             tick_pub.send(&mut s)?;
             tick_pub.notify();
-            Ok((tick, s))
+            Ok(Released {
+                tick,
+                sample: s,
+                edges,
+            })
         };
         for w in [
             &driver_sub as &dyn WarmUp,
@@ -288,22 +298,72 @@ impl Supervisor {
         }
         tick_pub.warm_up();
         sink.start_clock();
-        let mut current = if abort.is_none() {
-            Some(publish(0, &mut sink, &mut tick_pub, &mut tick_seal)?)
-        } else {
-            None
-        };
+        let slot_of = |cycle: u64| (cycle % MAX_LOCKSTEP_WINDOW as u64) as usize;
+        // Released ticks and the timing records that arrived for them, by cycle.
+        let mut released: [Option<Released>; MAX_LOCKSTEP_WINDOW as usize] = Default::default();
+        let mut records: [[Option<(TimingRecord, u64)>; 3]; MAX_LOCKSTEP_WINDOW as usize] =
+            Default::default();
+        let mut published = 0u64;
         let mut k = 0u64;
         // Realtime: (first cycle, deadline) since which a participant sent no record.
         let mut silent_since: [Option<(u64, u64)>; 3] = [None; 3];
-        while let Some((tick, tick_sample)) = current.take() {
+        while abort.is_none() && k < n {
+            // ---- process faults due at this cycle, then release it (and, in a lockstep
+            // window, the ones after it) ------------------------------------------------------
+            if k > 0 && !injector.is_empty() {
+                let actions = injector.on_cycle(
+                    k,
+                    |p| index_of(p).and_then(|i| procs[i].as_ref().and_then(|r| r.pid())),
+                    crate::faults::send_signal,
+                );
+                for a in actions.iter() {
+                    if let ProcessRequest::Restart(p) = a.request {
+                        if let Some(i) = index_of(p) {
+                            if let Some(mut old) = procs[i].take() {
+                                old.kill();
+                            }
+                            bus.cleanup_dead_nodes();
+                            procs[i] = Some(launcher.launch(p, &shell_opts(i), &scen_file.0)?);
+                            if let Err(e) = wait_ready(
+                                &mut timing_sub,
+                                &timing_waker,
+                                &mut timing_mark,
+                                p,
+                                wait,
+                                connect_deadline_from_now(sc),
+                            ) {
+                                abort = Some(format!(
+                                    "{} could not be restarted in cycle {k}: {e}",
+                                    role_name(p)
+                                ));
+                            }
+                        }
+                    }
+                }
+                if abort.is_some() {
+                    break;
+                }
+            }
+            while published < n.min(k + window) {
+                released[slot_of(published)] =
+                    Some(publish(published, &sink, &mut tick_pub, &mut tick_seal)?);
+                published += 1;
+            }
+            let Some(Released {
+                tick,
+                sample: tick_sample,
+                edges,
+            }) = released[slot_of(k)].take()
+            else {
+                unreachable!("tick {k} was released above");
+            };
+            sink.fault_edges(k, edges);
             let excluded = excluded_by_faults(&tick, |p| injector.policy_for(p, k));
             let deadline = if realtime {
                 ticker.deadline_ns(k)
             } else {
                 now_ns().saturating_add(cycle_timeout_ns)
             };
-            let mut slots: [Option<(TimingRecord, u64)>; 3] = [None; 3];
             let mut died: Option<(usize, String)> = None;
             let check_deaths = !realtime || k.is_multiple_of(64);
             let out = wait_until(
@@ -314,16 +374,19 @@ impl Supervisor {
                     timing_sub.poll();
                     for a in timing_sub.since(timing_mark) {
                         let r = a.sample.payload;
-                        if r.cycle == k && a.sample.checksum_ok() {
+                        // Late records (of cycles already closed) are ignored: in realtime
+                        // they were deadline misses.
+                        if (k..published).contains(&r.cycle) && a.sample.checksum_ok() {
                             if let Some(i) = ParticipantId::try_from(r.participant)
                                 .ok()
                                 .and_then(index_of)
                             {
-                                slots[i] = Some((r, a.receive_time_ns));
+                                records[slot_of(r.cycle)][i] = Some((r, a.receive_time_ns));
                             }
                         }
                     }
                     timing_mark = timing_sub.arrivals();
+                    let slots = &records[slot_of(k)];
                     (0..3).all(|i| excluded[i] || slots[i].is_some())
                 },
                 || {
@@ -336,6 +399,7 @@ impl Supervisor {
                     died.is_none()
                 },
             );
+            let slots = std::mem::take(&mut records[slot_of(k)]);
             match out {
                 WaitOutcome::Ready => {}
                 WaitOutcome::Aborted => {
@@ -406,6 +470,15 @@ impl Supervisor {
             sensors_sub.poll();
             act_sub.poll();
             truth_sub.poll();
+            // Sensors are recorded as the ECU received them: nothing new (a lost frame) stays
+            // an empty sample, exactly as in the in-process mode. With ticks released ahead
+            // the plant may already have published later frames; a window is only used
+            // without communication faults, where cycle k's frame is the one stamped k.
+            let sensors = if window > 1 {
+                sensors_sub.find_cycle(k)
+            } else {
+                sensors_sub.newest_since(sensor_mark)
+            };
             // A driver, ECU or plant output that missed its deadline is recorded as the newest
             // earlier one: that is what its consumer used, and its stamp (actuators_cycle
             // column) shows the age. Recording zeros instead would invent a vehicle at rest.
@@ -416,9 +489,7 @@ impl Supervisor {
                         .find_cycle(k)
                         .or_else(|| driver_sub.newest_up_to(k)),
                 ),
-                // Sensors are recorded as the ECU received them: nothing new (a lost frame)
-                // stays an empty sample, exactly as in the in-process mode.
-                sensors: recv(sensors_sub.newest_since(sensor_mark)),
+                sensors: recv(sensors),
                 actuators: recv(act_sub.find_cycle(k).or_else(|| act_sub.newest_up_to(k))),
                 truth: recv(
                     truth_sub
@@ -451,45 +522,6 @@ impl Supervisor {
                 break;
             }
             k += 1;
-            if k >= n {
-                break;
-            }
-            // ---- process faults due at the next cycle, then release it --------------------
-            if !injector.is_empty() {
-                let actions = injector.on_cycle(
-                    k,
-                    |p| index_of(p).and_then(|i| procs[i].as_ref().and_then(|r| r.pid())),
-                    crate::faults::send_signal,
-                );
-                for a in actions.iter() {
-                    if let ProcessRequest::Restart(p) = a.request {
-                        if let Some(i) = index_of(p) {
-                            if let Some(mut old) = procs[i].take() {
-                                old.kill();
-                            }
-                            bus.cleanup_dead_nodes();
-                            procs[i] = Some(launcher.launch(p, &shell_opts(i), &scen_file.0)?);
-                            if let Err(e) = wait_ready(
-                                &mut timing_sub,
-                                &timing_waker,
-                                &mut timing_mark,
-                                p,
-                                wait,
-                                connect_deadline_from_now(sc),
-                            ) {
-                                abort = Some(format!(
-                                    "{} could not be restarted in cycle {k}: {e}",
-                                    role_name(p)
-                                ));
-                            }
-                        }
-                    }
-                }
-                if abort.is_some() {
-                    break;
-                }
-            }
-            current = Some(publish(k, &mut sink, &mut tick_pub, &mut tick_seal)?);
         }
 
         // ---- stop --------------------------------------------------------------------------
@@ -541,6 +573,30 @@ fn recv<T: bus_types::Payload>(
             receive_time_ns: a.receive_time_ns,
         },
         None => Received::default(),
+    }
+}
+
+/// A tick on the bus, kept until its cycle is collected.
+struct Released {
+    tick: Tick,
+    sample: bus_types::TickSample,
+    edges: crate::faults::FaultEdges,
+}
+
+/// How many ticks a run keeps on the bus at once. Realtime: 1 (the clock releases cycles).
+/// Lockstep: `timing.lockstep_window`, except with communication or process faults: a delayed,
+/// lost or babbled sample cannot be told apart by its stamp from one of a later cycle, and a
+/// process fault must act at an exact cycle boundary, so those runs keep one tick at a time.
+fn lockstep_window(sc: &Scenario, realtime: bool) -> u64 {
+    let faults_need_one = sc
+        .fault_schedule()
+        .faults()
+        .iter()
+        .any(|f| f.kind.is_communication() || f.kind.is_process());
+    if realtime || faults_need_one {
+        1
+    } else {
+        u64::from(sc.timing.lockstep_window.clamp(1, MAX_LOCKSTEP_WINDOW))
     }
 }
 

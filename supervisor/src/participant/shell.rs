@@ -150,6 +150,9 @@ impl<'a> Common<'a> {
             ..self.opts.wait
         };
         let last = self.last_tick_index;
+        // Lockstep takes every tick in order (the supervisor may release several ahead);
+        // realtime takes the newest and counts the ones it never saw as skipped.
+        let in_order = self.opts.mode != Mode::Realtime;
         let ticks = &mut self.ticks;
         let stop = self.stop;
         let parent = self.opts.parent_pid;
@@ -167,7 +170,11 @@ impl<'a> Common<'a> {
         if out != WaitOutcome::Ready {
             return None;
         }
-        let a = *self.ticks.newest()?;
+        let a = if in_order {
+            *self.ticks.since(last).next()?
+        } else {
+            *self.ticks.newest()?
+        };
         self.last_tick_index = a.index;
         let tick = a.sample.payload;
         if !a.sample.checksum_ok() || tick.command == TickCommand::Stop.code() {
@@ -318,10 +325,9 @@ pub fn run_plant<P: PlantModel>(
     let mut act_in = c.bus.subscriber::<ActuatorCommand>(Service::Actuators)?;
     let act_waker = c.bus.waker(Service::Actuators)?;
     let mut sensors_out = c.bus.publisher::<SensorFrame>(Service::Sensors, true)?;
-    // In lockstep the driver never waits for the truth (it is on the bus before the next tick),
-    // so no wake-up is sent; in realtime it may be late and the driver blocks on it.
-    let realtime = opts.mode == Mode::Realtime;
-    let mut truth_out = c.bus.publisher::<PlantTruth>(Service::Truth, realtime)?;
+    // The driver may wait for the truth in every mode: in realtime when the plant is late, in
+    // lockstep when the supervisor has released ticks ahead and the driver runs in front.
+    let mut truth_out = c.bus.publisher::<PlantTruth>(Service::Truth, true)?;
     let mut node = PlantNode::new(model);
     setup_rt(opts);
     c.ready()?;
@@ -485,10 +491,8 @@ pub fn run_driver<D: DriverModel>(
     let mut c = Common::new(ParticipantId::Driver, opts, stop, true)?;
     let mut truth_in = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
     let truth_waker = c.bus.waker(Service::Truth)?;
-    // As for the truth: only in realtime can the plant find the command late and block on it.
-    let mut cmd_out = c
-        .bus
-        .publisher::<DriverCommand>(Service::Driver, opts.mode == Mode::Realtime)?;
+    // As for the truth: the plant may find the command late and block on it.
+    let mut cmd_out = c.bus.publisher::<DriverCommand>(Service::Driver, true)?;
     let mut node = DriverNode::new(model);
     setup_rt(opts);
     c.ready()?;
