@@ -28,12 +28,12 @@ use crate::services::{RunPrefix, Service};
 use crate::{Payload, Sample};
 use core::sync::atomic::{fence, AtomicU32, Ordering};
 use iceoryx2::port::listener::Listener;
-use std::sync::Arc;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use std::sync::Arc;
 
 /// Samples a subscriber keeps (also the iceoryx2 subscriber buffer size). Large enough for a
 /// babbling producer's burst to leave the newest sample in place and for a consumer to find
@@ -121,10 +121,7 @@ impl WaitBoard {
             )
         };
         if base == libc::MAP_FAILED {
-            return Err(terr(
-                format!("map {path}"),
-                std::io::Error::last_os_error(),
-            ));
+            return Err(terr(format!("map {path}"), std::io::Error::last_os_error()));
         }
         Ok(Self {
             base: base.cast::<AtomicU32>(),
@@ -132,10 +129,7 @@ impl WaitBoard {
     }
 
     fn slot(&self, service: Service) -> &AtomicU32 {
-        let i = Service::ALL
-            .iter()
-            .position(|s| *s == service)
-            .unwrap_or(0);
+        let i = Service::ALL.iter().position(|s| *s == service).unwrap_or(0);
         // SAFETY: i < 6 slots of 4 bytes inside the 4 KiB page-aligned mapping, which lives
         // as long as `self`; AtomicU32 has the layout of u32.
         unsafe { &*self.base.add(i) }
@@ -684,5 +678,41 @@ mod tests {
         assert_eq!(out, WaitOutcome::Aborted);
         drop((w, a));
         remove_prefix_files(&p);
+    }
+
+    /// The wait board: a notify reaches a listener only while some waiter is counted as
+    /// blocked on that topic; the count lives in the run's shared memory, so it is seen
+    /// across nodes (here two nodes of one process, as two processes would see it).
+    #[test]
+    fn notify_wakes_only_counted_waiters() {
+        let p = prefix("wb");
+        let a = Bus::new(&p, "a").unwrap();
+        let b = Bus::new(&p, "b").unwrap();
+        let publ = a.publisher::<SensorFrame>(Service::Sensors, true).unwrap();
+        let waker = b.waker(Service::Sensors).unwrap();
+        let other = b.waker(Service::Actuators).unwrap();
+        waker.drain();
+        // Nobody blocked: no datagram, the listener times out.
+        publ.notify();
+        assert!(
+            !waker.wait_ns(2_000_000),
+            "a spinning receiver got a wake-up"
+        );
+        {
+            let _counted = waker.announce();
+            assert_eq!(a.board.blocked(Service::Sensors), 1);
+            // A waiter on another topic does not make this one's publisher notify.
+            assert_eq!(a.board.blocked(Service::Actuators), 0);
+            publ.notify();
+            assert!(
+                waker.wait_ns(1_000_000_000),
+                "a blocked receiver was not woken"
+            );
+        }
+        assert_eq!(a.board.blocked(Service::Sensors), 0);
+        let _ = other;
+        drop((publ, waker, a, b));
+        remove_prefix_files(&p);
+        assert!(!std::path::Path::new(&format!("/dev/shm/{}waiters", p.as_str())).exists());
     }
 }

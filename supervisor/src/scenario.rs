@@ -574,10 +574,23 @@ mod tests {
     fn timing_section_rejects_unknown_keys_and_bad_values() {
         let r: Result<TimingConfig, _> = toml::from_str("period_ms = 1");
         assert!(r.is_err());
-        let t: TimingConfig = toml::from_str("period_us = 5\npriority = 0").unwrap();
+        let t: TimingConfig =
+            toml::from_str("period_us = 5\npriority = 0\nlockstep_window = 0").unwrap();
         let mut errs = Vec::new();
         t.validate(&mut errs);
         let keys: Vec<_> = errs.iter().map(|e| e.key.as_str()).collect();
-        assert_eq!(keys, ["timing.period_us", "timing.priority"]);
+        assert_eq!(
+            keys,
+            [
+                "timing.period_us",
+                "timing.priority",
+                "timing.lockstep_window"
+            ]
+        );
+        // The window is bounded by what the subscribers' rings hold.
+        let t: TimingConfig = toml::from_str("lockstep_window = 5").unwrap();
+        let mut errs = Vec::new();
+        t.validate(&mut errs);
+        assert_eq!(errs.len(), 1, "{errs:?}");
     }
 }
