@@ -137,8 +137,13 @@ mod tests {
         // Byte-wise table implementation of the `crc` crate as the reference, over every
         // length the bus uses and the SIMD block boundaries around them.
         let reference = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
-        let bytes: Vec<u8> = (0..1200u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
-        for len in (0..=MAX_PAYLOAD_BYTES + 40).step_by(7).chain([15, 16, 17, 63, 64, 65, 488, 489]) {
+        let bytes: Vec<u8> = (0..1200u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
+        for len in (0..=MAX_PAYLOAD_BYTES + 40)
+            .step_by(7)
+            .chain([15, 16, 17, 63, 64, 65, 488, 489])
+        {
             let payload = &bytes[3..3 + len];
             let mut d = reference.digest();
             d.update(&0x5B03u32.to_le_bytes());
@@ -146,7 +151,11 @@ mod tests {
             d.update(&78u64.to_le_bytes());
             d.update(&2u32.to_le_bytes());
             d.update(payload);
-            assert_eq!(checksum(0x5B03, 77, 78, 2, payload), d.finalize(), "length {len}");
+            assert_eq!(
+                checksum(0x5B03, 77, 78, 2, payload),
+                d.finalize(),
+                "length {len}"
+            );
         }
     }
 
