@@ -16,7 +16,7 @@
 use crate::faults::{FaultKind, Topic};
 use crate::{FaultSlot, Payload, Sample, Tick};
 
-/// Longest delay a [`FaultKind::MessageDelay`] can impose [cycles] (ring-buffer length).
+/// Longest delay a [`FaultKind::MessageDelay`] can impose \[cycles\] (ring-buffer length).
 pub const MAX_DELAY_CYCLES: usize = 32;
 
 /// Most samples delivered in one cycle (the sample plus up to `MAX_DELIVERY - 1` babbled copies).

@@ -25,11 +25,18 @@ pub fn checksum(data_id: u32, cycle: u64, sequence: u64, source: u32, payload: &
     header[12..20].copy_from_slice(&sequence.to_le_bytes());
     header[20..24].copy_from_slice(&source.to_le_bytes());
     if payload.len() <= MAX_PAYLOAD_BYTES {
-        let mut buf = [0u8; HEADER_BYTES + MAX_PAYLOAD_BYTES];
+        // Uninitialised: zeroing 512 bytes eight times per cycle showed up in the profile.
+        let mut buf = [core::mem::MaybeUninit::<u8>::uninit(); HEADER_BYTES + MAX_PAYLOAD_BYTES];
         let n = HEADER_BYTES + payload.len();
-        buf[..HEADER_BYTES].copy_from_slice(&header);
-        buf[HEADER_BYTES..n].copy_from_slice(payload);
-        crc32_autosar(&buf[..n])
+        // SAFETY: both copies stay inside `buf` (n <= its length) and do not overlap their
+        // sources; the slice handed on covers exactly the n bytes just written.
+        let bytes = unsafe {
+            let dst = buf.as_mut_ptr().cast::<u8>();
+            core::ptr::copy_nonoverlapping(header.as_ptr(), dst, HEADER_BYTES);
+            core::ptr::copy_nonoverlapping(payload.as_ptr(), dst.add(HEADER_BYTES), payload.len());
+            core::slice::from_raw_parts(dst.cast_const(), n)
+        };
+        crc32_autosar(bytes)
     } else {
         let mut d = crc_fast::Digest::new(crc_fast::CrcAlgorithm::Crc32Autosar);
         d.update(&header);

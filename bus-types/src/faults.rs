@@ -50,7 +50,7 @@ bus_enum! {
         MotorOpenCircuit = 40,
         /// Motor shaft stuck at its onset angle.
         MotorStuck = 41,
-        /// Motor voltage clamped to +/- param0 [V].
+        /// Motor voltage clamped to +/- param0 \[V\].
         VoltageSaturation = 42,
         /// Motor torque clamped to +/- param0 [N m].
         TorqueLimit = 43,
@@ -59,7 +59,7 @@ bus_enum! {
         ProcessFreeze = 60,
         /// SIGKILL (optional restart per the scenario's policy).
         ProcessCrash = 61,
-        /// The participant burns CPU for param0 [ms] per cycle.
+        /// The participant burns CPU for param0 \[ms\] per cycle.
         DeadlineOverrun = 62,
         /// The driver process disappears (SIGKILL of the driver).
         DriverLoss = 63,

@@ -162,7 +162,7 @@ pub struct Stamp {
     pub cycle: u64,
     /// Per-publisher counter, +1 for every sample sent, wraps.
     pub sequence: u64,
-    /// CLOCK_MONOTONIC at publish [ns]; 0 in the in-process mode (no clock reads in step code).
+    /// CLOCK_MONOTONIC at publish \[ns\]; 0 in the in-process mode (no clock reads in step code).
     pub publish_time_ns: u64,
     /// [`ParticipantId`] code of the publisher.
     pub source: u32,
@@ -307,11 +307,11 @@ const _: () = assert!(core::mem::size_of::<FaultSlot>() == 48);
 pub struct Tick {
     /// Cycle number, 0-based.
     pub cycle: u64,
-    /// Simulated time at the start of the cycle, `cycle * period` [s].
+    /// Simulated time at the start of the cycle, `cycle * period` \[s\].
     pub time_s: f64,
-    /// Cycle period [ns].
+    /// Cycle period \[ns\].
     pub period_ns: u64,
-    /// Scheduled release time (CLOCK_MONOTONIC) [ns]; 0 in lockstep and in-process modes.
+    /// Scheduled release time (CLOCK_MONOTONIC) \[ns\]; 0 in lockstep and in-process modes.
     pub release_time_ns: u64,
     /// [`TickCommand`] code.
     pub command: u32,
@@ -334,7 +334,7 @@ impl Tick {
         }
     }
 
-    /// Cycle period [s].
+    /// Cycle period \[s\].
     pub fn period_s(&self) -> f64 {
         self.period_ns as f64 * 1e-9
     }
@@ -353,7 +353,7 @@ impl Tick {
 pub struct DriverCommand {
     /// Torque the driver applies to the steering wheel rim [N m], positive = left (CCW).
     pub driver_torque_nm: f64,
-    /// The steering-wheel angle the driver aims for [rad] (informative: angle profiles are
+    /// The steering-wheel angle the driver aims for \[rad\] (informative: angle profiles are
     /// turned into torque by the driver's arm model; 0 for pure torque profiles).
     pub steer_wheel_angle_target_rad: f64,
     /// Target speed for the plant's speed controller [m/s].
@@ -368,13 +368,13 @@ const _: () = assert!(core::mem::size_of::<DriverCommand>() == 24);
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("sbw::SensorFrame")]
 pub struct SensorFrame {
-    /// Steering-wheel angle [rad], positive = left.
+    /// Steering-wheel angle \[rad\], positive = left.
     pub steer_wheel_angle_rad: f64,
     /// Steering-wheel angular rate [rad/s].
     pub steer_wheel_rate_rad_s: f64,
     /// Column torque-sensor reading (torsion bar between wheel and SW motor) [N m].
     pub column_torque_nm: f64,
-    /// Road-wheel (front) steer angle [rad], positive = left.
+    /// Road-wheel (front) steer angle \[rad\], positive = left.
     pub road_wheel_angle_rad: f64,
     /// Road-wheel steer rate [rad/s].
     pub road_wheel_rate_rad_s: f64,
@@ -387,9 +387,9 @@ pub struct SensorFrame {
     /// Self-aligning torque about the kingpins, both front wheels, from the rack-force
     /// sensor [N m], positive = restoring for a left turn.
     pub aligning_torque_nm: f64,
-    /// Steering-wheel motor current [A].
+    /// Steering-wheel motor current \[A\].
     pub sw_motor_current_a: f64,
-    /// Front-wheel motor current [A].
+    /// Front-wheel motor current \[A\].
     pub fw_motor_current_a: f64,
     /// Bit i set = [`faults::SensorChannel`] code i is valid.
     pub valid_mask: u32,
@@ -404,17 +404,17 @@ const _: () = assert!(core::mem::size_of::<SensorFrame>() == 11 * 8 + 8);
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("sbw::ActuatorCommand")]
 pub struct ActuatorCommand {
-    /// Steering-wheel (feedback) motor voltage v_s [V].
+    /// Steering-wheel (feedback) motor voltage v_s \[V\].
     pub sw_motor_voltage_v: f64,
-    /// Front-wheel (steering) motor voltage v_w [V].
+    /// Front-wheel (steering) motor voltage v_w \[V\].
     pub fw_motor_voltage_v: f64,
     /// Reference yaw rate gamma_d [rad/s] (eq 63).
     pub yaw_rate_ref_rad_s: f64,
-    /// Steering-wheel reference angle from the feel model (eq 69) [rad].
+    /// Steering-wheel reference angle from the feel model (eq 69) \[rad\].
     pub steer_wheel_angle_ref_rad: f64,
-    /// Road-wheel angle command delta = delta_f + delta_c [rad].
+    /// Road-wheel angle command delta = delta_f + delta_c \[rad\].
     pub road_wheel_angle_ref_rad: f64,
-    /// AFS correction delta_c [rad].
+    /// AFS correction delta_c \[rad\].
     pub afs_correction_rad: f64,
     /// Estimated lateral velocity used by the AFS [m/s].
     pub lateral_velocity_est_m_s: f64,
@@ -435,13 +435,13 @@ const _: () = assert!(core::mem::size_of::<ActuatorCommand>() == 7 * 8 + 16);
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("sbw::PlantTruth")]
 pub struct PlantTruth {
-    /// Simulated time at the end of the step [s].
+    /// Simulated time at the end of the step \[s\].
     pub time_s: f64,
-    /// Global position of the CG [m] (x forward at t = 0, y left).
+    /// Global position of the CG \[m\] (x forward at t = 0, y left).
     pub x_m: f64,
-    /// Global position of the CG [m].
+    /// Global position of the CG \[m\].
     pub y_m: f64,
-    /// Heading [rad].
+    /// Heading \[rad\].
     pub psi_rad: f64,
     /// Body-frame longitudinal velocity [m/s].
     pub vx_m_s: f64,
@@ -451,15 +451,15 @@ pub struct PlantTruth {
     pub yaw_rate_rad_s: f64,
     /// Lateral acceleration at the CG [m/s^2].
     pub ay_m_s2: f64,
-    /// Roll angle [rad], positive = body rolls to the right (outward in a left turn).
+    /// Roll angle \[rad\], positive = body rolls to the right (outward in a left turn).
     pub roll_rad: f64,
     /// Driver torque applied [N m].
     pub driver_torque_nm: f64,
-    /// Steering-wheel angle [rad].
+    /// Steering-wheel angle \[rad\].
     pub steer_wheel_angle_rad: f64,
     /// Steering-wheel rate [rad/s].
     pub steer_wheel_rate_rad_s: f64,
-    /// Road-wheel steer angle [rad].
+    /// Road-wheel steer angle \[rad\].
     pub road_wheel_angle_rad: f64,
     /// Steering-wheel motor torque [N m] (at the motor shaft).
     pub sw_motor_torque_nm: f64,
@@ -467,9 +467,9 @@ pub struct PlantTruth {
     pub fw_motor_torque_nm: f64,
     /// Self-aligning torque about the kingpins, both wheels [N m].
     pub aligning_torque_nm: f64,
-    /// Steering-wheel motor voltage actually applied [V] (after actuator faults).
+    /// Steering-wheel motor voltage actually applied \[V\] (after actuator faults).
     pub sw_motor_voltage_v: f64,
-    /// Front-wheel motor voltage actually applied [V].
+    /// Front-wheel motor voltage actually applied \[V\].
     pub fw_motor_voltage_v: f64,
     /// [`PlantStatus`] code.
     pub status: u32,
@@ -495,14 +495,14 @@ bus_enum! {
 pub struct TimingRecord {
     /// Cycle that was completed.
     pub cycle: u64,
-    /// When the participant woke for this cycle (CLOCK_MONOTONIC) [ns].
+    /// When the participant woke for this cycle (CLOCK_MONOTONIC) \[ns\].
     pub wake_time_ns: u64,
-    /// Wake minus scheduled release [ns] (0 when the mode has no schedule).
+    /// Wake minus scheduled release \[ns\] (0 when the mode has no schedule).
     pub wake_latency_ns: u64,
-    /// Time from wake to output published [ns].
+    /// Time from wake to output published \[ns\].
     pub exec_ns: u64,
     /// For the plant: receipt of the ECU command for this cycle minus publish of the sensor
-    /// frame it answers [ns] (end-to-end latency); 0 for others or when unknown.
+    /// frame it answers \[ns\] (end-to-end latency); 0 for others or when unknown.
     pub e2e_latency_ns: u64,
     /// [`ParticipantId`] code.
     pub participant: u32,

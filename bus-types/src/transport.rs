@@ -58,7 +58,7 @@ fn terr(what: impl Into<String>, e: impl core::fmt::Debug) -> TransportError {
     }
 }
 
-/// CLOCK_MONOTONIC [ns].
+/// CLOCK_MONOTONIC \[ns\].
 #[inline]
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
@@ -313,7 +313,7 @@ pub struct Publisher<T: Payload> {
 
 impl<T: Payload> Publisher<T> {
     /// Sends `sample` after writing the publish time (not covered by the checksum) into it;
-    /// returns the publish time [ns]. Errors are reported as `Err` with the iceoryx2 text.
+    /// returns the publish time \[ns\]. Errors are reported as `Err` with the iceoryx2 text.
     pub fn send(&mut self, sample: &mut Sample<T>) -> Result<u64, TransportError> {
         let t = monotonic_ns();
         sample.stamp.publish_time_ns = t;
@@ -361,7 +361,7 @@ impl<T: Payload> Publisher<T> {
 pub struct Arrival<T: Payload> {
     /// The sample as it arrived.
     pub sample: Sample<T>,
-    /// CLOCK_MONOTONIC at receipt [ns].
+    /// CLOCK_MONOTONIC at receipt \[ns\].
     pub receive_time_ns: u64,
     /// Running arrival number at this subscriber (1 for the first sample).
     pub index: u64,
@@ -496,9 +496,9 @@ impl Waker {
 /// How [`wait_until`] waits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct WaitPolicy {
-    /// Spin (with `sched_yield`) this long before blocking [ns].
+    /// Spin (with `sched_yield`) this long before blocking \[ns\].
     pub spin_ns: u64,
-    /// Longest single block [ns]; the caller's `alive` check runs between blocks.
+    /// Longest single block \[ns\]; the caller's `alive` check runs between blocks.
     pub slice_ns: u64,
 }
 

@@ -6,7 +6,7 @@
 //! chosen kind does not use is an error (a misspelt or misplaced parameter must never be silently
 //! ignored), and so is a missing required key. Every error names its dotted key.
 //!
-//! Validation turns the table into a [`crate::Program`]: typed, SI-unit, ready to step.
+//! Validation turns the table into a `Program`: typed, SI-unit, ready to step.
 
 use std::path::{Path, PathBuf};
 
@@ -174,35 +174,35 @@ pub struct DriverConfig {
     pub speed_kmh: Option<f64>,
     /// Standard deviation of Gaussian torque noise added to the output [N m]; default 0.
     pub torque_noise_sigma_nm: Option<f64>,
-    /// Bandwidth of the torque noise (first-order low-pass) [Hz]; default 0 = white per cycle.
+    /// Bandwidth of the torque noise (first-order low-pass) \[Hz\]; default 0 = white per cycle.
     pub torque_noise_cutoff_hz: Option<f64>,
 
     // ---- time profiles
     /// Torque amplitude, step height or final value [N m] (signed, positive = left).
     pub amplitude_nm: Option<f64>,
-    /// Steering-wheel angle amplitude, step height or final value [deg] (signed, positive = left).
+    /// Steering-wheel angle amplitude, step height or final value \[deg\] (signed, positive = left).
     pub amplitude_deg: Option<f64>,
-    /// Time the profile begins [s]; default 0.
+    /// Time the profile begins \[s\]; default 0.
     pub start_s: Option<f64>,
-    /// Rise time of a step, or edge time of a pulse [s]; step default 0.1 s.
+    /// Rise time of a step, or edge time of a pulse \[s\]; step default 0.1 s.
     pub ramp_s: Option<f64>,
-    /// Hold time of a step at full value [s]; default: held to the end of the run.
+    /// Hold time of a step at full value \[s\]; default: held to the end of the run.
     pub hold_s: Option<f64>,
-    /// Fall time of a step back to zero [s]; default = `ramp_s`.
+    /// Fall time of a step back to zero \[s\]; default = `ramp_s`.
     pub release_s: Option<f64>,
     /// Torque ramp rate [N m/s] (signed).
     pub rate_nm_s: Option<f64>,
     /// Angle ramp rate [deg/s] (signed).
     pub rate_deg_s: Option<f64>,
-    /// Sine frequency [Hz] (sine-with-dwell default 0.7 Hz).
+    /// Sine frequency \[Hz\] (sine-with-dwell default 0.7 Hz).
     pub frequency_hz: Option<f64>,
     /// Number of sine periods, a multiple of 0.5 so the sine ends at zero; default: continuous.
     pub cycles: Option<f64>,
-    /// Duration of the torque lane change [s].
+    /// Duration of the torque lane change \[s\].
     pub period_s: Option<f64>,
     /// Shape of the torque lane change; default `sine`.
     pub shape: Option<LaneChangeShape>,
-    /// Dwell at the second peak of the sine with dwell [s]; default 0.5 s.
+    /// Dwell at the second peak of the sine with dwell \[s\]; default 0.5 s.
     pub dwell_s: Option<f64>,
     /// Table/CSV: torque or angle.
     pub quantity: Option<Quantity>,
@@ -216,24 +216,24 @@ pub struct DriverConfig {
     // ---- path following
     /// Path shape.
     pub path: Option<PathKind>,
-    /// Lateral offset of the (first) lane change, positive = left [m]; default 3.5 m.
+    /// Lateral offset of the (first) lane change, positive = left \[m\]; default 3.5 m.
     pub offset_m: Option<f64>,
-    /// Single lane change: length of the lateral transition [m]; default 60 m.
+    /// Single lane change: length of the lateral transition \[m\]; default 60 m.
     pub length_m: Option<f64>,
-    /// Global x where the path's first section begins [m]; default 20 m.
+    /// Global x where the path's first section begins \[m\]; default 20 m.
     pub start_x_m: Option<f64>,
-    /// Preview (look-ahead) time [s]; look-ahead distance = max(min_preview_m, preview_s * vx).
+    /// Preview (look-ahead) time \[s\]; look-ahead distance = max(min_preview_m, preview_s * vx).
     /// Default 0.3 s.
     pub preview_s: Option<f64>,
-    /// Minimum look-ahead distance [m]; default 5 m.
+    /// Minimum look-ahead distance \[m\]; default 5 m.
     pub min_preview_m: Option<f64>,
-    /// The driver's idea of the wheelbase [m]; default 2.662 m (paper Table 4).
+    /// The driver's idea of the wheelbase \[m\]; default 2.662 m (paper Table 4).
     pub wheelbase_m: Option<f64>,
-    /// The driver's idea of the CG-to-rear-axle distance [m]; default 1.4373 m (paper Table 4, unladen).
+    /// The driver's idea of the CG-to-rear-axle distance \[m\]; default 1.4373 m (paper Table 4, unladen).
     pub cg_to_rear_axle_m: Option<f64>,
     /// Steering-wheel to road-wheel ratio the driver assumes [-]; default 17.4 (paper OSR).
     pub steering_ratio: Option<f64>,
-    /// Largest steering-wheel angle the driver will command [deg]; default 360.
+    /// Largest steering-wheel angle the driver will command \[deg\]; default 360.
     pub max_steer_wheel_angle_deg: Option<f64>,
 
     // ---- driver arm (angle kinds and path-follow)

@@ -56,7 +56,7 @@ pub(crate) enum Source {
     HandsOff,
     /// Torque profile [N m].
     Torque(Profile),
-    /// Steering-wheel angle profile [rad].
+    /// Steering-wheel angle profile \[rad\].
     Angle(Profile),
     PathFollow(PathFollower),
 }

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 pub struct NoiseConfig {
     /// Output standard deviation [N m]; 0 = off.
     pub sigma_nm: f64,
-    /// First-order low-pass cutoff [Hz]; 0 = white (independent per cycle).
+    /// First-order low-pass cutoff \[Hz\]; 0 = white (independent per cycle).
     pub cutoff_hz: f64,
 }
 

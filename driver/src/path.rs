@@ -28,25 +28,25 @@ use bus_types::PlantTruth;
 pub enum PathGeometry {
     /// y = 0 before `start_x_m`, a smooth shift to `offset_m` over `length_m`, then `offset_m`.
     SingleLaneChange {
-        /// Where the shift begins [m].
+        /// Where the shift begins \[m\].
         start_x_m: f64,
-        /// Length of the shift [m].
+        /// Length of the shift \[m\].
         length_m: f64,
-        /// Lateral offset [m], positive = left.
+        /// Lateral offset \[m\], positive = left.
         offset_m: f64,
     },
     /// ISO 3888-1 course starting at `start_x_m`: 15 m entry lane (y = 0), 30 m gap, 25 m side
     /// lane (y = `offset_m`), 25 m gap, 15 + 15 m exit lane (y = 0). The two shifts are smooth
     /// transitions of 50 m and 41.7 m centred on the gaps (see [`PathGeometry::lateral_m`]).
     DoubleLaneChange {
-        /// Where the entry lane begins [m].
+        /// Where the entry lane begins \[m\].
         start_x_m: f64,
-        /// Offset of the side lane [m], positive = left.
+        /// Offset of the side lane \[m\], positive = left.
         offset_m: f64,
     },
 }
 
-/// ISO 3888-1 section lengths [m] (physics.md section 3).
+/// ISO 3888-1 section lengths \[m\] (physics.md section 3).
 pub const ISO_3888_1_SECTIONS_M: [f64; 6] = [15.0, 30.0, 25.0, 25.0, 15.0, 15.0];
 
 /// Quintic smoothstep on [0, 1], clamped outside.
@@ -56,7 +56,7 @@ fn smoothstep5(s: f64) -> f64 {
 }
 
 impl PathGeometry {
-    /// Lateral position of the centreline at global `x_m` [m].
+    /// Lateral position of the centreline at global `x_m` \[m\].
     pub fn lateral_m(&self, x_m: f64) -> f64 {
         match *self {
             PathGeometry::SingleLaneChange {
@@ -81,7 +81,7 @@ impl PathGeometry {
         }
     }
 
-    /// Global x where the path ends (the last section's end) [m].
+    /// Global x where the path ends (the last section's end) \[m\].
     pub fn end_x_m(&self) -> f64 {
         match *self {
             PathGeometry::SingleLaneChange {
@@ -99,17 +99,17 @@ impl PathGeometry {
 /// Pure-pursuit parameters (the driver's internal model of the car).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PurePursuit {
-    /// Look-ahead time [s].
+    /// Look-ahead time \[s\].
     pub preview_s: f64,
-    /// Minimum look-ahead distance [m].
+    /// Minimum look-ahead distance \[m\].
     pub min_preview_m: f64,
-    /// Wheelbase [m].
+    /// Wheelbase \[m\].
     pub wheelbase_m: f64,
-    /// CG to rear axle [m] (pure pursuit steers the rear axle).
+    /// CG to rear axle \[m\] (pure pursuit steers the rear axle).
     pub cg_to_rear_axle_m: f64,
     /// Steering-wheel angle per road-wheel angle [-].
     pub steering_ratio: f64,
-    /// Steering-wheel target limit [rad].
+    /// Steering-wheel target limit \[rad\].
     pub max_steer_wheel_angle_rad: f64,
 }
 
@@ -123,7 +123,7 @@ pub struct PathFollower {
 }
 
 impl PathFollower {
-    /// Steering-wheel angle target [rad] from the vehicle state, or `None` if the state is not
+    /// Steering-wheel angle target \[rad\] from the vehicle state, or `None` if the state is not
     /// finite.
     pub fn steer_wheel_target_rad(&self, truth: &PlantTruth) -> Option<f64> {
         let p = &self.pursuit;

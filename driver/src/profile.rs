@@ -1,4 +1,4 @@
-//! Open-loop time profiles: the value (driver torque [N m] or steering-wheel angle [rad]) a
+//! Open-loop time profiles: the value (driver torque [N m] or steering-wheel angle \[rad\]) a
 //! scripted driver prescribes at time t.
 //!
 //! Each shape is a closed-form function of t, so a profile is exact at any sample time and the
@@ -13,20 +13,20 @@ pub enum Profile {
     Step {
         /// Step height.
         amplitude: f64,
-        /// Start of the rise [s].
+        /// Start of the rise \[s\].
         start_s: f64,
-        /// Rise time [s] (0 = ideal step).
+        /// Rise time \[s\] (0 = ideal step).
         ramp_s: f64,
-        /// Hold time at full value [s].
+        /// Hold time at full value \[s\].
         hold_s: f64,
-        /// Fall time [s].
+        /// Fall time \[s\].
         release_s: f64,
     },
     /// 0 until `start_s`, then `rate * (t - start_s)`, saturated at `limit` if given.
     Ramp {
         /// Slope [unit/s], signed.
         rate: f64,
-        /// Start of the ramp [s].
+        /// Start of the ramp \[s\].
         start_s: f64,
         /// Final value (same sign as `rate`).
         limit: Option<f64>,
@@ -35,22 +35,22 @@ pub enum Profile {
     Sine {
         /// Peak value.
         amplitude: f64,
-        /// Frequency [Hz].
+        /// Frequency \[Hz\].
         frequency_hz: f64,
-        /// Start [s].
+        /// Start \[s\].
         start_s: f64,
-        /// End [s] (start + whole or half periods, or infinite).
+        /// End \[s\] (start + whole or half periods, or infinite).
         end_s: f64,
     },
     /// Two trapezoidal pulses of half a period each: `+amplitude`, then `-amplitude`.
     PulsePair {
         /// Plateau value of the first pulse.
         amplitude: f64,
-        /// Start [s].
+        /// Start \[s\].
         start_s: f64,
-        /// Duration of both pulses [s].
+        /// Duration of both pulses \[s\].
         period_s: f64,
-        /// Edge time of each pulse [s].
+        /// Edge time of each pulse \[s\].
         ramp_s: f64,
     },
     /// FMVSS 126 sine with dwell: a sine of `frequency_hz` up to its second peak (3/4 period),
@@ -58,11 +58,11 @@ pub enum Profile {
     SineWithDwell {
         /// First peak value (the second peak is `-amplitude`).
         amplitude: f64,
-        /// Sine frequency [Hz] (0.7 Hz in FMVSS 126).
+        /// Sine frequency \[Hz\] (0.7 Hz in FMVSS 126).
         frequency_hz: f64,
-        /// Dwell [s] (0.5 s in FMVSS 126).
+        /// Dwell \[s\] (0.5 s in FMVSS 126).
         dwell_s: f64,
-        /// Beginning of steer [s].
+        /// Beginning of steer \[s\].
         start_s: f64,
     },
     /// Piecewise-linear table.

@@ -87,8 +87,8 @@ fn smooth(s: f64) -> f64 {
     6.0 * s.powi(5) - 15.0 * s.powi(4) + 10.0 * s.powi(3)
 }
 
-/// Runs the closed loop; returns (max |lateral error| [m], final |lateral error| [m],
-/// max |SW angle| [rad]) with the error taken against `reference(x)`.
+/// Runs the closed loop; returns (max |lateral error| \[m\], final |lateral error| \[m\],
+/// max |SW angle| \[rad\]) with the error taken against `reference(x)`.
 fn run(
     cfg: &DriverConfig,
     v: f64,

@@ -44,18 +44,18 @@ pub struct AfsInput {
     pub lateral_velocity_m_s: f64,
     /// Longitudinal speed [m/s].
     pub speed_m_s: f64,
-    /// Driver's road-wheel angle delta_f = SW / OSR [rad].
+    /// Driver's road-wheel angle delta_f = SW / OSR \[rad\].
     pub driver_angle_rad: f64,
-    /// Road-wheel angle limit [rad].
+    /// Road-wheel angle limit \[rad\].
     pub angle_limit_rad: f64,
 }
 
 /// Output of one AFS evaluation.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct AfsOutput {
-    /// Total road-wheel command delta = delta_f + delta_c [rad] (limited).
+    /// Total road-wheel command delta = delta_f + delta_c \[rad\] (limited).
     pub road_wheel_angle_rad: f64,
-    /// Correction delta_c [rad] (limited).
+    /// Correction delta_c \[rad\] (limited).
     pub correction_rad: f64,
     /// Sliding variable S = gamma - gamma_d [rad/s].
     pub surface_rad_s: f64,

@@ -83,13 +83,13 @@ pub fn parse_mode(s: &str) -> Option<EcuMode> {
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct VehicleCalibration {
-    /// Vehicle mass m [kg]. Table 4 unladen: 1300.
+    /// Vehicle mass m \[kg\]. Table 4 unladen: 1300.
     pub mass_kg: f64,
     /// Yaw moment of inertia I_zz [kg m^2]. Table 4 unladen: 1808.8.
     pub yaw_inertia_kg_m2: f64,
-    /// CG to front axle l_f [m]. Table 4 unladen: 1.2247.
+    /// CG to front axle l_f \[m\]. Table 4 unladen: 1.2247.
     pub cg_to_front_axle_m: f64,
-    /// CG to rear axle l_r [m]. Table 4 unladen: 1.4373.
+    /// CG to rear axle l_r \[m\]. Table 4 unladen: 1.4373.
     pub cg_to_rear_axle_m: f64,
     /// Front axle cornering stiffness C_f (both tyres) [N/rad]. Table 5: 165000.
     pub front_cornering_stiffness_n_rad: f64,
@@ -103,7 +103,7 @@ pub struct VehicleCalibration {
     pub friction_bound_factor: f64,
     /// Gravitational acceleration g [m/s^2]. Table 5: 9.81.
     pub gravity_m_s2: f64,
-    /// Pneumatic + mechanical trail t_p + t_m [m] of eq 71, for the aligning-torque estimate
+    /// Pneumatic + mechanical trail t_p + t_m \[m\] of eq 71, for the aligning-torque estimate
     /// used when the rack-force sensor is lost. physics.md S7: 0.025 + 0.02.
     pub total_trail_m: f64,
 }
@@ -164,11 +164,11 @@ pub struct ReferenceConfig {
     pub wheel_inertia_kg_m2: f64,
     /// Steering-wheel viscous damping B_sw [N m s/rad]. Table 6: 0.225.
     pub wheel_damping_nm_s_rad: f64,
-    /// Low-pass time constant of the SW acceleration used in that reconstruction [s].
+    /// Low-pass time constant of the SW acceleration used in that reconstruction \[s\].
     pub accel_filter_tau_s: f64,
-    /// Steering-wheel angle lock of the feel model [rad]: road-wheel lock 35 deg x OSR = 10.6.
+    /// Steering-wheel angle lock of the feel model \[rad\]: road-wheel lock 35 deg x OSR = 10.6.
     pub angle_limit_rad: f64,
-    /// Time constant of the low-pass on the SW-rate sensor when `steer_source = "measured"` [s].
+    /// Time constant of the low-pass on the SW-rate sensor when `steer_source = "measured"` \[s\].
     /// physics.md A2: about 20 ms.
     pub rate_filter_tau_s: f64,
 }
@@ -214,7 +214,7 @@ pub struct AfsConfig {
     pub beta_1_rad_s2: f64,
     /// Boundary-layer thickness phi_1 [rad/s] (eq 62). physics.md A2: 0.01-0.02.
     pub phi_1_rad_s: f64,
-    /// Authority limit on the correction |delta_c| [rad] (road wheel).
+    /// Authority limit on the correction |delta_c| \[rad\] (road wheel).
     pub max_correction_rad: f64,
     /// Below this speed the AFS is off; it fades in linearly up to twice this speed [m/s]
     /// (the bicycle model is singular at V_x = 0).
@@ -250,7 +250,7 @@ pub struct ObserverConfig {
     pub min_speed_m_s: f64,
     /// Yaw-rate cross-check threshold |gamma_m - gamma_model| [rad/s] (see `observer`).
     pub yaw_mismatch_rad_s: f64,
-    /// Consecutive cycles over the threshold before the yaw rate is judged implausible [cycles].
+    /// Consecutive cycles over the threshold before the yaw rate is judged implausible \[cycles\].
     pub yaw_mismatch_cycles: u32,
 }
 
@@ -276,9 +276,9 @@ pub struct SwPidConfig {
     pub ki_v_rad_s: f64,
     /// Derivative gain K_d [V s/rad]. physics.md 5.1: 1.
     pub kd_v_s_rad: f64,
-    /// Derivative filter corner [Hz]. physics.md 5.1: 200.
+    /// Derivative filter corner \[Hz\]. physics.md 5.1: 200.
     pub derivative_filter_hz: f64,
-    /// Voltage clamp [V]. physics.md S6: +/-12.
+    /// Voltage clamp \[V\]. physics.md S6: +/-12.
     pub voltage_limit_v: f64,
     /// Torque feedforward [V/(N m)]: the voltage that makes the motor hold one N m at the column
     /// at standstill, R_sa G / K_sb = 0.1685 x 0.49 / 0.045 = 1.835 (Table 6). The feel model's
@@ -319,7 +319,7 @@ pub struct FrontWheelConfig {
     pub motor_efficiency: f64,
     /// Motor torque / back-EMF constant K_wb [N m/A]. Table 6: 0.65.
     pub motor_constant_nm_a: f64,
-    /// Armature resistance R_wa [ohm]. Table 6: 0.21.
+    /// Armature resistance R_wa \[ohm\]. Table 6: 0.21.
     pub armature_resistance_ohm: f64,
     /// Estimated kingpin friction amplitude T_f0 [N m] in T_f = T_f0 tanh(rate/scale)
     /// (physics.md F10). 0: left to the robustness term; align with the plant's value.
@@ -338,12 +338,12 @@ pub struct FrontWheelConfig {
     /// Boundary-layer thickness phi_2 [rad/s] (eq 85). F9 suggests 0.02-0.05; 0.1 chosen: same
     /// tracking error on the 6-state bond-graph plant, a third of the voltage activity.
     pub phi_2_rad_s: f64,
-    /// Voltage clamp [V]. physics.md S6: +/-42.
+    /// Voltage clamp \[V\]. physics.md S6: +/-42.
     pub voltage_limit_v: f64,
     /// Motor torque limit, enforced as a current limit through the voltage window
     /// E +/- R_wa I_max [N m]. Paper section 6: 15 N m max. 0 disables it.
     pub motor_torque_limit_nm: f64,
-    /// Road-wheel angle limit of the command [rad]. physics.md A2: 35 deg = 0.61.
+    /// Road-wheel angle limit of the command \[rad\]. physics.md A2: 35 deg = 0.61.
     pub angle_limit_rad: f64,
     /// Road-wheel rate limit of the command [rad/s]; the motor's 500 rpm gives 3.0 at r_s = 17.4.
     pub rate_limit_rad_s: f64,
@@ -351,7 +351,7 @@ pub struct FrontWheelConfig {
     /// delta_wd, its rate and acceleration for the SMC [rad/s].
     pub command_filter_omega_rad_s: f64,
     /// Low-pass time constant of the fallback derivative of the road-wheel angle, used when the
-    /// road-wheel rate sensor is invalid [s].
+    /// road-wheel rate sensor is invalid \[s\].
     pub rate_fallback_tau_s: f64,
 }
 
@@ -385,11 +385,11 @@ impl Default for FrontWheelConfig {
 #[derive(Debug, Clone, Default, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct OpenLoopConfig {
-    /// Steering-wheel motor voltage from `start_s` on [V].
+    /// Steering-wheel motor voltage from `start_s` on \[V\].
     pub sw_motor_voltage_v: f64,
-    /// Front-wheel motor voltage from `start_s` on [V].
+    /// Front-wheel motor voltage from `start_s` on \[V\].
     pub fw_motor_voltage_v: f64,
-    /// Time from which the voltages are applied (0 V before) [s].
+    /// Time from which the voltages are applied (0 V before) \[s\].
     pub start_s: f64,
 }
 
@@ -418,13 +418,13 @@ const fn lim(max_abs: f64, max_rate_per_s: f64, jump_margin: f64) -> ChannelLimi
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct MonitorConfig {
-    /// Steering-wheel angle [rad]: lock 10.6 rad, hand speed 30 rad/s.
+    /// Steering-wheel angle \[rad\]: lock 10.6 rad, hand speed 30 rad/s.
     pub steer_wheel_angle: ChannelLimits,
     /// Steering-wheel rate [rad/s].
     pub steer_wheel_rate: ChannelLimits,
     /// Column torque [N m].
     pub column_torque: ChannelLimits,
-    /// Road-wheel angle [rad]: lock 0.61 rad, motor-limited rate 3 rad/s.
+    /// Road-wheel angle \[rad\]: lock 0.61 rad, motor-limited rate 3 rad/s.
     pub road_wheel_angle: ChannelLimits,
     /// Road-wheel rate [rad/s].
     pub road_wheel_rate: ChannelLimits,
@@ -436,9 +436,9 @@ pub struct MonitorConfig {
     pub speed: ChannelLimits,
     /// Aligning torque, both wheels [N m].
     pub aligning_torque: ChannelLimits,
-    /// Steering-wheel motor current [A].
+    /// Steering-wheel motor current \[A\].
     pub sw_motor_current: ChannelLimits,
-    /// Front-wheel motor current [A].
+    /// Front-wheel motor current \[A\].
     pub fw_motor_current: ChannelLimits,
 }
 
@@ -483,18 +483,18 @@ impl MonitorConfig {
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct StateConfig {
-    /// Consecutive cycles without a usable frame before SafeState [cycles].
+    /// Consecutive cycles without a usable frame before SafeState \[cycles\].
     pub frame_loss_cycles: u32,
-    /// Consecutive usable frames with the road-wheel angle bad before SafeState [cycles].
+    /// Consecutive usable frames with the road-wheel angle bad before SafeState \[cycles\].
     pub road_wheel_loss_cycles: u32,
-    /// Consecutive usable frames with the SW angle bad before HoldAndRamp [cycles].
+    /// Consecutive usable frames with the SW angle bad before HoldAndRamp \[cycles\].
     pub steer_wheel_loss_cycles: u32,
     /// Consecutive usable frames with yaw rate, lateral acceleration or speed bad before
-    /// DegradedNoAfs [cycles].
+    /// DegradedNoAfs \[cycles\].
     pub yaw_loss_cycles: u32,
-    /// Consecutive clean cycles before returning to a less degraded state [cycles].
+    /// Consecutive clean cycles before returning to a less degraded state \[cycles\].
     pub recovery_cycles: u32,
-    /// HoldAndRamp: cycles the last road-wheel command is held before the ramp starts [cycles].
+    /// HoldAndRamp: cycles the last road-wheel command is held before the ramp starts \[cycles\].
     pub hold_cycles: u32,
     /// HoldAndRamp: ramp rate of the road-wheel command towards its fallback target [rad/s].
     pub ramp_rate_rad_s: f64,

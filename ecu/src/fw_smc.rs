@@ -43,13 +43,13 @@ pub struct FrontWheelSmc {
 /// Inputs of one SMC step.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct FwSmcInput {
-    /// Measured road-wheel angle [rad].
+    /// Measured road-wheel angle \[rad\].
     pub angle_rad: f64,
     /// Measured (or estimated) road-wheel rate [rad/s].
     pub rate_rad_s: f64,
     /// Measured aligning torque, both wheels [N m].
     pub aligning_torque_nm: f64,
-    /// Desired angle delta_d [rad].
+    /// Desired angle delta_d \[rad\].
     pub ref_angle_rad: f64,
     /// Desired rate [rad/s].
     pub ref_rate_rad_s: f64,
@@ -60,9 +60,9 @@ pub struct FwSmcInput {
 /// Output of one SMC step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FwSmcOutput {
-    /// Motor voltage v_w after the limits [V].
+    /// Motor voltage v_w after the limits \[V\].
     pub voltage_v: f64,
-    /// The law's voltage before the limits [V].
+    /// The law's voltage before the limits \[V\].
     pub unlimited_v: f64,
     /// Sliding variable S [rad/s].
     pub surface_rad_s: f64,
@@ -203,7 +203,7 @@ impl CommandFilter {
         self.accel_rad_s2 = 0.0;
     }
 
-    /// Current desired angle [rad].
+    /// Current desired angle \[rad\].
     pub fn angle_rad(&self) -> f64 {
         self.angle_rad
     }

@@ -63,7 +63,7 @@ pub struct ConfigError {
     pub reason: String,
 }
 
-/// Period assumed if a tick carries none [s].
+/// Period assumed if a tick carries none \[s\].
 const FALLBACK_PERIOD_S: f64 = 1e-3;
 
 /// The ECU.

@@ -60,7 +60,7 @@ impl YawReference {
         self.understeer_rad_s2_m
     }
 
-    /// gamma_d and its derivative from the driver's road-wheel angle delta_f [rad], its rate
+    /// gamma_d and its derivative from the driver's road-wheel angle delta_f \[rad\], its rate
     /// [rad/s] and the speed [m/s] (speed assumed constant over a step, as eq 24 does).
     pub fn evaluate(&self, delta_f_rad: f64, delta_f_rate_rad_s: f64, speed_m_s: f64) -> YawRef {
         let v = speed_m_s.abs();
@@ -147,7 +147,7 @@ impl SteerFeelModel {
     }
 
     /// Advances one period with the driver torque and aligning torque held over it; returns
-    /// (delta_sd [rad], its rate [rad/s]).
+    /// (delta_sd \[rad\], its rate [rad/s]).
     pub fn step(&mut self, driver_torque_nm: f64, aligning_torque_nm: f64) -> (f64, f64) {
         let u =
             self.torsion_bar_ratio * driver_torque_nm - self.aligning_scale * aligning_torque_nm;
@@ -191,7 +191,7 @@ impl SteerFeelModel {
             + self.aligning_scale * aligning_torque_nm
     }
 
-    /// delta_sd [rad].
+    /// delta_sd \[rad\].
     pub fn angle_rad(&self) -> f64 {
         self.angle_rad
     }

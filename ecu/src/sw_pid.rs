@@ -32,9 +32,9 @@ pub struct SteerWheelPid {
 /// One PID step's result.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PidOutput {
-    /// Motor voltage v_s after the clamp [V].
+    /// Motor voltage v_s after the clamp \[V\].
     pub voltage_v: f64,
-    /// Unclamped output in positive-plant coordinates [V].
+    /// Unclamped output in positive-plant coordinates \[V\].
     pub unclamped_v: f64,
     /// True if the clamp was active.
     pub saturated: bool,
@@ -57,7 +57,7 @@ impl SteerWheelPid {
         }
     }
 
-    /// One step of `dt_s` with reference and measured angle [rad] and a feedforward column
+    /// One step of `dt_s` with reference and measured angle \[rad\] and a feedforward column
     /// torque the motor must hold [N m] (0 for a pure PID).
     pub fn step(
         &mut self,
@@ -105,7 +105,7 @@ impl SteerWheelPid {
         self.prev_error = None;
     }
 
-    /// Integrator state [V].
+    /// Integrator state \[V\].
     pub fn integral_v(&self) -> f64 {
         self.integral_v
     }

@@ -96,7 +96,7 @@ pub struct LowPass {
 }
 
 impl LowPass {
-    /// A filter with time constant `tau_s` [s] (0 = pass-through).
+    /// A filter with time constant `tau_s` \[s\] (0 = pass-through).
     pub fn new(tau_s: f64) -> Self {
         Self {
             tau_s: tau_s.max(0.0),

@@ -105,13 +105,13 @@ fn sw_pid_gives_the_feel_of_the_reference_model() {
 
 /// Result of a front-wheel run.
 struct FwRun {
-    /// Time for |S| to first reach phi_2 from S0 = -lambda_2 * 0.03 [s].
+    /// Time for |S| to first reach phi_2 from S0 = -lambda_2 * 0.03 \[s\].
     reach_s: f64,
     /// Max |S| / phi_2 during the first 0.44 s after reaching (tie-rod ringing).
     s_ratio_settling: f64,
     /// Max |S| / phi_2 while tracking the smooth command (t >= 0.5 s).
     s_ratio_tracking: f64,
-    /// Max angle error while tracking [rad].
+    /// Max angle error while tracking \[rad\].
     err_tracking: f64,
     vmax: f64,
     torque_max: f64,

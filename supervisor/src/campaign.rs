@@ -72,9 +72,9 @@ pub struct FaultFamily {
     /// Target(s).
     #[serde(default = "empty_target")]
     pub target: OneOrMany<String>,
-    /// Onset time(s) [s].
+    /// Onset time(s) \[s\].
     pub start_s: OneOrMany<f64>,
-    /// Duration(s) [s]; absent = permanent.
+    /// Duration(s) \[s\]; absent = permanent.
     #[serde(default)]
     pub duration_s: Option<OneOrMany<f64>>,
     /// Named fault parameters (`value`, `gain`, `sigma`, `cycles`, ...), each one or many values.
@@ -114,13 +114,13 @@ pub struct Matrix {
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PassCriteria {
-    /// Largest allowed peak lateral deviation from the reference run [m].
+    /// Largest allowed peak lateral deviation from the reference run \[m\].
     #[serde(default)]
     pub max_lateral_deviation_m: Option<f64>,
     /// Largest allowed peak yaw-rate error vs the reference run [rad/s].
     #[serde(default)]
     pub max_yaw_rate_error_rad_s: Option<f64>,
-    /// Default detection limit for families that give none [cycles].
+    /// Default detection limit for families that give none \[cycles\].
     #[serde(default)]
     pub detect_within_cycles: Option<u64>,
     /// Whether a run the engine or the scenario's criteria aborted fails the variant
@@ -180,7 +180,7 @@ pub struct Variant {
     pub family: Option<usize>,
     /// `id` of the reference run to compare with.
     pub reference: Option<usize>,
-    /// Detection limit [cycles] for the pass verdict.
+    /// Detection limit \[cycles\] for the pass verdict.
     pub detect_within_cycles: Option<u64>,
 }
 
@@ -520,9 +520,9 @@ pub struct ResultRow {
     pub kind: String,
     /// Fault target.
     pub target: String,
-    /// Onset [s].
+    /// Onset \[s\].
     pub start_s: Option<f64>,
-    /// Fault duration [s] (empty = permanent).
+    /// Fault duration \[s\] (empty = permanent).
     pub fault_duration_s: Option<f64>,
     /// The fault's parameters, `name=value` separated by `;`.
     pub params: String,
@@ -538,27 +538,27 @@ pub struct ResultRow {
     pub pass: bool,
     /// Why it failed.
     pub fail_reason: String,
-    /// Detection time [s].
+    /// Detection time \[s\].
     pub detected_s: Option<f64>,
-    /// Detection latency [cycles].
+    /// Detection latency \[cycles\].
     pub detection_latency_cycles: Option<u64>,
     /// Degraded mode entered or policy taken.
     pub reaction: String,
-    /// Onset to degraded/safe state [s].
+    /// Onset to degraded/safe state \[s\].
     pub time_to_safe_s: Option<f64>,
-    /// Fault end to recovered [s].
+    /// Fault end to recovered \[s\].
     pub recovery_s: Option<f64>,
     /// Peak yaw-rate error vs reference [rad/s].
     pub peak_yaw_rate_error_rad_s: Option<f64>,
-    /// Peak lateral deviation from the reference path [m].
+    /// Peak lateral deviation from the reference path \[m\].
     pub peak_lateral_deviation_m: Option<f64>,
-    /// Peak steering-wheel angle error vs reference [rad].
+    /// Peak steering-wheel angle error vs reference \[rad\].
     pub peak_steer_wheel_angle_error_rad: Option<f64>,
-    /// Peak road-wheel angle error vs reference [rad].
+    /// Peak road-wheel angle error vs reference \[rad\].
     pub peak_road_wheel_angle_error_rad: Option<f64>,
-    /// Simulated duration of the run [s].
+    /// Simulated duration of the run \[s\].
     pub duration_s: f64,
-    /// Wall-clock time of the run [s].
+    /// Wall-clock time of the run \[s\].
     pub wall_s: f64,
 }
 
@@ -569,9 +569,9 @@ pub struct CampaignOutcome {
     pub out_dir: PathBuf,
     /// One row per run.
     pub rows: Vec<ResultRow>,
-    /// Wall time of the whole campaign [s].
+    /// Wall time of the whole campaign \[s\].
     pub wall_s: f64,
-    /// Simulated time of all runs [s].
+    /// Simulated time of all runs \[s\].
     pub simulated_s: f64,
 }
 

@@ -33,16 +33,16 @@ pub fn sleep_until_ns(t_ns: u64) {
 pub struct Ticker {
     /// Release of cycle 0 [ns, CLOCK_MONOTONIC].
     pub t0_ns: u64,
-    /// Period [ns].
+    /// Period \[ns\].
     pub period_ns: u64,
 }
 
 /// What one [`Ticker::wait`] observed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Wake {
-    /// Actual wake time [ns].
+    /// Actual wake time \[ns\].
     pub wake_ns: u64,
-    /// Wake minus scheduled release [ns].
+    /// Wake minus scheduled release \[ns\].
     pub latency_ns: u64,
 }
 

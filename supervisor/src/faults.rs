@@ -37,42 +37,42 @@ pub struct FaultReport {
     pub kind: String,
     /// Target name (kebab-case).
     pub target: String,
-    /// Onset [s].
+    /// Onset \[s\].
     pub start_s: f64,
-    /// End [s]; None for permanent faults.
+    /// End \[s\]; None for permanent faults.
     pub end_s: Option<f64>,
     /// False when a probability decided that the fault did not happen in this run.
     pub occurred: bool,
     /// Cycles in which the fault was active.
     pub active_cycles: u64,
     /// First time the ECU's state or monitoring (or, for process faults, the supervisor)
-    /// reported it [s]; None if never.
+    /// reported it \[s\]; None if never.
     pub detected_s: Option<f64>,
-    /// Detection time minus onset [cycles].
+    /// Detection time minus onset \[cycles\].
     pub detection_latency_cycles: Option<u64>,
     /// Who detected it: `ecu-monitor`, `ecu-state` or `supervisor`.
     pub detected_by: Option<String>,
     /// Degraded mode entered (EcuState name, kebab-case), the policy taken for a process
     /// fault (`abort`, `restart`), or `none`.
     pub reaction: String,
-    /// Onset to the first cycle in the degraded/safe state [s].
+    /// Onset to the first cycle in the degraded/safe state \[s\].
     pub time_to_safe_s: Option<f64>,
-    /// Fault end to the first cycle back in the pre-fault state with no monitor findings [s].
+    /// Fault end to the first cycle back in the pre-fault state with no monitor findings \[s\].
     pub recovery_s: Option<f64>,
     /// Peak |yaw rate - reference run's yaw rate| after onset [rad/s].
     pub peak_yaw_rate_error_rad_s: Option<f64>,
-    /// Peak lateral distance from the reference run's path after onset [m].
+    /// Peak lateral distance from the reference run's path after onset \[m\].
     pub peak_lateral_deviation_m: Option<f64>,
-    /// Peak |steering-wheel angle - reference| after onset [rad].
+    /// Peak |steering-wheel angle - reference| after onset \[rad\].
     pub peak_steer_wheel_angle_error_rad: Option<f64>,
-    /// Peak |road-wheel angle - reference| after onset [rad].
+    /// Peak |road-wheel angle - reference| after onset \[rad\].
     pub peak_road_wheel_angle_error_rad: Option<f64>,
 }
 
 /// Most faults one scenario may list (the onset/clear edges of a cycle are a `u64` bit set).
 pub const MAX_SCHEDULED_FAULTS: usize = 64;
 
-/// Longest message delay a communication fault can impose [cycles]; the ring buffer of
+/// Longest message delay a communication fault can impose \[cycles\]; the ring buffer of
 /// [`bus_types::comm_faults::CommFaultLayer`] has this many slots.
 pub const MAX_DELAY_CYCLES: u64 = bus_types::comm_faults::MAX_DELAY_CYCLES as u64;
 
@@ -115,10 +115,10 @@ pub struct FaultSpec {
     /// motor (`"fw-motor"`) or a participant (`"ecu"`), depending on the kind.
     #[serde(default)]
     pub target: String,
-    /// Onset [s]; rounded to the nearest cycle.
+    /// Onset \[s\]; rounded to the nearest cycle.
     #[serde(default)]
     pub start_s: f64,
-    /// Duration [s]; absent = permanent (until the end of the run).
+    /// Duration \[s\]; absent = permanent (until the end of the run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub duration_s: Option<f64>,
     /// Raw first parameter (see [`FaultSlot::param0`]).
@@ -142,10 +142,10 @@ pub struct FaultSpec {
     /// Quantisation step [channel unit].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub step: Option<f64>,
-    /// Spike repetition period [cycles]; 0 = a single spike.
+    /// Spike repetition period \[cycles\]; 0 = a single spike.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub period_cycles: Option<f64>,
-    /// Message delay [cycles].
+    /// Message delay \[cycles\].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycles: Option<f64>,
     /// Signed offset added to the sequence counter.
@@ -157,10 +157,10 @@ pub struct FaultSpec {
     /// Extra copies per cycle of a babbling producer.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub copies: Option<f64>,
-    /// Saturation limit: [V] for voltage-saturation, [N m] for torque-limit.
+    /// Saturation limit: \[V\] for voltage-saturation, [N m] for torque-limit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub limit: Option<f64>,
-    /// CPU time burnt per cycle by a deadline overrun [ms].
+    /// CPU time burnt per cycle by a deadline overrun \[ms\].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub burn_ms: Option<f64>,
     /// Probability in [0, 1] that the fault is active (see `probability_per`); absent = 1.
@@ -698,7 +698,7 @@ pub enum FaultEdge {
 pub struct FaultEvent {
     /// Cycle of the edge.
     pub cycle: u64,
-    /// Simulated time of the edge [s].
+    /// Simulated time of the edge \[s\].
     pub time_s: f64,
     /// Index of the fault in the scenario.
     pub index: u32,
@@ -793,7 +793,7 @@ impl FaultSchedule {
         self.faults.is_empty()
     }
 
-    /// Cycle period [ns].
+    /// Cycle period \[ns\].
     pub fn period_ns(&self) -> u64 {
         self.period_ns
     }
@@ -1056,7 +1056,7 @@ pub fn send_signal(pid: i32, sig: i32) -> bool {
 }
 
 /// Burns CPU for the deadline-overrun faults of this tick that target `me` (called by a
-/// participant shell after its step). Returns the time burnt [ns].
+/// participant shell after its step). Returns the time burnt \[ns\].
 pub fn burn_for_overrun(tick: &Tick, me: ParticipantId) -> u64 {
     let mut ms = 0.0;
     for s in tick.faults() {

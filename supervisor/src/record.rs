@@ -24,7 +24,7 @@ pub const PARTICIPANTS: [ParticipantId; 3] = [
 pub struct Received<T: Copy + Default> {
     /// The sample as received.
     pub sample: T,
-    /// Receive time [ns]; 0 when not measured.
+    /// Receive time \[ns\]; 0 when not measured.
     pub receive_time_ns: u64,
 }
 
@@ -43,7 +43,7 @@ pub struct CycleRecord {
     pub truth: Received<TruthSample>,
     /// Timing of each participant, indexed by [`DRIVER`], [`PLANT`], [`ECU`].
     pub timing: [TimingRecord; 3],
-    /// Wake latency of the host-baseline probe for this cycle [ns] (the newest probe sample
+    /// Wake latency of the host-baseline probe for this cycle \[ns\] (the newest probe sample
     /// when the cycle was recorded); 0 when no probe runs (lockstep, in-process).
     pub host_wake_latency_ns: u64,
 }

@@ -178,7 +178,7 @@ fn install(sigs: &[libc::c_int]) {
     }
 }
 
-/// The timer slack of the calling thread [ns] (PR_GET_TIMERSLACK).
+/// The timer slack of the calling thread \[ns\] (PR_GET_TIMERSLACK).
 pub fn timer_slack_ns() -> u64 {
     // SAFETY: PR_GET_TIMERSLACK takes no pointers.
     let r = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };

@@ -76,7 +76,7 @@ pub struct TimingConfig {
     /// Default run mode of this scenario (`--mode` overrides).
     #[serde(default)]
     pub mode: Mode,
-    /// Cycle period [us]. Default 1000 (1 kHz).
+    /// Cycle period \[us\]. Default 1000 (1 kHz).
     #[serde(default = "d_period")]
     pub period_us: u64,
     /// SCHED_FIFO priority of the real-time threads (clock, participants, host probe), 1..=99.
@@ -92,13 +92,13 @@ pub struct TimingConfig {
     /// Run the host-baseline probe thread in real-time runs.
     #[serde(default = "d_true")]
     pub host_probe: bool,
-    /// Longest wait for the participants to connect [s].
+    /// Longest wait for the participants to connect \[s\].
     #[serde(default = "d_connect")]
     pub connect_timeout_s: f64,
-    /// A lockstep cycle that takes longer than this means a participant hangs [s].
+    /// A lockstep cycle that takes longer than this means a participant hangs \[s\].
     #[serde(default = "d_cycle_timeout")]
     pub cycle_timeout_s: f64,
-    /// How long a waiting process spins before it blocks [us] (lockstep speed vs CPU use).
+    /// How long a waiting process spins before it blocks \[us\] (lockstep speed vs CPU use).
     #[serde(default = "d_spin")]
     pub spin_us: u64,
     /// Lockstep: run the supervisor and the participants SCHED_FIFO at this priority (absent =
@@ -145,7 +145,7 @@ impl Default for TimingConfig {
 }
 
 impl TimingConfig {
-    /// Cycle period [ns].
+    /// Cycle period \[ns\].
     pub fn period_ns(&self) -> u64 {
         self.period_us * 1000
     }
@@ -221,7 +221,7 @@ pub struct Scenario {
     /// One line saying what the scenario shows.
     #[serde(default)]
     pub description: String,
-    /// Simulated duration [s].
+    /// Simulated duration \[s\].
     pub duration_s: f64,
     /// Seed of every random process in the run.
     #[serde(default)]

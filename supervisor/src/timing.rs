@@ -4,16 +4,16 @@
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-/// Percentiles of one measured quantity [us].
+/// Percentiles of one measured quantity \[us\].
 #[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
 pub struct Percentiles {
-    /// Median [us].
+    /// Median \[us\].
     pub p50: f64,
-    /// 99th percentile [us].
+    /// 99th percentile \[us\].
     pub p99: f64,
-    /// 99.9th percentile [us].
+    /// 99.9th percentile \[us\].
     pub p999: f64,
-    /// Maximum [us].
+    /// Maximum \[us\].
     pub max: f64,
 }
 
@@ -49,7 +49,7 @@ use hdrhistogram::Histogram;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
-/// Largest latency a histogram tracks [ns] (10 s; larger values saturate into the top bucket).
+/// Largest latency a histogram tracks \[ns\] (10 s; larger values saturate into the top bucket).
 const HIST_MAX_NS: u64 = 10_000_000_000;
 
 /// A latency histogram in ns with 3 significant digits (fixed buckets, allocated once).
@@ -71,7 +71,7 @@ impl LatencyHistogram {
             h: Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("static bounds are valid"),
         }
     }
-    /// Records one value [ns].
+    /// Records one value \[ns\].
     pub fn record_ns(&mut self, v: u64) {
         self.h.saturating_record(v);
     }
@@ -83,7 +83,7 @@ impl LatencyHistogram {
     pub fn is_empty(&self) -> bool {
         self.h.is_empty()
     }
-    /// p50, p99, p99.9 and max [us].
+    /// p50, p99, p99.9 and max \[us\].
     pub fn percentiles(&self) -> Percentiles {
         if self.h.is_empty() {
             return Percentiles::default();
@@ -233,7 +233,7 @@ impl HostProbe {
         })
     }
 
-    /// The newest wake latency [ns].
+    /// The newest wake latency \[ns\].
     pub fn latest_ns(&self) -> u64 {
         self.latest_ns.load(Ordering::Relaxed)
     }

@@ -20,7 +20,7 @@ const DEG: f64 = 180.0 / std::f64::consts::PI;
 const G: f64 = 9.81;
 /// Overall steering ratio (Table 6).
 const OSR: f64 = 17.4;
-/// Wheelbase l_f + l_r (Table 4) [m].
+/// Wheelbase l_f + l_r (Table 4) \[m\].
 const WHEELBASE_M: f64 = 2.662;
 /// Understeer parameter of the nominal (unladen) car, eq 64 [rad s^2/m] (physics.md section 2).
 const K_U_NOMINAL: f64 = 6.2924e-4;

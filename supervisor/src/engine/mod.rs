@@ -104,7 +104,7 @@ pub struct RunOutcome {
     pub records: Vec<CycleRecord>,
     /// The recorder's result (run directory written), when a run directory was given.
     pub data: Option<RunData>,
-    /// Wall-clock time of the cycle loop [s].
+    /// Wall-clock time of the cycle loop \[s\].
     pub wall_s: f64,
     /// One-line problems that did not stop the run (no SCHED_FIFO, ...).
     pub warnings: Vec<String>,

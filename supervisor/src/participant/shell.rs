@@ -39,11 +39,11 @@ pub struct ShellOptions {
     pub wait: WaitPolicy,
     /// Real-time settings of the shell's thread (realtime mode only).
     pub rt: crate::rt::RtRequest,
-    /// Longest wait for anything in lockstep before giving up [ns].
+    /// Longest wait for anything in lockstep before giving up \[ns\].
     pub hang_timeout_ns: u64,
     /// The supervisor's pid; the shell stops when it disappears (0 = not watched).
     pub parent_pid: i32,
-    /// Realtime: wake this long after the cycle's release [ns]. The ECU runs with an offset
+    /// Realtime: wake this long after the cycle's release \[ns\]. The ECU runs with an offset
     /// (a time-triggered schedule), so that it does not compete with the plant and the driver
     /// for the CPU at the release instant and finds the sensor frame already there.
     pub release_offset_ns: u64,
