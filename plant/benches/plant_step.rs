@@ -1,5 +1,5 @@
-//! One full 1 ms plant step (four tyres x five evaluations, 8-DOF RK4, both steering
-//! subsystems, sensors): target <= 2 us on the project machine.
+//! One full 1 ms plant step (four tyres x four derivative evaluations, 8-DOF RK4, both steering
+//! subsystems, sensors), plus its parts. Figures and history: `docs/model.md`, "Cost of a step".
 
 use bus_types::{ActuatorCommand, DriverCommand, Tick};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
@@ -59,8 +59,9 @@ fn bench(c: &mut Criterion) {
 criterion_group!(benches, bench);
 
 fn parts(c: &mut Criterion) {
+    use plant::lanes::F4;
     use plant::params::Params;
-    use plant::tyre::{Axle, Side, Tyre};
+    use plant::tyre::{Axle, Side, Tyre, TyreSet4};
     use plant::vehicle::Vehicle;
     let p = Params::load("unladen").unwrap();
     let t = Tyre::of_vehicle(&p, Axle::Front, Side::Left, 0.9).at_load(3443.0, 0.0);
@@ -69,6 +70,24 @@ fn parts(c: &mut Criterion) {
         b.iter(|| {
             k += 1e-6;
             t.fx_fy(black_box(0.01 + k), black_box(-0.03))
+        })
+    });
+    // The four tyres at once, as the vehicle evaluates them (lanes FL, FR, RL, RR).
+    let tyres = [
+        Tyre::of_vehicle(&p, Axle::Front, Side::Left, 0.9),
+        Tyre::of_vehicle(&p, Axle::Front, Side::Right, 0.9),
+        Tyre::of_vehicle(&p, Axle::Rear, Side::Left, 0.9),
+        Tyre::of_vehicle(&p, Axle::Rear, Side::Right, 0.9),
+    ];
+    let t4 = TyreSet4::new(&tyres, 0.0).at_load(F4::new([3443.0, 3300.0, 2933.0, 2800.0]));
+    let mut k4 = 0.0;
+    c.bench_function("part_tyres4_fx_fy", |b| {
+        b.iter(|| {
+            k4 += 1e-6;
+            t4.fx_fy(
+                black_box(F4::new([0.01 + k4, 0.012, 0.0, -0.003])),
+                black_box(F4::new([-0.03, -0.031, -0.02, -0.021])),
+            )
         })
     });
     let mut v = Vehicle::new(&p, 0.9, 27.0);

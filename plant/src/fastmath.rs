@@ -1,12 +1,15 @@
 //! Branch-light `atan` and `sin` for the tyre formulas (the step's hot path: 20 `atan` and 8 `sin`
-//! per vehicle derivative, five derivatives per step).
+//! per vehicle derivative, four derivatives per step).
 //!
 //! `atan` is an odd degree-33 polynomial on [-1, 1] (no division; `pi/2 - atan(1/x)` outside);
 //! `sin` reduces [-pi, pi] to [-pi/2, pi/2] and uses the Taylor polynomial to x^19 (truncation
 //! 2.5e-16), falling back to `f64::sin` outside. Polynomials are evaluated by Estrin's scheme:
-//! the step is latency-bound, and short dependency chains let the four tyres overlap. Both are exactly odd, so mirrored tyres stay exact
-//! mirror images. Accuracy against the standard library is checked by the tests below
-//! (absolute error < 1e-14 for atan, < 1e-15 for sin).
+//! the step is latency-bound, and short dependency chains shorten it. Both are exactly odd, so
+//! mirrored tyres stay exact mirror images. Accuracy against the standard library is checked by
+//! the tests below (absolute error < 1e-14 for atan, < 1e-15 for sin). [`atan4`], [`sin4`] and
+//! [`cos4`] do the same on the four tyre lanes ([`F4`]) and give the same bits per lane.
+
+use crate::lanes::F4;
 
 /// Odd polynomial `atan(x) = x A(x^2)` on [-1, 1]: Chebyshev interpolation (degree 16 in x^2)
 /// of `atan(sqrt z)/sqrt z`, converted to monomials; max error 6e-15.
@@ -113,6 +116,75 @@ pub fn cos(x: f64) -> f64 {
     sin(core::f64::consts::FRAC_PI_2 - a)
 }
 
+/// [`atan`] on four lanes, bit for bit the scalar result in each lane (both ranges are computed
+/// and selected, so the division `1/|x|` is always done, as one packed instruction).
+#[inline(always)]
+pub fn atan4(x: F4) -> F4 {
+    let a = x.abs();
+    let inside = a.le(F4::splat(1.0));
+    // The division only when a lane needs it (it is on the critical path).
+    let t = if inside.all() {
+        a
+    } else {
+        inside.select(a, 1.0 / a)
+    };
+    let z = t * t;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let z8 = z4 * z4;
+    let p = |i: usize| A[i] + A[i + 1] * z;
+    let q0 = p(0) + p(2) * z2;
+    let q1 = p(4) + p(6) * z2;
+    let q2 = p(8) + p(10) * z2;
+    let q3 = p(12) + p(14) * z2;
+    let r0 = q0 + q1 * z4;
+    let r1 = q2 + q3 * z4;
+    let u = t * (r0 + r1 * z8 + A[16] * (z8 * z8));
+    let r = inside.select(u, core::f64::consts::FRAC_PI_2 - u);
+    let r = x.lt(F4::splat(0.0)).negate(r);
+    let nan = x.is_nan();
+    if nan.any() {
+        nan.select(x, r)
+    } else {
+        r
+    }
+}
+
+/// [`sin`] on four lanes, bit for bit the scalar result in each lane (a lane outside [-pi, pi]
+/// takes the standard library's value, as the scalar version does).
+#[inline(always)]
+pub fn sin4(x: F4) -> F4 {
+    use core::f64::consts::{FRAC_PI_2, PI};
+    let a = x.abs();
+    let r = a.gt(F4::splat(FRAC_PI_2)).select(PI - a, a);
+    let z = r * r;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let p = |i: usize| S[i] + S[i + 1] * z;
+    let q0 = p(0) + p(2) * z2;
+    let q1 = p(4) + p(6) * z2;
+    let v = r * (q0 + q1 * z4 + p(8) * (z4 * z4));
+    let mut v = x.lt(F4::splat(0.0)).negate(v);
+    // Rare (the tyre arguments stay within +-C pi/2 < pi): fix such lanes one by one.
+    let outside = a.is_nan().or(a.gt(F4::splat(PI)));
+    if outside.any() {
+        v = outside.select(x.fix_lanes(outside, f64::sin), v);
+    }
+    v
+}
+
+/// [`cos`] on four lanes, bit for bit the scalar result in each lane.
+#[inline(always)]
+pub fn cos4(x: F4) -> F4 {
+    let a = x.abs();
+    let mut v = sin4(core::f64::consts::FRAC_PI_2 - a);
+    let outside = a.is_nan().or(a.gt(F4::splat(1.5 * core::f64::consts::PI)));
+    if outside.any() {
+        v = outside.select(x.fix_lanes(outside, f64::cos), v);
+    }
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -151,5 +223,36 @@ mod tests {
         }
         assert!(worst_cos < 1e-15, "cos error {worst_cos}");
         assert_eq!(sin(-1.25), -sin(1.25));
+    }
+
+    #[test]
+    fn four_lane_versions_give_the_scalar_bits() {
+        let specials = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            core::f64::consts::PI,
+            -core::f64::consts::FRAC_PI_2,
+            1e-300,
+            7.0,
+            -1e6,
+        ];
+        let mut xs: Vec<f64> = (-40_000..=40_000).map(|i| i as f64 * 1e-4).collect();
+        xs.extend(specials);
+        xs.extend((-2000..2000).map(|i| (i as f64 * 0.37).exp2().copysign(i as f64 - 0.5)));
+        for c in xs.chunks(4) {
+            let mut l = [0.3; 4];
+            l[..c.len()].copy_from_slice(c);
+            let (a, s, co) = (atan4(F4::new(l)), sin4(F4::new(l)), cos4(F4::new(l)));
+            for (i, &x) in l.iter().enumerate() {
+                assert_eq!(co.lane(i).to_bits(), cos(x).to_bits(), "cos({x})");
+                assert_eq!(a.lane(i).to_bits(), atan(x).to_bits(), "atan({x})");
+                assert_eq!(s.lane(i).to_bits(), sin(x).to_bits(), "sin({x})");
+            }
+        }
     }
 }

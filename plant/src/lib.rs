@@ -29,6 +29,7 @@
 pub mod conventional;
 pub mod fastmath;
 pub mod front_wheel;
+pub mod lanes;
 pub mod lti;
 pub mod motor;
 pub mod params;

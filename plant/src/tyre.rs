@@ -6,10 +6,12 @@
 //! the paper's eq 22/23 convention. The slip angle is used directly (no tan), as physics.md 1.1
 //! allows (0.4 % at 6 deg).
 //!
-//! Speed matters (four tyres, four RK4 stages, 1 ms budget of 2 us), so the evaluation is split:
-//! [`Tyre::at_load`] computes everything that depends on load and camber once per step (the
-//! vertical loads are held over a step, see `vehicle`), and [`LoadedTyre::fx_fy`] evaluates the
-//! slip-dependent part with four `atan`, two `sin` and one `sqrt`.
+//! Speed matters (four tyres, four derivative evaluations per 1 ms step), so the evaluation is
+//! split: [`Tyre::at_load`] computes everything that depends on load and camber once per step
+//! (the vertical loads are held over a step, see `vehicle`), and [`LoadedTyre::fx_fy`] evaluates
+//! the slip-dependent part with four `atan`, two `sin` and one `sqrt`. The vehicle uses the
+//! four-lane forms of the same code ([`TyreSet4`], [`LoadedTyres4`]: one lane per tyre, the
+//! load-independent subexpressions evaluated once at construction), which give the same bits.
 //!
 //! Combined slip: the book data set has no combined-slip coefficients (physics.md 1.2), so the
 //! pure-slip curves are combined by normalised slip (a similarity method): with the shifted slips
@@ -29,6 +31,7 @@
 //! between the sides of the car.
 
 use crate::fastmath;
+use crate::lanes::{F4, M4};
 use crate::params::TyreParams;
 use core::f64::consts::FRAC_2_PI;
 
@@ -409,6 +412,416 @@ impl LoadedTyre {
     }
 }
 
+/// The four tyres of the car with their loads applied, as structure of arrays (lane i = tyre i):
+/// the fields of [`LoadedTyre`], for [`LoadedTyres4::fx_fy`] and [`LoadedTyres4::mz`], the hot
+/// path of the vehicle derivative.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LoadedTyres4 {
+    mirrored: M4,
+    zero: M4,
+    shx: F4,
+    cx: F4,
+    dx: F4,
+    bx: F4,
+    ex_pos: F4,
+    ex_neg: F4,
+    svx: F4,
+    shy: F4,
+    svy: F4,
+    cy: F4,
+    dy: F4,
+    by: F4,
+    ey_pos: F4,
+    ey_neg: F4,
+    nx_per_slip: F4,
+    ny_per_slip: F4,
+    ky_n_rad: F4,
+    kx_n: F4,
+    sht: F4,
+    bt: F4,
+    ct: F4,
+    dt: F4,
+    et0: F4,
+    et_k: F4,
+    shf: F4,
+    br: F4,
+    dr: F4,
+}
+
+/// The load-independent parts of [`Tyre::at_load`] for four tyres at a fixed camber, evaluated
+/// once (same expressions, so the same values), so that [`TyreSet4::at_load`] does only the
+/// load-dependent arithmetic, on four lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TyreSet4 {
+    mirrored: M4,
+    fz0p: F4,
+    phx1: F4,
+    phx2: F4,
+    lhx: F4,
+    cx: F4,
+    pdx1: F4,
+    pdx2: F4,
+    gx_factor: F4,
+    lmux: F4,
+    pex1: F4,
+    pex2: F4,
+    pex3: F4,
+    lex: F4,
+    one_minus_pex4: F4,
+    one_plus_pex4: F4,
+    pkx1: F4,
+    pkx2: F4,
+    pkx3: F4,
+    lkx: F4,
+    pvx1: F4,
+    pvx2: F4,
+    lvx: F4,
+    phy1: F4,
+    phy2: F4,
+    lhy: F4,
+    phy3_gy: F4,
+    pvy1: F4,
+    pvy2: F4,
+    lvy: F4,
+    pvy3: F4,
+    pvy4: F4,
+    gy: F4,
+    lmuy: F4,
+    cy: F4,
+    pdy1: F4,
+    pdy2: F4,
+    gy_factor: F4,
+    pey1: F4,
+    pey2: F4,
+    ley: F4,
+    one_minus_ey_cam: F4,
+    one_plus_ey_cam: F4,
+    pky1_fnomin: F4,
+    pky2_fnomin_lfzo: F4,
+    ky_gamma_factor: F4,
+    lfzo: F4,
+    lky: F4,
+    qhz1: F4,
+    qhz2: F4,
+    qhz3: F4,
+    qhz4: F4,
+    gz: F4,
+    qbz1: F4,
+    qbz2: F4,
+    qbz3: F4,
+    bt_gamma_factor: F4,
+    ct: F4,
+    qdz1: F4,
+    qdz2: F4,
+    dt_gamma_factor: F4,
+    radius_per_fz0p: F4,
+    ltr: F4,
+    qez1: F4,
+    qez2: F4,
+    qez3: F4,
+    et_k: F4,
+    br0: F4,
+    qbz10: F4,
+    qdz6: F4,
+    qdz7: F4,
+    lres: F4,
+    qdz8: F4,
+    qdz9: F4,
+    radius: F4,
+}
+
+impl TyreSet4 {
+    /// The four tyres (lane i = `tyres[i]`) at camber `gamma_rad`.
+    pub fn new(tyres: &[Tyre; 4], gamma_rad: f64) -> Self {
+        // Each closure is the scalar subexpression of `at_load`, written the same way.
+        let f = |g: &dyn Fn(&TyreParams, &Scaling, f64) -> f64| {
+            let lane = |t: &Tyre| {
+                let gamma = if t.side == Side::Right {
+                    -gamma_rad
+                } else {
+                    gamma_rad
+                };
+                g(&t.coeffs, &t.scaling, gamma)
+            };
+            F4::new([
+                lane(&tyres[0]),
+                lane(&tyres[1]),
+                lane(&tyres[2]),
+                lane(&tyres[3]),
+            ])
+        };
+        Self {
+            mirrored: M4::from_bools(tyres.map(|t| t.side == Side::Right)),
+            fz0p: f(&|c, s, _| c.fnomin_n * s.lfzo),
+            phx1: f(&|c, _, _| c.phx1),
+            phx2: f(&|c, _, _| c.phx2),
+            lhx: f(&|_, s, _| s.lhx),
+            cx: f(&|c, s, _| c.pcx1 * s.lcx),
+            pdx1: f(&|c, _, _| c.pdx1),
+            pdx2: f(&|c, _, _| c.pdx2),
+            gx_factor: f(&|c, s, g| {
+                let gx = g * s.lgax;
+                1.0 - c.pdx3 * gx * gx
+            }),
+            lmux: f(&|_, s, _| s.lmux),
+            pex1: f(&|c, _, _| c.pex1),
+            pex2: f(&|c, _, _| c.pex2),
+            pex3: f(&|c, _, _| c.pex3),
+            lex: f(&|_, s, _| s.lex),
+            one_minus_pex4: f(&|c, _, _| 1.0 - c.pex4),
+            one_plus_pex4: f(&|c, _, _| 1.0 + c.pex4),
+            pkx1: f(&|c, _, _| c.pkx1),
+            pkx2: f(&|c, _, _| c.pkx2),
+            pkx3: f(&|c, _, _| c.pkx3),
+            lkx: f(&|_, s, _| s.lkx),
+            pvx1: f(&|c, _, _| c.pvx1),
+            pvx2: f(&|c, _, _| c.pvx2),
+            lvx: f(&|_, s, _| s.lvx),
+            phy1: f(&|c, _, _| c.phy1),
+            phy2: f(&|c, _, _| c.phy2),
+            lhy: f(&|_, s, _| s.lhy),
+            phy3_gy: f(&|c, s, g| c.phy3 * (g * s.lgay)),
+            pvy1: f(&|c, _, _| c.pvy1),
+            pvy2: f(&|c, _, _| c.pvy2),
+            lvy: f(&|_, s, _| s.lvy),
+            pvy3: f(&|c, _, _| c.pvy3),
+            pvy4: f(&|c, _, _| c.pvy4),
+            gy: f(&|_, s, g| g * s.lgay),
+            lmuy: f(&|_, s, _| s.lmuy),
+            cy: f(&|c, s, _| c.pcy1 * s.lcy),
+            pdy1: f(&|c, _, _| c.pdy1),
+            pdy2: f(&|c, _, _| c.pdy2),
+            gy_factor: f(&|c, s, g| {
+                let gy = g * s.lgay;
+                1.0 - c.pdy3 * gy * gy
+            }),
+            pey1: f(&|c, _, _| c.pey1),
+            pey2: f(&|c, _, _| c.pey2),
+            ley: f(&|_, s, _| s.ley),
+            one_minus_ey_cam: f(&|c, s, g| 1.0 - (c.pey3 + c.pey4 * (g * s.lgay))),
+            one_plus_ey_cam: f(&|c, s, g| 1.0 + (c.pey3 + c.pey4 * (g * s.lgay))),
+            pky1_fnomin: f(&|c, _, _| c.pky1 * c.fnomin_n),
+            pky2_fnomin_lfzo: f(&|c, s, _| c.pky2 * c.fnomin_n * s.lfzo),
+            ky_gamma_factor: f(&|c, s, g| 1.0 - c.pky3 * (g * s.lgay).abs()),
+            lfzo: f(&|_, s, _| s.lfzo),
+            lky: f(&|_, s, _| s.lky),
+            qhz1: f(&|c, _, _| c.qhz1),
+            qhz2: f(&|c, _, _| c.qhz2),
+            qhz3: f(&|c, _, _| c.qhz3),
+            qhz4: f(&|c, _, _| c.qhz4),
+            gz: f(&|_, s, g| g * s.lgaz),
+            qbz1: f(&|c, _, _| c.qbz1),
+            qbz2: f(&|c, _, _| c.qbz2),
+            qbz3: f(&|c, _, _| c.qbz3),
+            bt_gamma_factor: f(&|c, s, g| {
+                let gz = g * s.lgaz;
+                1.0 + c.qbz4 * gz + c.qbz5 * gz.abs()
+            }),
+            ct: f(&|c, _, _| c.qcz1),
+            qdz1: f(&|c, _, _| c.qdz1),
+            qdz2: f(&|c, _, _| c.qdz2),
+            dt_gamma_factor: f(&|c, s, g| {
+                let gz = g * s.lgaz;
+                1.0 + c.qdz3 * gz + c.qdz4 * gz * gz
+            }),
+            radius_per_fz0p: f(&|c, s, _| c.unloaded_radius_m / (c.fnomin_n * s.lfzo)),
+            ltr: f(&|_, s, _| s.ltr),
+            qez1: f(&|c, _, _| c.qez1),
+            qez2: f(&|c, _, _| c.qez2),
+            qez3: f(&|c, _, _| c.qez3),
+            et_k: f(&|c, s, g| c.qez4 + c.qez5 * (g * s.lgaz)),
+            br0: f(&|c, s, _| c.qbz9 * s.lky / s.lmuy),
+            qbz10: f(&|c, _, _| c.qbz10),
+            qdz6: f(&|c, _, _| c.qdz6),
+            qdz7: f(&|c, _, _| c.qdz7),
+            lres: f(&|_, s, _| s.lres),
+            qdz8: f(&|c, _, _| c.qdz8),
+            qdz9: f(&|c, _, _| c.qdz9),
+            radius: f(&|c, _, _| c.unloaded_radius_m),
+        }
+    }
+
+    /// [`Tyre::at_load`] of the four tyres at loads `fz_n`, bit for bit the same per lane.
+    #[inline(always)]
+    pub fn at_load(&self, fz_n: F4) -> LoadedTyres4 {
+        let t = self;
+        let fz = fz_n;
+        let dfz = (fz - t.fz0p) / t.fz0p;
+        let shx = (t.phx1 + t.phx2 * dfz) * t.lhx;
+        let mux = (t.pdx1 + t.pdx2 * dfz) * t.gx_factor * t.lmux;
+        let dx = mux * fz;
+        let ex_base = (t.pex1 + t.pex2 * dfz + t.pex3 * dfz * dfz) * t.lex;
+        let ex_pos = (ex_base * t.one_minus_pex4).min(F4::splat(1.0));
+        let ex_neg = (ex_base * t.one_plus_pex4).min(F4::splat(1.0));
+        let kx = fz * (t.pkx1 + t.pkx2 * dfz) * (t.pkx3 * dfz).exp() * t.lkx;
+        let bx = kx / (t.cx * dx);
+        let svx = fz * (t.pvx1 + t.pvx2 * dfz) * t.lvx * t.lmux;
+        let shy = (t.phy1 + t.phy2 * dfz) * t.lhy + t.phy3_gy;
+        let svy = fz * ((t.pvy1 + t.pvy2 * dfz) * t.lvy + (t.pvy3 + t.pvy4 * dfz) * t.gy) * t.lmuy;
+        let muy = (t.pdy1 + t.pdy2 * dfz) * t.gy_factor * t.lmuy;
+        let dy = muy * fz;
+        let ey_base = (t.pey1 + t.pey2 * dfz) * t.ley;
+        let ey_pos = (ey_base * t.one_minus_ey_cam).min(F4::splat(1.0));
+        let ey_neg = (ey_base * t.one_plus_ey_cam).min(F4::splat(1.0));
+        let ky = t.pky1_fnomin
+            * fastmath::sin4(2.0 * fastmath::atan4(fz / t.pky2_fnomin_lfzo))
+            * t.ky_gamma_factor
+            * t.lfzo
+            * t.lky;
+        let by = ky / (t.cy * dy);
+        let sht = t.qhz1 + t.qhz2 * dfz + (t.qhz3 + t.qhz4 * dfz) * t.gz;
+        let bt = (t.qbz1 + t.qbz2 * dfz + t.qbz3 * dfz * dfz) * t.bt_gamma_factor * t.lky / t.lmuy;
+        let dt = fz * (t.qdz1 + t.qdz2 * dfz) * t.dt_gamma_factor * t.radius_per_fz0p * t.ltr;
+        let et0 = t.qez1 + t.qez2 * dfz + t.qez3 * dfz * dfz;
+        let shf = shy + svy / ky;
+        let br = t.br0 + t.qbz10 * by * t.cy;
+        let dr = fz
+            * ((t.qdz6 + t.qdz7 * dfz) * t.lres + (t.qdz8 + t.qdz9 * dfz) * t.gz)
+            * t.radius
+            * t.lmuy;
+        // A lifted (or NaN) load: the all-zero tyre of the scalar version.
+        let zero = fz.is_nan().or(fz.le(F4::splat(0.0)));
+        let any_zero = zero.any();
+        let z = |v: F4| {
+            if any_zero {
+                zero.select(F4::splat(0.0), v)
+            } else {
+                v
+            }
+        };
+        LoadedTyres4 {
+            mirrored: t.mirrored,
+            zero,
+            shx: z(shx),
+            cx: z(t.cx),
+            dx: z(dx),
+            bx: z(bx),
+            ex_pos: z(ex_pos),
+            ex_neg: z(ex_neg),
+            svx: z(svx),
+            shy: z(shy),
+            svy: z(svy),
+            cy: z(t.cy),
+            dy: z(dy),
+            by: z(by),
+            ey_pos: z(ey_pos),
+            ey_neg: z(ey_neg),
+            nx_per_slip: z((kx / dx).abs()),
+            ny_per_slip: z((ky / dy).abs()),
+            ky_n_rad: z(ky),
+            kx_n: z(kx),
+            sht: z(sht),
+            bt: z(bt),
+            ct: z(t.ct),
+            dt: z(dt),
+            et0: z(et0),
+            et_k: z(t.et_k),
+            shf: z(shf),
+            br: z(br),
+            dr: z(dr),
+        }
+    }
+}
+
+/// [`magic`] on four lanes.
+#[inline(always)]
+fn magic4(b: F4, c: F4, d: F4, e: F4, x: F4) -> F4 {
+    let bx = b * x;
+    d * fastmath::sin4(c * fastmath::atan4(bx - e * (bx - fastmath::atan4(bx))))
+}
+
+impl LoadedTyres4 {
+    /// Lane `i` as a scalar [`LoadedTyre`] (identical fields).
+    pub fn lane(&self, i: usize) -> LoadedTyre {
+        LoadedTyre {
+            mirrored: self.mirrored.get(i),
+            zero: self.zero.get(i),
+            shx: self.shx.lane(i),
+            cx: self.cx.lane(i),
+            dx: self.dx.lane(i),
+            bx: self.bx.lane(i),
+            ex_pos: self.ex_pos.lane(i),
+            ex_neg: self.ex_neg.lane(i),
+            svx: self.svx.lane(i),
+            shy: self.shy.lane(i),
+            svy: self.svy.lane(i),
+            cy: self.cy.lane(i),
+            dy: self.dy.lane(i),
+            by: self.by.lane(i),
+            ey_pos: self.ey_pos.lane(i),
+            ey_neg: self.ey_neg.lane(i),
+            nx_per_slip: self.nx_per_slip.lane(i),
+            ny_per_slip: self.ny_per_slip.lane(i),
+            ky_n_rad: self.ky_n_rad.lane(i),
+            kx_n: self.kx_n.lane(i),
+            sht: self.sht.lane(i),
+            bt: self.bt.lane(i),
+            ct: self.ct.lane(i),
+            dt: self.dt.lane(i),
+            et0: self.et0.lane(i),
+            et_k: self.et_k.lane(i),
+            shf: self.shf.lane(i),
+            br: self.br.lane(i),
+            dr: self.dr.lane(i),
+        }
+    }
+
+    /// [`LoadedTyre::fx_fy`] of the four tyres at once, bit for bit the same per lane (the
+    /// branches are selects: both sides computed, the scalar one's kept).
+    #[inline(always)]
+    pub fn fx_fy(&self, kappa: F4, alpha_rad: F4) -> (F4, F4) {
+        let alpha = self.mirrored.negate(alpha_rad);
+        let ks = kappa + self.shx;
+        let a_s = alpha + self.shy;
+        let nx = ks * self.nx_per_slip;
+        let ny = a_s * self.ny_per_slip;
+        let rho = (nx * nx + ny * ny).sqrt();
+        let k_eq = ks.signum() * rho / self.nx_per_slip;
+        let a_eq = a_s.signum() * rho / self.ny_per_slip;
+        let zero = F4::splat(0.0);
+        let ex = k_eq.ge(zero).select(self.ex_pos, self.ex_neg);
+        let ey = a_eq.ge(zero).select(self.ey_pos, self.ey_neg);
+        let fx_slip = self.svx + magic4(self.bx, self.cx, self.dx, ex, k_eq) * (nx.abs() / rho);
+        let fy_slip = self.svy + magic4(self.by, self.cy, self.dy, ey, a_eq) * (ny.abs() / rho);
+        let slipping = rho.gt(F4::splat(1e-12));
+        let fx = slipping.select(fx_slip, self.svx);
+        let fy = slipping.select(fy_slip, self.svy);
+        let fy = self.mirrored.negate(fy);
+        if self.zero.any() {
+            (self.zero.select(zero, fx), self.zero.select(zero, fy))
+        } else {
+            (fx, fy)
+        }
+    }
+
+    /// [`LoadedTyre::mz`] of the four tyres at once, bit for bit the same per lane.
+    #[inline(always)]
+    pub fn mz(&self, alpha_rad: F4, fy_n: F4) -> F4 {
+        let alpha = self.mirrored.negate(alpha_rad);
+        let fy = self.mirrored.negate(fy_n);
+        // Pneumatic trail.
+        let at = alpha + self.sht;
+        let bat = self.bt * at;
+        let et = (self.et0
+            * (1.0 + self.et_k * FRAC_2_PI * fastmath::atan4(self.bt * self.ct * at)))
+        .min(F4::splat(1.0));
+        let cos_alpha = fastmath::cos4(alpha);
+        let trail = self.dt
+            * fastmath::cos4(self.ct * fastmath::atan4(bat - et * (bat - fastmath::atan4(bat))))
+            * cos_alpha;
+        let ar = alpha + self.shf;
+        let u = self.br * ar;
+        let mzr = self.dr / (1.0 + u * u).sqrt() * cos_alpha;
+        let mz = -trail * fy + mzr;
+        let mz = self.mirrored.negate(mz);
+        if self.zero.any() {
+            self.zero.select(F4::splat(0.0), mz)
+        } else {
+            mz
+        }
+    }
+}
+
 /// Which slip a tyre curve sweeps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SlipKind {
@@ -621,5 +1034,81 @@ mod tests {
         let ratio = peak(&half) / peak(&t);
         assert!((ratio - 0.5).abs() < 0.01, "{ratio}");
         assert_eq!(t.forces(0.0, 0.1, 0.1), TyreForces::default());
+    }
+    fn loaded_bits(t: &LoadedTyre) -> Vec<u64> {
+        let f = [
+            t.shx,
+            t.cx,
+            t.dx,
+            t.bx,
+            t.ex_pos,
+            t.ex_neg,
+            t.svx,
+            t.shy,
+            t.svy,
+            t.cy,
+            t.dy,
+            t.by,
+            t.ey_pos,
+            t.ey_neg,
+            t.nx_per_slip,
+            t.ny_per_slip,
+            t.ky_n_rad,
+            t.kx_n,
+            t.sht,
+            t.bt,
+            t.ct,
+            t.dt,
+            t.et0,
+            t.et_k,
+            t.shf,
+            t.br,
+            t.dr,
+        ];
+        let mut v: Vec<u64> = f.iter().map(|x| x.to_bits()).collect();
+        v.extend([t.mirrored as u64, t.zero as u64]);
+        v
+    }
+
+    #[test]
+    fn four_lane_tyres_give_the_scalar_bits() {
+        use rand::{Rng, SeedableRng};
+        let p = Params::load("laden").unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for gamma in [0.0, 0.02] {
+            let tyres = [
+                Tyre::of_vehicle(&p, Axle::Front, Side::Left, 0.9),
+                Tyre::of_vehicle(&p, Axle::Front, Side::Right, 0.9),
+                Tyre::of_vehicle(&p, Axle::Rear, Side::Left, 0.6),
+                Tyre::new(&p.tyre, Scaling::default(), Side::Right),
+            ];
+            let set = TyreSet4::new(&tyres, gamma);
+            for case in 0..5000 {
+                let mut fz = [0.0; 4].map(|_: f64| rng.gen_range(-500.0..9000.0));
+                if case % 50 == 0 {
+                    fz[case / 50 % 4] = [f64::NAN, 0.0, -0.0, 1e-300][case / 200 % 4];
+                }
+                let l4 = set.at_load(F4::new(fz));
+                let mut kappa = [0.0; 4].map(|_: f64| rng.gen_range(-1.0..1.0));
+                let mut alpha = [0.0; 4].map(|_: f64| rng.gen_range(-0.8..0.8));
+                if case % 7 == 0 {
+                    // Pure slip, tiny slip and the zero-slip branch.
+                    kappa[case % 4] = -l4.lane(case % 4).shx;
+                    alpha[(case + 1) % 4] = 1e-14;
+                    kappa[(case + 2) % 4] = f64::NAN;
+                }
+                let (fx, fy) = l4.fx_fy(F4::new(kappa), F4::new(alpha));
+                let mz = l4.mz(F4::new(alpha), fy);
+                for i in 0..4 {
+                    let l = tyres[i].at_load(fz[i], gamma);
+                    assert_eq!(loaded_bits(&l4.lane(i)), loaded_bits(&l), "fz {}", fz[i]);
+                    let (sx, sy) = l.fx_fy(kappa[i], alpha[i]);
+                    assert_eq!(fx.lane(i).to_bits(), sx.to_bits(), "{case} {i}");
+                    assert_eq!(fy.lane(i).to_bits(), sy.to_bits(), "{case} {i}");
+                    let smz = l.mz(alpha[i], sy);
+                    assert_eq!(mz.lane(i).to_bits(), smz.to_bits(), "{case} {i}");
+                }
+            }
+        }
     }
 }

@@ -24,10 +24,12 @@
 //!
 //! Integration: classical RK4 over the cycle, with the road-wheel angle interpolated linearly
 //! between its values at the start and end of the step (the steering subsystems are stepped
-//! first).
+//! first). The derivative evaluates the four corners as lanes of [`F4`] (packed SSE2); a test
+//! checks it against the one-wheel-at-a-time formulation bit for bit.
 
+use crate::lanes::F4;
 use crate::params::Params;
-use crate::tyre::{Axle, LoadedTyre, Side, Tyre};
+use crate::tyre::{Axle, LoadedTyres4, Side, Tyre, TyreSet4};
 use nalgebra::{Matrix3, SVector, Vector3};
 
 /// Front left.
@@ -103,8 +105,16 @@ pub struct Vehicle {
     fr: f64,
     eps: f64,
     inv_mass3: Matrix3<f64>,
-    tyres: [Tyre; 4],
-    loaded: [LoadedTyre; 4],
+    /// The four tyres' load-independent coefficients, as lanes.
+    tyre_set: TyreSet4,
+    /// The tyres at the loads of the current step, as lanes.
+    loaded4: LoadedTyres4,
+    /// Per wheel `f_r max(Fz, 0) R_w` of the held loads [N m] (rolling-resistance torque
+    /// before the smooth sign).
+    roll_torque_coef: F4,
+    /// Corner positions FL, FR, RL, RR in the body frame, x and y \[m\].
+    corner_x_m: F4,
+    corner_y_m: F4,
     mechanical_trail_m: f64,
     /// State (see [`ix`]). Read freely; to change it use [`Vehicle::set_state`] or call
     /// [`Vehicle::state_changed`] afterwards (the cached first RK4 stage depends on it).
@@ -166,8 +176,21 @@ impl Vehicle {
             // Validation guarantees positive inertias and K > m_s g h_s; the block is positive
             // definite for any real vehicle, so the inverse exists.
             inv_mass3: m3.try_inverse().unwrap_or_else(Matrix3::zeros),
-            tyres,
-            loaded: [LoadedTyre::default(); 4],
+            tyre_set: TyreSet4::new(&tyres, 0.0),
+            loaded4: LoadedTyres4::default(),
+            roll_torque_coef: F4::default(),
+            corner_x_m: F4::new([
+                v.cg_to_front_axle_m,
+                v.cg_to_front_axle_m,
+                -v.cg_to_rear_axle_m,
+                -v.cg_to_rear_axle_m,
+            ]),
+            corner_y_m: F4::new([
+                0.5 * v.track_m,
+                -0.5 * v.track_m,
+                0.5 * v.track_m,
+                -0.5 * v.track_m,
+            ]),
             x: State::zeros(),
             fz_n: [0.0; 4],
             accel_hold_m_s2: (0.0, 0.0),
@@ -185,10 +208,11 @@ impl Vehicle {
         for i in 0..4 {
             let t_drive = if i < 2 { 0.5 * drive } else { 0.0 };
             let need = (t_drive - veh.fr * veh.fz_n[i] * veh.rw) / veh.rw;
+            let tyre = veh.loaded4.lane(i);
             let (mut lo, mut hi) = (-0.05, 0.05);
             for _ in 0..80 {
                 let mid = 0.5 * (lo + hi);
-                if veh.loaded[i].fx_fy(mid, 0.0).0 < need {
+                if tyre.fx_fy(mid, 0.0).0 < need {
                     lo = mid;
                 } else {
                     hi = mid;
@@ -217,13 +241,13 @@ impl Vehicle {
         let dy_f = m * ay * h * self.lr / (l * d);
         let dy_r = m * ay * h * self.lf / (l * d);
         self.fz_n = [front - dy_f, front + dy_f, rear - dy_r, rear + dy_r];
-        for i in 0..4 {
-            self.loaded[i] = self.tyres[i].at_load(self.fz_n[i], 0.0);
-        }
+        // Same association as the formula in the derivative: (f_r Fz) R_w, then * omega.
+        self.roll_torque_coef = F4::new(self.fz_n.map(|fz| self.fr * fz.max(0.0) * self.rw));
+        self.loaded4 = self.tyre_set.at_load(F4::new(self.fz_n));
     }
 
     /// Corner position (x_i, y_i) in the body frame \[m\].
-    #[inline]
+    #[cfg(test)]
     fn corner(&self, i: usize) -> (f64, f64) {
         let x = if i < 2 { self.lf } else { -self.lr };
         let y = if i.is_multiple_of(2) {
@@ -235,7 +259,91 @@ impl Vehicle {
     }
 
     /// State derivative at `x` with road-wheel angle `delta` and total front drive torque.
+    ///
+    /// The four corners are computed as lanes of [`F4`] (packed instructions); the arithmetic
+    /// of each lane is that of the scalar formulation (`deriv_scalar`, kept as the test
+    /// reference), so the result is the same to the bit.
     fn deriv(&self, x: &State, delta: f64, drive_nm: f64, out: Option<&mut Forces>) -> State {
+        let (vx, vy, r) = (x[ix::VX], x[ix::VY], x[ix::R]);
+        let (phi, phid) = (x[ix::PHI], x[ix::PHI_DOT]);
+        // |delta| < 1.5 rad (plausibility bound), so the polynomial sine covers both.
+        let sd = crate::fastmath::sin(delta);
+        let cd = crate::fastmath::sin(core::f64::consts::FRAC_PI_2 - delta.abs());
+        // Wheel-frame rotation: the road-wheel angle at the front, none at the rear.
+        let s = F4::new([sd, sd, 0.0, 0.0]);
+        let c = F4::new([cd, cd, 1.0, 1.0]);
+        let (xi, yi) = (self.corner_x_m, self.corner_y_m);
+        let omega = F4::new([
+            x[ix::OMEGA],
+            x[ix::OMEGA + 1],
+            x[ix::OMEGA + 2],
+            x[ix::OMEGA + 3],
+        ]);
+        let vxc = vx - r * yi;
+        let vyc = vy + r * xi;
+        let vxw = vxc * c + vyc * s;
+        let vyw = -vxc * s + vyc * c;
+        let denom = vxw.abs().max(F4::splat(self.eps));
+        let kappa = (self.rw * omega - vxw) / denom;
+        // atan2(vyw, |vxw|)
+        let alpha = crate::fastmath::atan4(vyw / vxw.abs().max(F4::splat(1e-9)));
+        let (fxw, fyw) = self.loaded4.fx_fy(kappa, alpha);
+        let fxb = fxw * c - fyw * s;
+        let fyb = fxw * s + fyw * c;
+        let mzb = xi * fyb - yi * fxb;
+        let t_drive = F4::new([0.5 * drive_nm, 0.5 * drive_nm, 0.0, 0.0]);
+        // Smooth sgn(omega) (algebraic, cheaper than tanh), 1 rad/s wide.
+        let t_roll = self.roll_torque_coef * omega / (1.0 + omega * omega).sqrt();
+        let omega_dot = (t_drive - self.rw * fxw - t_roll) / self.iw;
+        let mut f = Forces::default();
+        let mut dx = State::zeros();
+        // Summed in wheel order, as the scalar formulation does.
+        for i in 0..4 {
+            f.sum_fx_n += fxb.lane(i);
+            f.sum_fy_n += fyb.lane(i);
+            f.sum_mz_nm += mzb.lane(i);
+            dx[ix::OMEGA + i] = omega_dot.lane(i);
+        }
+        let sum_mx =
+            self.ms_g_hs * crate::fastmath::sin(phi) - self.roll_k * phi - self.roll_c * phid;
+        let rhs = Vector3::new(
+            f.sum_fy_n - self.m * r * vx,
+            f.sum_mz_nm,
+            sum_mx + self.ms_hs * vx * r,
+        );
+        let acc = self.inv_mass3 * rhs;
+        let (vyd, rd, phidd) = (acc[0], acc[1], acc[2]);
+        let vxd =
+            (f.sum_fx_n + self.m * r * vy - self.ms_hs * (rd * phi + 2.0 * r * phid)) / self.m;
+        let (sp, cp) = x[ix::PSI].sin_cos();
+        dx[ix::X] = vx * cp - vy * sp;
+        dx[ix::Y] = vx * sp + vy * cp;
+        dx[ix::PSI] = r;
+        dx[ix::VX] = vxd;
+        dx[ix::VY] = vyd;
+        dx[ix::R] = rd;
+        dx[ix::PHI] = phid;
+        dx[ix::PHI_DOT] = phidd;
+        if let Some(o) = out {
+            f.fxw_n = fxw.to_array();
+            f.fyw_n = fyw.to_array();
+            f.kappa = kappa.to_array();
+            f.alpha_rad = alpha.to_array();
+            *o = f;
+        }
+        dx
+    }
+
+    /// The scalar formulation of [`Vehicle::deriv`] (one tyre at a time): the reference the
+    /// four-lane version is tested against, bit for bit.
+    #[cfg(test)]
+    fn deriv_scalar(
+        &self,
+        x: &State,
+        delta: f64,
+        drive_nm: f64,
+        out: Option<&mut Forces>,
+    ) -> State {
         let (vx, vy, r) = (x[ix::VX], x[ix::VY], x[ix::R]);
         let (phi, phid) = (x[ix::PHI], x[ix::PHI_DOT]);
         // |delta| < 1.5 rad (plausibility bound), so the polynomial sine covers both.
@@ -258,10 +366,10 @@ impl Vehicle {
             f.kappa[i] = (self.rw * x[ix::OMEGA + i] - vxw) / denom;
             f.alpha_rad[i] = crate::fastmath::atan(vyw / vxw.abs().max(1e-9)); // atan2(vyw, |vxw|)
         }
-        let t0 = self.loaded[0].fx_fy(f.kappa[0], f.alpha_rad[0]);
-        let t1 = self.loaded[1].fx_fy(f.kappa[1], f.alpha_rad[1]);
-        let t2 = self.loaded[2].fx_fy(f.kappa[2], f.alpha_rad[2]);
-        let t3 = self.loaded[3].fx_fy(f.kappa[3], f.alpha_rad[3]);
+        let t0 = self.loaded4.lane(0).fx_fy(f.kappa[0], f.alpha_rad[0]);
+        let t1 = self.loaded4.lane(1).fx_fy(f.kappa[1], f.alpha_rad[1]);
+        let t2 = self.loaded4.lane(2).fx_fy(f.kappa[2], f.alpha_rad[2]);
+        let t3 = self.loaded4.lane(3).fx_fy(f.kappa[3], f.alpha_rad[3]);
         let tyre = [t0, t1, t2, t3];
         for i in 0..4 {
             let (xi, yi) = self.corner(i);
@@ -346,10 +454,11 @@ impl Vehicle {
         self.fsal = (dx, delta_rad, drive_nm);
         self.ay_m_s2 = dx[ix::VY] + x[ix::R] * x[ix::VX];
         self.ax_m_s2 = dx[ix::VX] - x[ix::R] * x[ix::VY];
+        let (alpha, fy) = (F4::new(f.alpha_rad), F4::new(f.fyw_n));
+        let mz = self.loaded4.mz(alpha, fy);
         let mut ta = 0.0;
         for i in [FL, FR] {
-            let mz = self.loaded[i].mz(f.alpha_rad[i], f.fyw_n[i]);
-            ta += self.mechanical_trail_m * f.fyw_n[i] - mz;
+            ta += self.mechanical_trail_m * f.fyw_n[i] - mz.lane(i);
         }
         self.aligning_torque_nm = ta;
         self.forces = f;
@@ -432,5 +541,59 @@ impl SpeedController {
         let lim = self.limit_nm;
         self.integral_nm = (self.integral_nm + self.ki_nm_per_m * err * dt_s).clamp(-lim, lim);
         (self.kp_nm_per_m_s * err + self.integral_nm).clamp(-lim, lim)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn bits(dx: &State, f: &Forces) -> Vec<u64> {
+        let mut v: Vec<u64> = dx.iter().map(|x| x.to_bits()).collect();
+        v.extend([f.sum_fx_n, f.sum_fy_n, f.sum_mz_nm].map(f64::to_bits));
+        for a in [f.fxw_n, f.fyw_n, f.kappa, f.alpha_rad] {
+            v.extend(a.map(f64::to_bits));
+        }
+        v
+    }
+
+    #[test]
+    fn four_lane_derivative_gives_the_scalar_bits() {
+        let p = Params::load("unladen").unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut veh = Vehicle::new(&p, 0.9, 20.0);
+        for case in 0..20_000 {
+            // Loads from gentle to wheel-lifting accelerations (Fz <= 0 on one side).
+            let hold = (rng.gen_range(-12.0..12.0), rng.gen_range(-25.0..25.0));
+            let mut x = State::zeros();
+            x[ix::PSI] = rng.gen_range(-10.0..10.0);
+            x[ix::VX] = match case % 4 {
+                0 => rng.gen_range(-0.3..0.3), // around the low-speed slip floor
+                _ => rng.gen_range(-5.0..60.0),
+            };
+            x[ix::VY] = rng.gen_range(-3.0..3.0);
+            x[ix::R] = rng.gen_range(-1.5..1.5);
+            x[ix::PHI] = rng.gen_range(-0.2..0.2);
+            x[ix::PHI_DOT] = rng.gen_range(-2.0..2.0);
+            for i in 0..4 {
+                let slip = if case % 3 == 0 {
+                    rng.gen_range(-1.0..1.0) // locked to spinning
+                } else {
+                    rng.gen_range(-0.05..0.05)
+                };
+                x[ix::OMEGA + i] = x[ix::VX] * (1.0 + slip) / p.vehicle.wheel_radius_m;
+            }
+            if case % 997 == 0 {
+                x[case % NX] = f64::NAN;
+            }
+            veh.set_state(x, hold, 0.0);
+            let delta = rng.gen_range(-0.6..0.6);
+            let drive = rng.gen_range(-800.0..800.0);
+            let (mut fa, mut fb) = (Forces::default(), Forces::default());
+            let a = veh.deriv(&x, delta, drive, Some(&mut fa));
+            let b = veh.deriv_scalar(&x, delta, drive, Some(&mut fb));
+            assert_eq!(bits(&a, &fa), bits(&b, &fb), "case {case}: {x:?}");
+        }
     }
 }
