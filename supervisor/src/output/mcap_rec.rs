@@ -20,8 +20,12 @@
 //! start, `summary` (summary.json) at the end. Chunks are closed every
 //! [`MCAP_FLUSH_CYCLES`](super::MCAP_FLUSH_CYCLES) cycles in real time
 //! ([`MCAP_FLUSH_CYCLES_FAST`](super::MCAP_FLUSH_CYCLES_FAST) otherwise), so a crash loses
-//! at most one; chunks are LZ4-compressed.
+//! at most one. Real-time runs LZ4-compress their chunks (the writer has a millisecond per
+//! cycle); the lockstep and in-process modes store them uncompressed: LZ4 at ~400 MB/s took
+//! longer than the whole simulation of such a run, for a file about 2.5x smaller. Written
+//! with [`McapFile`](super::mcap_write::McapFile), read back by any MCAP reader.
 
+use super::mcap_write::{ChunkCompression, McapFile};
 use super::{FaultEvent, RunMeta};
 use crate::record::{CycleRecord, PARTICIPANTS};
 use anyhow::Context;
@@ -29,14 +33,9 @@ use bus_types::{
     ActuatorCommand, DriverCommand, Payload, PlantTruth, Sample, SensorFrame, Stamp, Tick,
     TimingRecord,
 };
-use mcap::records::MessageHeader;
-use mcap::{Channel, Schema, WriteOptions, Writer};
-use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::Path;
-use std::sync::Arc;
 
 /// Topic names, in channel order.
 pub const TOPICS: [&str; 9] = [
@@ -289,7 +288,7 @@ fn schema_name(type_name: &str) -> String {
 /// The MCAP writer of one run.
 pub struct McapRecorder {
     /// None once finished (or given up after an error).
-    writer: Option<Writer<'static, BufWriter<File>>>,
+    writer: Option<McapFile>,
     channels: [u16; TOPICS.len()],
     last_log: [u64; TOPICS.len()],
     /// log_time minus simulated time of the newest tick, to place fault events on the
@@ -303,14 +302,17 @@ impl McapRecorder {
     pub fn create(path: &Path, meta: &RunMeta) -> anyhow::Result<McapRecorder> {
         let file =
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        // LZ4 chunks: zstd (the crate's default, multithreaded) cost more CPU than all the
-        // step code of a run on a 2-core machine; LZ4 is several times cheaper and every
-        // MCAP reader supports it.
-        let mut writer = WriteOptions::new()
-            .profile("sbw-cosim")
-            .compression(Some(mcap::Compression::Lz4))
-            .create(BufWriter::with_capacity(1 << 20, file))
+        // LZ4 where there is time for it (see the module doc); zstd, the crate's default,
+        // cost more CPU than all the step code of a run on a 2-core machine.
+        let compression = if meta.mode == "realtime" {
+            ChunkCompression::Lz4
+        } else {
+            ChunkCompression::None
+        };
+        let mut writer = McapFile::create(file, "sbw-cosim", compression)
             .with_context(|| format!("cannot write {}", path.display()))?;
+        // One chunk of the fast modes: about 1.1 kB of records per cycle.
+        writer.reserve_chunk(super::MCAP_FLUSH_CYCLES_FAST as usize * 1280);
         let timing = || {
             (
                 schema_name(TimingRecord::TYPE_NAME),
@@ -341,18 +343,18 @@ impl McapRecorder {
             ("sbw/FaultEvent".into(), sample_schema(EVENT_FIELDS, false)),
         ];
         let mut channels = [0u16; TOPICS.len()];
+        // One schema per distinct type (the three timing channels share theirs).
+        let mut schema_ids: Vec<(String, u16)> = Vec::new();
         for (i, (topic, (name, data))) in TOPICS.iter().zip(schemas).enumerate() {
-            let schema = Arc::new(Schema {
-                name,
-                encoding: "ros2msg".into(),
-                data: Cow::Owned(data),
-            });
-            channels[i] = writer.add_channel(&Channel {
-                topic: topic.to_string(),
-                schema: Some(schema),
-                message_encoding: "cdr".into(),
-                metadata: BTreeMap::new(),
-            })?;
+            let id = match schema_ids.iter().find(|(n, _)| *n == name) {
+                Some((_, id)) => *id,
+                None => {
+                    let id = writer.add_schema(&name, "ros2msg", &data)?;
+                    schema_ids.push((name, id));
+                    id
+                }
+            };
+            channels[i] = writer.add_channel(id, topic, "cdr")?;
         }
         let mut md = BTreeMap::new();
         md.insert("name".to_string(), meta.scenario_name.clone());
@@ -365,10 +367,8 @@ impl McapRecorder {
             "sbw_version".to_string(),
             env!("CARGO_PKG_VERSION").to_string(),
         );
-        writer.write_metadata(&mcap::records::Metadata {
-            name: "scenario".into(),
-            metadata: md,
-        })?;
+        let md: Vec<(String, String)> = md.into_iter().collect();
+        writer.metadata("scenario", &md)?;
         writer.flush()?;
         Ok(McapRecorder {
             writer: Some(writer),
@@ -390,14 +390,14 @@ impl McapRecorder {
     ) -> anyhow::Result<()> {
         let log_time = log_time.max(self.last_log[ch]);
         self.last_log[ch] = log_time;
-        let header = MessageHeader {
-            channel_id: self.channels[ch],
-            sequence: sequence as u32,
+        let w = self.writer.as_mut().context("recording already closed")?;
+        w.message(
+            self.channels[ch],
+            sequence as u32,
             log_time,
             publish_time,
-        };
-        let w = self.writer.as_mut().context("recording already closed")?;
-        w.write_to_known_channel(&header, self.cdr.bytes())?;
+            self.cdr.bytes(),
+        );
         Ok(())
     }
 
@@ -529,28 +529,20 @@ impl McapRecorder {
 
     /// Adds the `summary` metadata and writes the summary section and footer.
     pub fn finish(&mut self, summary: &serde_json::Value) -> anyhow::Result<()> {
-        let mut md = BTreeMap::new();
-        md.insert("summary_json".to_string(), serde_json::to_string(summary)?);
+        let md = [("summary_json".to_string(), serde_json::to_string(summary)?)];
         let w = self.writer.as_mut().context("recording already closed")?;
-        w.write_metadata(&mcap::records::Metadata {
-            name: "summary".into(),
-            metadata: md,
-        })?;
-        w.finish()?;
+        w.metadata("summary", &md)?;
+        let r = w.finish();
         self.writer = None;
-        Ok(())
+        Ok(r?)
     }
 }
 
 impl Drop for McapRecorder {
     fn drop(&mut self) {
-        // Not finished (the run ended without a summary): close the file properly. The mcap
-        // writer's own Drop unwraps its I/O result, so a writer whose finish failed (disk
-        // full) is leaked instead of allowed to panic.
+        // Not finished (the run ended without a summary): close the file properly.
         if let Some(mut w) = self.writer.take() {
-            if w.finish().is_err() {
-                std::mem::forget(w);
-            }
+            let _ = w.finish();
         }
     }
 }

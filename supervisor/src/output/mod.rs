@@ -22,11 +22,14 @@
 //! A failed criterion turns `result` into `aborted` and names itself in `abort_reason`.
 //!
 //! The engine calls [`Recorder::record`] once per cycle. That call only copies the
-//! [`CycleRecord`] into a preallocated bounded channel and bumps a few atomics for the
-//! [`Progress`] line: no formatting, no allocation, and in real-time mode no blocking
-//! (`try_send`; a full channel drops the record and counts it in the summary). Lockstep and
-//! in-process runs, which have no wall clock to keep up with, wait for the writer instead
-//! ([`RecorderOptions::backpressure`]). Formatting and file I/O happen on a writer thread
+//! [`CycleRecord`] into a batch taken from a pool allocated at start, hands full batches to
+//! the writer over a bounded channel and bumps a few atomics for the [`Progress`] line: no
+//! formatting, no allocation, and in real-time mode no blocking (batches of one record sent
+//! with `try_send`; when every batch is in flight the record is dropped and counted in the
+//! summary). Lockstep and in-process runs, which have no wall clock to keep up with, send
+//! batches of [`BATCH_CYCLES_FAST`] (one channel operation and at most one wake-up of the
+//! writer per batch) and wait for the writer when the pool is empty
+//! ([`RecorderOptions::backpressure`]): nothing is lost. Formatting and file I/O happen on a writer thread
 //! (SCHED_OTHER even when spawned from a real-time thread). It writes each batch of rows with
 //! one `write` call and closes the MCAP chunk every [`MCAP_FLUSH_CYCLES`] cycles
 //! ([`MCAP_FLUSH_CYCLES_FAST`] in the modes faster than real time) and whenever
@@ -52,6 +55,7 @@
 
 pub mod criteria;
 pub mod mcap_rec;
+mod mcap_write;
 pub mod metrics;
 pub mod plots;
 pub mod progress;
@@ -72,7 +76,7 @@ use crate::faults::FaultReport;
 use crate::record::CycleRecord;
 use crate::timing::TimingReport;
 use anyhow::{bail, Context};
-use crossbeam::channel::{self, Sender, TrySendError};
+use crossbeam::channel::{self, Receiver, Sender, TrySendError};
 use serde::Serialize;
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
@@ -80,9 +84,19 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
-/// Capacity of the record channel [cycles]: 8 s at 1 kHz (about 9 MB), far more than any
+/// Capacity of the record channel [cycles]: 8 s at 1 kHz (about 11 MB), far more than any
 /// stall of the writer thread seen on the project's VM (tens of ms), so drops mean a real fault.
 pub const CHANNEL_CAPACITY: usize = 8192;
+
+/// Cycles per batch handed to the writer in the lockstep and in-process modes. One channel
+/// operation (and at most one wake of the writer) per batch instead of per cycle; 64 records
+/// (about 85 kB) keep a batch in the cache between the two threads.
+pub const BATCH_CYCLES_FAST: usize = 64;
+
+/// Records the lockstep and in-process modes keep in flight (filled batches waiting for the
+/// writer plus the one being filled): enough to ride out a writer's file write, small enough
+/// to stay in the cache. These modes wait for the writer when all are in use.
+pub const IN_FLIGHT_FAST: usize = 2048;
 
 /// Longest run kept in memory for [`RunData`] and the plots [cycles]: 1 000 000 cycles
 /// (about 17 min at 1 kHz, about 460 MB). Longer runs are measured by streaming signals.csv
@@ -257,9 +271,9 @@ impl RunData {
 }
 
 /// Messages to the writer thread.
-#[allow(clippy::large_enum_variant)] // the channel is preallocated; boxing would allocate per cycle
 enum Msg {
-    Cycle(CycleRecord),
+    /// Cycle records in cycle order; the writer returns the emptied batch to the pool.
+    Cycles(Vec<CycleRecord>),
     Event(FaultEvent),
 }
 
@@ -282,6 +296,13 @@ pub struct Recorder {
     meta: RunMeta,
     options: RecorderOptions,
     tx: Option<Sender<Msg>>,
+    /// Empty batches coming back from the writer (all allocated at start).
+    pool: Receiver<Vec<CycleRecord>>,
+    /// The batch being filled; None when the pool had none left (real-time mode drops then).
+    batch: Option<Vec<CycleRecord>>,
+    /// Records per batch: 1 in real-time mode (each record reaches the writer at once, as
+    /// before batching), [`BATCH_CYCLES_FAST`] otherwise.
+    batch_len: usize,
     writer: Option<JoinHandle<writer::WriterOutput>>,
     shared: Arc<Shared>,
     progress: Option<Progress>,
@@ -331,13 +352,31 @@ impl Recorder {
             )
         })?;
         let files = writer::Files::create(run_dir, meta, options.mcap)?;
-        let (tx, rx) = channel::bounded(capacity);
+        // Every batch is allocated here, none on the engine's thread later. Real-time runs keep
+        // the full `capacity` in flight (drops mean a stalled writer); the faster modes wait
+        // for the writer anyway and keep fewer, for the cache.
+        let capacity = capacity.max(1);
+        let (batch_len, in_flight) = if options.backpressure {
+            let b = BATCH_CYCLES_FAST.min(capacity);
+            (b, capacity.min(IN_FLIGHT_FAST).max(b))
+        } else {
+            (1, capacity)
+        };
+        let batches = (in_flight / batch_len).max(1);
+        // Both channels hold every batch (and the message channel a few events besides), so
+        // sending a batch does not wait; only the pool can run dry.
+        let (tx, rx) = channel::bounded(batches + 16);
+        let (pool_tx, pool) = channel::bounded(batches);
+        for _ in 1..batches {
+            let _ = pool_tx.send(Vec::with_capacity(batch_len));
+        }
+        let batch = Some(Vec::with_capacity(batch_len));
         let shared = Arc::new(Shared::default());
         let shared_w = Arc::clone(&shared);
         let meta_w = meta.clone();
         let writer = std::thread::Builder::new()
             .name("sbw-recorder".into())
-            .spawn(move || writer::run(rx, files, meta_w, shared_w, keep_rows))
+            .spawn(move || writer::run(rx, pool_tx, files, meta_w, shared_w, keep_rows))
             .context("cannot start the recorder thread")?;
         let total_cycles = if meta.duration_s.is_finite() && meta.duration_s > 0.0 {
             // Cycles 0..=N: the prime cycle at t = 0 plus one per period.
@@ -354,6 +393,9 @@ impl Recorder {
             meta: meta.clone(),
             options,
             tx: Some(tx),
+            pool,
+            batch,
+            batch_len,
             writer: Some(writer),
             shared,
             progress,
@@ -372,34 +414,85 @@ impl Recorder {
         &self.criteria
     }
 
-    /// Hands one cycle to the writer. Never blocks in real-time mode (a full channel drops the
-    /// record and counts it); never allocates.
+    /// Hands one cycle to the writer. Never blocks in real-time mode (when every batch is in
+    /// flight the record is dropped and counted); never allocates. In the lockstep and
+    /// in-process modes records go in batches of [`BATCH_CYCLES_FAST`] and a full pool waits
+    /// for the writer.
     pub fn record(&mut self, rec: CycleRecord) {
         if let Some(p) = &self.progress {
             p.observe(&rec);
         }
-        let Some(tx) = &self.tx else { return };
+        if self.tx.is_none() {
+            return;
+        }
         if !self.pending_events.is_empty() {
-            while let Some(ev) = self.pending_events.first() {
-                match tx.try_send(Msg::Event(ev.clone())) {
-                    Ok(()) => drop(self.pending_events.remove(0)),
-                    Err(_) => break,
+            self.resend_events();
+        }
+        if self
+            .batch
+            .as_ref()
+            .is_some_and(|b| b.len() >= self.batch_len)
+        {
+            // A full batch that found the channel full last time (events took its room).
+            self.send_batch(false);
+        }
+        if self.batch.is_none() {
+            self.batch = if self.options.backpressure {
+                self.pool.recv().ok()
+            } else {
+                self.pool.try_recv().ok()
+            };
+        }
+        match self.batch.as_mut() {
+            Some(batch) if batch.len() < self.batch_len => {
+                batch.push(rec);
+                if batch.len() >= self.batch_len {
+                    self.send_batch(false);
                 }
+            }
+            _ => self.note_drop(),
+        }
+    }
+
+    fn note_drop(&self) {
+        self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+        if let Some(p) = &self.progress {
+            p.note_drop();
+        }
+    }
+
+    /// Sends the batch being filled (if any records are in it). Waits for room only with
+    /// backpressure or when `wait` (the end of the run); otherwise a batch that finds the
+    /// channel full stays where it is.
+    fn send_batch(&mut self, wait: bool) {
+        let Some(tx) = &self.tx else { return };
+        let Some(b) = self.batch.take_if(|b| !b.is_empty()) else {
+            return;
+        };
+        let n = b.len() as u64;
+        let r = if wait || self.options.backpressure {
+            tx.send(Msg::Cycles(b))
+                .map_err(|e| TrySendError::Disconnected(e.0))
+        } else {
+            tx.try_send(Msg::Cycles(b))
+        };
+        match r {
+            Ok(()) => {}
+            Err(TrySendError::Full(Msg::Cycles(b))) => self.batch = Some(b),
+            // The writer thread is gone (it panicked): the records are lost, and counted.
+            Err(_) => {
+                self.shared.dropped.fetch_add(n, Ordering::Relaxed);
             }
         }
-        if self.options.backpressure {
-            if tx.send(Msg::Cycle(rec)).is_err() {
-                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
-            }
-        } else {
-            match tx.try_send(Msg::Cycle(rec)) {
-                Ok(()) => {}
-                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                    self.shared.dropped.fetch_add(1, Ordering::Relaxed);
-                    if let Some(p) = &self.progress {
-                        p.note_drop();
-                    }
-                }
+    }
+
+    /// Sends the fault events that found the channel full, in order.
+    fn resend_events(&mut self) {
+        let Some(tx) = &self.tx else { return };
+        while let Some(ev) = self.pending_events.first() {
+            match tx.try_send(Msg::Event(ev.clone())) {
+                Ok(()) => drop(self.pending_events.remove(0)),
+                Err(_) => break,
             }
         }
     }
@@ -416,8 +509,16 @@ impl Recorder {
     /// is full the event waits in the recorder and goes with the next cycle (events are rare
     /// and must not be lost).
     pub fn record_event(&mut self, event: FaultEvent) {
+        // The cycles before the event go first: the writer places events on the time axis
+        // of the newest cycle it has seen.
+        self.send_batch(false);
+        if !self.pending_events.is_empty() {
+            self.resend_events();
+        }
         if let Some(tx) = &self.tx {
-            if let Err(TrySendError::Full(Msg::Event(ev))) = tx.try_send(Msg::Event(event)) {
+            if !self.pending_events.is_empty() {
+                self.pending_events.push(event);
+            } else if let Err(TrySendError::Full(Msg::Event(ev))) = tx.try_send(Msg::Event(event)) {
                 self.pending_events.push(ev);
             }
         }
@@ -549,6 +650,7 @@ impl Recorder {
     }
 
     fn stop_writer(&mut self) -> anyhow::Result<writer::WriterOutput> {
+        self.send_batch(true);
         if let Some(tx) = self.tx.take() {
             for ev in self.pending_events.drain(..) {
                 let _ = tx.send(Msg::Event(ev));

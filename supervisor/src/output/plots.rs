@@ -150,9 +150,34 @@ fn decimate(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     out
 }
 
-/// A time series of one column.
+/// A time series of one column, already decimated as [`decimate`] would (the same points):
+/// building the full 60 000-point series first and then thinning it was most of the cost
+/// of preparing a run's figures.
 fn ts(rows: &[SignalRow], f: impl Fn(&SignalRow) -> f64) -> Vec<(f64, f64)> {
-    rows.iter().map(|r| (r.t, f(r))).collect()
+    if rows.len() <= MAX_POINTS {
+        return rows.iter().map(|r| (r.t, f(r))).collect();
+    }
+    let per = rows.len().div_ceil(MAX_POINTS / 2);
+    let mut out = Vec::with_capacity(MAX_POINTS + 2);
+    for chunk in rows.chunks(per) {
+        let first = (chunk[0].t, f(&chunk[0]));
+        let (mut lo, mut hi) = ((0, first), (0, first));
+        for (i, r) in chunk.iter().enumerate().skip(1) {
+            let v = f(r);
+            if v < lo.1 .1 {
+                lo = (i, (r.t, v));
+            }
+            if v > hi.1 .1 {
+                hi = (i, (r.t, v));
+            }
+        }
+        let (a, b) = if lo.0 <= hi.0 { (lo, hi) } else { (hi, lo) };
+        out.push(a.1);
+        if b.0 != a.0 {
+            out.push(b.1);
+        }
+    }
+    out
 }
 
 /// The vehicle figures of one or several runs. With one run, references are drawn dashed;
@@ -1057,4 +1082,47 @@ fn run_label(dir: &Path) -> String {
         || dir.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn series_are_decimated_to_the_same_points_as_the_full_series() {
+        //! `ts` thins while it reads: it must pick exactly the points `decimate` picks from
+        //! the whole series (spikes, NaN and flat stretches included), so figures are unchanged.
+        let mut x = 0x9e37_79b9u32;
+        for n in [1usize, 2, MAX_POINTS, MAX_POINTS + 1, 9_999, 60_001] {
+            let rows: Vec<SignalRow> = (0..n)
+                .map(|k| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    let noise = (x % 1000) as f64 / 1000.0;
+                    SignalRow {
+                        t: k as f64 * 1e-3,
+                        yaw_rate: match k % 997 {
+                            0 => 50.0,                   // spike
+                            1 => f64::NAN,               // bad sample
+                            _ if k % 3000 < 500 => 0.25, // flat stretch
+                            _ => (k as f64 * 1e-3).sin() + noise,
+                        },
+                        ..Default::default()
+                    }
+                })
+                .collect();
+            let f = |r: &SignalRow| r.yaw_rate * DEG;
+            let full: Vec<(f64, f64)> = rows.iter().map(|r| (r.t, f(r))).collect();
+            let want = decimate(full);
+            let got = ts(&rows, f);
+            assert_eq!(got.len(), want.len(), "n = {n}");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.0.to_bits(), w.0.to_bits(), "n = {n}");
+                assert_eq!(g.1.to_bits(), w.1.to_bits(), "n = {n}");
+            }
+            // `line` decimates again: a thinned series must pass through untouched.
+            assert!(got.len() <= MAX_POINTS, "n = {n}");
+        }
+    }
 }

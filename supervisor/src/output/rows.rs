@@ -5,7 +5,6 @@
 use crate::record::{CycleRecord, DRIVER, ECU, PLANT};
 use anyhow::{bail, Context};
 use bus_types::TimingFlag;
-use std::io::Write;
 use std::path::Path;
 
 /// Declares a row struct of `f64` columns with their names, units and descriptions.
@@ -270,38 +269,84 @@ impl TimingRow {
     }
 }
 
-/// Most bytes `ryu::raw::format64` writes (its documented buffer size).
-const RYU_MAX_LEN: usize = 24;
-
 /// Writes `v` in the shortest text that parses back to the same bits: integers without a
-/// fraction (codes and counters read naturally), everything else as Rust's shortest
-/// round-trip form (`0.1`, `1e-7`, `NaN`, `inf`), which Python, pandas and Rust all parse.
+/// fraction (codes and counters read naturally), everything else exactly as Rust's `{:?}`
+/// prints it (`0.1`, `1e-7`, `-0.0`, `NaN`, `inf`), which Python, pandas and Rust all parse.
 ///
-/// `itoa`/`ryu` instead of `write!`: the formatting machinery was the largest cost of a
-/// recorded in-process run; both print the same shortest round-trip digits.
+/// `itoa`/`zmij` instead of `write!`: float formatting was the largest cost of a recorded
+/// in-process run (zmij takes about 35 ns a value here, ryu 60, the std formatter more).
+/// zmij and the std formatter both print the shortest digits that round-trip, the closest
+/// of them to the exact value, so their digits agree except when the value lies exactly
+/// halfway between two shortest candidates (zmij rounds such a tie to even, `{:?}` up);
+/// [`tie_possible`] finds the rare values for which that can happen and leaves them to the
+/// std formatter, as it does the huge ones (>= 1e16, where zmij writes `1e+16`). The
+/// notations differ otherwise only between 1e-5 and 1e-4, where zmij writes `0.0000123` and
+/// `{:?}` `1.23e-5`: that case is rewritten in place. The test
+/// `write_f64_prints_what_debug_prints` compares the two on a million values.
 #[inline]
 pub fn write_f64(buf: &mut Vec<u8>, v: f64) {
-    if v.fract() == 0.0 && v.abs() < 1e15 && !(v == 0.0 && v.is_sign_negative()) {
+    let a = v.abs();
+    // `as i64` saturates and maps NaN to 0: the comparison is false for every non-integer.
+    if a < 1e15 && (v as i64) as f64 == v && !(v == 0.0 && v.is_sign_negative()) {
         buf.extend_from_slice(itoa::Buffer::new().format(v as i64).as_bytes());
-    } else if (1e-4..1e15).contains(&v.abs()) {
-        // In this range ryu prints plain decimals with the shortest round-trip digits, as
-        // Rust's `{:?}` does (the two differ only in which of two equally short candidates
-        // they pick when a value lies exactly between them: rare, both parse back). Below
-        // it they choose differently between `0.00001` and `1e-5`: the rare rest keeps the
-        // std formatter and its scientific notation.
-        // Straight into the row buffer: a copy from ryu's own buffer was a libc memmove
-        // call per value.
-        buf.reserve(RYU_MAX_LEN);
-        let len = buf.len();
-        // SAFETY: `reserve` made room for RYU_MAX_LEN bytes after `len`, the most
-        // `format64` writes (v is finite here); it returns how many it wrote, all ASCII.
-        unsafe {
-            let n = ryu::raw::format64(v, buf.as_mut_ptr().add(len));
-            buf.set_len(len + n);
-        }
-    } else {
-        let _ = write!(buf, "{v:?}");
+        return;
     }
+    // `{:?}` prints NaN and inf as `NaN`, `inf`, `-inf`.
+    if !v.is_finite() || a >= 1e16 || tie_possible(v) {
+        let _ = std::io::Write::write_fmt(buf, format_args!("{v:?}"));
+        return;
+    }
+    let len = buf.len();
+    buf.extend_from_slice(zmij::Buffer::new().format_finite(v).as_bytes());
+    if (1e-5..1e-4).contains(&a) {
+        to_exponent_5(buf, len + usize::from(v < 0.0));
+    }
+}
+
+/// True if `v` (finite) could lie exactly halfway between two shortest decimal candidates.
+/// Such a tie needs the exact decimal expansion of `v` to be one digit longer than the
+/// shortest text, so at most 18 significant digits. With `v = m 2^-k` (m odd) the expansion
+/// has the significant digits of the integer `m 5^k`; integers (k <= 0) are never halfway
+/// between two shortest candidates. Almost every measured value has a long mantissa and
+/// fails the first test.
+#[inline]
+fn tie_possible(v: f64) -> bool {
+    let bits = v.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let frac = bits & ((1u64 << 52) - 1);
+    let (m, q) = if biased == 0 {
+        (frac, -1074)
+    } else {
+        (frac | (1u64 << 52), biased - 1075)
+    };
+    if m == 0 {
+        return false;
+    }
+    let tz = m.trailing_zeros();
+    let k = -(q + tz as i32);
+    // 5^26 > 10^18: no odd m makes that short enough.
+    if !(1..=25).contains(&k) {
+        return false;
+    }
+    u128::from(m >> tz) * 5u128.pow(k as u32) < 1_000_000_000_000_000_000
+}
+
+/// Rewrites zmij's `0.0000DDD` (the digits of a value in [1e-5, 1e-4)), which starts at
+/// `buf[at]`, into `{:?}`'s `D.DDe-5` (`De-5` for one digit).
+#[cold]
+fn to_exponent_5(buf: &mut Vec<u8>, at: usize) {
+    debug_assert!(buf[at..].starts_with(b"0.0000"));
+    let digits = at + 6;
+    let n = buf.len() - digits;
+    buf[at] = buf[digits];
+    let mut end = at + 1;
+    if n > 1 {
+        buf[end] = b'.';
+        buf.copy_within(digits + 1.., end + 1);
+        end += n;
+    }
+    buf.truncate(end);
+    buf.extend_from_slice(b"e-5");
 }
 
 /// Reads a CSV written by this module. A last line that is incomplete (a crash while

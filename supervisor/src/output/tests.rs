@@ -1286,7 +1286,7 @@ fn figure_png_decodes_to_the_same_pixels() {
 
 #[test]
 fn csv_numbers_parse_back_to_the_same_bits() {
-    //! The CSV contract: every value reads back bit for bit (ryu/itoa fast path), and the
+    //! The CSV contract: every value reads back bit for bit (zmij/itoa fast path), and the
     //! text of non-integers is as short as `{:?}`'s and in the same notation.
     let mut x = 0x9e37_79b9_7f4a_7c15u64;
     let mut vals = vec![
@@ -1340,5 +1340,141 @@ fn csv_numbers_parse_back_to_the_same_bits() {
                 "{std_text} -> {text}"
             );
         }
+    }
+}
+
+#[test]
+fn write_f64_prints_what_debug_prints() {
+    //! Not just round-trip: the very text of `{:?}` (what the CSV files held before zmij),
+    //! for every non-integer, on random bit patterns and on every decade around the notation
+    //! switches at 1e-5, 1e-4, 1e15 and 1e16.
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut vals = vec![
+        1e-5,
+        -1e-5,
+        1e-4,
+        1.5e-5,
+        9.999999999999999e-5,
+        1.2345678901234567e-5,
+        1e15 + 0.5,
+        1e16,
+        1.5e16,
+        4503599627370496.5,
+        // Exactly halfway between two shortest candidates (zmij and `{:?}` round differently).
+        f64::from_bits(0x431c_8e23_30e3_9f35), // 2009395285780429.25
+        8.0 + 1.0 / 65536.0,
+        0.5,
+        12.125,
+        f64::from_bits(1e-4f64.to_bits() - 1),
+        f64::from_bits(1e-5f64.to_bits() - 1),
+        5e-324,
+        f64::MAX,
+        -0.0,
+    ];
+    for _ in 0..250_000 {
+        let r = next();
+        vals.push(f64::from_bits(r));
+        let m = (r >> 12) as f64 / (1u64 << 52) as f64;
+        vals.push(-(m + 1.0) * 10f64.powi((r % 44) as i32 - 22));
+        vals.push((m + 1.0) * 1e-5);
+        vals.push((r >> 11) as f64 * 0.25);
+        // Short binary fractions: where ties live.
+        vals.push((r >> 40) as f64 / (1u64 << (r % 30)) as f64);
+    }
+    let mut buf = Vec::new();
+    for v in vals {
+        buf.clear();
+        rows::write_f64(&mut buf, v);
+        let text = std::str::from_utf8(&buf).unwrap();
+        let is_int = v.fract() == 0.0 && v.abs() < 1e15 && !(v == 0.0 && v.is_sign_negative());
+        if is_int {
+            assert_eq!(text, format!("{}", v as i64));
+        } else {
+            assert_eq!(text, format!("{v:?}"), "bits {:#x}", v.to_bits());
+        }
+    }
+}
+
+#[test]
+fn mcap_indexes_lead_to_every_message_in_both_chunk_formats() {
+    //! Foxglove and the indexed readers seek through the summary: every chunk index, message
+    //! index and metadata index must point at the record it names, in the LZ4 chunks of a
+    //! real-time run and the stored chunks of the faster modes alike.
+    for (mode, compression) in [("realtime", "lz4"), ("lockstep", "")] {
+        let dir = tempfile::tempdir().unwrap();
+        let n = 2 * MCAP_FLUSH_CYCLES_FAST + 7; // several chunks, the last one short
+        let mut rec = Recorder::start_with(
+            dir.path(),
+            &meta("idx", mode, ""),
+            quiet(RecorderOptions {
+                plots: false,
+                report: false,
+                backpressure: mode != "realtime",
+                ..Default::default()
+            }),
+        )
+        .unwrap();
+        for k in 0..n {
+            rec.record(synth(k));
+            if k == 10 {
+                rec.record_event(FaultEvent {
+                    cycle: k,
+                    time_s: 0.01,
+                    event: "injected".into(),
+                    ..Default::default()
+                });
+            }
+        }
+        let data = rec.finish(inputs(n)).unwrap();
+        assert_eq!(data.dropped_records, 0, "{mode}");
+        let bytes = std::fs::read(dir.path().join("recording.mcap")).unwrap();
+        let s = mcap::Summary::read(&bytes).unwrap().expect("summary");
+        let stats = s.stats.clone().expect("statistics");
+        assert_eq!(stats.message_count, 8 * n + 1, "{mode}");
+        assert_eq!(stats.channel_count as usize, mcap_rec::TOPICS.len());
+        assert_eq!(stats.chunk_count as usize, s.chunk_indexes.len());
+        assert!(s.chunk_indexes.len() >= 2, "{mode}: a chunk per flush");
+        let mut seen = 0u64;
+        let mut last_end = 0;
+        for ci in &s.chunk_indexes {
+            assert_eq!(ci.compression, compression, "{mode}");
+            assert!(ci.message_start_time <= ci.message_end_time);
+            assert!(
+                ci.message_start_time >= last_end,
+                "{mode}: chunks in time order"
+            );
+            last_end = ci.message_end_time;
+            let streamed: Vec<_> = s
+                .stream_chunk(&bytes, ci)
+                .unwrap()
+                .map(|m| m.unwrap())
+                .collect();
+            let indexes = s.read_message_indexes(&bytes, ci).unwrap();
+            let indexed: usize = indexes.values().map(Vec::len).sum();
+            assert_eq!(indexed, streamed.len(), "{mode}");
+            for (channel, entries) in &indexes {
+                // seek_message decompresses the chunk up to the message: sample the entries.
+                for e in entries.iter().step_by(397).chain(entries.last()) {
+                    let m = s.seek_message(&bytes, ci, e).unwrap();
+                    assert_eq!(m.channel.topic, channel.topic);
+                    assert_eq!(m.log_time, e.log_time);
+                    assert!((ci.message_start_time..=ci.message_end_time).contains(&m.log_time));
+                }
+            }
+            seen += streamed.len() as u64;
+        }
+        assert_eq!(seen, stats.message_count, "{mode}");
+        let names: Vec<String> = s
+            .metadata_indexes
+            .iter()
+            .map(|i| mcap::read::metadata(&bytes, i).unwrap().name)
+            .collect();
+        assert_eq!(names, ["scenario", "summary"], "{mode}");
     }
 }

@@ -4,8 +4,9 @@
 use super::mcap_rec::McapRecorder;
 use super::rows::{SignalRow, TimingRow};
 use super::{FaultEvent, Msg, RunMeta, Shared, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
+use crate::record::CycleRecord;
 use anyhow::Context;
-use crossbeam::channel::{Receiver, RecvTimeoutError};
+use crossbeam::channel::{Receiver, RecvTimeoutError, Sender};
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -91,6 +92,7 @@ pub(super) fn demote_to_normal_priority() {
 /// The writer thread's body.
 pub(super) fn run(
     rx: Receiver<Msg>,
+    pool: Sender<Vec<CycleRecord>>,
     mut files: Files,
     meta: RunMeta,
     shared: Arc<Shared>,
@@ -135,31 +137,36 @@ pub(super) fn run(
         let mut next = first;
         while let Some(msg) = next.take() {
             match msg {
-                Msg::Cycle(rec) => {
-                    let s = SignalRow::from_record(&rec);
-                    let t = TimingRow::from_record(&rec);
-                    s.write_csv(&mut sig_buf);
-                    t.write_csv(&mut tim_buf);
-                    out.rows_written += 1;
-                    if !out.truncated {
-                        if out.signals.len() < keep_rows {
-                            out.signals.push(s);
-                            out.timing.push(t);
-                        } else {
-                            // Too long to hold: free it now; finish() streams the files.
-                            out.truncated = true;
-                            out.signals = Vec::new();
-                            out.timing = Vec::new();
+                Msg::Cycles(mut recs) => {
+                    for rec in &recs {
+                        let s = SignalRow::from_record(rec);
+                        let t = TimingRow::from_record(rec);
+                        s.write_csv(&mut sig_buf);
+                        t.write_csv(&mut tim_buf);
+                        out.rows_written += 1;
+                        if !out.truncated {
+                            if out.signals.len() < keep_rows {
+                                out.signals.push(s);
+                                out.timing.push(t);
+                            } else {
+                                // Too long to hold: free it now; finish() streams the files.
+                                out.truncated = true;
+                                out.signals = Vec::new();
+                                out.timing = Vec::new();
+                            }
+                        }
+                        if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
+                            if let Err(e) = m.write_cycle(rec, &meta) {
+                                out.errors.push(format!("recording.mcap: {e:#}"));
+                                mcap_ok = false;
+                            }
                         }
                     }
-                    if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
-                        if let Err(e) = m.write_cycle(&rec, &meta) {
-                            out.errors.push(format!("recording.mcap: {e:#}"));
-                            mcap_ok = false;
-                        }
-                    }
-                    since_mcap_flush += 1;
-                    batch += 1;
+                    since_mcap_flush += recs.len() as u64;
+                    batch += recs.len();
+                    recs.clear();
+                    // Back to the engine for refilling (fails only once it has finished).
+                    let _ = pool.try_send(recs);
                 }
                 Msg::Event(ev) => {
                     if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {
