@@ -312,22 +312,10 @@ fn check_row(
 ) {
     let rec = CycleRecord {
         tick: tick.unwrap_or_default(),
-        driver: Received {
-            sample: driver.unwrap_or_default(),
-            receive_time_ns: 0,
-        },
-        sensors: Received {
-            sample: sensors.unwrap_or_default(),
-            receive_time_ns: 0,
-        },
-        actuators: Received {
-            sample: act.unwrap_or_default(),
-            receive_time_ns: 0,
-        },
-        truth: Received {
-            sample: truth.unwrap_or_default(),
-            receive_time_ns: 0,
-        },
+        driver: Received::checked(driver.unwrap_or_default(), 0),
+        sensors: Received::checked(sensors.unwrap_or_default(), 0),
+        actuators: Received::checked(act.unwrap_or_default(), 0),
+        truth: Received::checked(truth.unwrap_or_default(), 0),
         timing: [timing.map(|t| t.payload).unwrap_or_default(); 3],
         host_wake_latency_ns: timing.map_or(0, |t| t.stamp.publish_time_ns),
     };

@@ -26,6 +26,31 @@ pub struct Received<T: Copy + Default> {
     pub sample: T,
     /// Receive time \[ns\]; 0 when not measured.
     pub receive_time_ns: u64,
+    /// The sample's E2E checksum holds, checked once where the cycle was collected (the
+    /// recorder writes it instead of computing every CRC again on its thread).
+    pub checksum_ok: bool,
+}
+
+impl<P: bus_types::Payload> Received<bus_types::Sample<P>> {
+    /// A sample taken from the bus (or from a communication-fault layer): its checksum is
+    /// checked here.
+    pub fn checked(sample: bus_types::Sample<P>, receive_time_ns: u64) -> Self {
+        Self {
+            sample,
+            receive_time_ns,
+            checksum_ok: sample.checksum_ok(),
+        }
+    }
+
+    /// A sample this process has just sealed itself (in-process mode): valid by construction.
+    pub fn sealed_here(sample: bus_types::Sample<P>) -> Self {
+        debug_assert!(sample.checksum_ok());
+        Self {
+            sample,
+            receive_time_ns: 0,
+            checksum_ok: true,
+        }
+    }
 }
 
 /// Everything that happened in one cycle.

@@ -57,22 +57,11 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel, D: DriverModel>(
         });
         let rec = CycleRecord {
             tick: tick_sample,
-            driver: Received {
-                sample: cmd,
-                receive_time_ns: 0,
-            },
-            sensors: Received {
-                sample: delivered.unwrap_or_default(),
-                receive_time_ns: 0,
-            },
-            actuators: Received {
-                sample: act,
-                receive_time_ns: 0,
-            },
-            truth: Received {
-                sample: out.truth,
-                receive_time_ns: 0,
-            },
+            driver: Received::sealed_here(cmd),
+            // After the communication-fault layer: possibly corrupted, so checked.
+            sensors: Received::checked(delivered.unwrap_or_default(), 0),
+            actuators: Received::sealed_here(act),
+            truth: Received::sealed_here(out.truth),
             timing,
             host_wake_latency_ns: 0,
         };

@@ -568,10 +568,7 @@ fn recv<T: bus_types::Payload>(
     a: Option<&bus_types::transport::Arrival<T>>,
 ) -> Received<bus_types::Sample<T>> {
     match a {
-        Some(a) => Received {
-            sample: a.sample,
-            receive_time_ns: a.receive_time_ns,
-        },
+        Some(a) => Received::checked(a.sample, a.receive_time_ns),
         None => Received::default(),
     }
 }

@@ -27,7 +27,7 @@
 
 use super::mcap_write::{ChunkCompression, McapFile};
 use super::{FaultEvent, RunMeta};
-use crate::record::{CycleRecord, PARTICIPANTS};
+use crate::record::{CycleRecord, Received, PARTICIPANTS};
 use anyhow::Context;
 use bus_types::{
     ActuatorCommand, DriverCommand, Payload, PlantTruth, Sample, SensorFrame, Stamp, Tick,
@@ -413,17 +413,17 @@ impl McapRecorder {
     fn write_sample<T: Payload + CdrFields>(
         &mut self,
         ch: usize,
-        s: &Sample<T>,
-        receive_time_ns: u64,
+        r: &Received<Sample<T>>,
         t: f64,
         sim_ns: u64,
     ) -> anyhow::Result<()> {
+        let (s, receive_time_ns) = (&r.sample, r.receive_time_ns);
         let publish = nonzero_or(s.stamp.publish_time_ns, sim_ns);
         let log = nonzero_or(receive_time_ns, publish);
         let c = &mut self.cdr;
         c.begin();
         c.f(t);
-        Self::stamp_cdr(c, &s.stamp, s.checksum_ok());
+        Self::stamp_cdr(c, &s.stamp, r.checksum_ok);
         c.u64(receive_time_ns);
         s.payload.write(c);
         self.emit(ch, s.stamp.sequence, log, publish)
@@ -444,7 +444,8 @@ impl McapRecorder {
             let c = &mut self.cdr;
             c.begin();
             c.f(t);
-            Self::stamp_cdr(c, &r.tick.stamp, r.tick.checksum_ok());
+            // The supervisor's own tick, sealed where it was recorded.
+            Self::stamp_cdr(c, &r.tick.stamp, true);
             c.u64(tick.cycle);
             c.f(tick.time_s);
             c.u64(tick.period_ns);
@@ -458,34 +459,10 @@ impl McapRecorder {
             }
         }
         self.emit(TICK, r.tick.stamp.sequence, tick_pub, tick_pub)?;
-        self.write_sample(
-            DRIVER_CH,
-            &r.driver.sample,
-            r.driver.receive_time_ns,
-            t,
-            sim_ns,
-        )?;
-        self.write_sample(
-            SENSORS_CH,
-            &r.sensors.sample,
-            r.sensors.receive_time_ns,
-            t,
-            sim_ns,
-        )?;
-        self.write_sample(
-            ACTUATORS_CH,
-            &r.actuators.sample,
-            r.actuators.receive_time_ns,
-            t,
-            sim_ns,
-        )?;
-        self.write_sample(
-            TRUTH_CH,
-            &r.truth.sample,
-            r.truth.receive_time_ns,
-            t,
-            sim_ns,
-        )?;
+        self.write_sample(DRIVER_CH, &r.driver, t, sim_ns)?;
+        self.write_sample(SENSORS_CH, &r.sensors, t, sim_ns)?;
+        self.write_sample(ACTUATORS_CH, &r.actuators, t, sim_ns)?;
+        self.write_sample(TRUTH_CH, &r.truth, t, sim_ns)?;
         for (i, _) in PARTICIPANTS.iter().enumerate() {
             let rec = &r.timing[i];
             let done = if rec.wake_time_ns != 0 {
