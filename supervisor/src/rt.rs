@@ -111,11 +111,29 @@ pub fn pin_to_cpu(cpu: usize) -> bool {
     }
 }
 
-/// Number of online CPUs.
+/// Number of online CPUs of the machine (not of this process's affinity mask: a participant
+/// started by a pinned supervisor inherits its single CPU, yet may be pinned elsewhere).
 pub fn online_cpus() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    if n > 0 {
+        n as usize
+    } else {
+        1
+    }
+}
+
+/// Lets the calling thread run on every online CPU again (undoes an inherited pin).
+pub fn allow_all_cpus() {
+    // SAFETY: cpu_set_t is plain data; CPU_SET is only called below its capacity.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let cap = 8 * std::mem::size_of::<libc::cpu_set_t>();
+        for cpu in 0..online_cpus().min(cap) {
+            libc::CPU_SET(cpu, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
 }
 
 /// Asks the kernel to send SIGTERM to this process when its parent dies, and checks the

@@ -85,8 +85,8 @@ pub struct TimingConfig {
     /// Lock memory (mlockall) in real-time runs.
     #[serde(default = "d_true")]
     pub lock_memory: bool,
-    /// CPUs to pin to in real-time runs, in the order supervisor clock, plant, ECU, driver,
-    /// host probe (shorter lists pin only the first ones; empty = no pinning).
+    /// CPUs to pin to in real-time and lockstep runs, in the order supervisor clock, plant,
+    /// ECU, driver, host probe (shorter lists pin only the first ones; empty = no pinning).
     #[serde(default)]
     pub cpus: Vec<usize>,
     /// Run the host-baseline probe thread in real-time runs.

@@ -147,6 +147,7 @@ impl Supervisor {
             } else {
                 RtRequest {
                     fifo_priority: sc.timing.lockstep_priority,
+                    cpu: sc.timing.cpus.get(cpu_slot(i)).copied(),
                     ..RtRequest::default()
                 }
             },
@@ -223,9 +224,11 @@ impl Supervisor {
         let ticker = Ticker::starting_in(lead_ns, period_ns);
 
         if !realtime && abort.is_none() {
-            if let Some(p) = sc.timing.lockstep_priority {
+            let cpu = sc.timing.cpus.first().copied();
+            if sc.timing.lockstep_priority.is_some() || cpu.is_some() {
                 let st = crate::rt::apply(&RtRequest {
-                    fifo_priority: Some(p),
+                    fifo_priority: sc.timing.lockstep_priority,
+                    cpu,
                     ..RtRequest::default()
                 });
                 sink.warnings.extend(st.warnings);

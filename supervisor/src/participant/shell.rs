@@ -83,6 +83,9 @@ impl<'a> Common<'a> {
         stop: &'a AtomicBool,
         tick_wake: bool,
     ) -> anyhow::Result<Self> {
+        // A supervisor pinned by `timing.cpus` passes its mask on to the processes it starts
+        // (restarts, later runs of the same process); each shell pins itself or not.
+        crate::rt::allow_all_cpus();
         let bus = Bus::new(&opts.prefix, super::role_name(me)).context("connect to the bus")?;
         let ticks = bus.subscriber::<Tick>(Service::Tick)?;
         let tick_waker = if tick_wake {
@@ -303,8 +306,9 @@ fn exit_of(c: &Common<'_>) -> ShellExit {
 
 fn setup_rt(opts: &ShellOptions) {
     // Realtime always; lockstep only when the scenario asks for a priority (`timing.
-    // lockstep_priority`), which keeps a lockstep run fast on a machine busy with other work.
-    if opts.mode == Mode::Realtime || opts.rt.fifo_priority.is_some() {
+    // lockstep_priority`, which keeps a lockstep run fast on a machine busy with other work)
+    // or for CPUs (`timing.cpus`).
+    if opts.mode == Mode::Realtime || opts.rt.fifo_priority.is_some() || opts.rt.cpu.is_some() {
         crate::rt::minimise_timer_slack();
         let st = crate::rt::apply(&opts.rt);
         for w in &st.warnings {
