@@ -60,17 +60,20 @@ fn synth(k: u64) -> CycleRecord {
         .sample
         .seal(ParticipantId::Plant, k, k, T0_NS + k * PERIOD_NS + 40_000);
     c.truth.receive_time_ns = T0_NS + k * PERIOD_NS + 45_000;
+    c.truth.checksum_ok = c.truth.sample.checksum_ok();
     c.sensors.sample.payload.yaw_rate_rad_s = R;
     c.sensors.sample.payload.valid_mask = bus_types::faults::SensorChannel::ALL_VALID;
     c.sensors
         .sample
         .seal(ParticipantId::Plant, k, k, T0_NS + k * PERIOD_NS + 40_000);
     c.sensors.receive_time_ns = T0_NS + k * PERIOD_NS + 46_000;
+    c.sensors.checksum_ok = c.sensors.sample.checksum_ok();
     c.driver.sample.payload.driver_torque_nm = 2.0 * (t * 3.0).sin();
     c.driver
         .sample
         .seal(ParticipantId::Driver, k, k, T0_NS + k * PERIOD_NS + 30_000);
     c.driver.receive_time_ns = T0_NS + k * PERIOD_NS + 35_000;
+    c.driver.checksum_ok = c.driver.sample.checksum_ok();
     let ac = &mut c.actuators.sample.payload;
     ac.yaw_rate_ref_rad_s = R;
     ac.ecu_state = 1;
@@ -79,6 +82,7 @@ fn synth(k: u64) -> CycleRecord {
         .sample
         .seal(ParticipantId::Ecu, k, k, T0_NS + k * PERIOD_NS + 80_000);
     c.actuators.receive_time_ns = T0_NS + k * PERIOD_NS + 85_000;
+    c.actuators.checksum_ok = c.actuators.sample.checksum_ok();
     for (i, p) in crate::record::PARTICIPANTS.iter().enumerate() {
         c.timing[i] = bus_types::TimingRecord {
             cycle: k,
@@ -1163,6 +1167,8 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
     let mut c = synth(7);
     c.truth.sample.payload.status = 3;
     c.truth.sample.payload.bad_state_index = 11;
+    // Changed after sealing: what a collector would have found and recorded.
+    c.truth.checksum_ok = c.truth.sample.checksum_ok();
     c.tick.payload.active_faults = 1;
     c.tick.payload.faults[0] = bus_types::FaultSlot {
         kind: 2,
