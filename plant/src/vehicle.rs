@@ -265,7 +265,6 @@ impl Vehicle {
     /// reference), so the result is the same to the bit.
     fn deriv(&self, x: &State, delta: f64, drive_nm: f64, out: Option<&mut Forces>) -> State {
         let (vx, vy, r) = (x[ix::VX], x[ix::VY], x[ix::R]);
-        let (phi, phid) = (x[ix::PHI], x[ix::PHI_DOT]);
         // |delta| < 1.5 rad (plausibility bound), so the polynomial sine covers both.
         let sd = crate::fastmath::sin(delta);
         let cd = crate::fastmath::sin(core::f64::consts::FRAC_PI_2 - delta.abs());
@@ -304,6 +303,23 @@ impl Vehicle {
             f.sum_mz_nm += mzb.lane(i);
             dx[ix::OMEGA + i] = omega_dot.lane(i);
         }
+        self.body_rates(x, &f, &mut dx);
+        if let Some(o) = out {
+            f.fxw_n = fxw.to_array();
+            f.fyw_n = fyw.to_array();
+            f.kappa = kappa.to_array();
+            f.alpha_rad = alpha.to_array();
+            *o = f;
+        }
+        dx
+    }
+
+    /// The rigid body's rates (position, yaw, velocities, roll) from the summed tyre forces:
+    /// shared by the four-lane derivative and its scalar reference.
+    #[inline(always)]
+    fn body_rates(&self, x: &State, f: &Forces, dx: &mut State) {
+        let (vx, vy, r) = (x[ix::VX], x[ix::VY], x[ix::R]);
+        let (phi, phid) = (x[ix::PHI], x[ix::PHI_DOT]);
         let sum_mx =
             self.ms_g_hs * crate::fastmath::sin(phi) - self.roll_k * phi - self.roll_c * phid;
         let rhs = Vector3::new(
@@ -324,14 +340,6 @@ impl Vehicle {
         dx[ix::R] = rd;
         dx[ix::PHI] = phid;
         dx[ix::PHI_DOT] = phidd;
-        if let Some(o) = out {
-            f.fxw_n = fxw.to_array();
-            f.fyw_n = fyw.to_array();
-            f.kappa = kappa.to_array();
-            f.alpha_rad = alpha.to_array();
-            *o = f;
-        }
-        dx
     }
 
     /// The scalar formulation of [`Vehicle::deriv`] (one tyre at a time): the reference the
@@ -345,7 +353,6 @@ impl Vehicle {
         out: Option<&mut Forces>,
     ) -> State {
         let (vx, vy, r) = (x[ix::VX], x[ix::VY], x[ix::R]);
-        let (phi, phid) = (x[ix::PHI], x[ix::PHI_DOT]);
         // |delta| < 1.5 rad (plausibility bound), so the polynomial sine covers both.
         let sd = crate::fastmath::sin(delta);
         let cd = crate::fastmath::sin(core::f64::consts::FRAC_PI_2 - delta.abs());
@@ -389,26 +396,7 @@ impl Vehicle {
                 self.fr * self.fz_n[i].max(0.0) * self.rw * omega / (1.0 + omega * omega).sqrt();
             dx[ix::OMEGA + i] = (t_drive - self.rw * fxw - t_roll) / self.iw;
         }
-        let sum_mx =
-            self.ms_g_hs * crate::fastmath::sin(phi) - self.roll_k * phi - self.roll_c * phid;
-        let rhs = Vector3::new(
-            f.sum_fy_n - self.m * r * vx,
-            f.sum_mz_nm,
-            sum_mx + self.ms_hs * vx * r,
-        );
-        let acc = self.inv_mass3 * rhs;
-        let (vyd, rd, phidd) = (acc[0], acc[1], acc[2]);
-        let vxd =
-            (f.sum_fx_n + self.m * r * vy - self.ms_hs * (rd * phi + 2.0 * r * phid)) / self.m;
-        let (sp, cp) = x[ix::PSI].sin_cos();
-        dx[ix::X] = vx * cp - vy * sp;
-        dx[ix::Y] = vx * sp + vy * cp;
-        dx[ix::PSI] = r;
-        dx[ix::VX] = vxd;
-        dx[ix::VY] = vyd;
-        dx[ix::R] = rd;
-        dx[ix::PHI] = phid;
-        dx[ix::PHI_DOT] = phidd;
+        self.body_rates(x, &f, &mut dx);
         if let Some(o) = out {
             *o = f;
         }
