@@ -153,6 +153,7 @@ pub struct Bus {
     node: Node<ipc::Service>,
     prefix: RunPrefix,
     board: Arc<WaitBoard>,
+    conditional_notify: bool,
 }
 
 impl Bus {
@@ -170,7 +171,17 @@ impl Bus {
             node,
             prefix: prefix.clone(),
             board: Arc::new(WaitBoard::open(prefix)?),
+            conditional_notify: true,
         })
+    }
+
+    /// Whether publishers created from now on skip the wake-up when no waiter is counted on
+    /// the [`WaitBoard`] (default true). Realtime runs turn it off: with it, the participants'
+    /// wake latency showed a delay of 100-250 us every 64 cycles that always-notify runs did
+    /// not have (p99 1.2-3.2x the host against 1.0-1.2x, two runs each, 2-vCPU VM); its cause
+    /// is not found yet, and a realtime waiter blocks anyway, so the saving is small there.
+    pub fn set_conditional_notify(&mut self, on: bool) {
+        self.conditional_notify = on;
     }
 
     /// The run prefix.
@@ -255,6 +266,7 @@ impl Bus {
             notifier,
             board: self.board.clone(),
             service,
+            conditional: self.conditional_notify,
             sent: 0,
         })
     }
@@ -308,6 +320,8 @@ pub struct Publisher<T: Payload> {
     notifier: Option<Notifier<ipc::Service>>,
     board: Arc<WaitBoard>,
     service: Service,
+    /// Skip the wake-up when nobody is counted as blocked (see [`Bus::set_conditional_notify`]).
+    conditional: bool,
     sent: u64,
 }
 
@@ -332,7 +346,7 @@ impl<T: Payload> Publisher<T> {
             // Pairs with the fence in `Waker::announce`: our send is visible to a waiter that
             // counted itself before this fence; one that counts itself after sees the sample.
             fence(Ordering::SeqCst);
-            if self.board.blocked(self.service) == 0 {
+            if self.conditional && self.board.blocked(self.service) == 0 {
                 return;
             }
             // A failed notify only costs the receiver its wake-up; its timeout still fires.

@@ -108,7 +108,8 @@ impl Supervisor {
         let mut sink = Sink::new(sc, opts, mode)?;
         let period_ns = sc.timing.period_ns();
         let realtime = mode == Mode::Realtime;
-        let bus = Bus::new(prefix, "supervisor")?;
+        let mut bus = Bus::new(prefix, "supervisor")?;
+        bus.set_conditional_notify(!realtime);
         let mut tick_pub: Publisher<Tick> = bus.publisher(Service::Tick, true)?;
         let mut timing_sub: Subscriber<TimingRecord> = bus.subscriber(Service::Timing)?;
         let timing_waker = bus.waker(Service::Timing)?;

@@ -86,7 +86,8 @@ impl<'a> Common<'a> {
         // A supervisor pinned by `timing.cpus` passes its mask on to the processes it starts
         // (restarts, later runs of the same process); each shell pins itself or not.
         crate::rt::allow_all_cpus();
-        let bus = Bus::new(&opts.prefix, super::role_name(me)).context("connect to the bus")?;
+        let mut bus = Bus::new(&opts.prefix, super::role_name(me)).context("connect to the bus")?;
+        bus.set_conditional_notify(opts.mode != Mode::Realtime);
         let ticks = bus.subscriber::<Tick>(Service::Tick)?;
         let tick_waker = if tick_wake {
             Some(bus.waker(Service::Tick)?)
