@@ -9,9 +9,11 @@
 //! - A subscriber cannot be waited on, so each topic is paired with an event service of the
 //!   same name; a producer notifies after sending. The wake-up itself costs tens of
 //!   microseconds on a VM, so [`wait_until`] first spins (yielding, so a spinner never starves
-//!   the process it waits for on a 2-core machine), then blocks in `ppoll` on the listener's
-//!   file descriptor. `ppoll` takes an hrtimer timeout; the listener's own `timed_wait` uses a
-//!   socket timeout in jiffies (4 ms at HZ=250), too coarse for 1 ms deadlines.
+//!   the process it waits for on a 2-core machine), then blocks on a futex of the run's
+//!   [`WaitBoard`] (hrtimer timeout). Not on the iceoryx2 listener: its `timed_wait` uses a
+//!   socket timeout in jiffies (4 ms at HZ=250), and polling its socket directly can miss
+//!   wake-ups (see [`Waker::wait_ns`]). Producers still notify the iceoryx2 event as well, for
+//!   listeners of other programs.
 //! - A notify is a datagram per listener (a syscall of a few microseconds on a VM, about the
 //!   plant's whole step), wasted when the receiver is spinning. A run-wide [`WaitBoard`] in
 //!   shared memory counts the waiters blocked on each topic; a publisher notifies only when
@@ -135,6 +137,32 @@ impl WaitBoard {
         unsafe { &*self.base.add(i) }
     }
 
+    /// The topic's wake-up sequence (futex word), a cache line away from the counters.
+    fn sequence(&self, service: Service) -> &AtomicU32 {
+        let i = Service::ALL.iter().position(|s| *s == service).unwrap_or(0);
+        // SAFETY: as in `slot`, at word 16 + i < 1024.
+        unsafe { &*self.base.add(16 + i) }
+    }
+
+    /// Wakes every process blocked on `service`: bumps its sequence, then FUTEX_WAKE.
+    fn wake(&self, service: Service) {
+        let seq = self.sequence(service);
+        seq.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: FUTEX_WAKE on a valid, aligned u32 of a MAP_SHARED mapping (a shared futex,
+        // so waiters in other processes are found); no other memory is touched.
+        unsafe {
+            libc::syscall(
+                libc::SYS_futex,
+                seq.as_ptr(),
+                libc::FUTEX_WAKE,
+                i32::MAX,
+                core::ptr::null::<libc::timespec>(),
+                core::ptr::null::<u32>(),
+                0,
+            );
+        }
+    }
+
     /// Waiters currently blocked on `service`.
     pub fn blocked(&self, service: Service) -> u32 {
         self.slot(service).load(Ordering::Relaxed)
@@ -176,10 +204,10 @@ impl Bus {
     }
 
     /// Whether publishers created from now on skip the wake-up when no waiter is counted on
-    /// the [`WaitBoard`] (default true). Realtime runs turn it off: with it, the participants'
-    /// wake latency showed a delay of 100-250 us every 64 cycles that always-notify runs did
-    /// not have (p99 1.2-3.2x the host against 1.0-1.2x, two runs each, 2-vCPU VM); its cause
-    /// is not found yet, and a realtime waiter blocks anyway, so the saving is small there.
+    /// the [`WaitBoard`] (default true). Realtime runs turn it off: their waiters block every
+    /// cycle anyway, so the saving is small, and waking always is the simpler timing to trust.
+    /// (A periodic 100-250 us delay first blamed on the board came from lost wake-ups of the
+    /// iceoryx2 listener, see [`Waker::wait_ns`]; with the futex both settings measured alike.)
     pub fn set_conditional_notify(&mut self, on: bool) {
         self.conditional_notify = on;
     }
@@ -297,12 +325,8 @@ impl Bus {
             .listener_builder()
             .create()
             .map_err(|e| terr(format!("create listener {}", service.leaf()), e))?;
-        // SAFETY: the descriptor belongs to the listener, which lives as long as the Waker;
-        // we only poll it and never close it.
-        let fd = unsafe { listener.file_descriptor().native_handle() };
         Ok(Waker {
             listener,
-            fd,
             board: self.board.clone(),
             service,
         })
@@ -349,6 +373,9 @@ impl<T: Payload> Publisher<T> {
             if self.conditional && self.board.blocked(self.service) == 0 {
                 return;
             }
+            // Our own waiters block on the board's futex; the iceoryx2 event is kept for
+            // listeners of other programs (a C/C++ participant).
+            self.board.wake(self.service);
             // A failed notify only costs the receiver its wake-up; its timeout still fires.
             let _ = n.notify();
         }
@@ -458,8 +485,9 @@ impl<T: Payload> Subscriber<T> {
 
 /// An event listener that a waiting participant blocks on.
 pub struct Waker {
+    /// Kept so the topic's event service has a listener of ours (iceoryx2 notifies it; we
+    /// never wait on it, see [`Waker::wait_ns`]).
     listener: Listener<ipc::Service>,
-    fd: i32,
     board: Arc<WaitBoard>,
     service: Service,
 }
@@ -483,22 +511,41 @@ impl Waker {
         Announced(slot)
     }
 
-    /// Blocks until notified or until `timeout_ns` has passed (hrtimer precision), then
-    /// drains pending notifications. Returns true if woken by a notification.
-    pub fn wait_ns(&self, timeout_ns: u64) -> bool {
-        let mut pfd = libc::pollfd {
-            fd: self.fd,
-            events: libc::POLLIN,
-            revents: 0,
-        };
+    /// The topic's wake-up sequence: read it before [`Waker::announce`] and the final check
+    /// of the condition, then block with [`Waker::wait_ns`] on the value read.
+    pub fn sequence(&self) -> u32 {
+        self.board.sequence(self.service).load(Ordering::SeqCst)
+    }
+
+    /// Blocks until a producer wakes this topic after `seen` was read (returns at once if one
+    /// already did) or until `timeout_ns` has passed (FUTEX_WAIT, hrtimer precision). Returns
+    /// true if woken.
+    ///
+    /// Why not iceoryx2's listener: its notifier skips the datagram while the listener's
+    /// state says "notified", and a notify racing with the listener's drain can leave that
+    /// state set over an empty socket; the next wake-ups are then swallowed until a timeout
+    /// (measured: the realtime supervisor woke 0.5-1.5 ms after the records it waited for).
+    /// A futex on a sequence number has no such window.
+    pub fn wait_ns(&self, seen: u32, timeout_ns: u64) -> bool {
+        let seq = self.board.sequence(self.service);
         let ts = libc::timespec {
             tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
             tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
         };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
-        self.drain();
-        r > 0
+        // SAFETY: FUTEX_WAIT on a valid, aligned u32 of a MAP_SHARED mapping with a valid
+        // relative timeout; it only reads the word.
+        unsafe {
+            libc::syscall(
+                libc::SYS_futex,
+                seq.as_ptr(),
+                libc::FUTEX_WAIT,
+                seen,
+                &ts as *const libc::timespec,
+                core::ptr::null::<u32>(),
+                0,
+            );
+        }
+        seq.load(Ordering::SeqCst) != seen
     }
 
     /// Consumes pending notifications without blocking.
@@ -577,11 +624,12 @@ pub fn wait_until(
         if !alive() {
             return WaitOutcome::Aborted;
         }
+        let seen = waker.sequence();
         let _counted = waker.announce();
         if ready() {
             return WaitOutcome::Ready;
         }
-        waker.wait_ns((deadline_ns - now).min(policy.slice_ns));
+        waker.wait_ns(seen, (deadline_ns - now).min(policy.slice_ns));
     }
 }
 
@@ -705,23 +753,45 @@ mod tests {
         let publ = a.publisher::<SensorFrame>(Service::Sensors, true).unwrap();
         let waker = b.waker(Service::Sensors).unwrap();
         let other = b.waker(Service::Actuators).unwrap();
-        waker.drain();
-        // Nobody blocked: no datagram, the listener times out.
+        // Nobody blocked: no wake-up, the wait times out.
+        let seen = waker.sequence();
         publ.notify();
         assert!(
-            !waker.wait_ns(2_000_000),
+            !waker.wait_ns(seen, 2_000_000),
             "a spinning receiver got a wake-up"
         );
         {
+            let seen = waker.sequence();
             let _counted = waker.announce();
             assert_eq!(a.board.blocked(Service::Sensors), 1);
             // A waiter on another topic does not make this one's publisher notify.
             assert_eq!(a.board.blocked(Service::Actuators), 0);
             publ.notify();
+            // Woken although the wake-up came before the wait began: no lost wake-up.
             assert!(
-                waker.wait_ns(1_000_000_000),
+                waker.wait_ns(seen, 1_000_000_000),
                 "a blocked receiver was not woken"
             );
+        }
+        // A wake-up through another mapping while the waiter sleeps in the futex.
+        {
+            let seen = waker.sequence();
+            let _counted = waker.announce();
+            let t0 = monotonic_ns();
+            std::thread::scope(|sc| {
+                sc.spawn(|| {
+                    // Its own mapping of the board, as another process would have.
+                    let board = WaitBoard::open(&p).unwrap();
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                    board.wake(Service::Sensors);
+                });
+                assert!(
+                    waker.wait_ns(seen, 5_000_000_000),
+                    "sleeping receiver not woken"
+                );
+            });
+            // Not the 5 s timeout (a generous bound, not a timing assertion on speed).
+            assert!(monotonic_ns() - t0 < 4_000_000_000);
         }
         assert_eq!(a.board.blocked(Service::Sensors), 0);
         let _ = other;
