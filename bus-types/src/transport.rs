@@ -29,7 +29,6 @@
 use crate::services::{RunPrefix, Service};
 use crate::{Payload, Sample};
 use core::sync::atomic::{fence, AtomicU32, Ordering};
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -318,15 +317,12 @@ impl Bus {
         })
     }
 
-    /// A waker (event listener) for `service`: blocks until a producer notifies.
+    /// A waker for `service`: blocks until a producer of the topic wakes it (on the run's
+    /// [`WaitBoard`]; the topic's iceoryx2 event service is opened too, so that it exists for
+    /// listeners of other programs even before our first publisher).
     pub fn waker(&self, service: Service) -> Result<Waker, TransportError> {
-        let listener = self
-            .event(service)?
-            .listener_builder()
-            .create()
-            .map_err(|e| terr(format!("create listener {}", service.leaf()), e))?;
+        self.event(service)?;
         Ok(Waker {
-            listener,
             board: self.board.clone(),
             service,
         })
@@ -483,11 +479,8 @@ impl<T: Payload> Subscriber<T> {
     }
 }
 
-/// An event listener that a waiting participant blocks on.
+/// What a waiting participant blocks on: the topic's futex on the [`WaitBoard`].
 pub struct Waker {
-    /// Kept so the topic's event service has a listener of ours (iceoryx2 notifies it; we
-    /// never wait on it, see [`Waker::wait_ns`]).
-    listener: Listener<ipc::Service>,
     board: Arc<WaitBoard>,
     service: Service,
 }
@@ -546,11 +539,6 @@ impl Waker {
             );
         }
         seq.load(Ordering::SeqCst) != seen
-    }
-
-    /// Consumes pending notifications without blocking.
-    pub fn drain(&self) {
-        let _ = self.listener.try_wait(|_| {});
     }
 }
 
