@@ -29,6 +29,7 @@
 use crate::services::{RunPrefix, Service};
 use crate::{Payload, Sample};
 use core::sync::atomic::{fence, AtomicU32, Ordering};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -317,12 +318,15 @@ impl Bus {
         })
     }
 
-    /// A waker for `service`: blocks until a producer of the topic wakes it (on the run's
-    /// [`WaitBoard`]; the topic's iceoryx2 event service is opened too, so that it exists for
-    /// listeners of other programs even before our first publisher).
+    /// A waker (event listener) for `service`: blocks until a producer notifies.
     pub fn waker(&self, service: Service) -> Result<Waker, TransportError> {
-        self.event(service)?;
+        let listener = self
+            .event(service)?
+            .listener_builder()
+            .create()
+            .map_err(|e| terr(format!("create listener {}", service.leaf()), e))?;
         Ok(Waker {
+            listener,
             board: self.board.clone(),
             service,
         })
@@ -479,8 +483,11 @@ impl<T: Payload> Subscriber<T> {
     }
 }
 
-/// What a waiting participant blocks on: the topic's futex on the [`WaitBoard`].
+/// An event listener that a waiting participant blocks on.
 pub struct Waker {
+    /// Kept so the topic's event service has a listener of ours (iceoryx2 notifies it; we
+    /// never wait on it, see [`Waker::wait_ns`]).
+    listener: Listener<ipc::Service>,
     board: Arc<WaitBoard>,
     service: Service,
 }
@@ -539,6 +546,11 @@ impl Waker {
             );
         }
         seq.load(Ordering::SeqCst) != seen
+    }
+
+    /// Consumes pending notifications without blocking.
+    pub fn drain(&self) {
+        let _ = self.listener.try_wait(|_| {});
     }
 }
 
