@@ -485,8 +485,9 @@ impl<T: Payload> Subscriber<T> {
 
 /// An event listener that a waiting participant blocks on.
 pub struct Waker {
-    /// Kept so the topic's event service has a listener of ours (iceoryx2 notifies it; we
-    /// never wait on it, see [`Waker::wait_ns`]).
+    /// Kept although we never wait on it (see [`Waker::wait_ns`]): without our listeners the
+    /// lockstep process-fault campaign test (ECU frozen, then restarted) aborted in 2 of 3
+    /// runs under parallel test load, with them in none of 3; why is not understood yet.
     listener: Listener<ipc::Service>,
     board: Arc<WaitBoard>,
     service: Service,
