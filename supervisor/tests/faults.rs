@@ -524,7 +524,7 @@ fn per_cycle_fault_overhead() {
 }
 
 #[test]
-#[ignore = "known bug since 16371a3: after an ECU freeze + restart in lockstep the driver hangs in \
+#[ignore = "known bug since 16371a3: after an ECU freeze + restart in lockstep a participant hangs in \
             cycle start+20 in 2-4 of 10 runs (repro in the issue-2 note); run with --ignored"]
 fn process_fault_campaign_runs_lockstep_with_abort_and_restart_policies() {
     let dir = tempfile::tempdir().unwrap();
