@@ -326,7 +326,7 @@ impl Bus {
             .create()
             .map_err(|e| terr(format!("create listener {}", service.leaf()), e))?;
         Ok(Waker {
-            listener,
+            _listener: listener,
             board: self.board.clone(),
             service,
         })
@@ -488,7 +488,7 @@ pub struct Waker {
     /// Kept although we never wait on it (see [`Waker::wait_ns`]): without our listeners the
     /// lockstep process-fault campaign test (ECU frozen, then restarted) aborted in 2 of 3
     /// runs under parallel test load, with them in none of 3; why is not understood yet.
-    listener: Listener<ipc::Service>,
+    _listener: Listener<ipc::Service>,
     board: Arc<WaitBoard>,
     service: Service,
 }
@@ -547,11 +547,6 @@ impl Waker {
             );
         }
         seq.load(Ordering::SeqCst) != seen
-    }
-
-    /// Consumes pending notifications without blocking.
-    pub fn drain(&self) {
-        let _ = self.listener.try_wait(|_| {});
     }
 }
 
