@@ -314,11 +314,23 @@ impl Supervisor {
         while abort.is_none() && k < n {
             // ---- process faults due at this cycle, then release it (and, in a lockstep
             // window, the ones after it) ------------------------------------------------------
+            // A resume (SIGCONT) waits until this cycle's tick is on the bus: the resumed
+            // shell then finds its backlog ending in tick k and resynchronises to it, instead
+            // of racing the release and replaying cycle k-1 (see `Common::next_tick`).
+            let mut resume_pids: [Option<i32>; 3] = [None; 3];
             if k > 0 && !injector.is_empty() {
                 let actions = injector.on_cycle(
                     k,
                     |p| index_of(p).and_then(|i| procs[i].as_ref().and_then(|r| r.pid())),
-                    crate::faults::send_signal,
+                    |pid, sig| {
+                        if sig == libc::SIGCONT {
+                            if let Some(slot) = resume_pids.iter_mut().find(|s| s.is_none()) {
+                                *slot = Some(pid);
+                                return pid > 0;
+                            }
+                        }
+                        crate::faults::send_signal(pid, sig)
+                    },
                 );
                 for a in actions.iter() {
                     if let ProcessRequest::Restart(p) = a.request {
@@ -352,6 +364,9 @@ impl Supervisor {
                 released[slot_of(published)] =
                     Some(publish(published, &sink, &mut tick_pub, &mut tick_seal)?);
                 published += 1;
+            }
+            for pid in resume_pids.iter().flatten() {
+                crate::faults::send_signal(*pid, libc::SIGCONT);
             }
             let Some(Released {
                 tick,

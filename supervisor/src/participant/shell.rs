@@ -174,10 +174,27 @@ impl<'a> Common<'a> {
         if out != WaitOutcome::Ready {
             return None;
         }
+        let newest = *self.ticks.newest()?;
         let a = if in_order {
-            *self.ticks.since(last).next()?
+            let oldest = *self.ticks.since(last).next()?;
+            // The supervisor releases at most a window ahead of the cycle it collects, and it
+            // collects a cycle only once this shell has done it, unless this shell was
+            // excluded (frozen by a process fault, then resumed). A backlog of a whole window
+            // means that: the backlog's cycles are closed, so resynchronise to the newest
+            // tick instead of replaying them (replayed outputs and timing records of closed
+            // cycles would push the current ones out of their consumers' rings).
+            let behind = newest
+                .sample
+                .payload
+                .cycle
+                .saturating_sub(oldest.sample.payload.cycle);
+            if behind >= u64::from(crate::engine::MAX_LOCKSTEP_WINDOW) {
+                newest
+            } else {
+                oldest
+            }
         } else {
-            *self.ticks.newest()?
+            newest
         };
         self.last_tick_index = a.index;
         let tick = a.sample.payload;
