@@ -123,6 +123,20 @@ pub fn online_cpus() -> usize {
     }
 }
 
+/// The CPUs the calling thread may run on (its affinity mask), ascending.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity fills it (size given); CPU_ISSET is
+    // only called below its capacity.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        let cap = 8 * std::mem::size_of::<libc::cpu_set_t>();
+        (0..cap).filter(|c| libc::CPU_ISSET(*c, &set)).collect()
+    }
+}
+
 /// Lets the calling thread run on every online CPU again (undoes an inherited pin).
 pub fn allow_all_cpus() {
     // SAFETY: cpu_set_t is plain data; CPU_SET is only called below its capacity.

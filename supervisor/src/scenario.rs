@@ -113,6 +113,13 @@ pub struct TimingConfig {
     /// process faults always run with 1 (see engine/multi.rs).
     #[serde(default = "d_window")]
     pub lockstep_window: u8,
+    /// Lockstep without `cpus`: pin the supervisor and the ECU to the CPU the supervisor starts
+    /// on and the plant and the driver to the next one, so that the plant -> ECU -> plant
+    /// hand-offs always cross between the same two cores (measured on the 2-vCPU VM: 55-62x
+    /// real time pinned, 26-40x left to the scheduler). Off on a machine busy with other
+    /// pinned work; no effect with fewer than two CPUs.
+    #[serde(default = "d_true")]
+    pub lockstep_pin: bool,
     /// Realtime: the driver wakes this far into the cycle [% of the period], after the plant,
     /// so that the two do not contend for one CPU at the release instant (its command is only
     /// used in the next cycle, so the offset does not change the data flow).
@@ -140,6 +147,7 @@ impl Default for TimingConfig {
             driver_offset_pct: d_driver_offset(),
             lockstep_priority: None,
             lockstep_window: d_window(),
+            lockstep_pin: true,
         }
     }
 }

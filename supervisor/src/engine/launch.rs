@@ -135,10 +135,12 @@ impl Launcher for ProcessLauncher {
         if let Some(p) = opts.rt.fifo_priority {
             cmd.arg("--priority").arg(p.to_string());
         }
+        // `timing.cpus` pins in lockstep too (a pinned lockstep run keeps its hand-offs
+        // between the same two cores).
+        if let Some(c) = opts.rt.cpu {
+            cmd.arg("--cpu").arg(c.to_string());
+        }
         if opts.mode == Mode::Realtime {
-            if let Some(c) = opts.rt.cpu {
-                cmd.arg("--cpu").arg(c.to_string());
-            }
             if opts.release_offset_ns > 0 {
                 cmd.arg("--offset-us")
                     .arg((opts.release_offset_ns / 1000).to_string());

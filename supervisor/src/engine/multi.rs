@@ -134,10 +134,15 @@ impl Supervisor {
             wait
         };
         let cycle_timeout_ns = (sc.timing.cycle_timeout_s * 1e9) as u64;
+        let cpus = if realtime || !sc.timing.cpus.is_empty() || !sc.timing.lockstep_pin {
+            sc.timing.cpus.clone()
+        } else {
+            auto_lockstep_cpus()
+        };
         let rt_req = |slot: usize| RtRequest {
             fifo_priority: Some(sc.timing.priority),
             lock_memory: sc.timing.lock_memory,
-            cpu: sc.timing.cpus.get(slot).copied(),
+            cpu: cpus.get(slot).copied(),
         };
         let shell_opts = |i: usize| ShellOptions {
             prefix: prefix.clone(),
@@ -148,7 +153,7 @@ impl Supervisor {
             } else {
                 RtRequest {
                     fifo_priority: sc.timing.lockstep_priority,
-                    cpu: sc.timing.cpus.get(cpu_slot(i)).copied(),
+                    cpu: cpus.get(cpu_slot(i)).copied(),
                     ..RtRequest::default()
                 }
             },
@@ -225,7 +230,7 @@ impl Supervisor {
         let ticker = Ticker::starting_in(lead_ns, period_ns);
 
         if !realtime && abort.is_none() {
-            let cpu = sc.timing.cpus.first().copied();
+            let cpu = cpus.first().copied();
             if sc.timing.lockstep_priority.is_some() || cpu.is_some() {
                 let st = crate::rt::apply(&RtRequest {
                     fifo_priority: sc.timing.lockstep_priority,
@@ -568,6 +573,10 @@ impl Supervisor {
                 p.kill();
             }
         }
+        if cpus.first().is_some() {
+            // This thread may run further work (campaign jobs, tests): undo its pin.
+            crate::rt::allow_all_cpus();
+        }
         let host = probe.map(|p| p.finish().0);
         bus.cleanup_dead_nodes();
         sink.finish(abort, host.as_ref(), timing_label)
@@ -614,6 +623,22 @@ fn lockstep_window(sc: &Scenario, realtime: bool) -> u64 {
     } else {
         u64::from(sc.timing.lockstep_window.clamp(1, MAX_LOCKSTEP_WINDOW))
     }
+}
+
+/// `timing.cpus` of a lockstep run that names none (see `timing.lockstep_pin`): supervisor
+/// and ECU on the CPU this thread runs on, plant and driver on the next CPU it may use.
+/// Nothing when this thread may use only one CPU (`taskset`, a cgroup): the user chose.
+/// Concurrent runs (campaign jobs) start on different CPUs and so spread over a larger machine.
+fn auto_lockstep_cpus() -> Vec<usize> {
+    let allowed = crate::rt::allowed_cpus();
+    if allowed.len() < 2 {
+        return Vec::new();
+    }
+    // SAFETY: sched_getcpu has no preconditions; it returns -1 on failure.
+    let here = usize::try_from(unsafe { libc::sched_getcpu() }).unwrap_or(usize::MAX);
+    let i = allowed.iter().position(|c| *c == here).unwrap_or(0);
+    let (a, b) = (allowed[i], allowed[(i + 1) % allowed.len()]);
+    vec![a, b, a, b]
 }
 
 fn connect_deadline_from_now(sc: &Scenario) -> u64 {
@@ -683,6 +708,28 @@ fn first_death(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn automatic_lockstep_pinning_uses_two_allowed_cpus_or_none() {
+        let allowed = crate::rt::allowed_cpus();
+        assert!(!allowed.is_empty());
+        let c = auto_lockstep_cpus();
+        if allowed.len() >= 2 {
+            // Supervisor with the ECU, plant with the driver, on two different CPUs.
+            assert_eq!(c.len(), 4);
+            assert_ne!(c[0], c[1]);
+            assert!(allowed.contains(&c[0]) && allowed.contains(&c[1]), "{c:?}");
+            assert_eq!((c[2], c[3]), (c[0], c[1]));
+        }
+        // A thread that may use a single CPU (taskset) is left alone.
+        let one = allowed[0];
+        std::thread::spawn(move || {
+            assert!(crate::rt::pin_to_cpu(one));
+            assert!(auto_lockstep_cpus().is_empty());
+        })
+        .join()
+        .unwrap();
+    }
 
     #[test]
     fn process_faults_exclude_their_target() {

@@ -60,8 +60,11 @@ fn lockstep_over_iceoryx2_equals_inprocess_bit_for_bit() {
         ..Default::default()
     };
     let ip = run_inprocess_with(&sc, &opts, LagPlant::default(), PEcu, SineDriver).unwrap();
+    let cpus_before = crate::rt::allowed_cpus();
     let ls = run_multi_with(&sc, &opts, Mode::Lockstep, &mut threads(PEcu)).unwrap();
     assert_eq!(ls.result, RunResult::Ok, "{:?}", ls.abort_reason);
+    // The run pinned this thread (`timing.lockstep_pin`) and let it go again.
+    assert_eq!(crate::rt::allowed_cpus(), cpus_before);
     assert_eq!(ip.cycles, 301);
     assert_eq!(ls.cycles, 301);
     assert_eq!(bits(&ip), bits(&ls));
