@@ -161,9 +161,12 @@ struct ShellArgs {
     /// SCHED_FIFO priority (realtime).
     #[arg(long)]
     priority: Option<u8>,
-    /// CPU to pin to (realtime).
+    /// CPU to pin to.
     #[arg(long)]
     cpu: Option<usize>,
+    /// Lockstep: ticks the supervisor releases ahead (`timing.lockstep_window`).
+    #[arg(long, default_value_t = crate::engine::MAX_LOCKSTEP_WINDOW as u64)]
+    window: u64,
     /// mlockall (realtime).
     #[arg(long)]
     lock_memory: bool,
@@ -522,6 +525,7 @@ fn cmd_shell(who: bus_types::ParticipantId, a: ShellArgs) -> i32 {
             cpu: a.cpu,
         },
         hang_timeout_ns: a.hang_timeout_ms * 1_000_000,
+        lockstep_window: a.window.max(1),
         parent_pid: a.parent,
         release_offset_ns: a.offset_us * 1000,
     };

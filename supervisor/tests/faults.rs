@@ -524,53 +524,61 @@ fn per_cycle_fault_overhead() {
 }
 
 #[test]
-fn frozen_ecu_resumes_at_the_current_cycle_in_lockstep_and_gives_the_same_bits_twice() {
+fn a_frozen_participant_resumes_at_the_current_cycle_in_lockstep_with_the_same_bits_twice() {
     // Frozen (SIGSTOP) in cycles 1000..1020, resumed with SIGCONT in cycle 1020. The resumed
-    // ECU must pick up cycle 1020 itself, not replay the 20 cycles closed without it: replayed
-    // outputs and records pushed current ones out of their consumers' rings (a participant
-    // then looked hung in cycle 1020 in 2-4 of 10 runs).
-    let sc = scenario(
-        &fault("process-freeze", "ecu", 1.0, 0.02, "policy = \"restart\""),
-        &[
-            "driver=path-follow",
-            "timing.mode=lockstep",
-            "duration_s=1.1",
-            "timing.cycle_timeout_s=0.5",
-        ],
-    );
-    let run = || {
-        let opts = RunOptions {
-            mode: Some(Mode::Lockstep),
-            keep_records: true,
-            participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
-            quiet: true,
-            ..Default::default()
+    // process must pick up cycle 1020 itself, not replay the 20 cycles closed without it
+    // (replayed outputs and records pushed current ones out of their consumers' rings, and
+    // a participant then looked hung in cycle 1020), and its consumers must not wait for
+    // outputs of the cycles it was frozen in.
+    for target in ["ecu", "plant", "driver"] {
+        let sc = scenario(
+            &fault("process-freeze", target, 1.0, 0.02, "policy = \"restart\""),
+            &[
+                "driver=path-follow",
+                "timing.mode=lockstep",
+                "duration_s=1.1",
+                "timing.cycle_timeout_s=0.5",
+            ],
+        );
+        let run = || {
+            let opts = RunOptions {
+                mode: Some(Mode::Lockstep),
+                keep_records: true,
+                participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
+                quiet: true,
+                ..Default::default()
+            };
+            let o = engine::run(&sc, &opts).unwrap();
+            assert!(o.abort_reason.is_none(), "{target}: {:?}", o.abort_reason);
+            o.records
         };
-        let o = engine::run(&sc, &opts).unwrap();
-        assert!(o.abort_reason.is_none(), "{:?}", o.abort_reason);
-        o.records
-    };
-    let a = run();
-    let act = |k: usize| a[k].actuators.sample.stamp;
-    assert_eq!(act(999).cycle, 999);
-    // Frozen: the plant holds the command of cycle 999.
-    assert_eq!(act(1010).cycle, 999);
-    // Resumed at 1020 with the next sequence number: nothing was sent in between.
-    assert_eq!(
-        (act(1020).cycle, act(1020).sequence),
-        (1020, act(999).sequence + 1)
-    );
-    let b = run();
-    let bits = |r: &[supervisor::record::CycleRecord]| -> Vec<u64> {
-        r.iter()
-            .flat_map(|c| {
-                let t = c.truth.sample.payload;
-                [t.y_m, t.yaw_rate_rad_s, t.fw_motor_torque_nm]
-            })
-            .map(f64::to_bits)
-            .collect()
-    };
-    assert_eq!(bits(&a), bits(&b));
+        let a = run();
+        let out = |k: usize| match target {
+            "ecu" => a[k].actuators.sample.stamp,
+            "plant" => a[k].truth.sample.stamp,
+            _ => a[k].driver.sample.stamp,
+        };
+        assert_eq!(out(999).cycle, 999, "{target}");
+        // Frozen: its consumers hold its output of cycle 999.
+        assert_eq!(out(1010).cycle, 999, "{target}");
+        // Resumed at 1020 with the next sequence number: nothing was sent in between.
+        assert_eq!(
+            (out(1020).cycle, out(1020).sequence),
+            (1020, out(999).sequence + 1),
+            "{target}"
+        );
+        let b = run();
+        let bits = |r: &[supervisor::record::CycleRecord]| -> Vec<u64> {
+            r.iter()
+                .flat_map(|c| {
+                    let t = c.truth.sample.payload;
+                    [t.y_m, t.yaw_rate_rad_s, t.fw_motor_torque_nm]
+                })
+                .map(f64::to_bits)
+                .collect()
+        };
+        assert!(bits(&a) == bits(&b), "{target}: two runs differ");
+    }
 }
 
 #[test]

@@ -131,7 +131,9 @@ impl Launcher for ProcessLauncher {
             .arg("--spin-us")
             .arg((opts.wait.spin_ns / 1000).to_string())
             .arg("--hang-timeout-ms")
-            .arg((opts.hang_timeout_ns / 1_000_000).to_string());
+            .arg((opts.hang_timeout_ns / 1_000_000).to_string())
+            .arg("--window")
+            .arg(opts.lockstep_window.to_string());
         if let Some(p) = opts.rt.fifo_priority {
             cmd.arg("--priority").arg(p.to_string());
         }

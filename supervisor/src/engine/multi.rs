@@ -134,6 +134,8 @@ impl Supervisor {
             wait
         };
         let cycle_timeout_ns = (sc.timing.cycle_timeout_s * 1e9) as u64;
+        // Ticks released ahead of the cycle being collected (lockstep only; 1 = none ahead).
+        let window = lockstep_window(sc, realtime);
         let cpus = if realtime || !sc.timing.cpus.is_empty() || !sc.timing.lockstep_pin {
             sc.timing.cpus.clone()
         } else {
@@ -158,6 +160,7 @@ impl Supervisor {
                 }
             },
             hang_timeout_ns: cycle_timeout_ns,
+            lockstep_window: window,
             parent_pid: std::process::id() as i32,
             release_offset_ns: period_ns
                 * match i {
@@ -275,8 +278,6 @@ impl Supervisor {
         let mut tick_seal = Sealer::default();
         let n = sc.cycles();
         let mut sensor_mark = 0u64;
-        // Ticks released ahead of the cycle being collected (lockstep only; 1 = none ahead).
-        let window = lockstep_window(sc, realtime);
         let publish = |k: u64,
                        sink: &Sink,
                        tick_pub: &mut Publisher<Tick>,

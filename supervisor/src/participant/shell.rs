@@ -41,6 +41,9 @@ pub struct ShellOptions {
     pub rt: crate::rt::RtRequest,
     /// Longest wait for anything in lockstep before giving up \[ns\].
     pub hang_timeout_ns: u64,
+    /// Lockstep: ticks the supervisor releases ahead of the cycle it collects (1..=4). A
+    /// backlog of this many unseen ticks means this shell was frozen (see `next_tick`).
+    pub lockstep_window: u64,
     /// The supervisor's pid; the shell stops when it disappears (0 = not watched).
     pub parent_pid: i32,
     /// Realtime: wake this long after the cycle's release \[ns\]. The ECU runs with an offset
@@ -188,7 +191,7 @@ impl<'a> Common<'a> {
                 .payload
                 .cycle
                 .saturating_sub(oldest.sample.payload.cycle);
-            if behind >= u64::from(crate::engine::MAX_LOCKSTEP_WINDOW) {
+            if behind >= self.opts.lockstep_window.max(1) {
                 newest
             } else {
                 oldest
@@ -207,6 +210,21 @@ impl<'a> Common<'a> {
         }
         self.last_cycle = Some(tick.cycle);
         Some(tick)
+    }
+
+    /// Tick `cycle` if it is still in this shell's ring (a shell resumed after a freeze
+    /// never took the ticks of the cycles it was frozen in, but they were released).
+    fn tick_of(&self, cycle: u64) -> Option<Tick> {
+        self.ticks.find_cycle(cycle).map(|a| a.sample.payload)
+    }
+
+    /// True if a process fault acted on `producer` in cycle `tick.cycle - 1`, whose output
+    /// this shell consumes now: a producer frozen then, resumed now, never made that output.
+    fn faulted_before(&self, tick: &Tick, producer: ParticipantId) -> bool {
+        tick.cycle > 0
+            && self
+                .tick_of(tick.cycle - 1)
+                .is_some_and(|t| producer_faulted(&t, producer))
     }
 
     /// In realtime sleeps until the release; returns (wake time, wake latency).
@@ -368,7 +386,10 @@ pub fn run_plant<P: PlantModel>(
         }
         let wake = c.wake(&tick);
         let deadline = c.input_deadline(&tick);
-        let driver_deadline = if producer_faulted(&tick, ParticipantId::Driver) {
+        // The command consumed is the driver's of the previous cycle.
+        let driver_deadline = if producer_faulted(&tick, ParticipantId::Driver)
+            || c.faulted_before(&tick, ParticipantId::Driver)
+        {
             0
         } else {
             deadline
@@ -379,8 +400,17 @@ pub fn run_plant<P: PlantModel>(
             deadline
         };
         let mut flags = 0;
+        // Resumed after a freeze (a jump over closed cycles): the previous cycle is the one
+        // before this tick, whose command the driver sent meanwhile, not the last one done here.
+        let before_tick = prev_tick.map(|pt| match tick.cycle.checked_sub(1) {
+            Some(before) if before != pt.cycle => c.tick_of(before).unwrap_or(Tick {
+                cycle: before,
+                ..pt
+            }),
+            _ => pt,
+        });
         // The driver command of the previous cycle, through the comm-fault layer.
-        if let Some(pt) = prev_tick {
+        if let Some(pt) = before_tick {
             let (got, exact) = wait_input(
                 &mut c,
                 &mut driver_in,
@@ -527,7 +557,10 @@ pub fn run_driver<D: DriverModel>(
             first = false;
         }
         let wake = c.wake(&tick);
-        let deadline = if producer_faulted(&tick, ParticipantId::Plant) {
+        // The truth consumed is the plant's of the previous cycle.
+        let deadline = if producer_faulted(&tick, ParticipantId::Plant)
+            || c.faulted_before(&tick, ParticipantId::Plant)
+        {
             0
         } else {
             c.input_deadline(&tick)
