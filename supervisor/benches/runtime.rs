@@ -59,8 +59,10 @@ fn inprocess(c: &mut Criterion) {
 }
 
 fn lockstep(c: &mut Criterion) {
+    // Default (SCHED_OTHER, pinned by `timing.lockstep_pin`), left to the scheduler, FIFO.
     for (name, set) in [
-        ("other", None),
+        ("pinned", None),
+        ("unpinned", Some("timing.lockstep_pin=false")),
         ("fifo10", Some("timing.lockstep_priority=10")),
     ] {
         let sc = {
