@@ -29,7 +29,6 @@
 use crate::services::{RunPrefix, Service};
 use crate::{Payload, Sample};
 use core::sync::atomic::{fence, AtomicU32, Ordering};
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -318,15 +317,10 @@ impl Bus {
         })
     }
 
-    /// A waker (event listener) for `service`: blocks until a producer notifies.
+    /// A waker for `service`: blocks until a producer of the topic notifies (on the run's
+    /// [`WaitBoard`], not on an iceoryx2 listener: see [`Waker::wait_ns`]).
     pub fn waker(&self, service: Service) -> Result<Waker, TransportError> {
-        let listener = self
-            .event(service)?
-            .listener_builder()
-            .create()
-            .map_err(|e| terr(format!("create listener {}", service.leaf()), e))?;
         Ok(Waker {
-            _listener: listener,
             board: self.board.clone(),
             service,
         })
@@ -483,12 +477,10 @@ impl<T: Payload> Subscriber<T> {
     }
 }
 
-/// An event listener that a waiting participant blocks on.
+/// What a waiting participant blocks on: the topic's futex on the [`WaitBoard`]. It holds no
+/// iceoryx2 listener, so a publisher's iceoryx2 notify (kept for listeners of other programs)
+/// sends no datagram to our own processes: one system call less per waiter and wake-up.
 pub struct Waker {
-    /// Kept although we never wait on it (see [`Waker::wait_ns`]): without our listeners the
-    /// lockstep process-fault campaign test (ECU frozen, then restarted) aborted in 2 of 3
-    /// runs under parallel test load, with them in none of 3; why is not understood yet.
-    _listener: Listener<ipc::Service>,
     board: Arc<WaitBoard>,
     service: Service,
 }
