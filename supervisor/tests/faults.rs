@@ -349,6 +349,40 @@ fn ecu_crash_in_lockstep_aborts_and_is_reported_as_detected_by_the_supervisor() 
     assert!(f["detection_latency_cycles"].as_u64().unwrap() <= 3, "{f}");
 }
 
+#[test]
+fn driver_crash_with_restart_in_lockstep_is_detected_by_the_supervisor() {
+    // The driver's output has no stamp column in the record: the supervisor's completeness
+    // check (no timing record from the excluded driver) is what detects its crash.
+    let sc = scenario(
+        &fault("process-crash", "driver", 1.0, 0.02, "policy = \"restart\""),
+        &[
+            "driver=path-follow",
+            "timing.mode=lockstep",
+            "duration_s=1.2",
+            "timing.cycle_timeout_s=0.5",
+        ],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RunOptions {
+        mode: Some(Mode::Lockstep),
+        run_dir: Some(dir.path().join("run")),
+        recorder: Some(supervisor::output::RecorderOptions::campaign()),
+        participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
+        quiet: true,
+        ..Default::default()
+    };
+    let o = engine::run(&sc, &opts).unwrap();
+    assert!(o.abort_reason.is_none(), "{:?}", o.abort_reason);
+    let v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("run/summary.json")).unwrap(),
+    )
+    .unwrap();
+    let f = &v["faults"][0];
+    assert_eq!(f["detected_by"], "supervisor", "{f}");
+    assert_eq!(f["detection_latency_cycles"], 0, "{f}");
+    assert_eq!(f["reaction"], "restart", "{f}");
+}
+
 /// Counts heap allocations of the current thread only (the harness runs other tests in
 /// parallel threads).
 mod alloc_count {

@@ -425,6 +425,14 @@ impl Supervisor {
                 },
             );
             let slots = std::mem::take(&mut records[slot_of(k)]);
+            for i in 0..3 {
+                if excluded[i]
+                    && slots[i].is_none()
+                    && injector.policy_for(PARTICIPANTS[i], k) == FailurePolicy::Restart
+                {
+                    sink.output_missing(PARTICIPANTS[i], k);
+                }
+            }
             match out {
                 WaitOutcome::Ready => {}
                 WaitOutcome::Aborted => {

@@ -89,6 +89,14 @@ impl Sink {
         }
     }
 
+    /// A participant under a process fault with the restart policy sent nothing for `cycle`:
+    /// the supervisor's completeness check is the fault's detection. (The ECU's and the
+    /// plant's missing outputs also show in the recorded stamps; the driver's do not.)
+    pub fn output_missing(&mut self, who: bus_types::ParticipantId, cycle: u64) {
+        self.analyser
+            .note_supervisor_detection(who, cycle, crate::faults::FailurePolicy::Restart);
+    }
+
     /// Takes one completed cycle; returns an abort reason when the plant state went bad.
     pub fn push(&mut self, rec: CycleRecord) -> Option<String> {
         self.acc.add(&rec);

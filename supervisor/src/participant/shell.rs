@@ -550,6 +550,9 @@ pub fn run_driver<D: DriverModel>(
     c.ready()?;
     let mut first = true;
     while let Some(tick) = c.next_tick(None) {
+        // A driver restarted by the supervisor starts in a later cycle; the truth of the
+        // cycle before was published before it subscribed (topics keep no history).
+        let restarted = first && tick.cycle > 0;
         if first {
             c.timing.warm_up();
             cmd_out.warm_up();
@@ -558,7 +561,8 @@ pub fn run_driver<D: DriverModel>(
         }
         let wake = c.wake(&tick);
         // The truth consumed is the plant's of the previous cycle.
-        let deadline = if producer_faulted(&tick, ParticipantId::Plant)
+        let deadline = if restarted
+            || producer_faulted(&tick, ParticipantId::Plant)
             || c.faulted_before(&tick, ParticipantId::Plant)
         {
             0
