@@ -582,7 +582,7 @@ impl Supervisor {
                 p.kill();
             }
         }
-        if cpus.first().is_some() {
+        if !cpus.is_empty() {
             // This thread may run further work (campaign jobs, tests): undo its pin.
             crate::rt::allow_all_cpus();
         }
