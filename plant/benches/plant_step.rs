@@ -1,15 +1,23 @@
 //! One full 1 ms plant step (four tyres x four derivative evaluations, 8-DOF RK4, both steering
 //! subsystems, sensors), plus its parts. Figures and history: `docs/model.md`, "Cost of a step".
+//! The `_baseline` variants force the SSE2 lanes where the default step takes the AVX ones
+//! (same bits; the default is what runs).
 
 use bus_types::{ActuatorCommand, DriverCommand, Tick};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use plant::{Plant, PlantConfig};
 
 fn bench(c: &mut Criterion) {
-    for steering in ["sbw", "conventional"] {
+    for (steering, avx) in [("sbw", true), ("conventional", true), ("sbw", false)] {
         let cfg: PlantConfig =
             toml::from_str(&format!("speed_kmh = 100.0\nsteering = \"{steering}\"\n")).unwrap();
         let mut plant = Plant::new(&cfg, 1).unwrap();
+        plant.set_avx_allowed(avx);
+        let name = if avx {
+            format!("plant_step_{steering}")
+        } else {
+            format!("plant_step_{steering}_baseline")
+        };
         let drv = DriverCommand {
             driver_torque_nm: 1.5,
             speed_target_m_s: 100.0 / 3.6,
@@ -26,7 +34,7 @@ fn bench(c: &mut Criterion) {
             plant.step(&Tick::step(k, 1_000_000), &drv, &act);
             k += 1;
         }
-        c.bench_function(&format!("plant_step_{steering}"), |b| {
+        c.bench_function(&name, |b| {
             b.iter(|| {
                 k += 1;
                 // Stay in a bounded manoeuvre however many iterations criterion runs.
@@ -90,14 +98,22 @@ fn parts(c: &mut Criterion) {
             )
         })
     });
-    let mut v = Vehicle::new(&p, 0.9, 27.0);
-    let mut d = 0.0;
-    c.bench_function("part_vehicle_step", |b| {
-        b.iter(|| {
-            d = if d > 0.02 { 0.0 } else { d + 1e-5 };
-            v.step(1e-3, black_box(d), black_box(d + 1e-5), black_box(60.0));
-        })
-    });
+    for avx in [true, false] {
+        let mut v = Vehicle::new(&p, 0.9, 27.0);
+        v.set_avx_allowed(avx);
+        let mut d = 0.0;
+        let name = if avx {
+            "part_vehicle_step"
+        } else {
+            "part_vehicle_step_baseline"
+        };
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                d = if d > 0.02 { 0.0 } else { d + 1e-5 };
+                v.step(1e-3, black_box(d), black_box(d + 1e-5), black_box(60.0));
+            })
+        });
+    }
 }
 
 criterion_group!(components, parts);

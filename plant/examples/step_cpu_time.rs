@@ -1,7 +1,8 @@
 //! Runs 200 000 plant steps (a weaving manoeuvre at 100 km/h) so that the CPU time per step can
 //! be measured on a loaded machine with `perf stat -e task-clock` (wall-clock benchmarks are
 //! inflated when other processes share the cores): `cargo run --release -p plant --example
-//! step_cpu_time -- sbw|conventional`.
+//! step_cpu_time -- sbw|conventional [baseline]` (`baseline`: the SSE2 lanes even where the
+//! CPU has AVX2; same bits).
 
 use bus_types::{ActuatorCommand, DriverCommand, Tick};
 use plant::{Plant, PlantConfig};
@@ -11,6 +12,7 @@ fn main() {
     let cfg: PlantConfig =
         toml::from_str(&format!("speed_kmh = 100.0\nsteering = \"{steering}\"\n")).unwrap();
     let mut plant = Plant::new(&cfg, 1).unwrap();
+    plant.set_avx_allowed(std::env::args().nth(2).as_deref() != Some("baseline"));
     let act = ActuatorCommand {
         sw_motor_voltage_v: -0.5,
         fw_motor_voltage_v: 2.0,
@@ -44,7 +46,8 @@ fn main() {
     }
     let wall = start.elapsed().as_secs_f64();
     println!(
-        "{steering}: {n} steps, wall {:.3} us/step, checksum {acc:.6}",
-        wall / n as f64 * 1e6
+        "{steering}: {n} steps, wall {:.3} us/step, checksum {acc:.6} ({:016x})",
+        wall / n as f64 * 1e6,
+        acc.to_bits()
     );
 }

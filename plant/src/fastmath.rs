@@ -7,9 +7,10 @@
 //! the step is latency-bound, and short dependency chains shorten it. Both are exactly odd, so
 //! mirrored tyres stay exact mirror images. Accuracy against the standard library is checked by
 //! the tests below (absolute error < 1e-14 for atan, < 1e-15 for sin). [`atan4`], [`sin4`] and
-//! [`cos4`] do the same on the four tyre lanes ([`F4`]) and give the same bits per lane.
+//! [`cos4`] do the same on the four tyre lanes ([`F4`]), and [`atan_lanes`], [`sin_lanes`],
+//! [`cos_lanes`] on the lanes of any instruction set ([`Isa`]); all give the same bits per lane.
 
-use crate::lanes::F4;
+use crate::lanes::{Base, Isa, Lanes, Mask, F4};
 
 /// Odd polynomial `atan(x) = x A(x^2)` on [-1, 1]: Chebyshev interpolation (degree 16 in x^2)
 /// of `atan(sqrt z)/sqrt z`, converted to monomials; max error 6e-15.
@@ -117,31 +118,50 @@ pub fn cos(x: f64) -> f64 {
 }
 
 /// [`atan`] on four lanes, bit for bit the scalar result in each lane (both ranges are computed
-/// and selected, so the division `1/|x|` is always done, as one packed instruction).
+/// and selected when a lane is outside [-1, 1], the division `1/|x|` as one packed instruction).
 #[inline(always)]
 pub fn atan4(x: F4) -> F4 {
+    atan_lanes(Base, x)
+}
+
+/// [`sin`] on four lanes, bit for bit the scalar result in each lane.
+#[inline(always)]
+pub fn sin4(x: F4) -> F4 {
+    sin_lanes(Base, x)
+}
+
+/// [`cos`] on four lanes, bit for bit the scalar result in each lane.
+#[inline(always)]
+pub fn cos4(x: F4) -> F4 {
+    cos_lanes(Base, x)
+}
+
+/// [`atan4`] for any lane instruction set (`isa` makes the constants).
+#[inline(always)]
+pub fn atan_lanes<I: Isa>(isa: I, x: I::F) -> I::F {
+    let k = |v: f64| isa.splat(v);
     let a = x.abs();
-    let inside = a.le(F4::splat(1.0));
+    let inside = a.le(k(1.0));
     // The division only when a lane needs it (it is on the critical path).
     let t = if inside.all() {
         a
     } else {
-        inside.select(a, 1.0 / a)
+        inside.select(a, k(1.0) / a)
     };
     let z = t * t;
     let z2 = z * z;
     let z4 = z2 * z2;
     let z8 = z4 * z4;
-    let p = |i: usize| A[i] + A[i + 1] * z;
+    let p = |i: usize| k(A[i]) + k(A[i + 1]) * z;
     let q0 = p(0) + p(2) * z2;
     let q1 = p(4) + p(6) * z2;
     let q2 = p(8) + p(10) * z2;
     let q3 = p(12) + p(14) * z2;
     let r0 = q0 + q1 * z4;
     let r1 = q2 + q3 * z4;
-    let u = t * (r0 + r1 * z8 + A[16] * (z8 * z8));
-    let r = inside.select(u, core::f64::consts::FRAC_PI_2 - u);
-    let r = x.lt(F4::splat(0.0)).negate(r);
+    let u = t * (r0 + r1 * z8 + k(A[16]) * (z8 * z8));
+    let r = inside.select(u, k(core::f64::consts::FRAC_PI_2) - u);
+    let r = x.lt(k(0.0)).negate(r);
     let nan = x.is_nan();
     if nan.any() {
         nan.select(x, r)
@@ -150,35 +170,36 @@ pub fn atan4(x: F4) -> F4 {
     }
 }
 
-/// [`sin`] on four lanes, bit for bit the scalar result in each lane (a lane outside [-pi, pi]
-/// takes the standard library's value, as the scalar version does).
+/// [`sin4`] for any lane instruction set (a lane outside [-pi, pi] takes the standard library's
+/// value, as the scalar version does).
 #[inline(always)]
-pub fn sin4(x: F4) -> F4 {
+pub fn sin_lanes<I: Isa>(isa: I, x: I::F) -> I::F {
     use core::f64::consts::{FRAC_PI_2, PI};
+    let k = |v: f64| isa.splat(v);
     let a = x.abs();
-    let r = a.gt(F4::splat(FRAC_PI_2)).select(PI - a, a);
+    let r = a.gt(k(FRAC_PI_2)).select(k(PI) - a, a);
     let z = r * r;
     let z2 = z * z;
     let z4 = z2 * z2;
-    let p = |i: usize| S[i] + S[i + 1] * z;
+    let p = |i: usize| k(S[i]) + k(S[i + 1]) * z;
     let q0 = p(0) + p(2) * z2;
     let q1 = p(4) + p(6) * z2;
     let v = r * (q0 + q1 * z4 + p(8) * (z4 * z4));
-    let mut v = x.lt(F4::splat(0.0)).negate(v);
+    let mut v = x.lt(k(0.0)).negate(v);
     // Rare (the tyre arguments stay within +-C pi/2 < pi): fix such lanes one by one.
-    let outside = a.is_nan().or(a.gt(F4::splat(PI)));
+    let outside = a.is_nan().or(a.gt(k(PI)));
     if outside.any() {
         v = outside.select(x.fix_lanes(outside, f64::sin), v);
     }
     v
 }
 
-/// [`cos`] on four lanes, bit for bit the scalar result in each lane.
+/// [`cos4`] for any lane instruction set.
 #[inline(always)]
-pub fn cos4(x: F4) -> F4 {
+pub fn cos_lanes<I: Isa>(isa: I, x: I::F) -> I::F {
     let a = x.abs();
-    let mut v = sin4(core::f64::consts::FRAC_PI_2 - a);
-    let outside = a.is_nan().or(a.gt(F4::splat(1.5 * core::f64::consts::PI)));
+    let mut v = sin_lanes(isa, isa.splat(core::f64::consts::FRAC_PI_2) - a);
+    let outside = a.is_nan().or(a.gt(isa.splat(1.5 * core::f64::consts::PI)));
     if outside.any() {
         v = outside.select(x.fix_lanes(outside, f64::cos), v);
     }
@@ -252,6 +273,30 @@ mod tests {
                 assert_eq!(co.lane(i).to_bits(), cos(x).to_bits(), "cos({x})");
                 assert_eq!(a.lane(i).to_bits(), atan(x).to_bits(), "atan({x})");
                 assert_eq!(s.lane(i).to_bits(), sin(x).to_bits(), "sin({x})");
+            }
+        }
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        match crate::lanes::Avx::detect() {
+            // SAFETY: `avx` exists only if the CPU has AVX and AVX2.
+            Some(avx) => unsafe { avx_lanes_give_the_scalar_bits(avx, &xs) },
+            None => eprintln!("CPU without AVX2: AVX lanes not tested"),
+        }
+    }
+
+    /// The AVX versions, run in a function compiled for AVX (as the vehicle step runs them).
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[target_feature(enable = "avx,avx2")]
+    fn avx_lanes_give_the_scalar_bits(avx: crate::lanes::Avx, xs: &[f64]) {
+        for c in xs.chunks(4) {
+            let mut l = [0.3; 4];
+            l[..c.len()].copy_from_slice(c);
+            let a = atan_lanes(avx, avx.lanes(l)).to_array();
+            let s = sin_lanes(avx, avx.lanes(l)).to_array();
+            let co = cos_lanes(avx, avx.lanes(l)).to_array();
+            for (i, &x) in l.iter().enumerate() {
+                assert_eq!(co[i].to_bits(), cos(x).to_bits(), "cos({x})");
+                assert_eq!(a[i].to_bits(), atan(x).to_bits(), "atan({x})");
+                assert_eq!(s[i].to_bits(), sin(x).to_bits(), "sin({x})");
             }
         }
     }

@@ -1,13 +1,19 @@
 //! Four `f64` lanes, one per tyre (FL, FR, RL, RR), for the vehicle derivative.
 //!
 //! The four tyre evaluations of a derivative do the same arithmetic on different data, so they
-//! are written once on [`F4`] (structure of arrays). On x86-64, `F4` is two SSE2 registers
-//! (SSE2 is part of the base x86-64 target, so the intrinsics are safe to call and no target
-//! flag is needed; in a function compiled for AVX2 they become 3-operand VEX instructions);
-//! elsewhere it is a plain array ([`portable`]), which the tests also check against.
-//! Every operation is the IEEE operation of the scalar code applied per lane (no fused
-//! multiply-add, no reassociation; branches become selects that compute both sides and keep
-//! one), so a lane gives exactly the bits the scalar formula gives.
+//! are written once (structure of arrays), generic over the lane type ([`Lanes`], [`Mask`]) and
+//! an instruction-set value ([`Isa`]) that makes the lanes:
+//! * [`Base`] with [`F4`]: on x86-64 two SSE2 registers (SSE2 is part of the base target, so no
+//!   target flag is needed), elsewhere a plain array ([`portable`]);
+//! * [`Avx`] with [`F4x`] (x86-64): one 256-bit AVX register, half the instructions. The CPU is
+//!   asked at run time ([`Avx::detect`]); the vehicle step then runs in a function compiled with
+//!   `#[target_feature(enable = "avx,avx2")]`, so the binary still runs on any x86-64.
+//!
+//! [`F4`] is also the storage type of lane data (tyre coefficients), loaded into the lane type
+//! of the instruction set in use. Every operation is the IEEE operation of the scalar code
+//! applied per lane (no fused multiply-add, no reassociation; branches become selects that
+//! compute both sides and keep one), so every lane type gives exactly the bits the scalar
+//! formula gives; the tests check each against the portable lanes bit for bit.
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -16,6 +22,200 @@ pub use sse2::{F4, M4};
 
 #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
 pub use portable::{F4, M4};
+
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+pub use avx::{Avx, F4x, M4x};
+
+/// The per-lane operations the lane code (tyres, `atan`/`sin`, the vehicle derivative) is
+/// written with, so that it can be compiled for several instruction sets: [`F4`] (SSE2 or the
+/// plain array) and, on x86-64, [`F4x`] (one AVX register). Every implementation does the
+/// same IEEE operation per lane, so all of them give the same bits.
+pub trait Lanes:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+    + Div<f64, Output = Self>
+{
+    /// The per-lane condition type.
+    type M: Mask<Self>;
+    /// |x| per lane.
+    fn abs(self) -> Self;
+    /// Square root per lane.
+    fn sqrt(self) -> Self;
+    /// `if self > o { self } else { o }` per lane.
+    fn max(self, o: Self) -> Self;
+    /// `if self < o { self } else { o }` per lane.
+    fn min(self, o: Self) -> Self;
+    /// `self < o` per lane.
+    fn lt(self, o: Self) -> Self::M;
+    /// `self <= o` per lane.
+    fn le(self, o: Self) -> Self::M;
+    /// `self > o` per lane.
+    fn gt(self, o: Self) -> Self::M;
+    /// `self >= o` per lane.
+    fn ge(self, o: Self) -> Self::M;
+    /// NaN lanes.
+    fn is_nan(self) -> Self::M;
+    /// `f64::signum` per lane.
+    fn signum(self) -> Self;
+    /// `f64::exp` per lane.
+    fn exp(self) -> Self;
+    /// Replaces the lanes in `m` by `f(lane)`.
+    fn fix_lanes(self, m: Self::M, f: impl Fn(f64) -> f64) -> Self;
+    /// The lanes.
+    fn to_array(self) -> [f64; 4];
+    /// As the storage type [`F4`] (same lanes).
+    fn store(self) -> F4;
+}
+
+/// Per-lane conditions of a [`Lanes`] type `F`.
+pub trait Mask<F>: Copy {
+    /// `if self { a } else { b }` per lane.
+    fn select(self, a: F, b: F) -> F;
+    /// `if self { -x } else { x }` per lane.
+    fn negate(self, x: F) -> F;
+    /// Whether any lane is set.
+    fn any(self) -> bool;
+    /// Whether every lane is set.
+    fn all(self) -> bool;
+    /// Lane-wise or.
+    fn or(self, o: Self) -> Self;
+    /// As the storage type [`M4`].
+    fn store(self) -> M4;
+}
+
+/// An instruction set for the lane code, as a value: the only way to make its lanes (constants,
+/// arrays, loads of stored [`F4`]). For an optional instruction set the value is the proof that
+/// the CPU has it (see [`Avx::detect`]), so holding lanes of that type is proof too.
+pub trait Isa: Copy {
+    /// The lane type.
+    type F: Lanes;
+    /// All lanes `v`.
+    fn splat(self, v: f64) -> Self::F;
+    /// From lanes.
+    fn lanes(self, a: [f64; 4]) -> Self::F;
+    /// From the storage type.
+    fn load(self, v: F4) -> Self::F;
+    /// A stored condition.
+    fn load_mask(self, m: M4) -> <Self::F as Lanes>::M;
+}
+
+/// The baseline instruction set of the target: lanes are [`F4`] (SSE2 on x86-64).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Base;
+
+impl Isa for Base {
+    type F = F4;
+    #[inline(always)]
+    fn splat(self, v: f64) -> F4 {
+        F4::splat(v)
+    }
+    #[inline(always)]
+    fn lanes(self, a: [f64; 4]) -> F4 {
+        F4::new(a)
+    }
+    #[inline(always)]
+    fn load(self, v: F4) -> F4 {
+        v
+    }
+    #[inline(always)]
+    fn load_mask(self, m: M4) -> M4 {
+        m
+    }
+}
+
+impl Lanes for F4 {
+    type M = M4;
+    #[inline(always)]
+    fn abs(self) -> F4 {
+        F4::abs(self)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> F4 {
+        F4::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, o: F4) -> F4 {
+        F4::max(self, o)
+    }
+    #[inline(always)]
+    fn min(self, o: F4) -> F4 {
+        F4::min(self, o)
+    }
+    #[inline(always)]
+    fn lt(self, o: F4) -> M4 {
+        F4::lt(self, o)
+    }
+    #[inline(always)]
+    fn le(self, o: F4) -> M4 {
+        F4::le(self, o)
+    }
+    #[inline(always)]
+    fn gt(self, o: F4) -> M4 {
+        F4::gt(self, o)
+    }
+    #[inline(always)]
+    fn ge(self, o: F4) -> M4 {
+        F4::ge(self, o)
+    }
+    #[inline(always)]
+    fn is_nan(self) -> M4 {
+        F4::is_nan(self)
+    }
+    #[inline(always)]
+    fn signum(self) -> F4 {
+        F4::signum(self)
+    }
+    #[inline(always)]
+    fn exp(self) -> F4 {
+        F4::exp(self)
+    }
+    #[inline(always)]
+    fn fix_lanes(self, m: M4, f: impl Fn(f64) -> f64) -> F4 {
+        F4::fix_lanes(self, m, f)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; 4] {
+        F4::to_array(self)
+    }
+    #[inline(always)]
+    fn store(self) -> F4 {
+        self
+    }
+}
+
+impl Mask<F4> for M4 {
+    #[inline(always)]
+    fn select(self, a: F4, b: F4) -> F4 {
+        M4::select(self, a, b)
+    }
+    #[inline(always)]
+    fn negate(self, x: F4) -> F4 {
+        M4::negate(self, x)
+    }
+    #[inline(always)]
+    fn any(self) -> bool {
+        M4::any(self)
+    }
+    #[inline(always)]
+    fn all(self) -> bool {
+        M4::all(self)
+    }
+    #[inline(always)]
+    fn or(self, o: M4) -> M4 {
+        M4::or(self, o)
+    }
+    #[inline(always)]
+    fn store(self) -> M4 {
+        self
+    }
+}
 
 macro_rules! common_impls {
     () => {
@@ -172,6 +372,18 @@ pub mod sse2 {
             unsafe { F4(_mm_set_pd(a[1], a[0]), _mm_set_pd(a[3], a[2])) }
         }
 
+        /// Lanes 0-1 and 2-3 (for the AVX lanes).
+        #[inline(always)]
+        pub(crate) fn halves(self) -> (__m128d, __m128d) {
+            (self.0, self.1)
+        }
+
+        /// From lanes 0-1 and 2-3.
+        #[inline(always)]
+        pub(crate) fn from_halves(lo: __m128d, hi: __m128d) -> F4 {
+            F4(lo, hi)
+        }
+
         /// All lanes `v`.
         #[inline(always)]
         pub fn splat(v: f64) -> F4 {
@@ -269,6 +481,18 @@ pub mod sse2 {
     }
 
     impl M4 {
+        /// Lanes 0-1 and 2-3 (for the AVX lanes).
+        #[inline(always)]
+        pub(crate) fn halves(self) -> (__m128d, __m128d) {
+            (self.0, self.1)
+        }
+
+        /// From lanes 0-1 and 2-3.
+        #[inline(always)]
+        pub(crate) fn from_halves(lo: __m128d, hi: __m128d) -> M4 {
+            M4(lo, hi)
+        }
+
         /// From one flag per lane.
         #[inline(always)]
         pub fn from_bools(b: [bool; 4]) -> M4 {
@@ -361,6 +585,261 @@ pub mod sse2 {
                 let m = _mm_set1_pd(-0.0);
                 F4(_mm_xor_pd(m, self.0), _mm_xor_pd(m, self.1))
             }
+        }
+    }
+}
+
+/// AVX implementation: one `__m256d` per quantity, for code compiled with
+/// `#[target_feature(enable = "avx,avx2")]` and run only after [`Avx::detect`].
+///
+/// Soundness: AVX instructions may run only on a CPU that has them. An [`Avx`] value exists only
+/// if detection found AVX and AVX2, and every [`F4x`]/[`M4x`] is made either from an `Avx` or from
+/// another `F4x`/`M4x`, so any value of these types proves the CPU supports their instructions.
+/// No fused multiply-add: `avx2` does not enable `fma`, and LLVM does not contract on its own.
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+pub mod avx {
+    use super::*;
+    use core::arch::x86_64::*;
+
+    /// Proof that the CPU has AVX and AVX2 (only [`Avx::detect`] makes one).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct Avx(());
+
+    impl Avx {
+        /// `Some` if the CPU has AVX and AVX2 (runtime detection; the standard library caches it).
+        pub fn detect() -> Option<Avx> {
+            (std::is_x86_feature_detected!("avx") && std::is_x86_feature_detected!("avx2"))
+                .then_some(Avx(()))
+        }
+    }
+
+    /// Four `f64` lanes in one AVX register.
+    #[derive(Clone, Copy)]
+    pub struct F4x(__m256d);
+
+    /// A per-lane condition (all-ones bit mask = true), as packed compares produce it.
+    #[derive(Clone, Copy)]
+    pub struct M4x(__m256d);
+
+    /// Runs AVX intrinsics.
+    macro_rules! avx {
+        ($e:expr) => {
+            // SAFETY: a value of `Avx`, `F4x` or `M4x` is at hand, which exists only after
+            // `Avx::detect` found AVX and AVX2 (module doc), so the CPU supports the
+            // instructions; the intrinsics only compute on registers.
+            unsafe { $e }
+        };
+    }
+
+    impl F4x {
+        #[inline(always)]
+        fn with_lanes(self, a: [f64; 4]) -> F4x {
+            F4x(avx!(_mm256_set_pd(a[3], a[2], a[1], a[0])))
+        }
+
+        #[inline(always)]
+        fn splat_like(self, v: f64) -> F4x {
+            F4x(avx!(_mm256_set1_pd(v)))
+        }
+
+        /// Lane `i`.
+        #[inline(always)]
+        pub fn lane(self, i: usize) -> f64 {
+            Lanes::to_array(self)[i]
+        }
+    }
+
+    impl Isa for Avx {
+        type F = F4x;
+        #[inline(always)]
+        fn splat(self, v: f64) -> F4x {
+            F4x(avx!(_mm256_set1_pd(v)))
+        }
+        #[inline(always)]
+        fn lanes(self, a: [f64; 4]) -> F4x {
+            F4x(avx!(_mm256_set_pd(a[3], a[2], a[1], a[0])))
+        }
+        #[inline(always)]
+        fn load(self, v: F4) -> F4x {
+            let (lo, hi) = v.halves();
+            F4x(avx!(_mm256_set_m128d(hi, lo)))
+        }
+        #[inline(always)]
+        fn load_mask(self, m: M4) -> M4x {
+            let (lo, hi) = m.halves();
+            M4x(avx!(_mm256_set_m128d(hi, lo)))
+        }
+    }
+
+    macro_rules! op {
+        ($a:expr, $b:expr, $f:ident) => {
+            F4x(avx!($f($a.0, $b.0)))
+        };
+    }
+    macro_rules! cmp {
+        ($a:expr, $b:expr, $p:ident) => {
+            // The ordered, signalling predicates are those of SSE2's cmplt/cmple/...
+            M4x(avx!(_mm256_cmp_pd::<$p>($a.0, $b.0)))
+        };
+    }
+
+    impl Lanes for F4x {
+        type M = M4x;
+        #[inline(always)]
+        fn abs(self) -> F4x {
+            F4x(avx!(_mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0)))
+        }
+        #[inline(always)]
+        fn sqrt(self) -> F4x {
+            F4x(avx!(_mm256_sqrt_pd(self.0)))
+        }
+        #[inline(always)]
+        fn max(self, o: F4x) -> F4x {
+            op!(self, o, _mm256_max_pd)
+        }
+        #[inline(always)]
+        fn min(self, o: F4x) -> F4x {
+            op!(self, o, _mm256_min_pd)
+        }
+        #[inline(always)]
+        fn lt(self, o: F4x) -> M4x {
+            cmp!(self, o, _CMP_LT_OS)
+        }
+        #[inline(always)]
+        fn le(self, o: F4x) -> M4x {
+            cmp!(self, o, _CMP_LE_OS)
+        }
+        #[inline(always)]
+        fn gt(self, o: F4x) -> M4x {
+            cmp!(self, o, _CMP_GT_OS)
+        }
+        #[inline(always)]
+        fn ge(self, o: F4x) -> M4x {
+            cmp!(self, o, _CMP_GE_OS)
+        }
+        #[inline(always)]
+        fn is_nan(self) -> M4x {
+            cmp!(self, self, _CMP_UNORD_Q)
+        }
+        #[inline(always)]
+        fn signum(self) -> F4x {
+            let s = F4x(avx!(_mm256_or_pd(
+                _mm256_and_pd(_mm256_set1_pd(-0.0), self.0),
+                _mm256_set1_pd(1.0)
+            )));
+            self.is_nan().select(self.splat_like(f64::NAN), s)
+        }
+        #[inline(always)]
+        fn exp(self) -> F4x {
+            self.with_lanes(Lanes::to_array(self).map(f64::exp))
+        }
+        #[inline(always)]
+        fn fix_lanes(self, m: M4x, f: impl Fn(f64) -> f64) -> F4x {
+            let mut a = Lanes::to_array(self);
+            let bits = m.bits();
+            for (i, v) in a.iter_mut().enumerate() {
+                if bits & (1 << i) != 0 {
+                    *v = f(*v);
+                }
+            }
+            self.with_lanes(a)
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; 4] {
+            // SAFETY: both types are 32 bytes of plain data, any bit pattern valid for either.
+            unsafe { core::mem::transmute::<__m256d, [f64; 4]>(self.0) }
+        }
+        #[inline(always)]
+        fn store(self) -> F4 {
+            avx!(F4::from_halves(
+                _mm256_castpd256_pd128(self.0),
+                _mm256_extractf128_pd::<1>(self.0)
+            ))
+        }
+    }
+
+    impl M4x {
+        #[inline(always)]
+        fn bits(self) -> i32 {
+            avx!(_mm256_movemask_pd(self.0))
+        }
+
+        /// Lane `i` set.
+        #[inline(always)]
+        pub fn get(self, i: usize) -> bool {
+            self.bits() & (1 << i) != 0
+        }
+    }
+
+    impl Mask<F4x> for M4x {
+        #[inline(always)]
+        fn select(self, a: F4x, b: F4x) -> F4x {
+            // Every lane of a mask is all ones or all zeros, so the sign-bit blend takes
+            // exactly the bits of `a` or of `b`, as SSE2's and/andnot/or does.
+            F4x(avx!(_mm256_blendv_pd(b.0, a.0, self.0)))
+        }
+        #[inline(always)]
+        fn negate(self, x: F4x) -> F4x {
+            F4x(avx!(_mm256_xor_pd(
+                x.0,
+                _mm256_and_pd(self.0, _mm256_set1_pd(-0.0))
+            )))
+        }
+        #[inline(always)]
+        fn any(self) -> bool {
+            self.bits() != 0
+        }
+        #[inline(always)]
+        fn all(self) -> bool {
+            self.bits() == 0b1111
+        }
+        #[inline(always)]
+        fn or(self, o: M4x) -> M4x {
+            M4x(avx!(_mm256_or_pd(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn store(self) -> M4 {
+            avx!(M4::from_halves(
+                _mm256_castpd256_pd128(self.0),
+                _mm256_extractf128_pd::<1>(self.0)
+            ))
+        }
+    }
+
+    macro_rules! binop {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for F4x {
+                type Output = F4x;
+                #[inline(always)]
+                fn $f(self, o: F4x) -> F4x {
+                    op!(self, o, $intr)
+                }
+            }
+            impl $tr<f64> for F4x {
+                type Output = F4x;
+                #[inline(always)]
+                fn $f(self, o: f64) -> F4x {
+                    op!(self, self.splat_like(o), $intr)
+                }
+            }
+        };
+    }
+    binop!(Add, add, _mm256_add_pd);
+    binop!(Sub, sub, _mm256_sub_pd);
+    binop!(Mul, mul, _mm256_mul_pd);
+    binop!(Div, div, _mm256_div_pd);
+
+    impl Neg for F4x {
+        type Output = F4x;
+        #[inline(always)]
+        fn neg(self) -> F4x {
+            F4x(avx!(_mm256_xor_pd(_mm256_set1_pd(-0.0), self.0)))
+        }
+    }
+
+    impl core::fmt::Debug for F4x {
+        fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+            write!(f, "F4x({:?})", Lanes::to_array(*self))
         }
     }
 }
@@ -617,6 +1096,78 @@ mod tests {
                 assert_eq!(F4::splat(x).min(F4::splat(1.0)).lane(3), x.min(1.0));
             }
             assert_eq!(F4::splat(x).max(F4::splat(1e-9)).lane(0), x.max(1e-9));
+        }
+    }
+
+    /// Every operation of the generic lanes of `isa` against the portable lanes, bit for bit.
+    fn generic_lanes_match_the_portable_ones<I: super::Isa>(isa: I) {
+        use super::{Lanes, Mask};
+        let same = |a: I::F, b: p::F4| {
+            let (a, b) = (a.to_array(), b.to_array());
+            (0..4).all(|i| a[i].to_bits() == b[i].to_bits())
+        };
+        for i in 0..V.len() {
+            for j in 0..V.len() {
+                let x = [V[i], V[j], V[(i + 3) % 12], V[(j + 5) % 12]];
+                let y = [V[j], V[i], V[(i + 7) % 12], V[(j + 1) % 12]];
+                let (a, b) = (isa.lanes(x), isa.lanes(y));
+                let (pa, pb) = (p::F4::new(x), p::F4::new(y));
+                assert!(same(a + b, pa + pb));
+                assert!(same(a - b, pa - pb));
+                assert!(same(a * b, pa * pb));
+                assert!(same(a / b, pa / pb));
+                assert!(same(a + y[1], pa + y[1]));
+                assert!(same(a - y[1], pa - y[1]));
+                assert!(same(a * y[1], pa * y[1]));
+                assert!(same(a / y[1], pa / y[1]));
+                assert!(same(isa.splat(x[2]) / b, x[2] / pb));
+                assert!(same(-a, -pa));
+                assert!(same(a.abs(), pa.abs()));
+                assert!(same(a.sqrt(), pa.sqrt()));
+                assert!(same(a.max(b), pa.max(pb)));
+                assert!(same(a.min(b), pa.min(pb)));
+                assert!(same(a.signum(), pa.signum()));
+                assert!(same(a.exp(), pa.exp()));
+                assert!(same(isa.load(F4::new(x)), pa));
+                assert!(same(isa.load(a.store()), pa));
+                for (m, pm) in [
+                    (a.lt(b), pa.lt(pb)),
+                    (a.le(b), pa.le(pb)),
+                    (a.gt(b), pa.gt(pb)),
+                    (a.ge(b), pa.ge(pb)),
+                    (a.is_nan(), pa.is_nan()),
+                    (a.lt(b).or(a.is_nan()), pa.lt(pb).or(pa.is_nan())),
+                ] {
+                    assert!(same(m.select(a, b), pm.select(pa, pb)));
+                    assert!(same(m.negate(a), pm.negate(pa)));
+                    assert!(same(
+                        a.fix_lanes(m, |v| v * 3.0 + 1.0),
+                        pa.fix_lanes(pm, |v| v * 3.0 + 1.0)
+                    ));
+                    assert_eq!(m.any(), pm.any());
+                    assert_eq!(m.all(), pm.all());
+                    let stored = m.store();
+                    let reloaded = isa.load_mask(stored);
+                    for k in 0..4 {
+                        assert_eq!(stored.get(k), pm.get(k));
+                    }
+                    assert!(same(reloaded.select(a, b), pm.select(pa, pb)));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn baseline_lanes_through_the_traits_match_the_portable_ones() {
+        generic_lanes_match_the_portable_ones(super::Base);
+    }
+
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[test]
+    fn avx_lanes_match_the_portable_ones_bit_for_bit() {
+        match super::Avx::detect() {
+            Some(avx) => generic_lanes_match_the_portable_ones(avx),
+            None => eprintln!("CPU without AVX2: AVX lanes not tested"),
         }
     }
 }

@@ -289,6 +289,13 @@ impl Plant {
         &self.vehicle
     }
 
+    /// Allows (the default) or forbids the AVX lanes of the vehicle step; they are used only if
+    /// the CPU has AVX and AVX2. The outputs are the same bits either way (for tests and
+    /// benchmarks of both paths).
+    pub fn set_avx_allowed(&mut self, allowed: bool) {
+        self.vehicle.set_avx_allowed(allowed);
+    }
+
     /// The whole state vector, in [`STATE_NAMES`] order.
     pub fn state(&self) -> [f64; 27] {
         let mut s = [0.0; 27];

@@ -31,7 +31,7 @@
 //! between the sides of the car.
 
 use crate::fastmath;
-use crate::lanes::{F4, M4};
+use crate::lanes::{Base, Isa, Lanes, Mask, F4, M4};
 use crate::params::TyreParams;
 use core::f64::consts::FRAC_2_PI;
 
@@ -644,56 +644,75 @@ impl TyreSet4 {
     /// [`Tyre::at_load`] of the four tyres at loads `fz_n`, bit for bit the same per lane.
     #[inline(always)]
     pub fn at_load(&self, fz_n: F4) -> LoadedTyres4 {
+        self.at_load_lanes(Base, fz_n)
+    }
+
+    /// [`TyreSet4::at_load`] for any lane instruction set.
+    #[inline(always)]
+    pub fn at_load_lanes<I: Isa>(&self, isa: I, fz_n: I::F) -> LoadedTyres4 {
         let t = self;
+        let l = |v: F4| isa.load(v);
+        let k = |v: f64| isa.splat(v);
         let fz = fz_n;
-        let dfz = (fz - t.fz0p) / t.fz0p;
-        let shx = (t.phx1 + t.phx2 * dfz) * t.lhx;
-        let mux = (t.pdx1 + t.pdx2 * dfz) * t.gx_factor * t.lmux;
+        let dfz = (fz - l(t.fz0p)) / l(t.fz0p);
+        let shx = (l(t.phx1) + l(t.phx2) * dfz) * l(t.lhx);
+        let mux = (l(t.pdx1) + l(t.pdx2) * dfz) * l(t.gx_factor) * l(t.lmux);
         let dx = mux * fz;
-        let ex_base = (t.pex1 + t.pex2 * dfz + t.pex3 * dfz * dfz) * t.lex;
-        let ex_pos = (ex_base * t.one_minus_pex4).min(F4::splat(1.0));
-        let ex_neg = (ex_base * t.one_plus_pex4).min(F4::splat(1.0));
-        let kx = fz * (t.pkx1 + t.pkx2 * dfz) * (t.pkx3 * dfz).exp() * t.lkx;
-        let bx = kx / (t.cx * dx);
-        let svx = fz * (t.pvx1 + t.pvx2 * dfz) * t.lvx * t.lmux;
-        let shy = (t.phy1 + t.phy2 * dfz) * t.lhy + t.phy3_gy;
-        let svy = fz * ((t.pvy1 + t.pvy2 * dfz) * t.lvy + (t.pvy3 + t.pvy4 * dfz) * t.gy) * t.lmuy;
-        let muy = (t.pdy1 + t.pdy2 * dfz) * t.gy_factor * t.lmuy;
+        let ex_base = (l(t.pex1) + l(t.pex2) * dfz + l(t.pex3) * dfz * dfz) * l(t.lex);
+        let ex_pos = (ex_base * l(t.one_minus_pex4)).min(k(1.0));
+        let ex_neg = (ex_base * l(t.one_plus_pex4)).min(k(1.0));
+        let kx = fz * (l(t.pkx1) + l(t.pkx2) * dfz) * (l(t.pkx3) * dfz).exp() * l(t.lkx);
+        let bx = kx / (l(t.cx) * dx);
+        let svx = fz * (l(t.pvx1) + l(t.pvx2) * dfz) * l(t.lvx) * l(t.lmux);
+        let shy = (l(t.phy1) + l(t.phy2) * dfz) * l(t.lhy) + l(t.phy3_gy);
+        let svy = fz
+            * ((l(t.pvy1) + l(t.pvy2) * dfz) * l(t.lvy) + (l(t.pvy3) + l(t.pvy4) * dfz) * l(t.gy))
+            * l(t.lmuy);
+        let muy = (l(t.pdy1) + l(t.pdy2) * dfz) * l(t.gy_factor) * l(t.lmuy);
         let dy = muy * fz;
-        let ey_base = (t.pey1 + t.pey2 * dfz) * t.ley;
-        let ey_pos = (ey_base * t.one_minus_ey_cam).min(F4::splat(1.0));
-        let ey_neg = (ey_base * t.one_plus_ey_cam).min(F4::splat(1.0));
-        let ky = t.pky1_fnomin
-            * fastmath::sin4(2.0 * fastmath::atan4(fz / t.pky2_fnomin_lfzo))
-            * t.ky_gamma_factor
-            * t.lfzo
-            * t.lky;
-        let by = ky / (t.cy * dy);
-        let sht = t.qhz1 + t.qhz2 * dfz + (t.qhz3 + t.qhz4 * dfz) * t.gz;
-        let bt = (t.qbz1 + t.qbz2 * dfz + t.qbz3 * dfz * dfz) * t.bt_gamma_factor * t.lky / t.lmuy;
-        let dt = fz * (t.qdz1 + t.qdz2 * dfz) * t.dt_gamma_factor * t.radius_per_fz0p * t.ltr;
-        let et0 = t.qez1 + t.qez2 * dfz + t.qez3 * dfz * dfz;
+        let ey_base = (l(t.pey1) + l(t.pey2) * dfz) * l(t.ley);
+        let ey_pos = (ey_base * l(t.one_minus_ey_cam)).min(k(1.0));
+        let ey_neg = (ey_base * l(t.one_plus_ey_cam)).min(k(1.0));
+        let ky = l(t.pky1_fnomin)
+            * fastmath::sin_lanes(
+                isa,
+                k(2.0) * fastmath::atan_lanes(isa, fz / l(t.pky2_fnomin_lfzo)),
+            )
+            * l(t.ky_gamma_factor)
+            * l(t.lfzo)
+            * l(t.lky);
+        let by = ky / (l(t.cy) * dy);
+        let sht = l(t.qhz1) + l(t.qhz2) * dfz + (l(t.qhz3) + l(t.qhz4) * dfz) * l(t.gz);
+        let bt =
+            (l(t.qbz1) + l(t.qbz2) * dfz + l(t.qbz3) * dfz * dfz) * l(t.bt_gamma_factor) * l(t.lky)
+                / l(t.lmuy);
+        let dt = fz
+            * (l(t.qdz1) + l(t.qdz2) * dfz)
+            * l(t.dt_gamma_factor)
+            * l(t.radius_per_fz0p)
+            * l(t.ltr);
+        let et0 = l(t.qez1) + l(t.qez2) * dfz + l(t.qez3) * dfz * dfz;
         let shf = shy + svy / ky;
-        let br = t.br0 + t.qbz10 * by * t.cy;
+        let br = l(t.br0) + l(t.qbz10) * by * l(t.cy);
         let dr = fz
-            * ((t.qdz6 + t.qdz7 * dfz) * t.lres + (t.qdz8 + t.qdz9 * dfz) * t.gz)
-            * t.radius
-            * t.lmuy;
+            * ((l(t.qdz6) + l(t.qdz7) * dfz) * l(t.lres) + (l(t.qdz8) + l(t.qdz9) * dfz) * l(t.gz))
+            * l(t.radius)
+            * l(t.lmuy);
         // A lifted (or NaN) load: the all-zero tyre of the scalar version.
-        let zero = fz.is_nan().or(fz.le(F4::splat(0.0)));
+        let zero = fz.is_nan().or(fz.le(k(0.0)));
         let any_zero = zero.any();
-        let z = |v: F4| {
+        let z = |v: I::F| {
             if any_zero {
-                zero.select(F4::splat(0.0), v)
+                zero.select(k(0.0), v).store()
             } else {
-                v
+                v.store()
             }
         };
         LoadedTyres4 {
             mirrored: t.mirrored,
-            zero,
+            zero: zero.store(),
             shx: z(shx),
-            cx: z(t.cx),
+            cx: z(l(t.cx)),
             dx: z(dx),
             bx: z(bx),
             ex_pos: z(ex_pos),
@@ -701,7 +720,7 @@ impl TyreSet4 {
             svx: z(svx),
             shy: z(shy),
             svy: z(svy),
-            cy: z(t.cy),
+            cy: z(l(t.cy)),
             dy: z(dy),
             by: z(by),
             ey_pos: z(ey_pos),
@@ -712,10 +731,10 @@ impl TyreSet4 {
             kx_n: z(kx),
             sht: z(sht),
             bt: z(bt),
-            ct: z(t.ct),
+            ct: z(l(t.ct)),
             dt: z(dt),
             et0: z(et0),
-            et_k: z(t.et_k),
+            et_k: z(l(t.et_k)),
             shf: z(shf),
             br: z(br),
             dr: z(dr),
@@ -725,9 +744,12 @@ impl TyreSet4 {
 
 /// [`magic`] on four lanes.
 #[inline(always)]
-fn magic4(b: F4, c: F4, d: F4, e: F4, x: F4) -> F4 {
+fn magic_lanes<I: Isa>(isa: I, b: I::F, c: I::F, d: I::F, e: I::F, x: I::F) -> I::F {
     let bx = b * x;
-    d * fastmath::sin4(c * fastmath::atan4(bx - e * (bx - fastmath::atan4(bx))))
+    d * fastmath::sin_lanes(
+        isa,
+        c * fastmath::atan_lanes(isa, bx - e * (bx - fastmath::atan_lanes(isa, bx))),
+    )
 }
 
 impl LoadedTyres4 {
@@ -770,25 +792,38 @@ impl LoadedTyres4 {
     /// branches are selects: both sides computed, the scalar one's kept).
     #[inline(always)]
     pub fn fx_fy(&self, kappa: F4, alpha_rad: F4) -> (F4, F4) {
-        let alpha = self.mirrored.negate(alpha_rad);
-        let ks = kappa + self.shx;
-        let a_s = alpha + self.shy;
-        let nx = ks * self.nx_per_slip;
-        let ny = a_s * self.ny_per_slip;
+        self.fx_fy_lanes(Base, kappa, alpha_rad)
+    }
+
+    /// [`LoadedTyres4::fx_fy`] for any lane instruction set.
+    #[inline(always)]
+    pub fn fx_fy_lanes<I: Isa>(&self, isa: I, kappa: I::F, alpha_rad: I::F) -> (I::F, I::F) {
+        let l = |v: F4| isa.load(v);
+        let mirrored = isa.load_mask(self.mirrored);
+        let (svx, svy) = (l(self.svx), l(self.svy));
+        let (nx_per_slip, ny_per_slip) = (l(self.nx_per_slip), l(self.ny_per_slip));
+        let alpha = mirrored.negate(alpha_rad);
+        let ks = kappa + l(self.shx);
+        let a_s = alpha + l(self.shy);
+        let nx = ks * nx_per_slip;
+        let ny = a_s * ny_per_slip;
         let rho = (nx * nx + ny * ny).sqrt();
-        let k_eq = ks.signum() * rho / self.nx_per_slip;
-        let a_eq = a_s.signum() * rho / self.ny_per_slip;
-        let zero = F4::splat(0.0);
-        let ex = k_eq.ge(zero).select(self.ex_pos, self.ex_neg);
-        let ey = a_eq.ge(zero).select(self.ey_pos, self.ey_neg);
-        let fx_slip = self.svx + magic4(self.bx, self.cx, self.dx, ex, k_eq) * (nx.abs() / rho);
-        let fy_slip = self.svy + magic4(self.by, self.cy, self.dy, ey, a_eq) * (ny.abs() / rho);
-        let slipping = rho.gt(F4::splat(1e-12));
-        let fx = slipping.select(fx_slip, self.svx);
-        let fy = slipping.select(fy_slip, self.svy);
-        let fy = self.mirrored.negate(fy);
+        let k_eq = ks.signum() * rho / nx_per_slip;
+        let a_eq = a_s.signum() * rho / ny_per_slip;
+        let zero = isa.splat(0.0);
+        let ex = k_eq.ge(zero).select(l(self.ex_pos), l(self.ex_neg));
+        let ey = a_eq.ge(zero).select(l(self.ey_pos), l(self.ey_neg));
+        let magic_x = magic_lanes(isa, l(self.bx), l(self.cx), l(self.dx), ex, k_eq);
+        let magic_y = magic_lanes(isa, l(self.by), l(self.cy), l(self.dy), ey, a_eq);
+        let fx_slip = svx + magic_x * (nx.abs() / rho);
+        let fy_slip = svy + magic_y * (ny.abs() / rho);
+        let slipping = rho.gt(isa.splat(1e-12));
+        let fx = slipping.select(fx_slip, svx);
+        let fy = slipping.select(fy_slip, svy);
+        let fy = mirrored.negate(fy);
         if self.zero.any() {
-            (self.zero.select(zero, fx), self.zero.select(zero, fy))
+            let z = isa.load_mask(self.zero);
+            (z.select(zero, fx), z.select(zero, fy))
         } else {
             (fx, fy)
         }
@@ -797,25 +832,38 @@ impl LoadedTyres4 {
     /// [`LoadedTyre::mz`] of the four tyres at once, bit for bit the same per lane.
     #[inline(always)]
     pub fn mz(&self, alpha_rad: F4, fy_n: F4) -> F4 {
-        let alpha = self.mirrored.negate(alpha_rad);
-        let fy = self.mirrored.negate(fy_n);
+        self.mz_lanes(Base, alpha_rad, fy_n)
+    }
+
+    /// [`LoadedTyres4::mz`] for any lane instruction set.
+    #[inline(always)]
+    pub fn mz_lanes<I: Isa>(&self, isa: I, alpha_rad: I::F, fy_n: I::F) -> I::F {
+        let l = |v: F4| isa.load(v);
+        let k = |v: f64| isa.splat(v);
+        let mirrored = isa.load_mask(self.mirrored);
+        let (bt, ct) = (l(self.bt), l(self.ct));
+        let alpha = mirrored.negate(alpha_rad);
+        let fy = mirrored.negate(fy_n);
         // Pneumatic trail.
-        let at = alpha + self.sht;
-        let bat = self.bt * at;
-        let et = (self.et0
-            * (1.0 + self.et_k * FRAC_2_PI * fastmath::atan4(self.bt * self.ct * at)))
-        .min(F4::splat(1.0));
-        let cos_alpha = fastmath::cos4(alpha);
-        let trail = self.dt
-            * fastmath::cos4(self.ct * fastmath::atan4(bat - et * (bat - fastmath::atan4(bat))))
+        let at = alpha + l(self.sht);
+        let bat = bt * at;
+        let et = (l(self.et0)
+            * (k(1.0) + l(self.et_k) * FRAC_2_PI * fastmath::atan_lanes(isa, bt * ct * at)))
+        .min(k(1.0));
+        let cos_alpha = fastmath::cos_lanes(isa, alpha);
+        let trail = l(self.dt)
+            * fastmath::cos_lanes(
+                isa,
+                ct * fastmath::atan_lanes(isa, bat - et * (bat - fastmath::atan_lanes(isa, bat))),
+            )
             * cos_alpha;
-        let ar = alpha + self.shf;
-        let u = self.br * ar;
-        let mzr = self.dr / (1.0 + u * u).sqrt() * cos_alpha;
+        let ar = alpha + l(self.shf);
+        let u = l(self.br) * ar;
+        let mzr = l(self.dr) / (k(1.0) + u * u).sqrt() * cos_alpha;
         let mz = -trail * fy + mzr;
-        let mz = self.mirrored.negate(mz);
+        let mz = mirrored.negate(mz);
         if self.zero.any() {
-            self.zero.select(F4::splat(0.0), mz)
+            isa.load_mask(self.zero).select(k(0.0), mz)
         } else {
             mz
         }
@@ -1072,6 +1120,28 @@ mod tests {
 
     #[test]
     fn four_lane_tyres_give_the_scalar_bits() {
+        check_four_lane_tyres(Base);
+    }
+
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[test]
+    fn avx_four_lane_tyres_give_the_scalar_bits() {
+        /// Compiled for AVX, as the vehicle step runs it.
+        #[target_feature(enable = "avx,avx2")]
+        fn run(avx: crate::lanes::Avx) {
+            check_four_lane_tyres(avx);
+        }
+        match crate::lanes::Avx::detect() {
+            // SAFETY: `avx` exists only if the CPU has AVX and AVX2.
+            Some(avx) => unsafe { run(avx) },
+            None => eprintln!("CPU without AVX2: AVX lanes not tested"),
+        }
+    }
+
+    /// Loads, forces and aligning moments of the four-lane tyres on the lanes of `isa` against
+    /// the scalar tyres, bit for bit, over random loads and slips with the special cases.
+    #[inline(always)]
+    fn check_four_lane_tyres<I: Isa>(isa: I) {
         use rand::{Rng, SeedableRng};
         let p = Params::load("laden").unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
@@ -1088,7 +1158,7 @@ mod tests {
                 if case % 50 == 0 {
                     fz[case / 50 % 4] = [f64::NAN, 0.0, -0.0, 1e-300][case / 200 % 4];
                 }
-                let l4 = set.at_load(F4::new(fz));
+                let l4 = set.at_load_lanes(isa, isa.lanes(fz));
                 let mut kappa = [0.0; 4].map(|_: f64| rng.gen_range(-1.0..1.0));
                 let mut alpha = [0.0; 4].map(|_: f64| rng.gen_range(-0.8..0.8));
                 if case % 7 == 0 {
@@ -1097,18 +1167,29 @@ mod tests {
                     alpha[(case + 1) % 4] = 1e-14;
                     kappa[(case + 2) % 4] = f64::NAN;
                 }
-                let (fx, fy) = l4.fx_fy(F4::new(kappa), F4::new(alpha));
-                let mz = l4.mz(F4::new(alpha), fy);
+                let (fx, fy) = l4.fx_fy_lanes(isa, isa.lanes(kappa), isa.lanes(alpha));
+                let mz = l4.mz_lanes(isa, isa.lanes(alpha), fy).to_array();
+                let (fx, fy) = (fx.to_array(), fy.to_array());
                 for i in 0..4 {
                     let l = tyres[i].at_load(fz[i], gamma);
                     assert_eq!(loaded_bits(&l4.lane(i)), loaded_bits(&l), "fz {}", fz[i]);
                     let (sx, sy) = l.fx_fy(kappa[i], alpha[i]);
-                    assert_eq!(fx.lane(i).to_bits(), sx.to_bits(), "{case} {i}");
-                    assert_eq!(fy.lane(i).to_bits(), sy.to_bits(), "{case} {i}");
+                    assert_eq!(fx[i].to_bits(), sx.to_bits(), "{case} {i}");
+                    assert_eq!(fy[i].to_bits(), sy.to_bits(), "{case} {i}");
                     let smz = l.mz(alpha[i], sy);
-                    assert_eq!(mz.lane(i).to_bits(), smz.to_bits(), "{case} {i}");
+                    assert_eq!(mz[i].to_bits(), smz.to_bits(), "{case} {i}");
                 }
             }
         }
+        // The public four-lane API is the baseline path.
+        let set = TyreSet4::new(
+            &[Tyre::of_vehicle(&p, Axle::Front, Side::Left, 0.9); 4],
+            0.0,
+        );
+        let fz = [3000.0, 3500.0, -1.0, 5000.0];
+        assert_eq!(
+            set.at_load(F4::new(fz)),
+            set.at_load_lanes(Base, F4::new(fz))
+        );
     }
 }

@@ -24,10 +24,15 @@
 //!
 //! Integration: classical RK4 over the cycle, with the road-wheel angle interpolated linearly
 //! between its values at the start and end of the step (the steering subsystems are stepped
-//! first). The derivative evaluates the four corners as lanes of [`F4`] (packed SSE2); a test
-//! checks it against the one-wheel-at-a-time formulation bit for bit.
+//! first). The derivative evaluates the four corners as lanes (`crate::lanes`): one AVX register
+//! when the CPU has AVX2 (detected once, in [`Vehicle::new`]; the whole step then runs in a
+//! function compiled for AVX), two SSE2 registers otherwise. Tests check both against the
+//! one-wheel-at-a-time formulation, and whole steps of the two paths against each other, bit
+//! for bit.
 
-use crate::lanes::F4;
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+use crate::lanes::Avx;
+use crate::lanes::{Base, Isa, Lanes, F4};
 use crate::params::Params;
 use crate::tyre::{Axle, LoadedTyres4, Side, Tyre, TyreSet4};
 use nalgebra::{Matrix3, SVector, Vector3};
@@ -136,6 +141,10 @@ pub struct Vehicle {
     /// Derivative at the current state (first-same-as-last: the next step's first RK4 stage),
     /// with the road-wheel angle and drive torque it was evaluated with.
     fsal: (State, f64, f64),
+    /// AVX lanes for the step when the CPU has them (detected once, at construction); the
+    /// baseline lanes otherwise. Both give the same bits.
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    avx: Option<Avx>,
 }
 
 impl Vehicle {
@@ -200,6 +209,8 @@ impl Vehicle {
             aligning_torque_nm: 0.0,
             fsal: (State::zeros(), f64::NAN, 0.0),
             mechanical_trail_m: p.front_wheel.mechanical_trail_m,
+            #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+            avx: Avx::detect(),
         };
         veh.x[ix::VX] = speed_m_s;
         veh.update_loads();
@@ -232,6 +243,12 @@ impl Vehicle {
 
     /// Quasi-static vertical loads from the held accelerations (eq 13-16 as resolved).
     fn update_loads(&mut self) {
+        self.update_loads_lanes(Base);
+    }
+
+    /// [`Vehicle::update_loads`] on the lanes of `isa`.
+    #[inline(always)]
+    fn update_loads_lanes<I: Isa>(&mut self, isa: I) {
         let (ax, ay) = self.accel_hold_m_s2;
         let l = self.lf + self.lr;
         let d = 2.0 * self.half_track;
@@ -243,7 +260,7 @@ impl Vehicle {
         self.fz_n = [front - dy_f, front + dy_f, rear - dy_r, rear + dy_r];
         // Same association as the formula in the derivative: (f_r Fz) R_w, then * omega.
         self.roll_torque_coef = F4::new(self.fz_n.map(|fz| self.fr * fz.max(0.0) * self.rw));
-        self.loaded4 = self.tyre_set.at_load(F4::new(self.fz_n));
+        self.loaded4 = self.tyre_set.at_load_lanes(isa, isa.lanes(self.fz_n));
     }
 
     /// Corner position (x_i, y_i) in the body frame \[m\].
@@ -262,46 +279,88 @@ impl Vehicle {
     ///
     /// The four corners are computed as lanes of [`F4`] (packed instructions); the arithmetic
     /// of each lane is that of the scalar formulation (`deriv_scalar`, kept as the test
-    /// reference), so the result is the same to the bit.
+    /// reference), so the result is the same to the bit. (Tests; the step passes the angle's
+    /// sine and cosine, see [`Vehicle::deriv_base`].)
+    #[cfg(test)]
     fn deriv(&self, x: &State, delta: f64, drive_nm: f64, out: Option<&mut Forces>) -> State {
+        self.deriv_base(x, Steer::new(delta), drive_nm, out)
+    }
+
+    /// [`Vehicle::deriv`] on the baseline lanes, one out-of-line copy for the stages.
+    #[inline(never)]
+    fn deriv_base(
+        &self,
+        x: &State,
+        steer: Steer,
+        drive_nm: f64,
+        out: Option<&mut Forces>,
+    ) -> State {
+        self.deriv_lanes(Base, x, steer, drive_nm, out)
+    }
+
+    /// [`Vehicle::deriv`] on AVX lanes (the same bits).
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[target_feature(enable = "avx,avx2")]
+    fn deriv_avx(
+        &self,
+        isa: Avx,
+        x: &State,
+        steer: Steer,
+        drive_nm: f64,
+        out: Option<&mut Forces>,
+    ) -> State {
+        self.deriv_lanes(isa, x, steer, drive_nm, out)
+    }
+
+    /// [`Vehicle::deriv`] on the lanes of `isa`.
+    #[inline(always)]
+    fn deriv_lanes<I: Isa>(
+        &self,
+        isa: I,
+        x: &State,
+        steer: Steer,
+        drive_nm: f64,
+        out: Option<&mut Forces>,
+    ) -> State {
+        let k = |v: f64| isa.splat(v);
         let (vx, vy, r) = (x[ix::VX], x[ix::VY], x[ix::R]);
-        // |delta| < 1.5 rad (plausibility bound), so the polynomial sine covers both.
-        let sd = crate::fastmath::sin(delta);
-        let cd = crate::fastmath::sin(core::f64::consts::FRAC_PI_2 - delta.abs());
+        let (sd, cd) = (steer.sin, steer.cos);
         // Wheel-frame rotation: the road-wheel angle at the front, none at the rear.
-        let s = F4::new([sd, sd, 0.0, 0.0]);
-        let c = F4::new([cd, cd, 1.0, 1.0]);
-        let (xi, yi) = (self.corner_x_m, self.corner_y_m);
-        let omega = F4::new([
+        let s = isa.lanes([sd, sd, 0.0, 0.0]);
+        let c = isa.lanes([cd, cd, 1.0, 1.0]);
+        let (xi, yi) = (isa.load(self.corner_x_m), isa.load(self.corner_y_m));
+        let omega = isa.lanes([
             x[ix::OMEGA],
             x[ix::OMEGA + 1],
             x[ix::OMEGA + 2],
             x[ix::OMEGA + 3],
         ]);
-        let vxc = vx - r * yi;
-        let vyc = vy + r * xi;
+        let vxc = k(vx) - k(r) * yi;
+        let vyc = k(vy) + k(r) * xi;
         let vxw = vxc * c + vyc * s;
         let vyw = -vxc * s + vyc * c;
-        let denom = vxw.abs().max(F4::splat(self.eps));
-        let kappa = (self.rw * omega - vxw) / denom;
+        let denom = vxw.abs().max(k(self.eps));
+        let kappa = (k(self.rw) * omega - vxw) / denom;
         // atan2(vyw, |vxw|)
-        let alpha = crate::fastmath::atan4(vyw / vxw.abs().max(F4::splat(1e-9)));
-        let (fxw, fyw) = self.loaded4.fx_fy(kappa, alpha);
+        let alpha = crate::fastmath::atan_lanes(isa, vyw / vxw.abs().max(k(1e-9)));
+        let (fxw, fyw) = self.loaded4.fx_fy_lanes(isa, kappa, alpha);
         let fxb = fxw * c - fyw * s;
         let fyb = fxw * s + fyw * c;
         let mzb = xi * fyb - yi * fxb;
-        let t_drive = F4::new([0.5 * drive_nm, 0.5 * drive_nm, 0.0, 0.0]);
+        let t_drive = isa.lanes([0.5 * drive_nm, 0.5 * drive_nm, 0.0, 0.0]);
         // Smooth sgn(omega) (algebraic, cheaper than tanh), 1 rad/s wide.
-        let t_roll = self.roll_torque_coef * omega / (1.0 + omega * omega).sqrt();
-        let omega_dot = (t_drive - self.rw * fxw - t_roll) / self.iw;
+        let t_roll = isa.load(self.roll_torque_coef) * omega / (k(1.0) + omega * omega).sqrt();
+        let omega_dot = (t_drive - k(self.rw) * fxw - t_roll) / self.iw;
         let mut f = Forces::default();
         let mut dx = State::zeros();
+        let (fxb, fyb, mzb) = (fxb.to_array(), fyb.to_array(), mzb.to_array());
+        let omega_dot = omega_dot.to_array();
         // Summed in wheel order, as the scalar formulation does.
         for i in 0..4 {
-            f.sum_fx_n += fxb.lane(i);
-            f.sum_fy_n += fyb.lane(i);
-            f.sum_mz_nm += mzb.lane(i);
-            dx[ix::OMEGA + i] = omega_dot.lane(i);
+            f.sum_fx_n += fxb[i];
+            f.sum_fy_n += fyb[i];
+            f.sum_mz_nm += mzb[i];
+            dx[ix::OMEGA + i] = omega_dot[i];
         }
         self.body_rates(x, &f, &mut dx);
         if let Some(o) = out {
@@ -411,8 +470,56 @@ impl Vehicle {
     /// angle is continuous; only the drive-torque term of the wheel equations is refreshed.
     /// After the step the loads follow the accelerations of the last stage (physics.md 5.3).
     pub fn step(&mut self, dt_s: f64, delta_start_rad: f64, delta_end_rad: f64, drive_nm: f64) {
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        if let Some(isa) = self.avx {
+            // SAFETY: `isa` exists only because `Avx::detect` found AVX and AVX2 on this CPU.
+            unsafe { self.step_avx(isa, dt_s, delta_start_rad, delta_end_rad, drive_nm) };
+            return;
+        }
+        self.step_lanes(Base, dt_s, delta_start_rad, delta_end_rad, drive_nm);
+    }
+
+    /// [`Vehicle::step`] compiled for AVX (the same bits).
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[target_feature(enable = "avx,avx2")]
+    fn step_avx(&mut self, isa: Avx, dt_s: f64, d0: f64, d1: f64, drive_nm: f64) {
+        self.step_lanes(isa, dt_s, d0, d1, drive_nm);
+    }
+
+    /// Whether [`Vehicle::step`] uses the AVX lanes (the CPU has AVX and AVX2 and they are
+    /// not switched off by [`Vehicle::set_avx_allowed`]).
+    pub fn uses_avx(&self) -> bool {
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        return self.avx.is_some();
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+        return false;
+    }
+
+    /// Allows (the default) or forbids the AVX lanes; they are used only if the CPU has them.
+    /// Results are the same bits either way: for tests and benchmarks of both paths.
+    pub fn set_avx_allowed(&mut self, allowed: bool) {
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        {
+            self.avx = if allowed { Avx::detect() } else { None };
+        }
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+        let _ = allowed;
+    }
+
+    #[inline(always)]
+    fn step_lanes<K: Kernel>(
+        &mut self,
+        isa: K,
+        dt_s: f64,
+        delta_start_rad: f64,
+        delta_end_rad: f64,
+        drive_nm: f64,
+    ) {
         let h = dt_s;
         let dm = 0.5 * (delta_start_rad + delta_end_rad);
+        // Each angle's sine and cosine once (k2 and k3 share the midpoint, k4 and the end of
+        // step the end angle), ahead of the stages that wait for them.
+        let (steer_mid, steer_end) = Steer::pair(isa, dm, delta_end_rad);
         let x0 = self.x;
         let (fsal, fsal_delta, fsal_drive) = self.fsal;
         let k1 = if fsal_delta == delta_start_rad {
@@ -422,31 +529,43 @@ impl Vehicle {
             k[ix::OMEGA + FR] += d;
             k
         } else {
-            self.deriv(&x0, delta_start_rad, drive_nm, None)
+            let steer = Steer::new(delta_start_rad);
+            isa.deriv(self, &x0, steer, drive_nm, None)
         };
-        let k2 = self.deriv(&(x0 + k1 * (0.5 * h)), dm, drive_nm, None);
-        let k3 = self.deriv(&(x0 + k2 * (0.5 * h)), dm, drive_nm, None);
+        let k2 = isa.deriv(self, &(x0 + k1 * (0.5 * h)), steer_mid, drive_nm, None);
+        let k3 = isa.deriv(self, &(x0 + k2 * (0.5 * h)), steer_mid, drive_nm, None);
         let mut f4 = Forces::default();
-        let k4 = self.deriv(&(x0 + k3 * h), delta_end_rad, drive_nm, Some(&mut f4));
+        let k4 = isa.deriv(self, &(x0 + k3 * h), steer_end, drive_nm, Some(&mut f4));
         self.x = x0 + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
         self.accel_hold_m_s2 = (f4.sum_fx_n / self.m, f4.sum_fy_n / self.m);
-        self.update_loads();
-        self.finish_step(delta_end_rad, drive_nm);
+        self.update_loads_lanes(isa);
+        self.finish_step_lanes(isa, delta_end_rad, steer_end, drive_nm);
     }
 
     /// Evaluates forces, accelerations and the aligning torque at the current state and loads.
     fn finish_step(&mut self, delta_rad: f64, drive_nm: f64) {
+        self.finish_step_lanes(Base, delta_rad, Steer::new(delta_rad), drive_nm);
+    }
+
+    #[inline(always)]
+    fn finish_step_lanes<K: Kernel>(
+        &mut self,
+        isa: K,
+        delta_rad: f64,
+        steer: Steer,
+        drive_nm: f64,
+    ) {
         let mut f = Forces::default();
         let x = self.x;
-        let dx = self.deriv(&x, delta_rad, drive_nm, Some(&mut f));
+        let dx = isa.deriv(self, &x, steer, drive_nm, Some(&mut f));
         self.fsal = (dx, delta_rad, drive_nm);
         self.ay_m_s2 = dx[ix::VY] + x[ix::R] * x[ix::VX];
         self.ax_m_s2 = dx[ix::VX] - x[ix::R] * x[ix::VY];
-        let (alpha, fy) = (F4::new(f.alpha_rad), F4::new(f.fyw_n));
-        let mz = self.loaded4.mz(alpha, fy);
+        let (alpha, fy) = (isa.lanes(f.alpha_rad), isa.lanes(f.fyw_n));
+        let mz = self.loaded4.mz_lanes(isa, alpha, fy).to_array();
         let mut ta = 0.0;
         for i in [FL, FR] {
-            ta += self.mechanical_trail_m * f.fyw_n[i] - mz.lane(i);
+            ta += self.mechanical_trail_m * f.fyw_n[i] - mz[i];
         }
         self.aligning_torque_nm = ta;
         self.forces = f;
@@ -487,6 +606,86 @@ impl Vehicle {
     /// Mechanical trail used for T_a \[m\].
     pub fn mechanical_trail_m(&self) -> f64 {
         self.mechanical_trail_m
+    }
+}
+
+/// Sine and cosine of the road-wheel angle (the front wheels' rotation into the wheel frame).
+#[derive(Debug, Clone, Copy)]
+struct Steer {
+    sin: f64,
+    cos: f64,
+}
+
+impl Steer {
+    #[inline(always)]
+    fn new(delta: f64) -> Steer {
+        // |delta| < 1.5 rad (plausibility bound), so the polynomial sine covers both.
+        Steer {
+            sin: crate::fastmath::sin(delta),
+            cos: crate::fastmath::sin(core::f64::consts::FRAC_PI_2 - delta.abs()),
+        }
+    }
+
+    /// `(Steer::new(a), Steer::new(b))`, the four sines as the lanes of one evaluation (the
+    /// lane sine gives the scalar one's bits).
+    #[inline(always)]
+    fn pair<I: Isa>(isa: I, a: f64, b: f64) -> (Steer, Steer) {
+        use core::f64::consts::FRAC_PI_2;
+        let arg = isa.lanes([a, FRAC_PI_2 - a.abs(), b, FRAC_PI_2 - b.abs()]);
+        let v = crate::fastmath::sin_lanes(isa, arg).to_array();
+        (
+            Steer {
+                sin: v[0],
+                cos: v[1],
+            },
+            Steer {
+                sin: v[2],
+                cos: v[3],
+            },
+        )
+    }
+}
+
+/// A lane instruction set together with the derivative compiled for it (one out-of-line
+/// function per instruction set, called four times per step).
+trait Kernel: Isa {
+    fn deriv(
+        self,
+        v: &Vehicle,
+        x: &State,
+        steer: Steer,
+        drive_nm: f64,
+        out: Option<&mut Forces>,
+    ) -> State;
+}
+
+impl Kernel for Base {
+    #[inline(always)]
+    fn deriv(
+        self,
+        v: &Vehicle,
+        x: &State,
+        steer: Steer,
+        drive_nm: f64,
+        out: Option<&mut Forces>,
+    ) -> State {
+        v.deriv_base(x, steer, drive_nm, out)
+    }
+}
+
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+impl Kernel for Avx {
+    #[inline(always)]
+    fn deriv(
+        self,
+        v: &Vehicle,
+        x: &State,
+        steer: Steer,
+        drive_nm: f64,
+        out: Option<&mut Forces>,
+    ) -> State {
+        // SAFETY: `self` exists only because `Avx::detect` found AVX and AVX2 on this CPU.
+        unsafe { v.deriv_avx(self, x, steer, drive_nm, out) }
     }
 }
 
@@ -581,7 +780,69 @@ mod tests {
             let (mut fa, mut fb) = (Forces::default(), Forces::default());
             let a = veh.deriv(&x, delta, drive, Some(&mut fa));
             let b = veh.deriv_scalar(&x, delta, drive, Some(&mut fb));
-            assert_eq!(bits(&a, &fa), bits(&b, &fb), "case {case}: {x:?}");
+            let reference = bits(&b, &fb);
+            assert_eq!(bits(&a, &fa), reference, "case {case}: {x:?}");
+            #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+            if let Some(avx) = crate::lanes::Avx::detect() {
+                let mut fc = Forces::default();
+                let c = Kernel::deriv(avx, &veh, &x, Steer::new(delta), drive, Some(&mut fc));
+                assert_eq!(bits(&c, &fc), reference, "AVX, case {case}: {x:?}");
+            }
         }
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        if crate::lanes::Avx::detect().is_none() {
+            eprintln!("CPU without AVX2: AVX derivative not tested");
+        }
+    }
+
+    fn step_bits(v: &Vehicle) -> Vec<u64> {
+        let mut b = bits(&v.x, &v.forces);
+        b.extend(v.fz_n.map(f64::to_bits));
+        b.extend(
+            [
+                v.ay_m_s2,
+                v.ax_m_s2,
+                v.aligning_torque_nm,
+                v.accel_hold_m_s2.0,
+                v.accel_hold_m_s2.1,
+            ]
+            .map(f64::to_bits),
+        );
+        b
+    }
+
+    #[test]
+    fn avx_and_baseline_steps_give_the_same_bits() {
+        let p = Params::load("laden").unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut wide = Vehicle::new(&p, 0.8, 25.0);
+        let mut base = wide;
+        base.set_avx_allowed(false);
+        assert!(!base.uses_avx());
+        if !wide.uses_avx() {
+            eprintln!("CPU without AVX2: both vehicles take the baseline path");
+        }
+        let mut delta = 0.0_f64;
+        for k in 0..6000 {
+            // A random walk in steering (into tyre saturation) and drive/brake torque, with
+            // some angle jumps (no first-same-as-last) and a state poke.
+            let next = if k % 500 == 250 {
+                rng.gen_range(-0.3..0.3)
+            } else {
+                (delta + rng.gen_range(-2e-3..2e-3)).clamp(-0.4, 0.4)
+            };
+            let drive = rng.gen_range(-1500.0..1500.0);
+            if k % 1000 == 999 {
+                for v in [&mut wide, &mut base] {
+                    v.x[ix::R] += 0.3;
+                    v.state_changed();
+                }
+            }
+            wide.step(1e-3, delta, next, drive);
+            base.step(1e-3, delta, next, drive);
+            assert_eq!(step_bits(&wide), step_bits(&base), "step {k}");
+            delta = next;
+        }
+        assert!(wide.x.iter().all(|v| v.is_finite()), "{:?}", wide.x);
     }
 }

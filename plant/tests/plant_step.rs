@@ -1,5 +1,6 @@
 //! The whole plant step: data-flow contract (prime cycle, status reporting, determinism),
-//! conventional steering, sensor and actuator faults, configuration errors.
+//! conventional steering, sensor and actuator faults, configuration errors, and the same bits
+//! from the AVX and the baseline lanes.
 
 use bus_types::faults::{Actuator, FaultKind, SensorChannel};
 use bus_types::{ActuatorCommand, DriverCommand, FaultSlot, PlantStatus, Tick};
@@ -447,5 +448,46 @@ mod robustness {
                 }
             }
         }
+    }
+}
+
+#[test]
+fn avx_and_baseline_lanes_give_the_same_outputs() {
+    for steering in ["sbw", "conventional"] {
+        let text = format!(
+            "speed_kmh = 90.0\nsteering = \"{steering}\"\n[sensors.yaw_rate]\nnoise_sigma = 0.01\n"
+        );
+        let mut auto = Plant::new(&cfg(&text), 3).unwrap();
+        let mut base = Plant::new(&cfg(&text), 3).unwrap();
+        base.set_avx_allowed(false);
+        assert!(!base.vehicle().uses_avx());
+        if !auto.vehicle().uses_avx() {
+            eprintln!("CPU without AVX2: both plants take the baseline path");
+        }
+        let mut turned = 0.0_f64;
+        for k in 0..4000u64 {
+            // Weaving into the non-linear tyre range, with braking and accelerating phases.
+            let phase = (k as f64 * 2e-3).sin();
+            let d = DriverCommand {
+                driver_torque_nm: 4.0 * phase,
+                speed_target_m_s: if (k / 1000) % 2 == 0 { 15.0 } else { 35.0 },
+                ..Default::default()
+            };
+            let a = ActuatorCommand {
+                sw_motor_voltage_v: -phase,
+                fw_motor_voltage_v: 6.0 * phase,
+                ..Default::default()
+            };
+            let tick = Tick::step(k, T);
+            let (oa, ob) = (auto.step(&tick, &d, &a), base.step(&tick, &d, &a));
+            // Debug prints the shortest round-trip form of every f64: equal strings, equal bits.
+            assert_eq!(format!("{oa:?}"), format!("{ob:?}"), "{steering} cycle {k}");
+            assert_eq!(oa.truth.status, 0, "{steering} cycle {k}");
+            turned = turned.max(oa.truth.road_wheel_angle_rad.abs());
+        }
+        assert!(
+            turned > 0.01,
+            "{steering}: the wheels must steer ({turned} rad)"
+        );
     }
 }
