@@ -1,6 +1,8 @@
 //! Where an in-process run's time goes: the simulation loop alone (target >= 1000x real
 //! time), the recorder alone on the cycles of a real run (CSV only, CSV + MCAP, everything),
-//! and a whole 60 s lane change with its run directory (target >= 200x, issue 2).
+//! the figures of a 60 s run alone as `sbw plot` draws them (on threads started for the
+//! purpose; at the end of `sbw run` they are drawn after the loop, on its critical path), and
+//! a whole 60 s lane change with its run directory (target >= 200x, issue 2).
 //!
 //! `cargo bench -p supervisor --bench inprocess`. Times are per iteration; the lines printed
 //! at the end convert medians of a few plain runs to "x real time".
@@ -9,7 +11,9 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::Path;
 use std::time::Instant;
 use supervisor::engine::{self, RunOptions};
-use supervisor::output::{Recorder, RecorderOptions, RunMeta, SummaryInputs};
+use supervisor::output::{
+    plots, Recorder, RecorderOptions, RunMeta, SignalRow, SummaryInputs, TimingRow,
+};
 use supervisor::record::CycleRecord;
 use supervisor::scenario::{Mode, Overrides, Scenario};
 
@@ -120,6 +124,22 @@ fn benches(c: &mut Criterion) {
             b.iter(|| record(&dir, &meta, &records, o))
         });
     }
+    let records60 = engine::run(
+        &sc60,
+        &RunOptions {
+            keep_records: true,
+            ..opts(None)
+        },
+    )
+    .unwrap()
+    .records;
+    let signals60: Vec<SignalRow> = records60.iter().map(SignalRow::from_record).collect();
+    let timing60: Vec<TimingRow> = records60.iter().map(TimingRow::from_record).collect();
+    drop(records60);
+    let plot_dir = tmp.path().join("plots60");
+    g.bench_function("plots_60s", |b| {
+        b.iter(|| plots::draw_run(&plot_dir, &signals60, &timing60, None).unwrap())
+    });
     let dir60 = tmp.path().join("run60");
     g.bench_function("run_lane_change_60s_with_run_dir", |b| {
         b.iter(|| engine::run(&sc60, &opts(Some(&dir60))).unwrap())

@@ -64,24 +64,29 @@ const FAULT_SLOT_TYPE: &str = "sbw/FaultSlot";
 const MSG_SEPARATOR: &str =
     "================================================================================";
 
-/// A CDR (XCDR1, little endian) message builder over one reused buffer. Every primitive is
-/// aligned to its own size, counted from the end of the 4-byte encapsulation header, as
-/// ROS 2 / Foxglove readers expect.
-#[derive(Default)]
-struct Cdr {
-    b: Vec<u8>,
+/// A CDR (XCDR1, little endian) message written straight into the open MCAP chunk (no
+/// body buffer copied in afterwards). Every primitive is aligned to its own size, counted
+/// from the end of the 4-byte encapsulation header, as ROS 2 / Foxglove readers expect.
+struct Cdr<'a> {
+    b: &'a mut Vec<u8>,
+    /// Offset in `b` of the end of the encapsulation header.
+    base: usize,
 }
 
-impl Cdr {
-    fn begin(&mut self) {
-        self.b.clear();
-        // Encapsulation header: CDR_LE, options 0.
-        self.b.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
+impl<'a> Cdr<'a> {
+    /// Starts a message at the end of `b` with its encapsulation header (CDR_LE, options 0).
+    fn begin(b: &'a mut Vec<u8>) -> Self {
+        b.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
+        let base = b.len();
+        Cdr { b, base }
     }
     #[inline]
     fn align(&mut self, n: usize) {
-        let pad = (n - (self.b.len() - 4) % n) % n;
-        self.b.extend(std::iter::repeat_n(0u8, pad));
+        let pad = (n - (self.b.len() - self.base) % n) % n;
+        // At most 7 bytes: pushes, not a memset call.
+        for _ in 0..pad {
+            self.b.push(0);
+        }
     }
     #[inline]
     fn f(&mut self, v: f64) {
@@ -107,9 +112,6 @@ impl Cdr {
         self.b.extend_from_slice(v.as_bytes());
         self.b.push(0);
     }
-    fn bytes(&self) -> &[u8] {
-        &self.b
-    }
 }
 
 /// A payload's fields, for the CDR body and the ros2msg schema (one table per payload, so
@@ -117,7 +119,7 @@ impl Cdr {
 trait CdrFields {
     /// (name, ros2msg type) of every field, in wire order.
     const FIELDS: &'static [(&'static str, &'static str)];
-    fn write(&self, c: &mut Cdr);
+    fn write(&self, c: &mut Cdr<'_>);
 }
 
 macro_rules! cdr_fields {
@@ -125,7 +127,7 @@ macro_rules! cdr_fields {
         impl CdrFields for $ty {
             const FIELDS: &'static [(&'static str, &'static str)] =
                 &[$((stringify!($field), cdr_fields!(@t $kind))),*];
-            fn write(&self, c: &mut Cdr) {
+            fn write(&self, c: &mut Cdr<'_>) {
                 $( cdr_fields!(@w c, $kind, self.$field); )*
             }
         }
@@ -294,7 +296,6 @@ pub struct McapRecorder {
     /// log_time minus simulated time of the newest tick, to place fault events on the
     /// same time axis as the samples.
     clock_offset_ns: i128,
-    cdr: Cdr,
 }
 
 impl McapRecorder {
@@ -375,33 +376,33 @@ impl McapRecorder {
             channels,
             last_log: [0; TOPICS.len()],
             clock_offset_ns: 0,
-            cdr: Cdr {
-                b: Vec::with_capacity(512),
-            },
         })
     }
 
+    /// Appends one message of channel `ch` whose CDR body `body` writes.
+    #[inline]
     fn emit(
         &mut self,
         ch: usize,
         sequence: u64,
         log_time: u64,
         publish_time: u64,
+        body: impl FnOnce(&mut Cdr<'_>),
     ) -> anyhow::Result<()> {
         let log_time = log_time.max(self.last_log[ch]);
         self.last_log[ch] = log_time;
         let w = self.writer.as_mut().context("recording already closed")?;
-        w.message(
+        w.message_with(
             self.channels[ch],
             sequence as u32,
             log_time,
             publish_time,
-            self.cdr.bytes(),
+            |b| body(&mut Cdr::begin(b)),
         );
         Ok(())
     }
 
-    fn stamp_cdr(c: &mut Cdr, s: &Stamp, checksum_ok: bool) {
+    fn stamp_cdr(c: &mut Cdr<'_>, s: &Stamp, checksum_ok: bool) {
         c.u64(s.cycle);
         c.u64(s.sequence);
         c.u64(s.publish_time_ns);
@@ -420,13 +421,12 @@ impl McapRecorder {
         let (s, receive_time_ns) = (&r.sample, r.receive_time_ns);
         let publish = nonzero_or(s.stamp.publish_time_ns, sim_ns);
         let log = nonzero_or(receive_time_ns, publish);
-        let c = &mut self.cdr;
-        c.begin();
-        c.f(t);
-        Self::stamp_cdr(c, &s.stamp, r.checksum_ok);
-        c.u64(receive_time_ns);
-        s.payload.write(c);
-        self.emit(ch, s.stamp.sequence, log, publish)
+        self.emit(ch, s.stamp.sequence, log, publish, |c| {
+            c.f(t);
+            Self::stamp_cdr(c, &s.stamp, r.checksum_ok);
+            c.u64(receive_time_ns);
+            s.payload.write(c);
+        })
     }
 
     /// Writes the samples and timing records of one cycle.
@@ -440,9 +440,7 @@ impl McapRecorder {
             nonzero_or(tick.release_time_ns, sim_ns),
         );
         self.clock_offset_ns = tick_pub as i128 - sim_ns as i128;
-        {
-            let c = &mut self.cdr;
-            c.begin();
+        self.emit(TICK, r.tick.stamp.sequence, tick_pub, tick_pub, |c| {
             c.f(t);
             // The supervisor's own tick, sealed where it was recorded.
             Self::stamp_cdr(c, &r.tick.stamp, true);
@@ -457,8 +455,7 @@ impl McapRecorder {
             for f in faults {
                 f.write(c);
             }
-        }
-        self.emit(TICK, r.tick.stamp.sequence, tick_pub, tick_pub)?;
+        })?;
         self.write_sample(DRIVER_CH, &r.driver, t, sim_ns)?;
         self.write_sample(SENSORS_CH, &r.sensors, t, sim_ns)?;
         self.write_sample(ACTUATORS_CH, &r.actuators, t, sim_ns)?;
@@ -470,11 +467,10 @@ impl McapRecorder {
             } else {
                 sim_ns
             };
-            let c = &mut self.cdr;
-            c.begin();
-            c.f(t);
-            rec.write(c);
-            self.emit(TIMING_CH0 + i, tick.cycle, done, done)?;
+            self.emit(TIMING_CH0 + i, tick.cycle, done, done, |c| {
+                c.f(t);
+                rec.write(c);
+            })?;
         }
         Ok(())
     }
@@ -483,16 +479,15 @@ impl McapRecorder {
     pub fn write_event(&mut self, ev: &FaultEvent, meta: &RunMeta) -> anyhow::Result<()> {
         let sim_ns = ev.cycle.saturating_mul(meta.period_ns()) as i128;
         let log = (sim_ns + self.clock_offset_ns).clamp(0, u64::MAX as i128) as u64;
-        let c = &mut self.cdr;
-        c.begin();
-        c.f(ev.time_s);
-        c.u64(ev.cycle);
-        c.f(ev.time_s);
-        c.str(&ev.event);
-        c.str(&ev.kind);
-        c.str(&ev.target);
-        c.str(&ev.detail);
-        self.emit(FAULTS_CH, ev.cycle, log, log)
+        self.emit(FAULTS_CH, ev.cycle, log, log, |c| {
+            c.f(ev.time_s);
+            c.u64(ev.cycle);
+            c.f(ev.time_s);
+            c.str(&ev.event);
+            c.str(&ev.kind);
+            c.str(&ev.target);
+            c.str(&ev.detail);
+        })
     }
 
     /// Closes the current chunk and flushes it to the file.

@@ -251,16 +251,17 @@ impl McapFile {
         Ok(id)
     }
 
-    /// Appends one message to the open chunk. `channel` must come from
+    /// Appends one message to the open chunk; `body` appends its data to the buffer it is
+    /// given (the chunk itself: no copy). `channel` must come from
     /// [`McapFile::add_channel`].
     #[inline]
-    pub fn message(
+    pub fn message_with(
         &mut self,
         channel: u16,
         sequence: u32,
         log_time: u64,
         publish_time: u64,
-        data: &[u8],
+        body: impl FnOnce(&mut Vec<u8>),
     ) {
         let ch = channel as usize;
         let offset = self.chunk.len() as u64;
@@ -270,16 +271,18 @@ impl McapFile {
             None => (log_time, log_time),
             Some((a, b)) => (a.min(log_time), b.max(log_time)),
         });
-        let len = (MESSAGE_PREFIX - 9 + data.len()) as u64;
         let c = &mut self.chunk;
-        c.reserve(MESSAGE_PREFIX + data.len());
+        c.reserve(MESSAGE_PREFIX + 512);
         c.push(op::MESSAGE);
-        c.u64(len);
+        let len_at = c.len();
+        c.u64(0);
         c.u16(channel);
         c.u32(sequence);
         c.u64(log_time);
         c.u64(publish_time);
-        c.extend_from_slice(data);
+        body(c);
+        let len = (c.len() - len_at - 8) as u64;
+        c[len_at..len_at + 8].copy_from_slice(&len.to_le_bytes());
     }
 
     /// Writes the open chunk (if any) and its message indexes.

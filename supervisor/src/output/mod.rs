@@ -36,6 +36,13 @@
 //! it goes idle, so a crash of the supervisor loses at most the records still in the channel
 //! and the open chunk, never half a CSV row.
 //!
+//! The end of a run is on the critical path of every batch run, so it is spread over
+//! threads too: the writer measures the [`Metrics`] as rows go by; the figure threads are
+//! started with the run and load the plot font while it goes on (the first also deletes the
+//! large files an earlier run left in the directory, which are renamed away at start rather
+//! than truncated on the engine's thread); at the end they draw the figures and base64 them
+//! for the report while another thread writes summary.json and closes the MCAP file.
+//!
 //! ```no_run
 //! use supervisor::output::{Recorder, RunMeta, SummaryInputs};
 //! use supervisor::record::CycleRecord;
@@ -309,6 +316,11 @@ pub struct Recorder {
     criteria: Criteria,
     /// Fault events that found the channel full; resent before the next cycle.
     pending_events: Vec<FaultEvent>,
+    /// The threads that draw the figures at the end, started with the run (they load the
+    /// plot font meanwhile; the first also deletes the files of an earlier run).
+    workers: Option<plots::FigureWorkers>,
+    /// The thread that deletes the files of an earlier run when no figures are drawn.
+    cleanup: Option<JoinHandle<()>>,
 }
 
 impl Recorder {
@@ -351,7 +363,8 @@ impl Recorder {
                 scenario_path.display()
             )
         })?;
-        let files = writer::Files::create(run_dir, meta, options.mcap)?;
+        let mut files = writer::Files::create(run_dir, meta, options.mcap)?;
+        let set_aside = std::mem::take(&mut files.set_aside);
         // Every batch is allocated here, none on the engine's thread later. Real-time runs keep
         // the full `capacity` in flight (drops mean a stalled writer); the faster modes wait
         // for the writer anyway and keep fewer, for the cache.
@@ -388,6 +401,27 @@ impl Recorder {
             .progress
             .then(|| Progress::start(total_cycles, meta.period_us as f64 * 1e-6))
             .flatten();
+        // Beside the run, on helper threads (SCHED_OTHER, so a real-time caller's loop
+        // keeps its priority): delete the files of an earlier run in this directory, and
+        // start the figure threads, which load the plot font while the run goes on. Where a
+        // thread cannot start, the files are deleted here and the figures drawn on threads
+        // started at the end.
+        let (mut workers, mut cleanup) = (None, None);
+        if options.plots || options.report {
+            workers = plots::FigureWorkers::start(set_aside.clone());
+        } else if !set_aside.is_empty() {
+            let files = set_aside.clone();
+            cleanup = std::thread::Builder::new()
+                .name("sbw-cleanup".into())
+                .spawn(move || {
+                    writer::demote_to_normal_priority();
+                    writer::remove_set_aside(&files);
+                })
+                .ok();
+        }
+        if workers.is_none() && cleanup.is_none() {
+            writer::remove_set_aside(&set_aside);
+        }
         Ok(Recorder {
             run_dir: run_dir.to_path_buf(),
             meta: meta.clone(),
@@ -401,6 +435,8 @@ impl Recorder {
             progress,
             criteria,
             pending_events: Vec::new(),
+            workers,
+            cleanup,
         })
     }
 
@@ -547,6 +583,7 @@ impl Recorder {
             truncated,
             events,
             mcap,
+            metrics: streamed,
             errors,
         } = out;
         if let Some(e) = errors.first() {
@@ -564,6 +601,9 @@ impl Recorder {
             let s = rows::read_signals_csv_every(&sig_path, stride)?;
             let t = rows::read_timing_csv_every(&self.run_dir.join("timing.csv"), stride)?;
             (acc.finish(), s, t, stride)
+        } else if ref_path.is_none_or(|p| p.is_empty()) {
+            // Measured by the writer as the rows went by (the same rows, in the same order).
+            (streamed, signals, timing, 1)
         } else {
             (Metrics::compute(&signals, ref_path), signals, timing, 1)
         };
@@ -586,32 +626,70 @@ impl Recorder {
             rows_written,
             stride,
         );
+        // The summary, the reference path and the end of the MCAP file are small writes
+        // that mostly wait for the file system (tens of ms on the project's VM when the run
+        // directory is rewritten); they go on beside the figures, which are CPU work.
         let summary_path = self.run_dir.join("summary.json");
-        let text = serde_json::to_string_pretty(&summary)?;
-        std::fs::write(&summary_path, text + "\n")
-            .with_context(|| format!("cannot write {}", summary_path.display()))?;
-
-        let mut warnings = Vec::new();
-        if let Some(p) = inputs.reference_path.as_deref().filter(|p| !p.is_empty()) {
-            if let Err(e) = plots::write_reference_path(&self.run_dir, p) {
-                warnings.push(format!("{e:#}"));
-            }
+        let run_dir = self.run_dir.clone();
+        let draw = self.options.plots || self.options.report;
+        let workers = self.workers.take();
+        if let Some(h) = self.cleanup.take() {
+            let _ = h.join();
         }
-        if let Some(mut m) = mcap {
-            if let Err(e) = m.finish(&summary) {
-                warnings.push(format!("recording.mcap: {e}"));
-            }
-        }
-        let mut plot_files = Vec::new();
-        if self.options.plots || self.options.report {
-            let ref_path = inputs.reference_path.as_deref();
-            match plots::draw_run(&self.run_dir.join("plots"), &signals, &timing, ref_path) {
-                Ok((files, w)) => {
-                    plot_files = files;
-                    warnings.extend(w);
+        let (io, plotted, signals) = std::thread::scope(|s| {
+            let io = s.spawn(|| -> anyhow::Result<Vec<String>> {
+                let text = serde_json::to_string_pretty(&summary)?;
+                std::fs::write(&summary_path, text + "\n")
+                    .with_context(|| format!("cannot write {}", summary_path.display()))?;
+                let mut warnings = Vec::new();
+                if let Some(p) = inputs.reference_path.as_deref().filter(|p| !p.is_empty()) {
+                    if let Err(e) = plots::write_reference_path(&run_dir, p) {
+                        warnings.push(format!("{e:#}"));
+                    }
                 }
-                Err(e) => warnings.push(format!("plots: {e:#}")),
+                if let Some(mut m) = mcap {
+                    if let Err(e) = m.finish(&summary) {
+                        warnings.push(format!("recording.mcap: {e}"));
+                    }
+                }
+                Ok(warnings)
+            });
+            let ref_path = inputs.reference_path.as_deref();
+            let plot_dir = run_dir.join("plots");
+            let (plotted, signals) = match (draw, workers) {
+                (true, Some(w)) => {
+                    // Shared with the figure threads while they draw, then handed back.
+                    let shared = std::sync::Arc::new(signals);
+                    let r = w
+                        .draw_run(&plot_dir, &shared, &timing, ref_path)
+                        .map(|d| (d.files, d.warnings, Some(d.base64)));
+                    let signals =
+                        std::sync::Arc::try_unwrap(shared).unwrap_or_else(|a| (*a).clone());
+                    (Some(r), signals)
+                }
+                (true, None) => {
+                    let r = plots::draw_run(&plot_dir, &signals, &timing, ref_path)
+                        .map(|(f, w)| (f, w, None));
+                    (Some(r), signals)
+                }
+                (false, _) => (None, signals),
+            };
+            let io = io
+                .join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("the summary writer panicked")));
+            (io, plotted, signals)
+        });
+        let mut warnings = io?;
+        let mut plot_files = Vec::new();
+        let mut plots_base64 = None;
+        match plotted {
+            Some(Ok((files, w, b))) => {
+                plot_files = files;
+                plots_base64 = b;
+                warnings.extend(w);
             }
+            Some(Err(e)) => warnings.push(format!("plots: {e:#}")),
+            None => {}
         }
         if self.options.report {
             let page = report::ReportInput {
@@ -620,6 +698,7 @@ impl Recorder {
                 criteria: &criteria,
                 events: &events,
                 plots: &plot_files,
+                plots_base64: plots_base64.as_deref(),
                 warnings: &warnings,
             };
             if let Err(e) = report::write(&self.run_dir.join("report.html"), &page) {
@@ -673,6 +752,10 @@ impl Drop for Recorder {
         if self.writer.is_some() {
             // Not finished (engine error or panic): keep what was recorded.
             let _ = self.stop_writer();
+        }
+        self.workers = None;
+        if let Some(h) = self.cleanup.take() {
+            let _ = h.join();
         }
     }
 }

@@ -160,277 +160,340 @@ fn ts(rows: &[SignalRow], f: impl Fn(&SignalRow) -> f64) -> Vec<(f64, f64)> {
     let per = rows.len().div_ceil(MAX_POINTS / 2);
     let mut out = Vec::with_capacity(MAX_POINTS + 2);
     for chunk in rows.chunks(per) {
-        let first = (chunk[0].t, f(&chunk[0]));
+        // Only the value is read per row; `t` only at the two points kept (each row is
+        // 336 bytes: reading `t` too doubled the memory traffic of a pass).
+        let first = f(&chunk[0]);
         let (mut lo, mut hi) = ((0, first), (0, first));
         for (i, r) in chunk.iter().enumerate().skip(1) {
             let v = f(r);
-            if v < lo.1 .1 {
-                lo = (i, (r.t, v));
+            if v < lo.1 {
+                lo = (i, v);
             }
-            if v > hi.1 .1 {
-                hi = (i, (r.t, v));
+            if v > hi.1 {
+                hi = (i, v);
             }
         }
         let (a, b) = if lo.0 <= hi.0 { (lo, hi) } else { (hi, lo) };
-        out.push(a.1);
+        out.push((chunk[a.0].t, a.1));
         if b.0 != a.0 {
-            out.push(b.1);
+            out.push((chunk[b.0].t, b.1));
         }
     }
     out
 }
 
-/// The vehicle figures of one or several runs. With one run, references are drawn dashed;
-/// with several, one colour per run.
-fn vehicle_figures(
-    runs: &[(String, &[SignalRow])],
-    reference_path: Option<&[[f64; 2]]>,
-) -> Vec<Figure> {
+/// A figure still to be built: building one (thinning its series) is a good part of its
+/// cost, so the drawing threads build them too, each figure where it is drawn.
+type MakeFigure<'a> = Box<dyn FnOnce() -> Figure + Send + 'a>;
+
+/// The runs of a set of figures: (legend name, rows).
+type Runs<'a> = [(String, &'a [SignalRow])];
+
+/// One panel of `f` against time per run; with one run, `fref` is drawn dashed as the
+/// reference; with several, one colour per run.
+fn pair(
+    runs: &Runs<'_>,
+    title: &str,
+    y: &str,
+    f: &dyn Fn(&SignalRow) -> f64,
+    fref: Option<&dyn Fn(&SignalRow) -> f64>,
+) -> Panel {
+    let single = runs.len() == 1;
+    let mut s = Vec::new();
+    for (i, (name, rows)) in runs.iter().enumerate() {
+        if single {
+            s.push(line("actual", 0, false, ts(rows, f)));
+            if let Some(fr) = fref {
+                s.push(line("reference", 1, true, ts(rows, fr)));
+            }
+        } else {
+            s.push(line(name, i, false, ts(rows, f)));
+        }
+    }
+    panel(title, "t [s]", y, s)
+}
+
+/// The vehicle figures of one or several runs, to be built where they are drawn. With one
+/// run, references are drawn dashed; with several, one colour per run.
+fn vehicle_figures<'a>(
+    runs: &'a Runs<'a>,
+    reference_path: Option<&'a [[f64; 2]]>,
+) -> Vec<MakeFigure<'a>> {
     let single = runs.len() == 1;
     let t = "t [s]";
-    // (actual, reference) pairs per run.
-    let pair = |title: &str,
-                y: &str,
-                f: &dyn Fn(&SignalRow) -> f64,
-                fref: Option<&dyn Fn(&SignalRow) -> f64>| {
-        let mut s = Vec::new();
-        for (i, (name, rows)) in runs.iter().enumerate() {
-            if single {
-                s.push(line("actual", 0, false, ts(rows, f)));
-                if let Some(fr) = fref {
-                    s.push(line("reference", 1, true, ts(rows, fr)));
-                }
-            } else {
-                s.push(line(name, i, false, ts(rows, f)));
-            }
-        }
-        panel(title, t, y, s)
-    };
-    let mut figs = vec![
-        fig(
-            "driver_torque.png",
-            "Driver torque (paper Fig. 17)",
-            1,
-            vec![pair(
-                "driver torque",
-                "torque [N m]",
-                &|r| r.driver_torque,
-                None,
-            )],
-        ),
-        fig(
-            "steer_wheel_angle.png",
-            "Steering-wheel angle",
-            1,
-            vec![pair(
-                "steering-wheel angle",
-                "angle [deg]",
-                &|r| r.steer_wheel_angle * DEG,
-                Some(&|r| r.steer_wheel_angle_ref * DEG),
-            )],
-        ),
-        fig(
-            "yaw_rate.png",
-            "Yaw rate (paper Figs 18-19)",
-            1,
-            vec![pair(
-                "yaw rate",
-                "yaw rate [deg/s]",
-                &|r| r.yaw_rate * DEG,
-                Some(&|r| r.yaw_rate_ref * DEG),
-            )],
-        ),
-        fig(
-            "lateral_accel.png",
-            "Lateral acceleration (paper Fig. 20)",
-            1,
-            vec![pair("lateral acceleration", "ay [m/s^2]", &|r| r.ay, None)],
-        ),
-        fig(
-            "afs_correction.png",
-            "AFS correction (paper Fig. 22)",
-            1,
-            vec![pair(
-                "AFS correction delta_c",
-                "angle [deg]",
-                &|r| r.afs_correction * DEG,
-                None,
-            )],
-        ),
-        fig(
-            "road_wheel_angle.png",
-            "Road-wheel angle (paper Fig. 23)",
-            1,
-            vec![pair(
-                "road-wheel angle",
-                "angle [deg]",
-                &|r| r.road_wheel_angle * DEG,
-                Some(&|r| r.road_wheel_angle_ref * DEG),
-            )],
-        ),
-        fig(
-            "motor_torques.png",
-            "Motor torques (paper Figs 24-25)",
-            1,
-            vec![
-                pair(
-                    "steering-wheel motor",
+    let mut figs: Vec<MakeFigure<'a>> = vec![
+        Box::new(move || {
+            fig(
+                "driver_torque.png",
+                "Driver torque (paper Fig. 17)",
+                1,
+                vec![pair(
+                    runs,
+                    "driver torque",
                     "torque [N m]",
-                    &|r| r.sw_motor_torque,
+                    &|r| r.driver_torque,
                     None,
-                ),
-                pair(
-                    "front-wheel motor",
-                    "torque [N m]",
-                    &|r| r.fw_motor_torque,
+                )],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "steer_wheel_angle.png",
+                "Steering-wheel angle",
+                1,
+                vec![pair(
+                    runs,
+                    "steering-wheel angle",
+                    "angle [deg]",
+                    &|r| r.steer_wheel_angle * DEG,
+                    Some(&|r| r.steer_wheel_angle_ref * DEG),
+                )],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "yaw_rate.png",
+                "Yaw rate (paper Figs 18-19)",
+                1,
+                vec![pair(
+                    runs,
+                    "yaw rate",
+                    "yaw rate [deg/s]",
+                    &|r| r.yaw_rate * DEG,
+                    Some(&|r| r.yaw_rate_ref * DEG),
+                )],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "lateral_accel.png",
+                "Lateral acceleration (paper Fig. 20)",
+                1,
+                vec![pair(
+                    runs,
+                    "lateral acceleration",
+                    "ay [m/s^2]",
+                    &|r| r.ay,
                     None,
-                ),
-            ],
-        ),
-        fig(
-            "tracking_errors.png",
-            "Tracking errors (actual - reference)",
-            1,
-            vec![
-                pair(
-                    "yaw rate error",
-                    "[deg/s]",
-                    &|r| (r.yaw_rate - r.yaw_rate_ref) * DEG,
+                )],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "afs_correction.png",
+                "AFS correction (paper Fig. 22)",
+                1,
+                vec![pair(
+                    runs,
+                    "AFS correction delta_c",
+                    "angle [deg]",
+                    &|r| r.afs_correction * DEG,
                     None,
-                ),
-                pair(
-                    "steering-wheel angle error",
-                    "[deg]",
-                    &|r| (r.steer_wheel_angle - r.steer_wheel_angle_ref) * DEG,
-                    None,
-                ),
-                pair(
-                    "road-wheel angle error",
-                    "[deg]",
-                    &|r| (r.road_wheel_angle - r.road_wheel_angle_ref) * DEG,
-                    None,
-                ),
-            ],
-        ),
-        fig(
-            "roll_and_state.png",
-            "Roll angle and ECU state",
-            1,
-            vec![
-                pair(
-                    "roll angle (positive outward)",
-                    "roll [deg]",
-                    &|r| r.roll * DEG,
-                    None,
-                ),
-                {
-                    let mut p = pair("ECU state (see docs/faults.md)", "", &|r| r.ecu_state, None);
-                    p.state_axis = true;
-                    p
-                },
-            ],
-        ),
+                )],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "road_wheel_angle.png",
+                "Road-wheel angle (paper Fig. 23)",
+                1,
+                vec![pair(
+                    runs,
+                    "road-wheel angle",
+                    "angle [deg]",
+                    &|r| r.road_wheel_angle * DEG,
+                    Some(&|r| r.road_wheel_angle_ref * DEG),
+                )],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "motor_torques.png",
+                "Motor torques (paper Figs 24-25)",
+                1,
+                vec![
+                    pair(
+                        runs,
+                        "steering-wheel motor",
+                        "torque [N m]",
+                        &|r| r.sw_motor_torque,
+                        None,
+                    ),
+                    pair(
+                        runs,
+                        "front-wheel motor",
+                        "torque [N m]",
+                        &|r| r.fw_motor_torque,
+                        None,
+                    ),
+                ],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "tracking_errors.png",
+                "Tracking errors (actual - reference)",
+                1,
+                vec![
+                    pair(
+                        runs,
+                        "yaw rate error",
+                        "[deg/s]",
+                        &|r| (r.yaw_rate - r.yaw_rate_ref) * DEG,
+                        None,
+                    ),
+                    pair(
+                        runs,
+                        "steering-wheel angle error",
+                        "[deg]",
+                        &|r| (r.steer_wheel_angle - r.steer_wheel_angle_ref) * DEG,
+                        None,
+                    ),
+                    pair(
+                        runs,
+                        "road-wheel angle error",
+                        "[deg]",
+                        &|r| (r.road_wheel_angle - r.road_wheel_angle_ref) * DEG,
+                        None,
+                    ),
+                ],
+            )
+        }),
+        Box::new(move || {
+            fig(
+                "roll_and_state.png",
+                "Roll angle and ECU state",
+                1,
+                vec![
+                    pair(
+                        runs,
+                        "roll angle (positive outward)",
+                        "roll [deg]",
+                        &|r| r.roll * DEG,
+                        None,
+                    ),
+                    {
+                        let mut p = pair(
+                            runs,
+                            "ECU state (see docs/faults.md)",
+                            "",
+                            &|r| r.ecu_state,
+                            None,
+                        );
+                        p.state_axis = true;
+                        p
+                    },
+                ],
+            )
+        }),
     ];
     // Motor voltages: commanded solid, applied dashed.
-    let mut vs = Vec::new();
-    let mut vw = Vec::new();
-    for (i, (name, rows)) in runs.iter().enumerate() {
-        let (c, lab) = if single {
-            (0, String::new())
-        } else {
-            (i, format!("{name} "))
-        };
-        vs.push(line(
-            &format!("{lab}commanded"),
-            c,
-            false,
-            ts(rows, |r| r.v_s),
-        ));
-        vw.push(line(
-            &format!("{lab}commanded"),
-            c,
-            false,
-            ts(rows, |r| r.v_w),
-        ));
-        if single {
-            vs.push(line("applied", 1, true, ts(rows, |r| r.v_s_applied)));
-            vw.push(line("applied", 1, true, ts(rows, |r| r.v_w_applied)));
+    figs.push(Box::new(move || {
+        let mut vs = Vec::new();
+        let mut vw = Vec::new();
+        for (i, (name, rows)) in runs.iter().enumerate() {
+            let (c, lab) = if single {
+                (0, String::new())
+            } else {
+                (i, format!("{name} "))
+            };
+            vs.push(line(
+                &format!("{lab}commanded"),
+                c,
+                false,
+                ts(rows, |r| r.v_s),
+            ));
+            vw.push(line(
+                &format!("{lab}commanded"),
+                c,
+                false,
+                ts(rows, |r| r.v_w),
+            ));
+            if single {
+                vs.push(line("applied", 1, true, ts(rows, |r| r.v_s_applied)));
+                vw.push(line("applied", 1, true, ts(rows, |r| r.v_w_applied)));
+            }
         }
-    }
-    figs.push(fig(
-        "motor_voltages.png",
-        "Motor voltages",
-        1,
-        vec![
-            panel("steering-wheel motor v_s", t, "[V]", vs),
-            panel("front-wheel motor v_w", t, "[V]", vw),
-        ],
-    ));
+        fig(
+            "motor_voltages.png",
+            "Motor voltages",
+            1,
+            vec![
+                panel("steering-wheel motor v_s", t, "[V]", vs),
+                panel("front-wheel motor v_w", t, "[V]", vw),
+            ],
+        )
+    }));
     // Path.
-    let mut path = Vec::new();
-    for (i, (name, rows)) in runs.iter().enumerate() {
-        let label = if single { "CG path" } else { name.as_str() };
-        path.push(line(
-            label,
-            i,
-            false,
-            rows.iter().map(|r| (r.x, r.y)).collect(),
-        ));
-    }
-    if let (Some(p), Some((_, rows))) = (reference_path.filter(|p| !p.is_empty()), runs.first()) {
-        // Sample the reference where the car was, so it spans the same x range.
-        let pts = rows.iter().map(|r| (r.x, path_y_at(p, r.x))).collect();
-        path.push(line("desired path", if single { 1 } else { 7 }, true, pts));
-    }
-    figs.push(fig(
-        "path.png",
-        "Path (paper Fig. 21)",
-        1,
-        vec![panel("path of the CG", "x [m]", "y [m]", path)],
-    ));
+    figs.push(Box::new(move || {
+        let mut path = Vec::new();
+        for (i, (name, rows)) in runs.iter().enumerate() {
+            let label = if single { "CG path" } else { name.as_str() };
+            path.push(line(
+                label,
+                i,
+                false,
+                rows.iter().map(|r| (r.x, r.y)).collect(),
+            ));
+        }
+        if let (Some(p), Some((_, rows))) = (reference_path.filter(|p| !p.is_empty()), runs.first())
+        {
+            // Sample the reference where the car was, so it spans the same x range.
+            let pts = rows.iter().map(|r| (r.x, path_y_at(p, r.x))).collect();
+            path.push(line("desired path", if single { 1 } else { 7 }, true, pts));
+        }
+        fig(
+            "path.png",
+            "Path (paper Fig. 21)",
+            1,
+            vec![panel("path of the CG", "x [m]", "y [m]", path)],
+        )
+    }));
     // Steering feel: driver torque against angle and against ay.
-    let mut a = Vec::new();
-    let mut b = Vec::new();
-    for (i, (name, rows)) in runs.iter().enumerate() {
-        let label = if single {
-            "driver torque"
-        } else {
-            name.as_str()
-        };
-        a.push(line(
-            label,
-            i,
-            false,
-            rows.iter()
-                .map(|r| (r.steer_wheel_angle * DEG, r.driver_torque))
-                .collect(),
-        ));
-        b.push(line(
-            label,
-            i,
-            false,
-            rows.iter().map(|r| (r.ay, r.driver_torque)).collect(),
-        ));
-    }
-    figs.push(fig(
-        "steering_feel.png",
-        "Steering feel (paper Figs 26-27)",
-        2,
-        vec![
-            panel(
-                "torque vs steering-wheel angle",
-                "steering-wheel angle [deg]",
-                "driver torque [N m]",
-                a,
-            ),
-            panel(
-                "torque vs lateral acceleration",
-                "ay [m/s^2]",
-                "driver torque [N m]",
-                b,
-            ),
-        ],
-    ));
+    figs.push(Box::new(move || {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for (i, (name, rows)) in runs.iter().enumerate() {
+            let label = if single {
+                "driver torque"
+            } else {
+                name.as_str()
+            };
+            a.push(line(
+                label,
+                i,
+                false,
+                rows.iter()
+                    .map(|r| (r.steer_wheel_angle * DEG, r.driver_torque))
+                    .collect(),
+            ));
+            b.push(line(
+                label,
+                i,
+                false,
+                rows.iter().map(|r| (r.ay, r.driver_torque)).collect(),
+            ));
+        }
+        fig(
+            "steering_feel.png",
+            "Steering feel (paper Figs 26-27)",
+            2,
+            vec![
+                panel(
+                    "torque vs steering-wheel angle",
+                    "steering-wheel angle [deg]",
+                    "driver torque [N m]",
+                    a,
+                ),
+                panel(
+                    "torque vs lateral acceleration",
+                    "ay [m/s^2]",
+                    "driver torque [N m]",
+                    b,
+                ),
+            ],
+        )
+    }));
     figs
 }
 
@@ -774,13 +837,25 @@ fn draw_bars(
     Ok(())
 }
 
-fn draw_figure(dir: &Path, f: &Figure) -> anyhow::Result<PathBuf> {
+/// Draws `f` into `rgb` (reused between the figures a thread draws: a fresh 2 MB image
+/// per figure cost page faults and a clear) and writes it as PNG.
+fn draw_figure(dir: &Path, f: &Figure, rgb: &mut Vec<u8>) -> anyhow::Result<PathBuf> {
+    draw_figure_png(dir, f, rgb).map(|(p, _)| p)
+}
+
+/// As [`draw_figure`]; also returns the PNG bytes written.
+fn draw_figure_png(
+    dir: &Path,
+    f: &Figure,
+    rgb: &mut Vec<u8>,
+) -> anyhow::Result<(PathBuf, Vec<u8>)> {
     let path = dir.join(&f.file);
     let (w, h) = SIZE;
-    let mut rgb = vec![0u8; w as usize * h as usize * 3];
+    // The white background (what `fill(&WHITE)` on the whole image would write).
+    rgb.clear();
+    rgb.resize(w as usize * h as usize * 3, 255);
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+        let root = BitMapBackend::with_buffer(rgb, SIZE).into_drawing_area();
         let root = root.titled(&f.title, (FONT, 22)).map_err(err)?;
         let cols = f.cols.max(1);
         let rows = f.panels.len().div_ceil(cols).max(1);
@@ -794,15 +869,16 @@ fn draw_figure(dir: &Path, f: &Figure) -> anyhow::Result<PathBuf> {
         }
         root.present().map_err(err)?;
     }
-    write_png(&path, &rgb, SIZE)?;
-    Ok(path)
+    let png = write_png(&path, rgb, SIZE)?;
+    Ok((path, png))
 }
 
-/// Writes an 8-bit RGB image as PNG.
-fn write_png(path: &Path, rgb: &[u8], size: (u32, u32)) -> anyhow::Result<()> {
+/// Writes an 8-bit RGB image as PNG; returns the file's bytes.
+fn write_png(path: &Path, rgb: &[u8], size: (u32, u32)) -> anyhow::Result<Vec<u8>> {
     let bytes =
         encode_png(rgb, size).with_context(|| format!("cannot encode {}", path.display()))?;
-    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    std::fs::write(path, &bytes).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(bytes)
 }
 
 /// Encodes an 8-bit RGB image (rows top to bottom) as PNG. The previous encoder settings
@@ -825,27 +901,198 @@ pub(crate) fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> anyhow::Result<Vec<u
     Ok(out)
 }
 
-/// Draws a list of figures into `dir`; a figure that fails is reported, the others drawn.
-/// The figures are independent: they are drawn on up to [`PLOT_THREADS`] threads (each
-/// loads the font once), results kept in the list's order.
-fn draw_all(dir: &Path, figs: &[Figure]) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
+/// Loads the plot font into plotters' caches: the process-wide one (fontconfig set-up and
+/// the font file, tens of ms the first time in a process on the project's VM) and the
+/// calling thread's own (the parsed font, about 10 ms per thread). One thread at a time,
+/// so that only the first pays for fontconfig.
+pub(crate) fn warm_up_fonts() {
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = ONE_AT_A_TIME.lock();
+    let _ = (FONT, 17).into_font().box_size("0");
+}
+
+/// A figure drawn on a [`FigureWorkers`] thread: the file and its PNG in base64, for
+/// `report.html` (encoded there, beside the other figures, not after them all).
+type Embedded = anyhow::Result<(PathBuf, String)>;
+
+/// One figure for a [`FigureWorkers`] thread: builds and draws it with the thread's image
+/// buffer; returns the figure's file name and the result.
+type Job = Box<dyn FnOnce(&mut Vec<u8>) -> (String, Embedded) + Send>;
+
+/// A drawn figure: (position in the list, file name, result).
+type Done = (usize, String, anyhow::Result<PathBuf>);
+
+/// What [`FigureWorkers::draw_run`] drew: the files, the warnings of the figures that
+/// failed, and the base64 of each file's PNG (in the order of `files`).
+pub(crate) struct Drawn {
+    pub files: Vec<PathBuf>,
+    pub warnings: Vec<String>,
+    pub base64: Vec<String>,
+}
+
+/// Threads that draw a run's figures, started with the run so that each has loaded the font
+/// (see [`warm_up_fonts`]) while the run went on: the first figure of a thread started at
+/// the end of the run took 10-40 ms longer than the others. Idle threads wait on a channel.
+pub(crate) struct FigureWorkers {
+    jobs: Option<crossbeam::channel::Sender<(usize, Job)>>,
+    done: crossbeam::channel::Receiver<(usize, String, Embedded)>,
+    handles: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl FigureWorkers {
+    /// Starts up to [`PLOT_THREADS`] threads (one per CPU) at normal priority; the first
+    /// deletes `delete_first` before loading the font. None if no thread could start (the
+    /// caller then deletes the files itself).
+    pub(crate) fn start(delete_first: Vec<PathBuf>) -> Option<FigureWorkers> {
+        let n = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .clamp(1, PLOT_THREADS);
+        let (jobs, job_rx) = crossbeam::channel::unbounded::<(usize, Job)>();
+        let (done_tx, done) = crossbeam::channel::unbounded();
+        let mut delete = Some(delete_first);
+        let mut handles = Vec::new();
+        for k in 0..n {
+            let job_rx = job_rx.clone();
+            let done_tx = done_tx.clone();
+            let files = delete.take().unwrap_or_default();
+            let spawned = std::thread::Builder::new()
+                .name(format!("sbw-plot{k}"))
+                .spawn(move || {
+                    super::writer::demote_to_normal_priority();
+                    super::writer::remove_set_aside(&files);
+                    warm_up_fonts();
+                    let mut rgb = Vec::new();
+                    for (i, job) in job_rx.iter() {
+                        let (file, r) = job(&mut rgb);
+                        if done_tx.send((i, file, r)).is_err() {
+                            break;
+                        }
+                    }
+                });
+            match spawned {
+                Ok(h) => handles.push(h),
+                Err(_) => break,
+            }
+        }
+        if handles.is_empty() {
+            return None;
+        }
+        Some(FigureWorkers {
+            jobs: Some(jobs),
+            done,
+            handles,
+        })
+    }
+
+    /// Draws every figure of one run into `dir` (as [`draw_run`]) on these threads, which
+    /// then end. `signals` is shared with them while they draw.
+    pub(crate) fn draw_run(
+        mut self,
+        dir: &Path,
+        signals: &std::sync::Arc<Vec<SignalRow>>,
+        timing: &[TimingRow],
+        reference_path: Option<&[[f64; 2]]>,
+    ) -> anyhow::Result<Drawn> {
+        if signals.is_empty() {
+            bail!("no cycles recorded: nothing to plot");
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let path: Option<std::sync::Arc<[[f64; 2]]>> = reference_path.map(Into::into);
+        let n_vehicle = vehicle_figures(&[("run".to_string(), &signals[..])], None).len();
+        let mut jobs: Vec<Job> = Vec::new();
+        for i in 0..n_vehicle {
+            let (signals, path, dir) = (signals.clone(), path.clone(), dir.to_path_buf());
+            jobs.push(Box::new(move |rgb| {
+                let runs = [("run".to_string(), &signals[..])];
+                let make = vehicle_figures(&runs, path.as_deref())
+                    .into_iter()
+                    .nth(i)
+                    .expect("a figure of the list");
+                let f = make();
+                let r = draw_figure_png(&dir, &f, rgb);
+                (f.file, r.map(|(p, png)| (p, super::report::base64(&png))))
+            }));
+        }
+        for f in timing_figures(timing) {
+            let dir = dir.to_path_buf();
+            jobs.push(Box::new(move |rgb| {
+                let r = draw_figure_png(&dir, &f, rgb);
+                (f.file, r.map(|(p, png)| (p, super::report::base64(&png))))
+            }));
+        }
+        let n = jobs.len();
+        if let Some(tx) = self.jobs.take() {
+            for (i, j) in jobs.into_iter().enumerate() {
+                let _ = tx.send((i, j));
+            }
+            // Dropping the sender ends the threads once the list is drawn.
+        }
+        let mut results: Vec<Option<(String, anyhow::Result<PathBuf>)>> =
+            (0..n).map(|_| None).collect();
+        let mut base64: Vec<Option<String>> = (0..n).map(|_| None).collect();
+        for (i, file, r) in self.done.iter() {
+            if let Some(slot) = results.get_mut(i) {
+                *slot = Some((
+                    file,
+                    r.map(|(p, b)| {
+                        base64[i] = Some(b);
+                        p
+                    }),
+                ));
+            }
+        }
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+        let (files, warnings) = collect(dir, results)?;
+        Ok(Drawn {
+            files,
+            warnings,
+            base64: base64.into_iter().flatten().collect(),
+        })
+    }
+}
+
+impl Drop for FigureWorkers {
+    fn drop(&mut self) {
+        self.jobs = None;
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Builds and draws a list of figures into `dir`; a figure that fails is reported, the
+/// others drawn. The figures are independent: they are built and drawn on up to
+/// [`PLOT_THREADS`] threads, results kept in the list's order.
+fn draw_all(dir: &Path, figs: Vec<MakeFigure<'_>>) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .clamp(1, PLOT_THREADS)
         .min(figs.len().max(1));
+    let n = figs.len();
+    let jobs: Vec<std::sync::Mutex<Option<MakeFigure<'_>>>> = figs
+        .into_iter()
+        .map(|f| std::sync::Mutex::new(Some(f)))
+        .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut results: Vec<Option<anyhow::Result<PathBuf>>> = (0..figs.len()).map(|_| None).collect();
     let work = || {
         let mut done = Vec::new();
+        let mut rgb = Vec::new();
         loop {
             let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            let Some(f) = figs.get(i) else { break };
-            done.push((i, draw_figure(dir, f)));
+            let Some(job) = jobs.get(i) else { break };
+            let make = job.lock().ok().and_then(|mut j| j.take());
+            if let Some(make) = make {
+                let f = make();
+                let r = draw_figure(dir, &f, &mut rgb);
+                done.push((i, f.file, r));
+            }
         }
         done
     };
-    let per_thread: Vec<Vec<(usize, anyhow::Result<PathBuf>)>> = std::thread::scope(|s| {
+    let per_thread: Vec<Vec<Done>> = std::thread::scope(|s| {
         let handles: Vec<_> = (1..threads).map(|_| s.spawn(work)).collect();
         let mut all = vec![work()];
         for h in handles {
@@ -853,22 +1100,34 @@ fn draw_all(dir: &Path, figs: &[Figure]) -> anyhow::Result<(Vec<PathBuf>, Vec<St
         }
         all
     });
-    for (i, r) in per_thread.into_iter().flatten() {
-        results[i] = Some(r);
+    let mut results: Vec<Option<(String, anyhow::Result<PathBuf>)>> =
+        (0..n).map(|_| None).collect();
+    for (i, file, r) in per_thread.into_iter().flatten() {
+        results[i] = Some((file, r));
     }
+    collect(dir, results)
+}
+
+/// The files drawn and the warnings for the figures that failed, in the list's order.
+fn collect(
+    dir: &Path,
+    results: Vec<Option<(String, anyhow::Result<PathBuf>)>>,
+) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
+    let n = results.len();
     let mut files = Vec::new();
     let mut warnings = Vec::new();
-    for (f, r) in figs.iter().zip(results) {
+    for (i, r) in results.into_iter().enumerate() {
         match r {
-            Some(Ok(p)) => files.push(p),
-            Some(Err(e)) => warnings.push(format!("{}: {e:#}", dir.join(&f.file).display())),
+            Some((_, Ok(p))) => files.push(p),
+            Some((file, Err(e))) => warnings.push(format!("{}: {e:#}", dir.join(file).display())),
             None => warnings.push(format!(
-                "{}: drawing thread failed",
-                dir.join(&f.file).display()
+                "{}: figure {} of {n}: drawing thread failed",
+                dir.display(),
+                i + 1
             )),
         }
     }
-    if files.is_empty() && !figs.is_empty() {
+    if files.is_empty() && n > 0 {
         bail!(
             "no plot could be drawn into {}: {}",
             dir.display(),
@@ -889,9 +1148,12 @@ pub fn draw_run(
     if signals.is_empty() {
         bail!("no cycles recorded: nothing to plot");
     }
-    let mut figs = vehicle_figures(&[("run".into(), signals)], reference_path);
-    figs.extend(timing_figures(timing));
-    draw_all(dir, &figs)
+    let runs = [("run".to_string(), signals)];
+    let mut figs = vehicle_figures(&runs, reference_path);
+    for f in timing_figures(timing) {
+        figs.push(Box::new(move || f));
+    }
+    draw_all(dir, figs)
 }
 
 /// Writes the driver's desired path next to the signals, so `sbw plot` can redraw it.
@@ -1018,7 +1280,7 @@ pub fn plot_command_to(runs: &[PathBuf], out: Option<&Path>) -> anyhow::Result<P
                 .collect();
             let figs = vehicle_figures(&runs, refp.as_deref());
             let dir = out.map_or_else(|| many[0].join("plots").join("compare"), Path::to_path_buf);
-            let (_, warnings) = draw_all(&dir, &figs)?;
+            let (_, warnings) = draw_all(&dir, figs)?;
             for w in warnings {
                 eprintln!("warning: {w}");
             }

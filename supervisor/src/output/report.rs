@@ -25,6 +25,9 @@ pub struct ReportInput<'a> {
     pub events: &'a [FaultEvent],
     /// PNG files to embed.
     pub plots: &'a [PathBuf],
+    /// The base64 of each of `plots`, when the caller has it (the figure threads encode
+    /// their own figures); else the files are read and encoded here.
+    pub plots_base64: Option<&'a [String]>,
     /// Problems to show.
     pub warnings: &'a [String],
 }
@@ -320,8 +323,16 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         "<h2>Plots</h2>\n<p id=\"figures-status\" data-expected=\"{}\">loading figures</p>",
         r.plots.len()
     );
-    for p in r.plots {
-        let bytes = std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let embedded = r.plots_base64.filter(|b| b.len() == r.plots.len());
+    for (k, p) in r.plots.iter().enumerate() {
+        let encoded = match embedded {
+            Some(b) => std::borrow::Cow::Borrowed(b[k].as_str()),
+            None => {
+                let bytes =
+                    std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
+                std::borrow::Cow::Owned(base64(&bytes))
+            }
+        };
         let name = p
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -329,7 +340,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         let _ = writeln!(
             h,
             "<figure><img class=\"plot\" alt=\"{n}\" src=\"data:image/png;base64,{}\"><figcaption>{n}</figcaption></figure>",
-            base64(&bytes),
+            encoded,
             n = escape(&name)
         );
     }

@@ -285,21 +285,122 @@ impl TimingRow {
 /// `write_f64_prints_what_debug_prints` compares the two on a million values.
 #[inline]
 pub fn write_f64(buf: &mut Vec<u8>, v: f64) {
+    let mut text = [0u8; FIELD_MAX];
+    let n = format_f64(v, &mut text);
+    buf.extend_from_slice(&text[..n]);
+}
+
+/// Longest text [`format_f64`] writes, with room to spare (`{:?}` of an f64 is at most 24
+/// bytes, an integer below 1e15 at most 16).
+const FIELD_MAX: usize = 32;
+
+/// Writes the text of [`write_f64`] to the start of `out`; returns its length.
+#[inline]
+fn format_f64(v: f64, out: &mut [u8; FIELD_MAX]) -> usize {
     let a = v.abs();
     // `as i64` saturates and maps NaN to 0: the comparison is false for every non-integer.
     if a < 1e15 && (v as i64) as f64 == v && !(v == 0.0 && v.is_sign_negative()) {
-        buf.extend_from_slice(itoa::Buffer::new().format(v as i64).as_bytes());
-        return;
+        return copy_short(out, itoa::Buffer::new().format(v as i64).as_bytes());
     }
     // `{:?}` prints NaN and inf as `NaN`, `inf`, `-inf`.
     if !v.is_finite() || a >= 1e16 || tie_possible(v) {
-        let _ = std::io::Write::write_fmt(buf, format_args!("{v:?}"));
-        return;
+        return format_debug(v, out);
     }
-    let len = buf.len();
-    buf.extend_from_slice(zmij::Buffer::new().format_finite(v).as_bytes());
+    let n = copy_short(out, zmij::Buffer::new().format_finite(v).as_bytes());
     if (1e-5..1e-4).contains(&a) {
-        to_exponent_5(buf, len + usize::from(v < 0.0));
+        to_exponent_5(out, usize::from(v < 0.0), n)
+    } else {
+        n
+    }
+}
+
+/// Copies `src` (at most [`FIELD_MAX`] bytes) to the start of `dst` with two overlapping
+/// fixed-size moves instead of a `memcpy` call, which cost more than the copy of a 17-byte
+/// number; returns `src.len()`.
+#[inline(always)]
+fn copy_short(dst: &mut [u8; FIELD_MAX], src: &[u8]) -> usize {
+    let n = src.len();
+    if n >= 16 {
+        dst[..16].copy_from_slice(&src[..16]);
+        dst[n - 16..n].copy_from_slice(&src[n - 16..]);
+    } else if n >= 8 {
+        dst[..8].copy_from_slice(&src[..8]);
+        dst[n - 8..n].copy_from_slice(&src[n - 8..]);
+    } else if n >= 4 {
+        dst[..4].copy_from_slice(&src[..4]);
+        dst[n - 4..n].copy_from_slice(&src[n - 4..]);
+    } else {
+        for (d, s) in dst.iter_mut().zip(src) {
+            *d = *s;
+        }
+    }
+    n
+}
+
+/// `{:?}` of `v` into `out` (the rare values left to the std formatter).
+#[cold]
+fn format_debug(v: f64, out: &mut [u8; FIELD_MAX]) -> usize {
+    let mut cur = std::io::Cursor::new(&mut out[..]);
+    let _ = std::io::Write::write_fmt(&mut cur, format_args!("{v:?}"));
+    cur.position() as usize
+}
+
+/// Formats CSV rows of `N` columns. Each column keeps the text of its last value: a value
+/// with the same bits as that column's previous one (codes, flags, constant targets, a
+/// heading that holds still) is copied instead of formatted again. Rows are assembled in a
+/// scratch line with fixed-size moves and appended to the output with one copy.
+pub struct RowFormatter<const N: usize> {
+    bits: [u64; N],
+    len: [u8; N],
+    text: [[u8; FIELD_MAX]; N],
+    line: Vec<u8>,
+}
+
+impl<const N: usize> Default for RowFormatter<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize> RowFormatter<N> {
+    /// A formatter with no remembered values.
+    pub fn new() -> Self {
+        let mut f = RowFormatter {
+            bits: [0; N],
+            len: [0; N],
+            text: [[0; FIELD_MAX]; N],
+            line: vec![0; N * (FIELD_MAX + 1) + FIELD_MAX],
+        };
+        // Start from what the first row would remember for +0.0, so it is never wrong.
+        for i in 0..N {
+            f.len[i] = format_f64(0.0, &mut f.text[i]) as u8;
+        }
+        f
+    }
+
+    /// Appends `values` as one CSV line (with newline) to `buf`: the same bytes as
+    /// [`write_f64`] of each value, comma-separated.
+    #[inline]
+    pub fn write(&mut self, values: &[f64; N], buf: &mut Vec<u8>) {
+        let mut pos = 0usize;
+        for (i, v) in values.iter().enumerate() {
+            let b = v.to_bits();
+            if b != self.bits[i] {
+                self.bits[i] = b;
+                self.len[i] = format_f64(*v, &mut self.text[i]) as u8;
+            }
+            let n = self.len[i] as usize;
+            self.line[pos..pos + FIELD_MAX].copy_from_slice(&self.text[i]);
+            pos += n;
+            self.line[pos] = b',';
+            pos += 1;
+        }
+        if N == 0 {
+            buf.push(b'\n');
+            return;
+        }
+        self.line[pos - 1] = b'\n';
+        buf.extend_from_slice(&self.line[..pos]);
     }
 }
 
@@ -332,21 +433,22 @@ fn tie_possible(v: f64) -> bool {
 }
 
 /// Rewrites zmij's `0.0000DDD` (the digits of a value in [1e-5, 1e-4)), which starts at
-/// `buf[at]`, into `{:?}`'s `D.DDe-5` (`De-5` for one digit).
+/// `out[at]` and ends at `out[end]`, into `{:?}`'s `D.DDe-5` (`De-5` for one digit);
+/// returns the new end.
 #[cold]
-fn to_exponent_5(buf: &mut Vec<u8>, at: usize) {
-    debug_assert!(buf[at..].starts_with(b"0.0000"));
+fn to_exponent_5(out: &mut [u8; FIELD_MAX], at: usize, end: usize) -> usize {
+    debug_assert!(out[at..end].starts_with(b"0.0000"));
     let digits = at + 6;
-    let n = buf.len() - digits;
-    buf[at] = buf[digits];
-    let mut end = at + 1;
+    let n = end - digits;
+    out[at] = out[digits];
+    let mut e = at + 1;
     if n > 1 {
-        buf[end] = b'.';
-        buf.copy_within(digits + 1.., end + 1);
-        end += n;
+        out[e] = b'.';
+        out.copy_within(digits + 1..end, e + 1);
+        e += n;
     }
-    buf.truncate(end);
-    buf.extend_from_slice(b"e-5");
+    out[e..e + 3].copy_from_slice(b"e-5");
+    e + 3
 }
 
 /// Reads a CSV written by this module. A last line that is incomplete (a crash while

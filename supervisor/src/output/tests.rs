@@ -1484,3 +1484,162 @@ fn mcap_indexes_lead_to_every_message_in_both_chunk_formats() {
         assert_eq!(names, ["scenario", "summary"], "{mode}");
     }
 }
+
+#[test]
+fn row_formatter_writes_the_bytes_of_write_f64_per_field() {
+    //! The writer thread's formatter remembers each column's last text: rows with repeated,
+    //! changed and awkward values (signed zeros, NaN, the 1e-5 notation switch, ties, huge
+    //! and integer values) must come out byte for byte as `write_f64` of every field, in
+    //! the order written.
+    let specials = [
+        0.0,
+        -0.0,
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        1.5e-5,
+        -9.999999999999999e-5,
+        1e16,
+        f64::from_bits(0x431c_8e23_30e3_9f35),
+        2047.0,
+        -3.0,
+        0.1,
+        1e15 + 0.5,
+        f64::MAX,
+        5e-324,
+    ];
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut f = rows::RowFormatter::<5>::new();
+    let mut got = Vec::new();
+    let mut want = Vec::new();
+    let mut row = [0.0f64; 5];
+    for k in 0..50_000 {
+        for (c, v) in row.iter_mut().enumerate() {
+            let r = next();
+            // Column c changes with probability about 1 - c/5: column 0 every row, 4 rarely.
+            if (r % 5) as usize >= c || k == 0 {
+                *v = match r % 7 {
+                    0 => specials[(r >> 8) as usize % specials.len()],
+                    1 => (r >> 40) as f64,
+                    2 => f64::from_bits(r),
+                    _ => {
+                        ((r >> 12) as f64 / (1u64 << 52) as f64 - 0.5)
+                            * 10f64.powi((r % 40) as i32 - 25)
+                    }
+                };
+            }
+        }
+        f.write(&row, &mut got);
+        for (c, v) in row.iter().enumerate() {
+            if c > 0 {
+                want.push(b',');
+            }
+            rows::write_f64(&mut want, *v);
+        }
+        want.push(b'\n');
+    }
+    assert!(got == want, "formatted rows differ from write_f64");
+}
+
+#[test]
+fn metrics_measured_while_recording_match_a_pass_over_the_rows() {
+    //! The writer thread measures the metrics as rows go by; the summary must hold exactly
+    //! what a separate pass over the recorded rows gives (bit for bit, `null`s included).
+    let dir = tempfile::tempdir().unwrap();
+    let data = run(dir.path(), 3210, "", RecorderOptions::campaign());
+    let again = Metrics::compute(&data.signals, None).to_json();
+    assert_eq!(data.metrics.to_json(), again);
+    assert_eq!(data.summary["metrics"], again);
+    assert!(data.metrics.distance_m > 0.0);
+}
+
+#[test]
+fn a_rerun_into_the_same_directory_replaces_the_files_and_leaves_nothing_behind() {
+    //! The large files of an earlier run are renamed away and deleted beside the new run:
+    //! afterwards the directory holds the new run's files only (no hidden leftovers), with
+    //! the new run's rows, and the recording reads back.
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RecorderOptions {
+        plots: false,
+        report: false,
+        ..Default::default()
+    };
+    run(dir.path(), 4000, "", opts);
+    let before = std::fs::metadata(dir.path().join("recording.mcap"))
+        .unwrap()
+        .len();
+    assert!(before > 1 << 20, "the test needs a file that is set aside");
+    let data = run(dir.path(), 1500, "", opts);
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "recording.mcap",
+            "scenario.toml",
+            "signals.csv",
+            "summary.json",
+            "timing.csv"
+        ]
+    );
+    assert_eq!(
+        rows::read_signals_csv(&dir.path().join("signals.csv"))
+            .unwrap()
+            .len(),
+        1500
+    );
+    assert_eq!(
+        rows::read_timing_csv(&dir.path().join("timing.csv"))
+            .unwrap()
+            .len(),
+        1500
+    );
+    assert_eq!(data.signals.len(), 1500);
+    let bytes = std::fs::read(dir.path().join("recording.mcap")).unwrap();
+    let n = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/truth")
+        .count();
+    assert_eq!(n, 1500);
+}
+
+#[test]
+fn a_rerun_that_cannot_create_its_files_leaves_the_earlier_run_as_it_was() {
+    //! The earlier run's large files are renamed away before the new ones are created; when
+    //! creating one fails (here timing.csv is a directory), they get their names back.
+    let dir = tempfile::tempdir().unwrap();
+    let opts = RecorderOptions {
+        plots: false,
+        report: false,
+        ..Default::default()
+    };
+    run(dir.path(), 4000, "", opts);
+    let signals = std::fs::read(dir.path().join("signals.csv")).unwrap();
+    assert!(
+        signals.len() > 1 << 20,
+        "the test needs a file that is set aside"
+    );
+    std::fs::remove_file(dir.path().join("timing.csv")).unwrap();
+    std::fs::create_dir(dir.path().join("timing.csv")).unwrap();
+    let r = Recorder::start_with(dir.path(), &meta("circle", "realtime", ""), quiet(opts));
+    assert!(r.is_err());
+    assert_eq!(
+        std::fs::read(dir.path().join("signals.csv")).unwrap(),
+        signals
+    );
+    let hidden: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(hidden.is_empty(), "{hidden:?}");
+}

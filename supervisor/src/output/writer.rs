@@ -2,7 +2,8 @@
 //! whole-row batches and keeps the run in memory for the summary.
 
 use super::mcap_rec::McapRecorder;
-use super::rows::{SignalRow, TimingRow};
+use super::metrics::{Metrics, MetricsAcc};
+use super::rows::{RowFormatter, SignalRow, TimingRow};
 use super::{FaultEvent, Msg, RunMeta, Shared, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
 use crate::record::CycleRecord;
 use anyhow::Context;
@@ -30,11 +31,58 @@ pub(super) struct Files {
     /// Bytes of whole rows (and the header) in timing.csv.
     timing_len: u64,
     mcap: Option<McapRecorder>,
+    /// Files of an earlier run in the same directory, renamed out of the way; the caller
+    /// deletes them off the engine's thread ([`remove_set_aside`]).
+    pub(super) set_aside: Vec<PathBuf>,
+}
+
+/// Files of an earlier run at least this large are set aside rather than truncated.
+const SET_ASIDE_MIN_BYTES: u64 = 1 << 20;
+
+/// Renames a large file of an earlier run out of the way, so that creating the new file
+/// does not wait for the old one's pages to be freed (truncating the 40 MB signals.csv and
+/// 75 MB recording.mcap of a 60 s run took about 25 ms on the project's VM, on the engine's
+/// thread, before the first cycle). The hidden name `.NAME.old-PID` is removed by
+/// [`remove_set_aside`]; if the rename fails, the file is truncated as before.
+fn set_aside(path: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(m) = std::fs::symlink_metadata(path) else {
+        return;
+    };
+    if !m.is_file() || m.len() < SET_ASIDE_MIN_BYTES {
+        return;
+    }
+    let Some(name) = path.file_name() else { return };
+    let to = path.with_file_name(format!(
+        ".{}.old-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    if std::fs::rename(path, &to).is_ok() {
+        out.push(to);
+    }
+}
+
+/// Deletes the files [`Files::create`] set aside (best effort: a file that cannot be
+/// removed stays under its hidden name).
+pub(super) fn remove_set_aside(files: &[PathBuf]) {
+    for f in files {
+        let _ = std::fs::remove_file(f);
+    }
 }
 
 impl Files {
     /// Creates the files and writes the CSV headers.
     pub(super) fn create(dir: &Path, meta: &RunMeta, mcap: bool) -> anyhow::Result<Files> {
+        let mut set_aside_files = Vec::new();
+        for (name, used) in [
+            ("signals.csv", true),
+            ("timing.csv", true),
+            ("recording.mcap", mcap),
+        ] {
+            if used {
+                set_aside(&dir.join(name), &mut set_aside_files);
+            }
+        }
         let open = |name: &str, header: &str| -> anyhow::Result<(File, PathBuf)> {
             let path = dir.join(name);
             let mut f =
@@ -43,12 +91,32 @@ impl Files {
                 .with_context(|| format!("cannot write {}", path.display()))?;
             Ok((f, path))
         };
-        let (signals, signals_path) = open("signals.csv", &SignalRow::header())?;
-        let (timing, timing_path) = open("timing.csv", &TimingRow::header())?;
-        let mcap = if mcap {
-            Some(McapRecorder::create(&dir.join("recording.mcap"), meta)?)
-        } else {
-            None
+        let opened = (|| {
+            let s = open("signals.csv", &SignalRow::header())?;
+            let t = open("timing.csv", &TimingRow::header())?;
+            let m = if mcap {
+                Some(McapRecorder::create(&dir.join("recording.mcap"), meta)?)
+            } else {
+                None
+            };
+            Ok((s, t, m))
+        })();
+        let ((signals, signals_path), (timing, timing_path), mcap) = match opened {
+            Ok(o) => o,
+            Err(e) => {
+                // No run will follow: the earlier run's files get their names back.
+                for aside in &set_aside_files {
+                    let back = aside.file_name().and_then(|n| {
+                        let n = n.to_string_lossy();
+                        let n = n.strip_prefix('.')?;
+                        Some(aside.with_file_name(&n[..n.rfind(".old-")?]))
+                    });
+                    if back.is_none_or(|b| std::fs::rename(aside, b).is_err()) {
+                        let _ = std::fs::remove_file(aside);
+                    }
+                }
+                return Err(e);
+            }
         };
         Ok(Files {
             signals,
@@ -58,6 +126,7 @@ impl Files {
             timing_path,
             timing_len: TimingRow::header().len() as u64,
             mcap,
+            set_aside: set_aside_files,
         })
     }
 }
@@ -73,6 +142,9 @@ pub(super) struct WriterOutput {
     pub events: Vec<FaultEvent>,
     /// The recording, still open so that the summary can be added to its metadata.
     pub mcap: Option<McapRecorder>,
+    /// The metrics of every row written, against y = 0 (no reference path): measured while
+    /// the run goes on, so that the end of the run need not go over the rows again.
+    pub metrics: Metrics,
     /// I/O errors (the first one stops writing the file concerned).
     pub errors: Vec<String>,
 }
@@ -114,10 +186,14 @@ pub(super) fn run(
         truncated: false,
         events: Vec::new(),
         mcap: None,
+        metrics: Metrics::default(),
         errors: Vec::new(),
     };
+    let mut metrics = MetricsAcc::new(None);
     let mut sig_buf = Vec::with_capacity(1 << 20);
     let mut tim_buf = Vec::with_capacity(1 << 17);
+    let mut sig_fmt = RowFormatter::<{ SignalRow::N }>::new();
+    let mut tim_fmt = RowFormatter::<{ TimingRow::N }>::new();
     let mut since_mcap_flush = 0u64;
     let flush_cycles = if meta.mode == "realtime" {
         MCAP_FLUSH_CYCLES
@@ -141,8 +217,9 @@ pub(super) fn run(
                     for rec in &recs {
                         let s = SignalRow::from_record(rec);
                         let t = TimingRow::from_record(rec);
-                        s.write_csv(&mut sig_buf);
-                        t.write_csv(&mut tim_buf);
+                        sig_fmt.write(&s.to_array(), &mut sig_buf);
+                        tim_fmt.write(&t.to_array(), &mut tim_buf);
+                        metrics.push(&s);
                         out.rows_written += 1;
                         if !out.truncated {
                             if out.signals.len() < keep_rows {
@@ -237,6 +314,7 @@ pub(super) fn run(
         }
     }
     out.mcap = files.mcap.take();
+    out.metrics = metrics.finish();
     out
 }
 
