@@ -163,6 +163,13 @@ pub struct RecorderOptions {
     /// lockstep and in-process runs (no wall clock to keep up with, faster than the writer);
     /// never for real-time runs, where [`Recorder::record`] must not block.
     pub backpressure: bool,
+    /// Start the figure threads (font loading) and the deletion of an earlier run's files
+    /// in the same directory beside the run, instead of before it (deletion) and after it
+    /// (figures). Not in real-time runs: that work is kernel time (file reads, page faults,
+    /// freeing a big file's pages), which delays the wake-ups of the real-time threads on a
+    /// kernel without full preemption (measured: a third of the wakes over 150 us of a
+    /// realtime lane change fell in its first 200 ms).
+    pub beside_run: bool,
 }
 
 impl Default for RecorderOptions {
@@ -173,15 +180,19 @@ impl Default for RecorderOptions {
             report: true,
             progress: true,
             backpressure: false,
+            beside_run: true,
         }
     }
 }
 
 impl RecorderOptions {
-    /// Full outputs; backpressure everywhere but in the real-time mode.
+    /// Full outputs; backpressure and work beside the run everywhere but in the real-time
+    /// mode.
     pub fn for_mode(mode: &str) -> Self {
+        let realtime = mode == "realtime";
         Self {
-            backpressure: mode != "realtime",
+            backpressure: !realtime,
+            beside_run: !realtime,
             ..Self::default()
         }
     }
@@ -194,6 +205,7 @@ impl RecorderOptions {
             report: false,
             progress: false,
             backpressure: true,
+            beside_run: true,
         }
     }
 }
@@ -407,7 +419,9 @@ impl Recorder {
         // thread cannot start, the files are deleted here and the figures drawn on threads
         // started at the end.
         let (mut workers, mut cleanup) = (None, None);
-        if options.plots || options.report {
+        if !options.beside_run {
+            // Figures on threads started at the end; old files deleted below, before the run.
+        } else if options.plots || options.report {
             workers = plots::FigureWorkers::start(set_aside.clone());
         } else if !set_aside.is_empty() {
             let files = set_aside.clone();
