@@ -314,14 +314,15 @@ fn bundled_campaign_has_at_least_100_valid_variants() {
     }
 }
 
-#[test]
-fn ecu_crash_in_lockstep_aborts_and_is_reported_as_detected_by_the_supervisor() {
+/// Runs a lane change with the closed-loop driver and one process fault (`fault` TOML) in
+/// lockstep for `duration_s`; returns the abort reason and the fault's summary.json entry.
+fn lockstep_fault_summary(fault: &str, duration_s: f64) -> (Option<String>, serde_json::Value) {
     let sc = scenario(
-        "[[faults]]\nkind = \"process-crash\"\ntarget = \"ecu\"\nstart_s = 1.0\n",
+        fault,
         &[
             "driver=path-follow",
             "timing.mode=lockstep",
-            "duration_s=1.5",
+            &format!("duration_s={duration_s}"),
             "timing.cycle_timeout_s=0.5",
         ],
     );
@@ -335,15 +336,20 @@ fn ecu_crash_in_lockstep_aborts_and_is_reported_as_detected_by_the_supervisor() 
         ..Default::default()
     };
     let o = engine::run(&sc, &opts).unwrap();
-    assert!(
-        o.abort_reason.is_some(),
-        "the run must abort (abort policy)"
-    );
     let v: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(dir.path().join("run/summary.json")).unwrap(),
     )
     .unwrap();
-    let f = &v["faults"][0];
+    (o.abort_reason, v["faults"][0].clone())
+}
+
+#[test]
+fn ecu_crash_in_lockstep_aborts_and_is_reported_as_detected_by_the_supervisor() {
+    let (abort, f) = lockstep_fault_summary(
+        "[[faults]]\nkind = \"process-crash\"\ntarget = \"ecu\"\nstart_s = 1.0\n",
+        1.5,
+    );
+    assert!(abort.is_some(), "the run must abort (abort policy)");
     assert_eq!(f["detected_by"], "supervisor", "{f}");
     assert_eq!(f["reaction"], "abort", "{f}");
     assert!(f["detection_latency_cycles"].as_u64().unwrap() <= 3, "{f}");
@@ -353,31 +359,11 @@ fn ecu_crash_in_lockstep_aborts_and_is_reported_as_detected_by_the_supervisor() 
 fn driver_crash_with_restart_in_lockstep_is_detected_by_the_supervisor() {
     // The driver's output has no stamp column in the record: the supervisor's completeness
     // check (no timing record from the excluded driver) is what detects its crash.
-    let sc = scenario(
+    let (abort, f) = lockstep_fault_summary(
         &fault("process-crash", "driver", 1.0, 0.02, "policy = \"restart\""),
-        &[
-            "driver=path-follow",
-            "timing.mode=lockstep",
-            "duration_s=1.2",
-            "timing.cycle_timeout_s=0.5",
-        ],
+        1.2,
     );
-    let dir = tempfile::tempdir().unwrap();
-    let opts = RunOptions {
-        mode: Some(Mode::Lockstep),
-        run_dir: Some(dir.path().join("run")),
-        recorder: Some(supervisor::output::RecorderOptions::campaign()),
-        participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
-        quiet: true,
-        ..Default::default()
-    };
-    let o = engine::run(&sc, &opts).unwrap();
-    assert!(o.abort_reason.is_none(), "{:?}", o.abort_reason);
-    let v: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.path().join("run/summary.json")).unwrap(),
-    )
-    .unwrap();
-    let f = &v["faults"][0];
+    assert!(abort.is_none(), "{abort:?}");
     assert_eq!(f["detected_by"], "supervisor", "{f}");
     assert_eq!(f["detection_latency_cycles"], 0, "{f}");
     assert_eq!(f["reaction"], "restart", "{f}");
