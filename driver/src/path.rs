@@ -2,7 +2,7 @@
 //!
 //! The path is a centreline `y(x)` in the global frame (x forward at t = 0, y left), which is
 //! enough for lane changes: a single lane change (one lateral shift) or the ISO 3888-1 double
-//! lane change (physics.md section 3: sections 15/30/25/25/15/15 m, offset 3.5 m). Lateral
+//! lane change (docs/physics.md section 3: sections 15/30/25/25/15/15 m, offset 3.5 m). Lateral
 //! transitions use the quintic smoothstep `10 s^3 - 15 s^4 + 6 s^5`, whose slope and curvature
 //! are zero at both ends, so the path has continuous curvature (a driver can follow it without a
 //! steering-wheel jump).
@@ -46,7 +46,7 @@ pub enum PathGeometry {
     },
 }
 
-/// ISO 3888-1 section lengths \[m\] (physics.md section 3).
+/// ISO 3888-1 section lengths \[m\] (docs/physics.md section 3).
 pub const ISO_3888_1_SECTIONS_M: [f64; 6] = [15.0, 30.0, 25.0, 25.0, 15.0, 15.0];
 
 /// Quintic smoothstep on [0, 1], clamped outside.

@@ -5,7 +5,7 @@
 use bus_types::{PlantTruth, Tick};
 use driver::{Driver, DriverConfig, DriverKind};
 
-const J: f64 = 0.042; // kg m^2, physics.md S7
+const J: f64 = 0.042; // kg m^2, docs/physics.md S7
 const B: f64 = 0.289; // N m s/rad
 const K: f64 = 3.0; // N m/rad centring
 const T_ALIGN: f64 = 3.0; // N m, against left steer

@@ -11,7 +11,7 @@ const LF: f64 = 1.2247;
 const LR: f64 = 1.4373;
 const RATIO: f64 = 17.4;
 /// Steering-wheel side as the driver feels it in SBW: the feel model's inertia, damping and a
-/// centring spring (physics.md S7: J_s = 0.042, B_s = 0.289, K_s up to 10).
+/// centring spring (docs/physics.md S7: J_s = 0.042, B_s = 0.289, K_s up to 10).
 const J_SW: f64 = 0.042;
 const B_SW: f64 = 0.289;
 const K_SW: f64 = 5.0;

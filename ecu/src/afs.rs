@@ -1,9 +1,9 @@
-//! AFS: sliding-mode yaw-rate tracking (eq 53-66, fixed per physics.md A1-A2).
+//! AFS: sliding-mode yaw-rate tracking (eq 53-66, fixed per docs/physics.md A1-A2).
 //!
 //! On the nominal 2-DOF model (eq 54) gamma' = a21 V_y + a22 gamma + b delta with
 //! b = l_f C_f / I_zz, the surface S = gamma - gamma_d (eq 56) and the reaching law
 //! S' = -lambda_1 S - beta_1 sat(S/phi_1) (eq 58 with eq 62) give the **total** road-wheel angle
-//! (eq 61, physics.md A1)
+//! (eq 61, docs/physics.md A1)
 //!
 //! delta = -(1/b) (a21 V_y + a22 gamma - gamma_d' + lambda_1 S + beta_1 sat(S/phi_1)),
 //!

@@ -3,7 +3,7 @@
 //! The ECU carries its own copy of every plant parameter it needs (it must not depend on the
 //! plant crate, and a real ECU is calibrated, not told the truth). The calibration is the
 //! nominal **unladen** vehicle of the paper (Tables 4-6): the AFS is designed on the nominal
-//! parameters and has to stay robust on the laden plant (physics.md A4). Every field names its
+//! parameters and has to stay robust on the laden plant (docs/physics.md A4). Every field names its
 //! unit and source; sub-tables (`[ecu.afs]`, `[ecu.front_wheel]`, ...) may be given partially,
 //! missing keys take the defaults below.
 
@@ -99,12 +99,13 @@ pub struct VehicleCalibration {
     pub overall_steering_ratio: f64,
     /// Road friction assumed by the yaw-rate bound [-]. Paper section 6: 0.9.
     pub road_friction: f64,
-    /// Fraction of the friction limit allowed for the reference yaw rate [-]. physics.md A3: 0.85.
+    /// Fraction of the friction limit allowed for the reference yaw rate [-].
+    /// docs/physics.md A3: 0.85.
     pub friction_bound_factor: f64,
     /// Gravitational acceleration g [m/s^2]. Table 5: 9.81.
     pub gravity_m_s2: f64,
     /// Pneumatic + mechanical trail t_p + t_m \[m\] of eq 71, for the aligning-torque estimate
-    /// used when the rack-force sensor is lost. physics.md S7: 0.025 + 0.02.
+    /// used when the rack-force sensor is lost. docs/physics.md S7: 0.025 + 0.02.
     pub total_trail_m: f64,
 }
 
@@ -138,24 +139,25 @@ pub enum SteerSource {
     Measured,
 }
 
-/// Reference generation: eq 63-64 and the steering-feel model eq 69 (physics.md S7).
+/// Reference generation: eq 63-64 and the steering-feel model eq 69 (docs/physics.md S7).
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReferenceConfig {
     /// Source of delta_f for the yaw reference and the plain-ratio road-wheel command.
     pub steer_source: SteerSource,
-    /// Feel-model inertia J_s [kg m^2]. physics.md S7: J_sw + J_sm/G^2 = 0.042.
+    /// Feel-model inertia J_s [kg m^2]. docs/physics.md S7: J_sw + J_sm/G^2 = 0.042.
     pub inertia_kg_m2: f64,
-    /// Feel-model damping B_s [N m s/rad]. physics.md S7: B_sw + (B_sm + K_sb^2/R_sa)/G^2 = 0.289.
+    /// Feel-model damping B_s [N m s/rad].
+    /// docs/physics.md S7: B_sw + (B_sm + K_sb^2/R_sa)/G^2 = 0.289.
     pub damping_nm_s_rad: f64,
-    /// Feel-model centring stiffness K_s [N m/rad]. physics.md S7: 0-10; 0.5 gives a gentle
+    /// Feel-model centring stiffness K_s [N m/rad]. docs/physics.md S7: 0-10; 0.5 gives a gentle
     /// return at standstill where the aligning torque vanishes (see `aligning_torque_scale`).
     pub stiffness_nm_rad: f64,
-    /// Torsion-bar to driver-torque ratio K_bd [-]. physics.md S7: 1.
+    /// Torsion-bar to driver-torque ratio K_bd [-]. docs/physics.md S7: 1.
     pub torsion_bar_ratio: f64,
-    /// Aligning-torque feedback scale k_a [-]. physics.md S7: 1/OSR = 0.057 (unassisted) down to
-    /// 0.02 (assisted). 0.006 chosen: the SW motor holds the driver torque in a curve, at the
-    /// motor G (K_s delta_sd + k_a T_a); with T_a = 124 N m at 0.4 g (physics.md 5.2) that is
+    /// Aligning-torque feedback scale k_a [-]. docs/physics.md S7: 1/OSR = 0.057 (unassisted)
+    /// down to 0.02 (assisted). 0.006 chosen: the SW motor holds the driver torque in a curve, at the
+    /// motor G (K_s delta_sd + k_a T_a); with T_a = 124 N m at 0.4 g (docs/physics.md 5.2) that is
     /// 0.49 (0.5 x 0.38 + 0.006 x 124) = 0.46 N m, inside the paper's 0.5 N m rating.
     pub aligning_torque_scale: f64,
     /// Steering-wheel (rim + column) inertia J_sw [kg m^2]. Table 6: 0.04. The column torque
@@ -169,7 +171,7 @@ pub struct ReferenceConfig {
     /// Steering-wheel angle lock of the feel model \[rad\]: road-wheel lock 35 deg x OSR = 10.6.
     pub angle_limit_rad: f64,
     /// Time constant of the low-pass on the SW-rate sensor when `steer_source = "measured"` \[s\].
-    /// physics.md A2: about 20 ms.
+    /// docs/physics.md A2: about 20 ms.
     pub rate_filter_tau_s: f64,
 }
 
@@ -202,17 +204,17 @@ pub enum VySource {
     Zero,
 }
 
-/// AFS sliding-mode controller, eq 53-66 with physics.md A1-A3.
+/// AFS sliding-mode controller, eq 53-66 with docs/physics.md A1-A3.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct AfsConfig {
-    /// Sliding-surface convergence rate lambda_1 [1/s]. physics.md A2 suggests 5-10; 15 chosen
+    /// Sliding-surface convergence rate lambda_1 [1/s]. docs/physics.md A2 suggests 5-10; 15 chosen
     /// (docs/ecu.md: laden bicycle + 40 ms actuator lag, stable down to a 100 ms lag).
     pub lambda_1_s: f64,
     /// Switching gain beta_1 [rad/s^2]: bound on the yaw-acceleration model error, laden vs
-    /// nominal a21 V_y at 100 km/h is about 0.3. physics.md A2: 0.05-0.2; 0.5 chosen.
+    /// nominal a21 V_y at 100 km/h is about 0.3. docs/physics.md A2: 0.05-0.2; 0.5 chosen.
     pub beta_1_rad_s2: f64,
-    /// Boundary-layer thickness phi_1 [rad/s] (eq 62). physics.md A2: 0.01-0.02.
+    /// Boundary-layer thickness phi_1 [rad/s] (eq 62). docs/physics.md A2: 0.01-0.02.
     pub phi_1_rad_s: f64,
     /// Authority limit on the correction |delta_c| \[rad\] (road wheel).
     pub max_correction_rad: f64,
@@ -266,19 +268,20 @@ impl Default for ObserverConfig {
     }
 }
 
-/// Steering-wheel motor PID, physics.md 5.1 / S8.
+/// Steering-wheel motor PID, docs/physics.md 5.1 / S8.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct SwPidConfig {
-    /// Proportional gain K_p [V/rad]. physics.md 5.1: 20 (crossover 2.8 Hz, PM 58 deg, GM 9.1 dB).
+    /// Proportional gain K_p [V/rad]. docs/physics.md 5.1: 20 (crossover 2.8 Hz, PM 58 deg,
+    /// GM 9.1 dB).
     pub kp_v_rad: f64,
-    /// Integral gain K_i [V/(rad s)]. physics.md 5.1: 30.
+    /// Integral gain K_i [V/(rad s)]. docs/physics.md 5.1: 30.
     pub ki_v_rad_s: f64,
-    /// Derivative gain K_d [V s/rad]. physics.md 5.1: 1.
+    /// Derivative gain K_d [V s/rad]. docs/physics.md 5.1: 1.
     pub kd_v_s_rad: f64,
-    /// Derivative filter corner \[Hz\]. physics.md 5.1: 200.
+    /// Derivative filter corner \[Hz\]. docs/physics.md 5.1: 200.
     pub derivative_filter_hz: f64,
-    /// Voltage clamp \[V\]. physics.md S6: +/-12.
+    /// Voltage clamp \[V\]. docs/physics.md S6: +/-12.
     pub voltage_limit_v: f64,
     /// Torque feedforward [V/(N m)]: the voltage that makes the motor hold one N m at the column
     /// at standstill, R_sa G / K_sb = 0.1685 x 0.49 / 0.045 = 1.835 (Table 6). The feel model's
@@ -287,7 +290,7 @@ pub struct SwPidConfig {
     /// the rest. 0 disables.
     pub feedforward_v_per_nm: f64,
     /// Sign of the plant: SW rate per volt has this sign. Table 3 m4 < 0 (eq 27/28 gyrator
-    /// signs, physics.md S3): -1. Set +1 if the plant flips the gyrator.
+    /// signs, docs/physics.md S3): -1. Set +1 if the plant flips the gyrator.
     pub plant_sign: f64,
 }
 
@@ -305,11 +308,11 @@ impl Default for SwPidConfig {
     }
 }
 
-/// Front-wheel model terms (eq 72-75, physics.md F6-F7) and SMC gains (F8-F9).
+/// Front-wheel model terms (eq 72-75, docs/physics.md F6-F7) and SMC gains (F8-F9).
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct FrontWheelConfig {
-    /// Motor-to-kingpin ratio r_s [-]. physics.md F7 with G_r = 0.128 m: G_r/G_mr = 17.4.
+    /// Motor-to-kingpin ratio r_s [-]. docs/physics.md F7 with G_r = 0.128 m: G_r/G_mr = 17.4.
     pub steer_ratio: f64,
     /// Effective steer inertia J_w at the kingpin [kg m^2]. F7: I_w + M_r G_r^2 + J_wm r_s^2 = 2.44.
     pub inertia_kg_m2: f64,
@@ -322,7 +325,7 @@ pub struct FrontWheelConfig {
     /// Armature resistance R_wa \[ohm\]. Table 6: 0.21.
     pub armature_resistance_ohm: f64,
     /// Estimated kingpin friction amplitude T_f0 [N m] in T_f = T_f0 tanh(rate/scale)
-    /// (physics.md F10). 0: left to the robustness term; align with the plant's value.
+    /// (docs/physics.md F10). 0: left to the robustness term; align with the plant's value.
     pub friction_torque_nm: f64,
     /// Rate scale of the tanh friction [rad/s]. F10: 0.01.
     pub friction_rate_scale_rad_s: f64,
@@ -338,12 +341,12 @@ pub struct FrontWheelConfig {
     /// Boundary-layer thickness phi_2 [rad/s] (eq 85). F9 suggests 0.02-0.05; 0.1 chosen: same
     /// tracking error on the 6-state bond-graph plant, a third of the voltage activity.
     pub phi_2_rad_s: f64,
-    /// Voltage clamp \[V\]. physics.md S6: +/-42.
+    /// Voltage clamp \[V\]. docs/physics.md S6: +/-42.
     pub voltage_limit_v: f64,
     /// Motor torque limit, enforced as a current limit through the voltage window
     /// E +/- R_wa I_max [N m]. Paper section 6: 15 N m max. 0 disables it.
     pub motor_torque_limit_nm: f64,
-    /// Road-wheel angle limit of the command \[rad\]. physics.md A2: 35 deg = 0.61.
+    /// Road-wheel angle limit of the command \[rad\]. docs/physics.md A2: 35 deg = 0.61.
     pub angle_limit_rad: f64,
     /// Road-wheel rate limit of the command [rad/s]; the motor's 500 rpm gives 3.0 at r_s = 17.4.
     pub rate_limit_rad_s: f64,

@@ -1,4 +1,4 @@
-//! Front-wheel motor sliding-mode controller (eq 72-85, fixed per physics.md F6, F8, F9), and
+//! Front-wheel motor sliding-mode controller (eq 72-85, fixed per docs/physics.md F6, F8, F9), and
 //! the command filter that turns the road-wheel command into a smooth desired trajectory.
 //!
 //! Model (eq 72-75 with F6): J_w delta'' + B_w delta' + T_f = r_s tau_M - T_a,

@@ -2,11 +2,11 @@
 //! (eq 69-70).
 //!
 //! * [`YawReference`]: gamma_d = V_x delta_f / (l + K_u V_x^2), bounded by the friction limit
-//!   |gamma_d| <= 0.85 mu g / V_x (physics.md A3). Its derivative is taken analytically from
+//!   |gamma_d| <= 0.85 mu g / V_x (docs/physics.md A3). Its derivative is taken analytically from
 //!   delta_f's rate (the chain rule at constant speed), so no numerical differentiation of a
 //!   noisy signal is ever done; on the bound the derivative is 0.
 //! * [`SteerFeelModel`]: J_s d2(delta_sd) + B_s d(delta_sd) + K_s delta_sd = K_bd T_d - k_a T_a,
-//!   the mechanical steering the driver should feel (physics.md S7), T_a the measured aligning
+//!   the mechanical steering the driver should feel (docs/physics.md S7), T_a the measured aligning
 //!   torque. Being linear with a held input, it is discretised exactly (zero-order hold via the
 //!   matrix exponential), so it matches its analytic response to round-off at any step size.
 //! * [`DriverTorqueEstimator`]: the ECU measures the column (torsion-bar) torque T_col below the
@@ -46,7 +46,7 @@ impl YawReference {
             v.front_cornering_stiffness_n_rad,
             v.rear_cornering_stiffness_n_rad,
         );
-        // eq 64 [rad s^2/m] (physics.md A5)
+        // eq 64 [rad s^2/m] (docs/physics.md A5)
         let ku = v.mass_kg * (v.cg_to_rear_axle_m * cr - v.cg_to_front_axle_m * cf) / (l * cf * cr);
         Self {
             wheelbase_m: l,
@@ -250,7 +250,7 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    /// physics.md section 2: unladen, 30 km/h, 125 deg SW -> r_ss = 22.13 deg/s; 100 km/h yaw
+    /// docs/physics.md section 2: unladen, 30 km/h, 125 deg SW -> r_ss = 22.13 deg/s; 100 km/h yaw
     /// gain r/delta = 8.825 1/s; the friction limit mu g / V at 100 km/h is 18.2 deg/s, of which
     /// 85 % (15.47 deg/s) is allowed.
     #[test]

@@ -1,10 +1,10 @@
-//! Steering-wheel motor PID (eq 67-71, gains physics.md 5.1/S8): makes the steering wheel
+//! Steering-wheel motor PID (eq 67-71, gains docs/physics.md 5.1/S8): makes the steering wheel
 //! follow the feel reference angle delta_sd.
 //!
 //! u = K_p e + K_i integral(e) + K_d s/(tau_d s + 1) e, e = delta_sd - theta_sw, in the
 //! coordinates of a positive plant; the motor voltage is v_s = plant_sign * u, because with the
 //! paper's gyrator signs (eq 27/28, Table 3 m4 < 0) a positive voltage turns the wheel
-//! negatively (physics.md S3). The derivative is filtered at 200 Hz (tau_d = 1/(2 pi 200)),
+//! negatively (docs/physics.md S3). The derivative is filtered at 200 Hz (tau_d = 1/(2 pi 200)),
 //! discretised by backward Euler (stable for any tau_d). A torque feedforward adds the voltage
 //! that holds the column torque the feel model asks the motor for (see
 //! `SwPidConfig::feedforward_v_per_nm`), so the PID only corrects residuals. Anti-windup is conditional integration:

@@ -13,7 +13,7 @@ use ecu::reference::{DriverTorqueEstimator, SteerFeelModel};
 use ecu::sw_pid::SteerWheelPid;
 use ecu::{Ecu, EcuConfig};
 
-/// The test plant reproduces Table 3's DC gains (physics.md 5.1): omega/v_s = -1.8845,
+/// The test plant reproduces Table 3's DC gains (docs/physics.md 5.1): omega/v_s = -1.8845,
 /// omega/T_d = 3.4576 (rad/s per V, per N m). Guards the reference model itself.
 #[test]
 fn steering_wheel_test_plant_matches_table_3_dc_gains() {

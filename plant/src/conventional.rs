@@ -1,5 +1,5 @@
 //! Conventional (mechanical) steering: the paper's reference column, eq 69, driving the road
-//! wheels through a rigid ratio (physics.md G3).
+//! wheels through a rigid ratio (docs/physics.md G3).
 //!
 //! `J_s theta'' + B_s theta' + K_s theta = K_bd T_d - k_a T_a`, road-wheel angle
 //! `delta = theta / OSR`. The aligning torque of the front tyres (sum over both, positive =

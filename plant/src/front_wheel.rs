@@ -1,11 +1,11 @@
 //! Front-wheel subsystem (paper section 4.2, eq 38-52, Table 6), plus the road-wheel angle.
 //!
 //! State `[p18, p22, p29, p34, q25, q32, delta]`: motor flux linkage L_wa i_w [V s], motor shaft
-//! momentum [N m s], rack momentum [N s], steer momentum of the (lumped, physics.md F5) front
+//! momentum [N m s], rack momentum [N s], steer momentum of the (lumped, docs/physics.md F5) front
 //! wheels [N m s], motor-shaft twist \[rad\], tie-rod twist \[rad\], and the added road-wheel angle
-//! \[rad\] (physics.md F4: delta_w = p34/I_w is a *rate*). Inputs `[v_w, T_a]`.
+//! \[rad\] (docs/physics.md F4: delta_w = p34/I_w is a *rate*). Inputs `[v_w, T_a]`.
 //!
-//! Deviations from eq 41-49, each from physics.md:
+//! Deviations from eq 41-49, each from docs/physics.md section 6:
 //! * F3: the aligning torque enters eq 43 (and B_w's second column) with a minus sign, so that
 //!   T_a > 0 (positive for a left turn, see `vehicle`) is restoring, as in eq 72.
 //! * F2: G_r is the steering-arm length (0.128 m in the bundled sets, so r_s = G_r/G_mr = 17.4 =

@@ -1,7 +1,7 @@
 //! # plant: the vehicle and its steering hardware, as pure step code
 //!
 //! The physics of Mousavinejad & Kazemi (2014), sections 2 and 4, with the errata resolved as in
-//! `shared/notes/physics.md` and documented in `docs/model.md`:
+//! `docs/physics.md` and documented in `docs/model.md`:
 //! the 8-DOF vehicle with PAC2002 tyres ([`vehicle`], [`tyre`]), the steering-wheel and
 //! front-wheel bond-graph subsystems discretised exactly ([`steering_wheel`], [`front_wheel`],
 //! [`lti`], [`motor`]), the mechanical column of the conventional car ([`conventional`]), and the
@@ -235,7 +235,7 @@ impl Plant {
             steering_wheel::P14,
             steering_wheel::P10,
             1.0 / sp.l_sa_h,
-            -sp.k_sb_nm_a, // eq 27: +i gives -torque on the shaft (physics.md S3)
+            -sp.k_sb_nm_a, // eq 27: +i gives -torque on the shaft (docs/physics.md S3)
             sp.voltage_limit_v,
         );
         let fp = &params.front_wheel;

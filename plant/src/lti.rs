@@ -1,7 +1,7 @@
 //! Exact zero-order-hold discretisation of the linear steering subsystems.
 //!
 //! The steering-wheel (47 Hz) and front-wheel (up to 451 Hz) subsystems are stiff for a 1 ms
-//! step (physics.md 5.3: explicit Euler unstable, RK4 marginal), but they are linear and
+//! step (docs/physics.md 5.3: explicit Euler unstable, RK4 marginal), but they are linear and
 //! time-invariant, and their inputs (motor voltage, driver torque, aligning torque) are held
 //! over a cycle. So `x[k+1] = Phi x[k] + Gamma u[k]` with `Phi = exp(A h)` and
 //! `Gamma = int_0^h exp(A s) ds B` is exact, unconditionally stable, and costs one small

@@ -23,7 +23,7 @@ pub struct Params {
     pub source: String,
     /// Vehicle body and wheels (T4/T5).
     pub vehicle: VehicleParams,
-    /// Drive-torque speed controller (physics.md V8).
+    /// Drive-torque speed controller (docs/physics.md V8).
     pub speed_control: SpeedControlParams,
     /// Steering-wheel subsystem (T6, eq 25-37).
     pub steering_wheel: SteeringWheelParams,

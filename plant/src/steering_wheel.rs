@@ -2,11 +2,11 @@
 //!
 //! State `[p14, p10, p2, q5, theta_sw]`: motor flux linkage L_sa i_s [V s], motor shaft momentum
 //! [N m s], steering-wheel momentum [N m s], column twist (series compliance of column and motor
-//! shaft, eq 26) \[rad\], and the added steering-wheel angle \[rad\] (physics.md S1: the paper's output
-//! delta_s = p2/J_sw is a *rate*; theta_sw integrates it). Inputs `[v_s, T_d]`.
+//! shaft, eq 26) \[rad\], and the added steering-wheel angle \[rad\] (docs/physics.md S1: the
+//! paper's output delta_s = p2/J_sw is a *rate*; theta_sw integrates it). Inputs `[v_s, T_d]`.
 //! A_s and B_s are exactly eq 33/34 as printed; they reproduce Table 3 with its n/m labels swapped
-//! (physics.md S2). The motor sign of eq 27/28 is kept (physics.md S3): +v_s drives a negative
-//! motor torque `-K_sb i_s`, which is why Table 3's m4 < 0.
+//! (docs/physics.md S2). The motor sign of eq 27/28 is kept (docs/physics.md S3): +v_s drives a
+//! negative motor torque `-K_sb i_s`, which is why Table 3's m4 < 0.
 
 use crate::params::SteeringWheelParams;
 use nalgebra::SMatrix;
@@ -66,7 +66,7 @@ impl Readout {
 }
 
 /// DC gains of the printed model's output p2/J_sw: (rate per volt, rate per N m of driver
-/// torque), from `-C A^-1 B`; physics.md 5.1 gives -1.8845 and 3.4576.
+/// torque), from `-C A^-1 B`; docs/physics.md 5.1 gives -1.8845 and 3.4576.
 pub fn dc_gains(p: &SteeringWheelParams) -> (f64, f64) {
     let (a, b, c) = matrices(p);
     match a.try_inverse() {

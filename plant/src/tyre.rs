@@ -1,10 +1,10 @@
 //! PAC2002 (MF-Tyre 5.2) steady-state tyre: pure-slip Fx, Fy, Mz with scaling factors, load
 //! dependence, a friction-ellipse combined-slip reduction and left/right mirroring.
 //!
-//! Formulas as in Adams/Tire PAC2002 and Pacejka (2006) section 4.3.2 (see physics.md 1.1),
+//! Formulas as in Adams/Tire PAC2002 and Pacejka (2006) section 4.3.2 (see docs/physics.md 1.1),
 //! ISO sign convention: alpha > 0 gives Fy < 0 with the book data (PKY1 < 0), which is exactly
-//! the paper's eq 22/23 convention. The slip angle is used directly (no tan), as physics.md 1.1
-//! allows (0.4 % at 6 deg).
+//! the paper's eq 22/23 convention. The slip angle is used directly (no tan), as
+//! docs/physics.md 1.1 allows (0.4 % at 6 deg).
 //!
 //! Speed matters (four tyres, four derivative evaluations per 1 ms step), so the evaluation is
 //! split: [`Tyre::at_load`] computes everything that depends on load and camber once per step
@@ -13,7 +13,7 @@
 //! four-lane forms of the same code ([`TyreSet4`], [`LoadedTyres4`]: one lane per tyre, the
 //! load-independent subexpressions evaluated once at construction), which give the same bits.
 //!
-//! Combined slip: the book data set has no combined-slip coefficients (physics.md 1.2), so the
+//! Combined slip: the book data set has no combined-slip coefficients (docs/physics.md 1.2), so the
 //! pure-slip curves are combined by normalised slip (a similarity method): with the shifted slips
 //! `k = kappa + SHx`, `a = alpha + SHy` and `nx = k |Kx/Dx|`, `ny = a |Ky/Dy|` (slip in units of
 //! "linear force would reach the peak"), `rho = sqrt(nx^2 + ny^2)`, each curve is evaluated at the
@@ -103,8 +103,8 @@ impl Default for Scaling {
 }
 
 impl Scaling {
-    /// The vehicle's scaling: per-axle LKY (physics.md 1.3) and road friction as LMUX = LMUY = mu
-    /// relative to the test surface (physics.md 1.1, standard MF practice).
+    /// The vehicle's scaling: per-axle LKY (docs/physics.md 1.3) and road friction as
+    /// LMUX = LMUY = mu relative to the test surface (docs/physics.md 1.1, standard MF practice).
     pub fn for_axle(p: &TyreParams, axle: Axle, mu: f64) -> Self {
         Self {
             lky: match axle {
@@ -926,7 +926,7 @@ pub fn curve(
 
 #[cfg(test)]
 mod tests {
-    //! Book-tyre checks against physics.md 1.3 (independent sweep of the same data set).
+    //! Book-tyre checks against docs/physics.md 1.3 (independent sweep of the same data set).
     use super::*;
     use crate::params::Params;
 
@@ -938,7 +938,7 @@ mod tests {
     #[test]
     fn ky_of_book_tyre_matches_table_1_3() {
         let t = book(Side::Left);
-        // physics.md 1.3 table, |Ky| per tyre [kN/rad], given to 3 significant digits.
+        // docs/physics.md 1.3 table, |Ky| per tyre [kN/rad], given to 3 significant digits.
         for (fz, ky_k) in [
             (2000.0, 26.6),
             (2934.0, 36.8),
@@ -960,7 +960,8 @@ mod tests {
     #[test]
     fn peak_fy_trail_kx_and_mux_match_table_1_3() {
         let t = book(Side::Left);
-        // physics.md: |Fy| peak 3312 N at 14.2 deg (alpha > 0, where SVy subtracts from Dy).
+        // docs/physics.md 1.3: |Fy| peak 3312 N at 14.2 deg (alpha > 0, where SVy subtracts from
+        // Dy).
         let rows = curve(&t, 3443.0, SlipKind::Lateral, 0.0, 0.5, 5001, 0.0);
         let peak = rows
             .iter()

@@ -1,7 +1,7 @@
 //! The paper's 8-DOF vehicle (section 2, eq 1-18): longitudinal, lateral, yaw and roll motion of
 //! the body and the spin of four wheels, with PAC2002 tyres; plus the planar position.
 //!
-//! Resolutions of the paper's errors (physics.md section 6), as implemented:
+//! Resolutions of the paper's errors (docs/physics.md section 6), as implemented:
 //! * Wheel numbering FL, FR, RL, RR, ISO axes (x forward, y left, z up) (V6).
 //! * Eq 1 (V1): `m (vx' - r vy) + m_s h_s (r' phi + 2 r phi') = sum Fx`.
 //! * Eq 2 as printed, `m (vy' + r vx) - m_s h_s phi'' = sum Fy`, and eq 4 with the coupling sign
@@ -15,7 +15,7 @@
 //!   `Fz = static -/+ m a_x h/(2l) -/+ m a_y h l_{r,f}/(l d)` (left wheels lose load for a_y > 0),
 //!   without the roll-stiffness term that double counts; so `sum Fz = m g` exactly. The
 //!   algebraic loop Fz <-> a is broken with the accelerations `sum F/m` of the last RK4 stage of
-//!   the previous step (physics.md 5.3), and the loads are held over a step.
+//!   the previous step (docs/physics.md 5.3), and the loads are held over a step.
 //! * Eq 17 (V8): wheel-frame force, `I_w w' = T_drive - R_w Fxw - f_r Fz R_w w/sqrt(w^2 + 1)`
 //!   (w in rad/s: a smooth sgn 1 rad/s wide for the rolling-resistance torque, eq 18). Drive torque on the front wheels only
 //!   (FWD), split equally, from the PI speed controller in `crate::Plant`.
@@ -468,7 +468,7 @@ impl Vehicle {
     /// The loads of the step were set at the end of the previous one, so the derivative evaluated
     /// there for the outputs is exactly this step's first stage (first-same-as-last) when the
     /// angle is continuous; only the drive-torque term of the wheel equations is refreshed.
-    /// After the step the loads follow the accelerations of the last stage (physics.md 5.3).
+    /// After the step the loads follow the accelerations of the last stage (docs/physics.md 5.3).
     pub fn step(&mut self, dt_s: f64, delta_start_rad: f64, delta_end_rad: f64, drive_nm: f64) {
         #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
         if let Some(isa) = self.avx {
@@ -698,7 +698,7 @@ pub struct VehicleSnapshot {
     drive_nm: f64,
 }
 
-/// PI speed controller on the total front drive torque (physics.md V8), discrete at the cycle.
+/// PI speed controller on the total front drive torque (docs/physics.md V8), discrete at the cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpeedController {
     /// Proportional gain [N m/(m/s)].

@@ -354,7 +354,7 @@ fn actuator_faults_act_on_their_motor() {
         healthy_sw > 0.2,
         "the limit is active: healthy {healthy_sw}"
     );
-    // Supply clamps of physics.md S6.
+    // Supply clamps of docs/physics.md S6.
     let big = ActuatorCommand {
         sw_motor_voltage_v: 100.0,
         fw_motor_voltage_v: -100.0,

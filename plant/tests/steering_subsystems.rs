@@ -1,4 +1,4 @@
-//! Steering subsystems against the paper's Table 3 and physics.md section 5 (independent
+//! Steering subsystems against the paper's Table 3 and docs/physics.md section 5 (independent
 //! references: the published coefficients and eigenvalues, an independent simulation of the
 //! published transfer function, and the exactness of the ZOH discretisation).
 
@@ -44,7 +44,7 @@ fn table3_coefficients_from_the_implemented_matrices() {
     for (got, want) in den[1..].iter().zip([6.391e2, 1.0864e5, 5.3816e7, 3.6648e8]) {
         assert!(sig4(*got, want), "den {got} vs Table 3 {want}");
     }
-    // Table 3 "n" belongs to delta_s/T_d (physics.md S2: labels swapped).
+    // Table 3 "n" belongs to delta_s/T_d (docs/physics.md S2: labels swapped).
     let n_td = numerator(&a, &b.fixed_view::<4, 1>(0, 1).into_owned(), &c);
     for (got, want) in n_td[1..].iter().zip([25.0, 1.5837e4, 2.5259e6, 1.2671e9]) {
         assert!(sig4(*got, want), "n {got} vs Table 3 {want}");
@@ -98,7 +98,8 @@ fn steering_wheel_eigenvalues_match_physics_5_1() {
 fn front_wheel_eigenvalues_match_physics_5_2_both_variants() {
     let mut p = Params::load("unladen").unwrap();
     let (a, _, _) = front_wheel::matrices(&p.front_wheel);
-    // G_r = 0.128 m, eq 41 corrected (the bundled choice); physics.md gives 3 significant digits.
+    // G_r = 0.128 m, eq 41 corrected (the bundled choice); docs/physics.md 5.2 gives 3 significant
+    // digits.
     assert_eigs(
         &sorted_eigs(&a),
         &[

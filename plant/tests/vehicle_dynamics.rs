@@ -1,4 +1,4 @@
-//! The 8-DOF vehicle against the linear bicycle model (paper eq 24, physics.md section 2) and
+//! The 8-DOF vehicle against the linear bicycle model (paper eq 24, docs/physics.md section 2) and
 //! physical invariants. The road-wheel angle is prescribed directly (the vehicle alone), with a
 //! PI speed controller holding the speed, as the "constant speed" tests require.
 
@@ -66,7 +66,7 @@ fn bicycle_yaw_gain(p: &Params, v: f64) -> f64 {
     v / (l + ku * v * v) // eq 63/24
 }
 
-/// The bicycle model's own assumptions (paper section 2.4: no longitudinal forces; physics.md
+/// The bicycle model's own assumptions (paper section 2.4: no longitudinal forces; docs/physics.md
 /// 1.1: tyre offsets zeroed for validation runs): rolling resistance 0, conicity/ply-steer 0.
 fn bicycle_conditions(set: &str) -> Params {
     let mut p = Params::load(set).unwrap();
@@ -128,7 +128,7 @@ fn step_steer_125_deg_at_30_kmh_matches_physics_section_2() {
     assert!((r / 22.13 - 1.0).abs() < 0.01, "r_ss {r}");
     assert!((ay / 3.22 - 1.0).abs() < 0.01, "ay {ay}");
     assert!((beta - 3.15).abs() < 0.1, "beta {beta}");
-    // Overdamped at 30 km/h (physics.md section 2): no yaw overshoot worth the name.
+    // Overdamped at 30 km/h (docs/physics.md section 2): no yaw overshoot worth the name.
     assert!(peak_r.to_degrees() < r * 1.01);
     // Speed held by the controller.
     assert!((run.veh.x[ix::VX] - 30.0 / 3.6).abs() < 0.05);

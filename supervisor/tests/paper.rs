@@ -3,8 +3,8 @@
 //!
 //! Every bound comes from outside the code under test: the paper's figures (yaw rate about
 //! -15 deg/s at 3 s, laden and unladen alike, conventional clearly different, motor ratings
-//! 0.5 N m and 15 N m), the linear bicycle of physics.md section 2 (step steer at 30 km/h), the
-//! reference laws eq 63-64 and eq 69 re-implemented here from the paper and the scenario's
+//! 0.5 N m and 15 N m), the linear bicycle of docs/physics.md section 2 (step steer at 30 km/h),
+//! the reference laws eq 63-64 and eq 69 re-implemented here from the paper and the scenario's
 //! parameters, and kinematics (distance at 100 km/h). docs/results.md tabulates the measured
 //! figures next to the paper's.
 
@@ -22,12 +22,13 @@ const G: f64 = 9.81;
 const OSR: f64 = 17.4;
 /// Wheelbase l_f + l_r (Table 4) \[m\].
 const WHEELBASE_M: f64 = 2.662;
-/// Understeer parameter of the nominal (unladen) car, eq 64 [rad s^2/m] (physics.md section 2).
+/// Understeer parameter of the nominal (unladen) car, eq 64 [rad s^2/m]
+/// (docs/physics.md section 2).
 const K_U_NOMINAL: f64 = 6.2924e-4;
 /// 100 km/h [m/s].
 const V_100: f64 = 100.0 / 3.6;
 
-/// The bundled scenarios of interface.md.
+/// The bundled scenarios of docs/interface.md.
 const BUNDLED: [&str; 8] = [
     "lane-change",
     "lane-change-unladen",
@@ -135,7 +136,8 @@ fn mean_over(rows: &[SignalRow], t0: f64, t1: f64, f: impl Fn(&SignalRow) -> f64
     w.iter().sum::<f64>() / w.len() as f64
 }
 
-/// eq 63-64 with the friction bound of physics.md A3, written from the paper, not from the ECU:
+/// eq 63-64 with the friction bound of docs/physics.md A3, written from the paper, not from the
+/// ECU:
 /// gamma_d = V delta_f / (l + K_u V^2), delta_f = delta_sd / OSR, |gamma_d| <= 0.85 mu g / V.
 fn yaw_reference_rad_s(steer_wheel_ref_rad: f64, v_m_s: f64, mu: f64) -> f64 {
     let g = v_m_s * (steer_wheel_ref_rad / OSR) / (WHEELBASE_M + K_U_NOMINAL * v_m_s * v_m_s);
@@ -198,7 +200,7 @@ fn sbw_yaw_rate_at_three_seconds_is_about_minus_15_deg_s_and_close_to_the_target
 
 /// Fig. 19 and 21: laden and unladen results nearly coincide, and it is the AFS that makes them
 /// coincide: without it (fixed ratio, ECU mode `sbw`) the laden car's 14 % higher yaw gain
-/// (physics.md section 2: 10.09 vs 8.825 1/s at 100 km/h) shows. The driver input is a torque,
+/// (docs/physics.md section 2: 10.09 vs 8.825 1/s at 100 km/h) shows. The driver input is a torque,
 /// so the two cars do not even get the same steering-wheel angle (their aligning torques
 /// differ); each tracks the reference of its own angle.
 #[test]
@@ -246,7 +248,7 @@ fn laden_and_unladen_nearly_coincide_because_of_the_afs() {
 
 /// Figs 19-21: the same driver torque on conventional steering gives a clearly different
 /// response (the paper: -5 deg/s at 3 s against -15 deg/s), and the conventional car steers
-/// mechanically, road-wheel angle = steering-wheel angle / OSR (physics.md G3).
+/// mechanically, road-wheel angle = steering-wheel angle / OSR (docs/physics.md G3).
 #[test]
 fn conventional_steering_gives_a_clearly_different_response() {
     let (c, s) = (&conventional().rows, &laden().rows);
@@ -355,11 +357,11 @@ fn distance_at_three_seconds_matches_100_km_h() {
 // ---------------------------------------------------------------------------------------------
 
 /// Section 3: 125 deg steering-wheel step held 1 s at 30 km/h, unladen, against the linear
-/// bicycle (eq 24, physics.md section 2): road-wheel angle 125/17.4 = 7.184 deg,
+/// bicycle (eq 24, docs/physics.md section 2): road-wheel angle 125/17.4 = 7.184 deg,
 /// r_ss = 22.13 deg/s, a_y = 3.218 m/s^2, beta = 3.15 deg, yaw gain r/delta = 3.080 1/s.
 ///
-/// Tolerances: physics.md expects the 8-DOF + Magic Formula plant within about 1 % of the
-/// bicycle at 0.33 g (+0.3 % with load transfer) and beta within 0.1 deg. The closed-loop SBW
+/// Tolerances: docs/physics.md section 2 expects the 8-DOF + Magic Formula plant within about
+/// 1 % of the bicycle at 0.33 g (+0.3 % with load transfer, 1.3) and beta within 0.1 deg. The closed-loop SBW
 /// adds its actuator chain: the driver arm's hold of the wheel, the feel model and the
 /// front-wheel sliding mode (boundary layer phi_2/lambda_2 = 5 mrad worst case, much less in
 /// steady state): 2 % more on anything referred to the steering-wheel angle. So: yaw gain to the
@@ -391,8 +393,8 @@ fn step_steer_at_30_km_h_matches_the_linear_bicycle() {
         (beta - 3.15).abs() < 0.3,
         "beta = {beta:.2} deg (bicycle 3.15)"
     );
-    // After the release the yaw rate returns to zero (physics.md: by about 1.1-1.2 s after the
-    // hold ends; the arm and the feel model add their own return).
+    // After the release the yaw rate returns to zero (docs/physics.md section 2: by about
+    // 1.1-1.2 s after the hold ends; the arm and the feel model add their own return).
     let late = max_abs(
         &rows
             .iter()
@@ -412,7 +414,7 @@ fn step_steer_at_30_km_h_matches_the_linear_bicycle() {
 // The bundled scenarios
 // ---------------------------------------------------------------------------------------------
 
-/// interface.md's eight scenarios exist, `sbw check` accepts each (the same loader and
+/// The eight scenarios of docs/interface.md exist, `sbw check` accepts each (the same loader and
 /// validation), their `[criteria]` tables are valid, and each names itself after its file.
 #[test]
 fn every_bundled_scenario_passes_check() {

@@ -1,8 +1,9 @@
 //! Test-only plant models written from the paper's equations, independent of the ECU code:
 //! the steering-wheel subsystem (eq 25-35, Table 6), the front-wheel bond graph (eq 38-49 with
-//! physics.md F2/F3: G_r = 0.128 m, eq 41 power-conserving, -T_a), and the linear 2-DOF bicycle
-//! (eq 20-24) with the aligning torque of eq 71. Each is integrated with RK4 sub-steps inside the
-//! 1 ms cycle (physics.md 5.3). Not the project's plant: a reference to test the controllers on.
+//! docs/physics.md F2/F3: G_r = 0.128 m, eq 41 power-conserving, -T_a), and the linear 2-DOF
+//! bicycle (eq 20-24) with the aligning torque of eq 71. Each is integrated with RK4 sub-steps
+//! inside the 1 ms cycle (docs/physics.md 5.3). Not the project's plant: a reference to test the
+//! controllers on.
 #![allow(dead_code)]
 
 use bus_types::{faults::SensorChannel, ParticipantId, Sample, SensorFrame, SensorSample};
