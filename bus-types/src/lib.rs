@@ -25,6 +25,7 @@
 
 pub mod alloc_count;
 pub mod comm_faults;
+pub mod contract;
 pub mod e2e;
 pub mod faults;
 pub mod services;
@@ -245,12 +246,20 @@ impl<T: Payload> Sample<T> {
     }
 
     /// Fills the stamp and computes the checksum.
-    pub fn seal(&mut self, source: ParticipantId, cycle: u64, sequence: u64, publish_time_ns: u64) {
+    /// `source` is the publisher's participant code: a [`ParticipantId`] for the built-in
+    /// participants, or the code a run assigned to an added one.
+    pub fn seal(
+        &mut self,
+        source: impl Into<u32>,
+        cycle: u64,
+        sequence: u64,
+        publish_time_ns: u64,
+    ) {
         self.stamp = Stamp {
             cycle,
             sequence,
             publish_time_ns,
-            source: source.code(),
+            source: source.into(),
             checksum: 0,
         };
         self.stamp.checksum = self.compute_checksum();

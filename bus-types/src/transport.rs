@@ -26,9 +26,10 @@
 //! Allocation: `loan_uninit` allocates once per send inside iceoryx2 (upstream issue #101);
 //! `receive`, `notify`, `try_wait` and everything in this module's hot path do not.
 
-use crate::services::{RunPrefix, Service};
+use crate::services::{RunPrefix, Topic, BOARD_SLOTS};
 use crate::{Payload, Sample};
 use core::sync::atomic::{fence, AtomicU32, Ordering};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -129,23 +130,24 @@ impl WaitBoard {
         })
     }
 
-    fn slot(&self, service: Service) -> &AtomicU32 {
-        let i = Service::ALL.iter().position(|s| *s == service).unwrap_or(0);
-        // SAFETY: i < 6 slots of 4 bytes inside the 4 KiB page-aligned mapping, which lives
+    fn slot(&self, slot: usize) -> &AtomicU32 {
+        let i = slot.min(BOARD_SLOTS - 1);
+        // SAFETY: i < 16 slots of 4 bytes inside the 4 KiB page-aligned mapping, which lives
         // as long as `self`; AtomicU32 has the layout of u32.
         unsafe { &*self.base.add(i) }
     }
 
-    /// The topic's wake-up sequence (futex word), a cache line away from the counters.
-    fn sequence(&self, service: Service) -> &AtomicU32 {
-        let i = Service::ALL.iter().position(|s| *s == service).unwrap_or(0);
-        // SAFETY: as in `slot`, at word 16 + i < 1024.
-        unsafe { &*self.base.add(16 + i) }
+    /// The slot's wake-up sequence (futex word), a cache line away from the counters.
+    fn sequence(&self, slot: usize) -> &AtomicU32 {
+        let i = slot.min(BOARD_SLOTS - 1);
+        // SAFETY: as in `slot`, at word 16 + i < 32 < 1024.
+        unsafe { &*self.base.add(BOARD_SLOTS + i) }
     }
 
-    /// Wakes every process blocked on `service`: bumps its sequence, then FUTEX_WAKE.
-    fn wake(&self, service: Service) {
-        let seq = self.sequence(service);
+    /// Wakes every process blocked on board slot `slot` ([`Topic::board_slot`]): bumps its
+    /// sequence, then FUTEX_WAKE.
+    fn wake(&self, slot: usize) {
+        let seq = self.sequence(slot);
         seq.fetch_add(1, Ordering::SeqCst);
         // SAFETY: FUTEX_WAKE on a valid, aligned u32 of a MAP_SHARED mapping (a shared futex,
         // so waiters in other processes are found); no other memory is touched.
@@ -162,9 +164,9 @@ impl WaitBoard {
         }
     }
 
-    /// Waiters currently blocked on `service`.
-    pub fn blocked(&self, service: Service) -> u32 {
-        self.slot(service).load(Ordering::Relaxed)
+    /// Waiters currently blocked on board slot `slot` ([`Topic::board_slot`]).
+    pub fn blocked(&self, slot: usize) -> u32 {
+        self.slot(slot).load(Ordering::Relaxed)
     }
 }
 
@@ -181,6 +183,7 @@ pub struct Bus {
     prefix: RunPrefix,
     board: Arc<WaitBoard>,
     conditional_notify: bool,
+    foreign_peers: bool,
 }
 
 impl Bus {
@@ -199,6 +202,7 @@ impl Bus {
             prefix: prefix.clone(),
             board: Arc::new(WaitBoard::open(prefix)?),
             conditional_notify: true,
+            foreign_peers: false,
         })
     }
 
@@ -211,6 +215,15 @@ impl Bus {
         self.conditional_notify = on;
     }
 
+    /// Whether the run has participants of other programs (default false). Such a program
+    /// knows only iceoryx2's own API, not the wait board: from then on every publisher of this
+    /// bus notifies its iceoryx2 event after every send, and every waker waits on an iceoryx2
+    /// listener, so a foreign publisher wakes our waiters and ours wake its listeners. Set it
+    /// before creating ports.
+    pub fn set_foreign_peers(&mut self, on: bool) {
+        self.foreign_peers = on;
+    }
+
     /// The run prefix.
     pub fn prefix(&self) -> &RunPrefix {
         &self.prefix
@@ -221,13 +234,14 @@ impl Bus {
         &self.node
     }
 
-    fn service_name(&self, service: Service) -> Result<ServiceName, TransportError> {
-        ServiceName::new(&self.prefix.service_name(service)).map_err(|e| terr("service name", e))
+    fn service_name(&self, topic: &Topic) -> Result<ServiceName, TransportError> {
+        ServiceName::new(&self.prefix.service_name(topic.clone()))
+            .map_err(|e| terr("service name", e))
     }
 
     fn pubsub<T: Payload>(
         &self,
-        service: Service,
+        topic: &Topic,
     ) -> Result<
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<
             ipc::Service,
@@ -238,7 +252,7 @@ impl Bus {
     > {
         // Every participant opens with identical settings; the first one creates.
         self.node
-            .service_builder(&self.service_name(service)?)
+            .service_builder(&self.service_name(topic)?)
             .publish_subscribe::<Sample<T>>()
             .history_size(0)
             .subscriber_max_buffer_size(RING)
@@ -248,42 +262,43 @@ impl Bus {
             .max_subscribers(8)
             .max_nodes(16)
             .open_or_create()
-            .map_err(|e| terr(format!("open pub/sub service {}", service.leaf()), e))
+            .map_err(|e| terr(format!("open pub/sub service {topic}"), e))
     }
 
     fn event(
         &self,
-        service: Service,
+        topic: &Topic,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, TransportError>
     {
         self.node
-            .service_builder(&self.service_name(service)?)
+            .service_builder(&self.service_name(topic)?)
             .event()
             .max_notifiers(8)
             .max_listeners(8)
             .max_nodes(16)
             .open_or_create()
-            .map_err(|e| terr(format!("open event service {}", service.leaf()), e))
+            .map_err(|e| terr(format!("open event service {topic}"), e))
     }
 
-    /// A publisher on `service`; with `notify` it wakes the topic's listeners on request.
+    /// A publisher on `topic`; with `notify` it wakes the topic's listeners on request.
     pub fn publisher<T: Payload>(
         &self,
-        service: Service,
+        topic: impl Into<Topic>,
         notify: bool,
     ) -> Result<Publisher<T>, TransportError> {
+        let topic = topic.into();
         let port = self
-            .pubsub::<T>(service)?
+            .pubsub::<T>(&topic)?
             .publisher_builder()
             .max_loaned_samples(2)
             .create()
-            .map_err(|e| terr(format!("create publisher {}", service.leaf()), e))?;
+            .map_err(|e| terr(format!("create publisher {topic}"), e))?;
         let notifier = if notify {
             Some(
-                self.event(service)?
+                self.event(&topic)?
                     .notifier_builder()
                     .create()
-                    .map_err(|e| terr(format!("create notifier {}", service.leaf()), e))?,
+                    .map_err(|e| terr(format!("create notifier {topic}"), e))?,
             )
         } else {
             None
@@ -292,23 +307,24 @@ impl Bus {
             port,
             notifier,
             board: self.board.clone(),
-            service,
-            conditional: self.conditional_notify,
+            slot: topic.board_slot(),
+            conditional: self.conditional_notify && !self.foreign_peers,
             sent: 0,
         })
     }
 
-    /// A subscriber on `service`.
+    /// A subscriber on `topic`.
     pub fn subscriber<T: Payload>(
         &self,
-        service: Service,
+        topic: impl Into<Topic>,
     ) -> Result<Subscriber<T>, TransportError> {
+        let topic = topic.into();
         let port = self
-            .pubsub::<T>(service)?
+            .pubsub::<T>(&topic)?
             .subscriber_builder()
             .buffer_size(RING)
             .create()
-            .map_err(|e| terr(format!("create subscriber {}", service.leaf()), e))?;
+            .map_err(|e| terr(format!("create subscriber {topic}"), e))?;
         Ok(Subscriber {
             port,
             ring: [None; RING],
@@ -317,12 +333,25 @@ impl Bus {
         })
     }
 
-    /// A waker for `service`: blocks until a producer of the topic notifies (on the run's
-    /// [`WaitBoard`], not on an iceoryx2 listener: see [`Waker::wait_ns`]).
-    pub fn waker(&self, service: Service) -> Result<Waker, TransportError> {
+    /// A waker for `topic`: blocks until a producer of the topic notifies (on the run's
+    /// [`WaitBoard`], not on an iceoryx2 listener: see [`Waker::wait_ns`]; on the topic's
+    /// iceoryx2 listener in a run with foreign peers, see [`Bus::set_foreign_peers`]).
+    pub fn waker(&self, topic: impl Into<Topic>) -> Result<Waker, TransportError> {
+        let topic = topic.into();
+        let listener = if self.foreign_peers {
+            Some(
+                self.event(&topic)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| terr(format!("create listener {topic}"), e))?,
+            )
+        } else {
+            None
+        };
         Ok(Waker {
             board: self.board.clone(),
-            service,
+            slot: topic.board_slot(),
+            listener,
         })
     }
 
@@ -337,8 +366,10 @@ pub struct Publisher<T: Payload> {
     port: IoxPublisher<ipc::Service, Sample<T>, ()>,
     notifier: Option<Notifier<ipc::Service>>,
     board: Arc<WaitBoard>,
-    service: Service,
-    /// Skip the wake-up when nobody is counted as blocked (see [`Bus::set_conditional_notify`]).
+    /// The topic's wait-board slot.
+    slot: usize,
+    /// Skip the wake-up when nobody is counted as blocked (see [`Bus::set_conditional_notify`]);
+    /// never in a run with foreign peers, which cannot count themselves.
     conditional: bool,
     sent: u64,
 }
@@ -364,12 +395,13 @@ impl<T: Payload> Publisher<T> {
             // Pairs with the fence in `Waker::announce`: our send is visible to a waiter that
             // counted itself before this fence; one that counts itself after sees the sample.
             fence(Ordering::SeqCst);
-            if self.conditional && self.board.blocked(self.service) == 0 {
+            if self.conditional && self.board.blocked(self.slot) == 0 {
                 return;
             }
-            // Our own waiters block on the board's futex; the iceoryx2 event is kept for
-            // listeners of other programs (a C/C++ participant).
-            self.board.wake(self.service);
+            // Our own waiters block on the board's futex; the iceoryx2 event is for listeners
+            // of other programs (a Python or C/C++ participant) and, in a run with such
+            // peers, for ours too.
+            self.board.wake(self.slot);
             // A failed notify only costs the receiver its wake-up; its timeout still fires.
             let _ = n.notify();
         }
@@ -477,12 +509,15 @@ impl<T: Payload> Subscriber<T> {
     }
 }
 
-/// What a waiting participant blocks on: the topic's futex on the [`WaitBoard`]. It holds no
-/// iceoryx2 listener, so a publisher's iceoryx2 notify (kept for listeners of other programs)
-/// sends no datagram to our own processes: one system call less per waiter and wake-up.
+/// What a waiting participant blocks on: the topic's futex on the [`WaitBoard`]. Among sbw's
+/// own processes it holds no iceoryx2 listener, so a publisher's iceoryx2 notify (kept for
+/// listeners of other programs) sends no datagram to them: one system call less per waiter
+/// and wake-up. In a run with foreign peers it waits on the topic's iceoryx2 listener
+/// instead, the one wake-up every iceoryx2 program can send.
 pub struct Waker {
     board: Arc<WaitBoard>,
-    service: Service,
+    slot: usize,
+    listener: Option<Listener<ipc::Service>>,
 }
 
 /// A waiter counted as blocked on the [`WaitBoard`] until dropped.
@@ -498,7 +533,7 @@ impl Waker {
     /// Counts this waiter as blocked: from now on producers send wake-ups. Re-check the
     /// condition after this and before blocking.
     pub fn announce(&self) -> Announced<'_> {
-        let slot = self.board.slot(self.service);
+        let slot = self.board.slot(self.slot);
         slot.fetch_add(1, Ordering::SeqCst);
         fence(Ordering::SeqCst);
         Announced(slot)
@@ -507,7 +542,7 @@ impl Waker {
     /// The topic's wake-up sequence: read it before [`Waker::announce`] and the final check
     /// of the condition, then block with [`Waker::wait_ns`] on the value read.
     pub fn sequence(&self) -> u32 {
-        self.board.sequence(self.service).load(Ordering::SeqCst)
+        self.board.sequence(self.slot).load(Ordering::SeqCst)
     }
 
     /// Blocks until a producer wakes this topic after `seen` was read (returns at once if one
@@ -519,8 +554,18 @@ impl Waker {
     /// state set over an empty socket; the next wake-ups are then swallowed until a timeout
     /// (measured: the realtime supervisor woke 0.5-1.5 ms after the records it waited for).
     /// A futex on a sequence number has no such window.
+    ///
+    /// With an iceoryx2 listener (foreign peers) it blocks on the listener instead and drains
+    /// it; its lost wake-ups (above) then cost at most `timeout_ns` before the caller re-checks
+    /// its data, which it does after every return.
     pub fn wait_ns(&self, seen: u32, timeout_ns: u64) -> bool {
-        let seq = self.board.sequence(self.service);
+        if let Some(l) = &self.listener {
+            let got = l
+                .timed_wait(|_| {}, std::time::Duration::from_nanos(timeout_ns))
+                .unwrap_or(0);
+            return got > 0;
+        }
+        let seq = self.board.sequence(self.slot);
         let ts = libc::timespec {
             tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
             tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
@@ -663,6 +708,7 @@ pub fn remove_files_matching(matches: impl Fn(&str) -> bool) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::services::Service;
     use crate::{ParticipantId, SensorFrame};
 
     fn prefix(tag: &str) -> RunPrefix {
@@ -751,9 +797,9 @@ mod tests {
         {
             let seen = waker.sequence();
             let _counted = waker.announce();
-            assert_eq!(a.board.blocked(Service::Sensors), 1);
+            assert_eq!(a.board.blocked(Service::Sensors.index()), 1);
             // A waiter on another topic does not make this one's publisher notify.
-            assert_eq!(a.board.blocked(Service::Actuators), 0);
+            assert_eq!(a.board.blocked(Service::Actuators.index()), 0);
             publ.notify();
             // Woken although the wake-up came before the wait began: no lost wake-up.
             assert!(
@@ -771,7 +817,7 @@ mod tests {
                     // Its own mapping of the board, as another process would have.
                     let board = WaitBoard::open(&p).unwrap();
                     std::thread::sleep(std::time::Duration::from_millis(20));
-                    board.wake(Service::Sensors);
+                    board.wake(Service::Sensors.index());
                 });
                 assert!(
                     waker.wait_ns(seen, 5_000_000_000),
@@ -781,7 +827,7 @@ mod tests {
             // Not the 5 s timeout (a generous bound, not a timing assertion on speed).
             assert!(monotonic_ns() - t0 < 4_000_000_000);
         }
-        assert_eq!(a.board.blocked(Service::Sensors), 0);
+        assert_eq!(a.board.blocked(Service::Sensors.index()), 0);
         let _ = other;
         drop((publ, waker, a, b));
         remove_prefix_files(&p);

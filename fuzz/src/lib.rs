@@ -316,7 +316,9 @@ fn check_row(
         sensors: Received::checked(sensors.unwrap_or_default(), 0),
         actuators: Received::checked(act.unwrap_or_default(), 0),
         truth: Received::checked(truth.unwrap_or_default(), 0),
-        timing: [timing.map(|t| t.payload).unwrap_or_default(); 3],
+        shadows: [Received::checked(act.unwrap_or_default(), 0); supervisor::record::MAX_SHADOWS],
+        timing: [timing.map(|t| t.payload).unwrap_or_default();
+            supervisor::record::MAX_PARTICIPANTS],
         host_wake_latency_ns: timing.map_or(0, |t| t.stamp.publish_time_ns),
     };
     let header_cols = supervisor::output::rows::SignalRow::header()

@@ -7,8 +7,8 @@
 use crate::engine::{self, RunOptions};
 use crate::participant::shell::{self, ShellExit, ShellOptions};
 use crate::scenario::{Mode, Overrides, Scenario};
+use crate::topology::Role;
 use bus_types::services::RunPrefix;
-use bus_types::transport::WaitPolicy;
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -143,36 +143,18 @@ struct ShellArgs {
     /// Run prefix (as printed by the supervisor).
     #[arg(long)]
     prefix: String,
-    /// Scenario file (the run's scenario.toml).
+    /// Scenario file (the run's scenario as the supervisor wrote it for its participants).
     #[arg(long)]
     scenario: PathBuf,
-    /// realtime or lockstep.
-    #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
-    mode: Mode,
+    /// Participant name in the scenario (default: the role's built-in name).
+    #[arg(long)]
+    name: Option<String>,
+    /// realtime or lockstep (default: the scenario's `timing.mode`).
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
     /// Supervisor pid to watch (0 = none).
     #[arg(long, default_value_t = 0)]
     parent: i32,
-    /// Spin before blocking [us].
-    #[arg(long, default_value_t = 200)]
-    spin_us: u64,
-    /// Give up waiting for an input after this long in lockstep [ms].
-    #[arg(long, default_value_t = 2000)]
-    hang_timeout_ms: u64,
-    /// SCHED_FIFO priority (realtime).
-    #[arg(long)]
-    priority: Option<u8>,
-    /// CPU to pin to.
-    #[arg(long)]
-    cpu: Option<usize>,
-    /// Lockstep: ticks the supervisor releases ahead (`timing.lockstep_window`).
-    #[arg(long, default_value_t = crate::engine::MAX_LOCKSTEP_WINDOW as u64)]
-    window: u64,
-    /// mlockall (realtime).
-    #[arg(long)]
-    lock_memory: bool,
-    /// Wake this long after each release (realtime) [us].
-    #[arg(long, default_value_t = 0)]
-    offset_us: u64,
 }
 
 /// Parses the arguments and runs; returns the exit status.
@@ -237,9 +219,9 @@ pub fn main() -> i32 {
             print!("{}", r.render(seconds));
             0
         }
-        Cmd::Plant(a) => cmd_shell(bus_types::ParticipantId::Plant, a),
-        Cmd::Ecu(a) => cmd_shell(bus_types::ParticipantId::Ecu, a),
-        Cmd::Driver(a) => cmd_shell(bus_types::ParticipantId::Driver, a),
+        Cmd::Plant(a) => cmd_shell(Role::Plant, a),
+        Cmd::Ecu(a) => cmd_shell(Role::Ecu, a),
+        Cmd::Driver(a) => cmd_shell(Role::Driver, a),
     }
 }
 
@@ -496,7 +478,7 @@ fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
     0
 }
 
-fn cmd_shell(who: bus_types::ParticipantId, a: ShellArgs) -> i32 {
+fn cmd_shell(role: Role, a: ShellArgs) -> i32 {
     if a.parent > 0 {
         crate::rt::die_with_parent(a.parent);
     }
@@ -504,7 +486,7 @@ fn cmd_shell(who: bus_types::ParticipantId, a: ShellArgs) -> i32 {
     let prefix = match RunPrefix::new(&a.prefix) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("sbw {}: --prefix: {e}", crate::participant::role_name(who));
+            eprintln!("sbw {}: --prefix: {e}", role.name());
             return EXIT_USAGE;
         }
     };
@@ -512,45 +494,40 @@ fn cmd_shell(who: bus_types::ParticipantId, a: ShellArgs) -> i32 {
         Ok(s) => s,
         Err(c) => return c,
     };
-    let opts = ShellOptions {
-        prefix,
-        mode: a.mode,
-        wait: WaitPolicy {
-            spin_ns: a.spin_us * 1000,
-            ..WaitPolicy::default()
-        },
-        rt: crate::rt::RtRequest {
-            fifo_priority: a.priority,
-            lock_memory: a.lock_memory,
-            cpu: a.cpu,
-        },
-        hang_timeout_ns: a.hang_timeout_ms * 1_000_000,
-        lockstep_window: a.window.max(1),
-        parent_pid: a.parent,
-        release_offset_ns: a.offset_us * 1000,
+    let name = a.name.unwrap_or_else(|| role.name().to_string());
+    let Some(p) = sc.topology.by_name(&name).filter(|p| p.role == role) else {
+        eprintln!(
+            "sbw {}: {}: participants.{name}: no {} participant of that name in this scenario",
+            role.name(),
+            a.scenario.display(),
+            role.name()
+        );
+        return EXIT_USAGE;
     };
-    let r = match who {
-        bus_types::ParticipantId::Plant => match plant::Plant::new(&sc.vehicle, sc.seed) {
+    crate::rt::set_thread_name(&format!("sbw-{name}"));
+    let mode = a.mode.unwrap_or(sc.timing.mode);
+    let opts = ShellOptions::resolve(&sc, p, mode, prefix, a.parent);
+    let r = match role {
+        Role::Plant => match plant::Plant::new(&sc.vehicle, sc.seed) {
             Ok(m) => shell::run_plant(&opts, m, stop),
             Err(e) => Err(anyhow::anyhow!("vehicle.{e}")),
         },
-        bus_types::ParticipantId::Ecu => match ecu::Ecu::new(&sc.ecu) {
+        Role::Ecu => match ecu::Ecu::new(&sc.ecu) {
             Ok(m) => shell::run_ecu(&opts, m, stop),
             Err(e) => Err(anyhow::anyhow!("ecu.{e}")),
         },
-        _ => match driver::Driver::new(&sc.driver, sc.speed_m_s(), sc.seed) {
+        Role::Driver => match driver::Driver::new(&sc.driver, sc.speed_m_s(), sc.seed) {
             Ok(m) => shell::run_driver(&opts, m, stop),
             Err(e) => Err(anyhow::anyhow!("driver.{e}")),
         },
+        Role::Custom => Err(anyhow::anyhow!(
+            "a custom participant has no built-in shell"
+        )),
     };
     match r {
         Ok(ShellExit::Stopped | ShellExit::Terminated) => 0,
         Err(e) => {
-            eprintln!(
-                "sbw {}: {}",
-                crate::participant::role_name(who),
-                one_line(&e)
-            );
+            eprintln!("sbw {name}: {}", one_line(&e));
             EXIT_ABORTED
         }
     }

@@ -14,3 +14,4 @@ pub mod record;
 pub mod rt;
 pub mod scenario;
 pub mod timing;
+pub mod topology;

@@ -1,23 +1,13 @@
 //! What the engine hands the recorder once per cycle: every sample of the cycle with its
-//! stamps. Produced by every run mode; consumed by `output` on its writer thread.
+//! stamps. Produced by every run mode; consumed by `output` on its writer thread. Fixed size
+//! (it is copied through a preallocated pool at 1 kHz): per-participant arrays have room for
+//! [`MAX_PARTICIPANTS`], of which the run's topology uses the first `len()`.
 
 use bus_types::{
-    ActuatorSample, DriverSample, ParticipantId, SensorSample, TickSample, TimingRecord,
-    TruthSample,
+    ActuatorSample, DriverSample, SensorSample, TickSample, TimingRecord, TruthSample,
 };
 
-/// Index of a participant in per-participant arrays.
-pub const DRIVER: usize = 0;
-/// Index of the plant.
-pub const PLANT: usize = 1;
-/// Index of the ECU.
-pub const ECU: usize = 2;
-/// Participants in array order.
-pub const PARTICIPANTS: [ParticipantId; 3] = [
-    ParticipantId::Driver,
-    ParticipantId::Plant,
-    ParticipantId::Ecu,
-];
+pub use crate::topology::{MAX_PARTICIPANTS, MAX_SHADOWS};
 
 /// A received sample with the supervisor's receive time [ns, CLOCK_MONOTONIC] (0 in-process).
 #[derive(Debug, Clone, Copy, Default)]
@@ -66,8 +56,13 @@ pub struct CycleRecord {
     pub actuators: Received<ActuatorSample>,
     /// Plant truth of this cycle.
     pub truth: Received<TruthSample>,
-    /// Timing of each participant, indexed by [`DRIVER`], [`PLANT`], [`ECU`].
-    pub timing: [TimingRecord; 3],
+    /// Commands of the shadow ECUs (actuator topics no one applies), in the order of
+    /// [`Topology::shadows`](crate::topology::Topology::shadows); unused entries default.
+    pub shadows: [Received<ActuatorSample>; MAX_SHADOWS],
+    /// Timing of each participant, in the run's record order
+    /// ([`Topology::participants`](crate::topology::Topology::participants)); unused entries
+    /// default.
+    pub timing: [TimingRecord; MAX_PARTICIPANTS],
     /// Wake latency of the host-baseline probe for this cycle \[ns\] (the newest probe sample
     /// when the cycle was recorded); 0 when no probe runs (lockstep, in-process).
     pub host_wake_latency_ns: u64,

@@ -223,3 +223,14 @@ pub fn minimise_timer_slack() {
     // SAFETY: PR_SET_TIMERSLACK takes an integer.
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
 }
+
+/// Names the calling thread (what `ps -L`, `top` and `/proc/<pid>/comm` show; at most 15
+/// bytes are kept). A participant's process is named after the participant (`sbw-ecu_a`).
+pub fn set_thread_name(name: &str) {
+    let mut buf = [0u8; 16];
+    let n = name.len().min(15);
+    buf[..n].copy_from_slice(&name.as_bytes()[..n]);
+    // SAFETY: PR_SET_NAME reads a NUL-terminated string of at most 16 bytes from `buf`,
+    // which is 16 bytes with a NUL at index n <= 15.
+    unsafe { libc::prctl(libc::PR_SET_NAME, buf.as_ptr() as libc::c_ulong, 0, 0, 0) };
+}

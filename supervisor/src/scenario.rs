@@ -247,6 +247,16 @@ pub struct Scenario {
     /// Scheduled faults.
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// `[participants.<name>]` tables as written (none: the built-in driver, plant, ecu).
+    #[serde(default)]
+    pub participants: std::collections::BTreeMap<String, crate::topology::ParticipantTable>,
+    /// The participants of the run, resolved from `participants` at load.
+    #[serde(skip)]
+    pub topology: crate::topology::Topology,
+    /// What `{scenario_dir}` in a participant's `command` stands for; default: the directory
+    /// of this file. (The supervisor sets it in the copy its participants read.)
+    #[serde(default)]
+    pub scenario_dir: Option<PathBuf>,
     /// Also run the same scenario without its faults (in process, before the run) and report
     /// each fault's effect as the peak difference from that fault-free run.
     #[serde(default)]
@@ -469,7 +479,19 @@ impl Scenario {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "scenario".into());
         }
-        let errors = sc.validate();
+        let mut errors = Vec::new();
+        match crate::topology::Topology::from_tables(&sc.participants) {
+            Ok(t) => {
+                let dir = sc
+                    .scenario_dir
+                    .clone()
+                    .unwrap_or_else(|| path.parent().unwrap_or(Path::new(".")).to_path_buf());
+                errors.extend(crate::topology::check_commands(&t, &dir));
+                sc.topology = t;
+            }
+            Err(es) => errors.extend(es),
+        }
+        errors.extend(sc.validate());
         if errors.is_empty() {
             Ok(sc)
         } else {
@@ -513,6 +535,32 @@ impl Scenario {
             }
         }
         out
+    }
+
+    /// The scenario text the participants of a run read: as run, with the mode, the CPUs and
+    /// the scenario directory the supervisor resolved, so that a shell computes the same
+    /// options from it as the supervisor did (`ShellOptions::resolve`).
+    pub fn as_run_by_participants(&self, mode: Mode, cpus: &[usize], dir: &Path) -> String {
+        let mut root: toml::Table = toml::from_str(&self.source_toml).unwrap_or_default();
+        let timing = root
+            .entry("timing")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(t) = timing {
+            t.insert("mode".into(), toml::Value::String(mode.name().into()));
+            t.insert(
+                "cpus".into(),
+                toml::Value::Array(
+                    cpus.iter()
+                        .map(|c| toml::Value::Integer(*c as i64))
+                        .collect(),
+                ),
+            );
+        }
+        root.insert(
+            "scenario_dir".into(),
+            toml::Value::String(dir.display().to_string()),
+        );
+        toml::to_string(&root).unwrap_or_else(|_| self.source_toml.clone())
     }
 
     /// The pass/fail criteria (validated at load).

@@ -44,7 +44,7 @@ pub struct TimingReport {
 // Accumulation (engine thread: no allocation after construction, no I/O)
 // ---------------------------------------------------------------------------------------------
 
-use crate::record::{CycleRecord, PARTICIPANTS};
+use crate::record::CycleRecord;
 use hdrhistogram::Histogram;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -103,24 +103,53 @@ impl LatencyHistogram {
 }
 
 /// Per-participant timing of a run, fed once per cycle.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct TimingAccumulator {
-    wake: [LatencyHistogram; 3],
-    exec: [LatencyHistogram; 3],
-    misses: [u64; 3],
-    input_missing: [u64; 3],
+    /// Participant names in record order (the summary's keys).
+    names: Vec<String>,
+    /// Record index of the participant whose records carry the end-to-end latency (the plant).
+    e2e_from: Option<usize>,
+    wake: Vec<LatencyHistogram>,
+    exec: Vec<LatencyHistogram>,
+    misses: Vec<u64>,
+    input_missing: Vec<u64>,
     e2e: LatencyHistogram,
     /// Cycles in which at least one participant missed its deadline.
     pub late_cycles: u64,
 }
 
+impl Default for TimingAccumulator {
+    /// The accumulator of the built-in participants.
+    fn default() -> Self {
+        Self::new(&crate::topology::Topology::default())
+    }
+}
+
 impl TimingAccumulator {
+    /// An accumulator for the participants of `topology` (allocates its histograms now).
+    pub fn new(topology: &crate::topology::Topology) -> Self {
+        let n = topology.len().min(crate::record::MAX_PARTICIPANTS);
+        Self {
+            names: topology.participants()[..n]
+                .iter()
+                .map(|p| p.name.clone())
+                .collect(),
+            e2e_from: topology.index_of_role(crate::topology::Role::Plant),
+            wake: vec![LatencyHistogram::new(); n],
+            exec: vec![LatencyHistogram::new(); n],
+            misses: vec![0; n],
+            input_missing: vec![0; n],
+            e2e: LatencyHistogram::new(),
+            late_cycles: 0,
+        }
+    }
+
     /// Adds the timing of one recorded cycle (a deadline miss is the `DeadlineMiss` flag, set
     /// by the participant when it finished late or by the supervisor when the record came late
     /// or never).
     pub fn add(&mut self, rec: &CycleRecord) {
         let mut any = false;
-        for (i, t) in rec.timing.iter().enumerate() {
+        for (i, t) in rec.timing[..self.names.len()].iter().enumerate() {
             if t.flags & bus_types::TimingFlag::DeadlineMiss.code() != 0 {
                 self.misses[i] += 1;
                 any = true;
@@ -133,7 +162,7 @@ impl TimingAccumulator {
                 self.exec[i].record_ns(t.exec_ns);
             }
         }
-        let e2e = rec.timing[crate::record::PLANT].e2e_latency_ns;
+        let e2e = self.e2e_from.map_or(0, |i| rec.timing[i].e2e_latency_ns);
         if e2e > 0 {
             self.e2e.record_ns(e2e);
         }
@@ -165,9 +194,9 @@ impl TimingAccumulator {
     /// The summary's `timing` object; `host` is the probe's histogram when one ran.
     pub fn report(&self, host: Option<&LatencyHistogram>) -> TimingReport {
         let mut participants = BTreeMap::new();
-        for (i, p) in PARTICIPANTS.iter().enumerate() {
+        for (i, name) in self.names.iter().enumerate() {
             participants.insert(
-                crate::participant::role_name(*p).to_string(),
+                name.clone(),
                 ParticipantTiming {
                     wake_latency_us: self.wake[i].percentiles(),
                     exec_us: self.exec[i].percentiles(),

@@ -1,9 +1,9 @@
 //! Starting and watching participants: OS processes (`sbw plant|ecu|driver` subcommands of
-//! the participant executable) or, for tests of the runtime, threads.
+//! the participant executable, or a participant's own `command`) or, for tests of the
+//! runtime, threads.
 
 use crate::participant::shell::ShellOptions;
-use crate::scenario::Mode;
-use bus_types::ParticipantId;
+use crate::topology::{Participant, Placeholders, Role, Start};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -22,18 +22,44 @@ pub trait Running: Send {
     fn kill(&mut self);
 }
 
+/// The files a started participant reads.
+#[derive(Debug, Clone, Copy)]
+pub struct LaunchFiles<'a> {
+    /// The scenario as run (`{scenario}`).
+    pub scenario: &'a Path,
+    /// The directory of the user's scenario file (`{scenario_dir}`).
+    pub scenario_dir: &'a Path,
+}
+
 /// Starts participants.
 pub trait Launcher {
-    /// Starts `who` with the shell options and the scenario file it should load.
+    /// Starts the participant of `opts` (built in or its `command`) with the scenario file
+    /// it should load.
     fn launch(
         &mut self,
-        who: ParticipantId,
         opts: &ShellOptions,
-        scenario_file: &Path,
+        files: LaunchFiles<'_>,
     ) -> anyhow::Result<Box<dyn Running>>;
 }
 
-/// Starts each participant as `EXE <plant|ecu|driver> --prefix P --scenario F --mode M ...`.
+/// The command line that starts the built-in participant `p` from `exe` (also what attach
+/// mode prints): `EXE <role> --prefix P --scenario F --name N`; the shell reads everything
+/// else from the scenario file.
+pub fn builtin_command(exe: &Path, p: &Participant, prefix: &str, scenario: &Path) -> Vec<String> {
+    vec![
+        exe.display().to_string(),
+        p.role.name().to_string(),
+        "--prefix".into(),
+        prefix.to_string(),
+        "--scenario".into(),
+        scenario.display().to_string(),
+        "--name".into(),
+        p.name.clone(),
+    ]
+}
+
+/// Starts each built-in participant as `EXE <plant|ecu|driver> --prefix P --scenario F
+/// --name N --parent PID`, and a participant with a `command` as that command.
 pub struct ProcessLauncher {
     exe: PathBuf,
 }
@@ -114,51 +140,47 @@ impl Drop for ChildProcess {
 impl Launcher for ProcessLauncher {
     fn launch(
         &mut self,
-        who: ParticipantId,
         opts: &ShellOptions,
-        scenario_file: &Path,
+        files: LaunchFiles<'_>,
     ) -> anyhow::Result<Box<dyn Running>> {
-        let mut cmd = Command::new(&self.exe);
-        cmd.arg(crate::participant::role_name(who))
-            .arg("--prefix")
-            .arg(opts.prefix.as_str())
-            .arg("--scenario")
-            .arg(scenario_file)
-            .arg("--mode")
-            .arg(opts.mode.name())
-            .arg("--parent")
-            .arg(opts.parent_pid.to_string())
-            .arg("--spin-us")
-            .arg((opts.wait.spin_ns / 1000).to_string())
-            .arg("--hang-timeout-ms")
-            .arg((opts.hang_timeout_ns / 1_000_000).to_string())
-            .arg("--window")
-            .arg(opts.lockstep_window.to_string());
-        if let Some(p) = opts.rt.fifo_priority {
-            cmd.arg("--priority").arg(p.to_string());
-        }
-        // `timing.cpus` pins in lockstep too (a pinned lockstep run keeps its hand-offs
-        // between the same two cores).
-        if let Some(c) = opts.rt.cpu {
-            cmd.arg("--cpu").arg(c.to_string());
-        }
-        if opts.mode == Mode::Realtime {
-            if opts.release_offset_ns > 0 {
-                cmd.arg("--offset-us")
-                    .arg((opts.release_offset_ns / 1000).to_string());
+        let p = &opts.participant;
+        let argv = match &p.start {
+            Start::BuiltIn | Start::Attach => {
+                let mut a = builtin_command(&self.exe, p, opts.prefix.as_str(), files.scenario);
+                a.extend(["--parent".into(), opts.parent_pid.to_string()]);
+                a
             }
-            if opts.rt.lock_memory {
-                cmd.arg("--lock-memory");
+            Start::Command(c) => {
+                let scenario = files.scenario.display().to_string();
+                let dir = files.scenario_dir.display().to_string();
+                let exe = self.exe.display().to_string();
+                crate::topology::expand(
+                    c,
+                    p,
+                    &Placeholders {
+                        prefix: opts.prefix.as_str(),
+                        scenario: &scenario,
+                        scenario_dir: &dir,
+                        mode: opts.mode.name(),
+                        sbw: &exe,
+                        offset_us: opts.release_offset_ns / 1000,
+                    },
+                )
             }
-        }
-        cmd.stdin(Stdio::null())
+        };
+        let Some((program, args)) = argv.split_first() else {
+            anyhow::bail!("participant {}: empty command", p.name);
+        };
+        let mut cmd = Command::new(program);
+        cmd.args(args)
+            .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit());
         let child = cmd.spawn().map_err(|e| {
             anyhow::anyhow!(
-                "cannot start the {} process ({}): {e}",
-                crate::participant::role_name(who),
-                self.exe.display()
+                "cannot start participant {} ({}): {e}",
+                p.name,
+                argv.join(" ")
             )
         })?;
         Ok(Box::new(ChildProcess {
@@ -167,12 +189,11 @@ impl Launcher for ProcessLauncher {
         }))
     }
 }
-
 /// Participants as threads in this process (tests of the runtime; no process isolation).
 pub struct ThreadLauncher<F>
 where
     F: FnMut(
-        ParticipantId,
+        Role,
         ShellOptions,
         std::sync::Arc<std::sync::atomic::AtomicBool>,
     ) -> std::thread::JoinHandle<()>,
@@ -183,12 +204,12 @@ where
 impl<F> ThreadLauncher<F>
 where
     F: FnMut(
-        ParticipantId,
+        Role,
         ShellOptions,
         std::sync::Arc<std::sync::atomic::AtomicBool>,
     ) -> std::thread::JoinHandle<()>,
 {
-    /// `spawn(who, options, stop)` starts one shell thread.
+    /// `spawn(role, options, stop)` starts one shell thread.
     pub fn new(spawn: F) -> Self {
         Self { spawn }
     }
@@ -234,21 +255,20 @@ impl Running for ThreadParticipant {
 impl<F> Launcher for ThreadLauncher<F>
 where
     F: FnMut(
-        ParticipantId,
+        Role,
         ShellOptions,
         std::sync::Arc<std::sync::atomic::AtomicBool>,
     ) -> std::thread::JoinHandle<()>,
 {
     fn launch(
         &mut self,
-        who: ParticipantId,
         opts: &ShellOptions,
-        _scenario_file: &Path,
+        _files: LaunchFiles<'_>,
     ) -> anyhow::Result<Box<dyn Running>> {
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let mut o = opts.clone();
         o.parent_pid = 0;
-        let handle = (self.spawn)(who, o, stop.clone());
+        let handle = (self.spawn)(opts.participant.role, o, stop.clone());
         Ok(Box::new(ThreadParticipant {
             handle: Some(handle),
             stop,

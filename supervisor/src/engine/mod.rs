@@ -10,6 +10,7 @@
 //! a lockstep run and an in-process run record the same bits. [`run`] is reentrant (no global
 //! state: campaigns call it from many threads at once).
 
+pub mod abort;
 mod inprocess;
 pub mod launch;
 mod multi;
@@ -26,13 +27,15 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
+pub use abort::{Abort, AbortCause};
 pub use launch::{Launcher, ProcessLauncher, Running};
 
 /// Most ticks a lockstep run keeps on the bus at once (`timing.lockstep_window`); bounded by
-/// the subscribers' ring ([`bus_types::transport::RING`]), which must hold three timing
-/// records per cycle in flight.
+/// the subscribers' ring ([`bus_types::transport::RING`]), which must hold one timing record
+/// per participant and cycle in flight (a run of more than four participants gets a smaller
+/// window, see `multi::lockstep_window`).
 pub const MAX_LOCKSTEP_WINDOW: u8 = 4;
-const _: () = assert!(3 * MAX_LOCKSTEP_WINDOW as usize <= bus_types::transport::RING);
+const _: () = assert!(4 * MAX_LOCKSTEP_WINDOW as usize <= bus_types::transport::RING);
 
 /// Marks an error as the user's input or environment (exit status 2): the run directory
 /// cannot be written, or the scenario cannot run in the requested mode.
@@ -90,6 +93,8 @@ pub struct RunOutcome {
     pub result: RunResult,
     /// Why it was aborted: names the participant and the cycle where that applies.
     pub abort_reason: Option<String>,
+    /// The same as data.
+    pub abort: Option<abort::Abort>,
     /// Cycles completed.
     pub cycles: u64,
     /// Timing statistics (the summary's `timing` object).
@@ -122,6 +127,19 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome>
     let mode = opts.mode.unwrap_or(scenario.timing.mode);
     match mode {
         Mode::Inprocess => {
+            if let Some(p) = scenario
+                .topology
+                .participants()
+                .iter()
+                .find(|p| p.is_foreign())
+            {
+                return Err(anyhow::anyhow!(
+                    "{}: participants.{}: is a program of its own (`command` or `attach`); in-process runs only sbw's built-in step code: run with --mode lockstep or realtime",
+                    scenario.path.display(),
+                    p.name
+                )
+                .context(InputError));
+            }
             if scenario.fault_schedule().needs_processes() {
                 return Err(anyhow::anyhow!(
                     "{}: faults: process faults (freeze, crash, driver loss) need separate processes; run with --mode lockstep or realtime",
@@ -158,7 +176,7 @@ pub fn run_inprocess_with<P, E, D>(
 ) -> anyhow::Result<RunOutcome>
 where
     P: crate::participant::PlantModel,
-    E: crate::participant::EcuModel,
+    E: crate::participant::EcuModel + Clone,
     D: crate::participant::DriverModel,
 {
     inprocess::run_with(scenario, opts, plant, ecu, driver)

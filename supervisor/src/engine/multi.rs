@@ -1,38 +1,51 @@
 //! Lockstep and realtime modes: the supervisor's side of the bus.
 //!
-//! The supervisor publishes Tick k, waits for the three participants' [`TimingRecord`]s of
-//! cycle k (each is sent after the participant's outputs, so a record means "my part of cycle k
-//! is on the bus"), collects the cycle's samples for the recorder, then publishes Tick k+1.
+//! A run goes through four steps over one [`Run`] that holds its state:
+//! 1. [`Run::start`]: ports, the scenario file the participants read, the participants
+//!    started (built in, their own `command`, or attached by the user) and their ready
+//!    records awaited (each names its contract version and layout hash, checked here);
+//! 2. per cycle k, [`Run::release`]: process faults due at k, then Tick k (and in a lockstep
+//!    window the ticks after it) on the bus;
+//! 3. [`Run::collect`]: every participant's [`TimingRecord`] of cycle k (each is sent after
+//!    the participant's outputs, so a record means "my part of cycle k is on the bus"), then
+//!    the cycle's samples to the recorder;
+//! 4. [`Run::stop`]: the Stop tick, the participants' exit, the outcome.
 //!
 //! - lockstep: ticks go out as fast as the cycles complete; a record missing for
 //!   `cycle_timeout_s` means a participant hangs (abort, exit 1). Up to
 //!   `timing.lockstep_window` ticks are on the bus at once: each participant waits for its
 //!   inputs of the exact cycle anyway (the data flow of participant/mod.rs), so releasing ahead
 //!   changes no bit of the result, and the supervisor's collection and recording move off the
-//!   critical path plant -> ECU -> plant. Communication and process faults need a window of 1
-//!   (see [`lockstep_window`]).
+//!   critical path plant -> ECU -> plant (see [`lockstep_window`] for when it is 1).
 //! - realtime: Tick k carries the absolute release `t0 + k T`; participants sleep until it
 //!   themselves. The supervisor waits for cycle k's records until its deadline `t0 + (k+1) T`;
 //!   what is missing then is a deadline miss of that participant, counted, and the run goes
 //!   on (late cycles are never merged: every cycle is recorded, with its misses).
 //!
-//! A participant that exits (crash, kill) is detected by the process handle; the run aborts
-//! naming it and the cycle, unless a scheduled process fault is acting on it.
+//! Everything per participant (records, readiness, silence, CPU, offset) is indexed by the
+//! participant's position in the scenario's [`Topology`]; nothing here knows how many there
+//! are. A participant that exits (crash, kill) is detected by its process handle; the run
+//! aborts naming it and the cycle, unless a scheduled process fault is acting on it.
 
-use super::launch::{Launcher, Running};
+use super::abort::{Abort, AbortCause};
+use super::launch::{builtin_command, LaunchFiles, Launcher, Running};
 use super::sink::Sink;
 use super::{fresh_prefix, remove_run_files, RunOptions, RunOutcome, MAX_LOCKSTEP_WINDOW};
 use crate::clock::{now_ns, Ticker};
 use crate::faults::{FailurePolicy, ProcessFaultInjector, ProcessRequest};
-use crate::participant::shell::{ShellOptions, READY_CYCLE};
-use crate::participant::{role_name, Sealer};
-use crate::record::{CycleRecord, Received, ECU, PARTICIPANTS, PLANT};
+use crate::participant::shell::{lockstep_window, ShellOptions, READY_CYCLE};
+use crate::participant::Sealer;
+use crate::record::{CycleRecord, Received, MAX_PARTICIPANTS, MAX_SHADOWS};
 use crate::rt::RtRequest;
 use crate::scenario::{Mode, Scenario};
 use crate::timing::HostProbe;
+use crate::topology::{Role, Start, Topology};
+use bus_types::contract::ReadyRecord;
 use bus_types::faults::FaultKind;
 use bus_types::services::{RunPrefix, Service};
-use bus_types::transport::{wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy};
+use bus_types::transport::{
+    wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker,
+};
 use bus_types::{
     ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand,
     TimingRecord,
@@ -41,19 +54,10 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-/// Index of a participant in the per-participant arrays.
-fn index_of(p: ParticipantId) -> Option<usize> {
-    PARTICIPANTS.iter().position(|q| *q == p)
-}
+const W: usize = MAX_LOCKSTEP_WINDOW as usize;
 
-/// Position of a participant in `timing.cpus` (supervisor clock first, probe last).
-fn cpu_slot(i: usize) -> usize {
-    match i {
-        PLANT => 1,
-        ECU => 2,
-        _ => 3,
-    }
-}
+/// Per-participant flags of one cycle, in record order.
+type Flags = [bool; MAX_PARTICIPANTS];
 
 struct TempFile(PathBuf);
 impl Drop for TempFile {
@@ -69,7 +73,14 @@ pub(crate) fn run_with(
     launcher: &mut dyn Launcher,
 ) -> anyhow::Result<RunOutcome> {
     let prefix = opts.prefix.clone().unwrap_or_else(fresh_prefix);
-    let out = Supervisor::run(sc, opts, mode, launcher, &prefix);
+    let out = (|| {
+        let mut run = Run::start(sc, opts, mode, launcher, &prefix)?;
+        if run.abort.is_none() {
+            run.set_up_timing();
+            run.cycles()?;
+        }
+        run.stop()
+    })();
     // Everything of the run is dropped by now; sweep what killed processes left behind.
     remove_run_files(&prefix);
     out
@@ -78,13 +89,19 @@ pub(crate) fn run_with(
 /// Participants the supervisor does not wait for in this tick, and whose death it expects: a
 /// driver loss, and a freeze or crash under the restart policy. Under the abort policy a
 /// crash ends the run (the death is detected) and a freeze is a hang (the timeout fires).
-fn excluded_by_faults(tick: &Tick, policy: impl Fn(ParticipantId) -> FailurePolicy) -> [bool; 3] {
-    let mut ex = [false; 3];
+fn excluded_by_faults(
+    tick: &Tick,
+    topology: &Topology,
+    policy: impl Fn(ParticipantId) -> FailurePolicy,
+) -> Flags {
+    let mut ex = [false; MAX_PARTICIPANTS];
     for f in tick.faults() {
         let Ok(p) = ParticipantId::try_from(f.target) else {
             continue;
         };
-        let Some(i) = index_of(p) else { continue };
+        let Some(i) = topology.index_of_code(p.code()) else {
+            continue;
+        };
         let restart = policy(p) == FailurePolicy::Restart;
         match FaultKind::try_from(f.kind) {
             Ok(FaultKind::DriverLoss) => ex[i] = true,
@@ -95,509 +112,785 @@ fn excluded_by_faults(tick: &Tick, policy: impl Fn(ParticipantId) -> FailurePoli
     ex
 }
 
-struct Supervisor;
+/// The supervisor's ports.
+struct Ports {
+    tick_pub: Publisher<Tick>,
+    tick_seal: Sealer,
+    timing_sub: Subscriber<TimingRecord>,
+    /// Arrivals on `timing_sub` already looked at.
+    timing_mark: u64,
+    driver_sub: Subscriber<DriverCommand>,
+    sensors_sub: Subscriber<SensorFrame>,
+    /// Arrivals on `sensors_sub` recorded so far.
+    sensor_mark: u64,
+    /// The commands the plant applies.
+    act_sub: Subscriber<ActuatorCommand>,
+    /// The shadow ECUs' commands, in `Topology::shadows` order.
+    shadow_subs: Vec<Subscriber<ActuatorCommand>>,
+    truth_sub: Subscriber<PlantTruth>,
+}
 
-impl Supervisor {
-    fn run(
-        sc: &Scenario,
-        opts: &RunOptions,
+impl Ports {
+    fn open(bus: &Bus, t: &Topology) -> anyhow::Result<Self> {
+        let plant = &t.participants()[t
+            .index_of_role(Role::Plant)
+            .ok_or_else(|| anyhow::anyhow!("no plant"))?];
+        let driver = &t.participants()[t
+            .index_of_role(Role::Driver)
+            .ok_or_else(|| anyhow::anyhow!("no driver"))?];
+        let (_, act) = t
+            .commanding()
+            .ok_or_else(|| anyhow::anyhow!("the plant applies no ECU's commands"))?;
+        let own = |p: &crate::topology::Participant, k: Service| {
+            p.output(k).cloned().unwrap_or_else(|| k.into())
+        };
+        let p = Ports {
+            tick_pub: bus.publisher(Service::Tick, true)?,
+            tick_seal: Sealer::default(),
+            timing_sub: bus.subscriber(Service::Timing)?,
+            timing_mark: 0,
+            driver_sub: bus.subscriber(own(driver, Service::Driver))?,
+            sensors_sub: bus.subscriber(own(plant, Service::Sensors))?,
+            sensor_mark: 0,
+            act_sub: bus.subscriber(act.clone())?,
+            shadow_subs: t
+                .shadows()
+                .iter()
+                .take(MAX_SHADOWS)
+                .map(|(_, topic)| bus.subscriber((*topic).clone()))
+                .collect::<Result<_, _>>()?,
+            truth_sub: bus.subscriber(own(plant, Service::Truth))?,
+        };
+        Ok(p)
+    }
+
+    /// Connects every port to the peers that exist now (after all participants are ready).
+    fn warm_up(&self) {
+        self.driver_sub.warm_up();
+        self.sensors_sub.warm_up();
+        self.act_sub.warm_up();
+        self.truth_sub.warm_up();
+        self.timing_sub.warm_up();
+        for s in &self.shadow_subs {
+            s.warm_up();
+        }
+        self.tick_pub.warm_up();
+    }
+
+    /// The ready records that arrived since the last look.
+    fn ready_records(&mut self) -> Vec<ReadyRecord> {
+        self.timing_sub.poll();
+        let out = self
+            .timing_sub
+            .since(self.timing_mark)
+            .filter(|a| a.sample.payload.cycle == READY_CYCLE && a.sample.checksum_ok())
+            .filter_map(|a| ReadyRecord::of(&a.sample.payload))
+            .collect();
+        self.timing_mark = self.timing_sub.arrivals();
+        out
+    }
+}
+
+/// A tick on the bus, kept until its cycle is collected.
+struct Released {
+    tick: Tick,
+    sample: bus_types::TickSample,
+    edges: crate::faults::FaultEdges,
+}
+
+/// The state of one lockstep or realtime run.
+struct Run<'a> {
+    sc: &'a Scenario,
+    opts: &'a RunOptions,
+    topology: &'a Topology,
+    mode: Mode,
+    realtime: bool,
+    period_ns: u64,
+    /// Participants' input waits (spin, then block in slices).
+    wait: WaitPolicy,
+    /// The supervisor's own waits (no spinning in realtime: it would take a CPU from the
+    /// participants and the host probe it waits for).
+    sup_wait: WaitPolicy,
+    cycle_timeout_ns: u64,
+    /// Ticks released ahead of the cycle being collected (1 = none ahead).
+    window: u64,
+    /// `timing.cpus` as run (the automatic lockstep pinning resolved).
+    cpus: Vec<usize>,
+    sink: Sink,
+    bus: Bus,
+    ports: Ports,
+    /// Wakes the supervisor when a timing record arrives.
+    timing_waker: Waker,
+    launcher: &'a mut dyn Launcher,
+    /// The scenario as run, which every participant reads.
+    scenario_file: TempFile,
+    scenario_dir: PathBuf,
+    prefix: RunPrefix,
+    /// Process handles in record order; None for attached participants.
+    procs: Vec<Option<Box<dyn Running>>>,
+    ticker: Ticker,
+    probe: Option<HostProbe>,
+    timing_label: Option<String>,
+    injector: ProcessFaultInjector,
+    released: [Option<Released>; W],
+    /// Timing records that arrived, by cycle slot and participant, with their receive time.
+    records: [[Option<(TimingRecord, u64)>; MAX_PARTICIPANTS]; W],
+    published: u64,
+    /// Realtime: (first cycle, deadline) since which a participant sent no record.
+    silent_since: [Option<(u64, u64)>; MAX_PARTICIPANTS],
+    abort: Option<Abort>,
+    /// The next cycle to collect.
+    k: u64,
+}
+
+fn slot_of(cycle: u64) -> usize {
+    (cycle % W as u64) as usize
+}
+
+impl<'a> Run<'a> {
+    // ---- 1. start -----------------------------------------------------------------------
+
+    fn start(
+        sc: &'a Scenario,
+        opts: &'a RunOptions,
         mode: Mode,
-        launcher: &mut dyn Launcher,
+        launcher: &'a mut dyn Launcher,
         prefix: &RunPrefix,
-    ) -> anyhow::Result<RunOutcome> {
-        let mut sink = Sink::new(sc, opts, mode)?;
+    ) -> anyhow::Result<Self> {
+        let topology = &sc.topology;
+        let sink = Sink::new(sc, opts, mode)?;
         let period_ns = sc.timing.period_ns();
         let realtime = mode == Mode::Realtime;
         let mut bus = Bus::new(prefix, "supervisor")?;
         bus.set_conditional_notify(!realtime);
-        let mut tick_pub: Publisher<Tick> = bus.publisher(Service::Tick, true)?;
-        let mut timing_sub: Subscriber<TimingRecord> = bus.subscriber(Service::Timing)?;
+        bus.set_foreign_peers(topology.has_foreign());
+        let ports = Ports::open(&bus, topology)?;
         let timing_waker = bus.waker(Service::Timing)?;
-        let mut driver_sub: Subscriber<DriverCommand> = bus.subscriber(Service::Driver)?;
-        let mut sensors_sub: Subscriber<SensorFrame> = bus.subscriber(Service::Sensors)?;
-        let mut act_sub: Subscriber<ActuatorCommand> = bus.subscriber(Service::Actuators)?;
-        let mut truth_sub: Subscriber<PlantTruth> = bus.subscriber(Service::Truth)?;
-
-        let scen_file =
-            TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));
-        std::fs::write(&scen_file.0, &sc.source_toml)?;
-
-        let wait = WaitPolicy {
-            spin_ns: sc.timing.spin_us * 1000,
-            slice_ns: 20_000_000,
-        };
-        // In realtime the supervisor's SCHED_FIFO thread must not spin: on two cores it would
-        // take a CPU from the participants (and the host probe) it is waiting for.
-        let sup_wait = if realtime {
-            WaitPolicy { spin_ns: 0, ..wait }
-        } else {
-            wait
-        };
-        let cycle_timeout_ns = (sc.timing.cycle_timeout_s * 1e9) as u64;
-        // Ticks released ahead of the cycle being collected (lockstep only; 1 = none ahead).
-        let window = lockstep_window(sc, realtime);
         let cpus = if realtime || !sc.timing.cpus.is_empty() || !sc.timing.lockstep_pin {
             sc.timing.cpus.clone()
         } else {
             auto_lockstep_cpus()
         };
-        let rt_req = |slot: usize| RtRequest {
-            fifo_priority: Some(sc.timing.priority),
-            lock_memory: sc.timing.lock_memory,
-            cpu: cpus.get(slot).copied(),
+        let scenario_dir = sc
+            .scenario_dir
+            .clone()
+            .or_else(|| sc.path.parent().map(std::path::Path::to_path_buf))
+            .map(|d| std::fs::canonicalize(&d).unwrap_or(d))
+            .unwrap_or_else(|| PathBuf::from("."));
+        let scenario_file =
+            TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));
+        std::fs::write(
+            &scenario_file.0,
+            sc.as_run_by_participants(mode, &cpus, &scenario_dir),
+        )?;
+        let wait = WaitPolicy {
+            spin_ns: sc.timing.spin_us * 1000,
+            slice_ns: crate::participant::shell::WAIT_SLICE_NS,
         };
-        let shell_opts = |i: usize| ShellOptions {
-            prefix: prefix.clone(),
+        let mut run = Run {
+            sc,
+            opts,
+            topology,
             mode,
+            realtime,
+            period_ns,
             wait,
-            rt: if realtime {
-                rt_req(cpu_slot(i))
+            sup_wait: if realtime {
+                WaitPolicy { spin_ns: 0, ..wait }
             } else {
-                RtRequest {
-                    fifo_priority: sc.timing.lockstep_priority,
-                    cpu: cpus.get(cpu_slot(i)).copied(),
-                    ..RtRequest::default()
-                }
+                wait
             },
-            hang_timeout_ns: cycle_timeout_ns,
-            lockstep_window: window,
-            parent_pid: std::process::id() as i32,
-            release_offset_ns: period_ns
-                * match i {
-                    ECU => sc.timing.ecu_offset_pct as u64,
-                    PLANT => 0,
-                    _ => sc.timing.driver_offset_pct as u64,
-                }
-                / 100,
+            cycle_timeout_ns: (sc.timing.cycle_timeout_s * 1e9) as u64,
+            window: lockstep_window(sc, mode),
+            cpus,
+            injector: ProcessFaultInjector::new(sink.schedule()),
+            sink,
+            bus,
+            ports,
+            timing_waker,
+            launcher,
+            scenario_file,
+            scenario_dir,
+            prefix: prefix.clone(),
+            procs: Vec::new(),
+            ticker: Ticker::starting_in(0, period_ns),
+            probe: None,
+            timing_label: None,
+            released: Default::default(),
+            records: Default::default(),
+            published: 0,
+            silent_since: [None; MAX_PARTICIPANTS],
+            abort: None,
+            k: 0,
         };
-        let stop = opts.stop.clone();
-        let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
-
-        let mut procs: Vec<Option<Box<dyn Running>>> = Vec::new();
-        for (i, p) in PARTICIPANTS.iter().enumerate() {
-            procs.push(Some(launcher.launch(*p, &shell_opts(i), &scen_file.0)?));
+        for i in 0..topology.len() {
+            let p = &topology.participants()[i];
+            let proc = if p.start == Start::Attach {
+                run.print_attach(i);
+                None
+            } else {
+                Some(run.launch(i)?)
+            };
+            run.procs.push(proc);
         }
+        run.connect();
+        Ok(run)
+    }
 
-        // ---- connect ----------------------------------------------------------------------
-        let mut timing_mark = 0u64;
-        let mut ready = [false; 3];
-        let connect_deadline = now_ns() + (sc.timing.connect_timeout_s * 1e9) as u64;
+    fn shell_options(&self, i: usize) -> ShellOptions {
+        // The options the participant computes itself from the file (one function on both
+        // sides), but with the resolved CPUs this process wrote into that file.
+        let mut sc = self.sc.clone();
+        sc.timing.cpus.clone_from(&self.cpus);
+        ShellOptions::resolve(
+            &sc,
+            &self.topology.participants()[i],
+            self.mode,
+            self.prefix.clone(),
+            std::process::id() as i32,
+        )
+    }
+
+    fn launch(&mut self, i: usize) -> anyhow::Result<Box<dyn Running>> {
+        let opts = self.shell_options(i);
+        self.launcher.launch(
+            &opts,
+            LaunchFiles {
+                scenario: &self.scenario_file.0,
+                scenario_dir: &self.scenario_dir,
+            },
+        )
+    }
+
+    /// Attach mode: says how to start participant `i` (always, even with `-q`: the user must
+    /// act).
+    fn print_attach(&self, i: usize) {
+        let p = &self.topology.participants()[i];
+        let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("sbw"));
+        let cmd = builtin_command(&exe, p, self.prefix.as_str(), &self.scenario_file.0);
+        let how = if p.role == Role::Custom {
+            String::new()
+        } else {
+            format!(
+                "\n  built in:   {}\n  or your own program with the same prefix, name and code (docs/participants.md)",
+                cmd.join(" ")
+            )
+        };
+        eprintln!(
+            "waiting up to {} s for participant `{}` (role {}, code {}) to connect: prefix {}, scenario {}{how}",
+            self.sc.timing.connect_timeout_s,
+            p.name,
+            p.role.name(),
+            p.code,
+            self.prefix.as_str(),
+            self.scenario_file.0.display(),
+        );
+    }
+
+    /// Waits for every participant's ready record; sets the abort when one never comes,
+    /// dies first, or speaks another contract.
+    fn connect(&mut self) {
+        let n = self.topology.len();
+        let mut ready = [false; MAX_PARTICIPANTS];
+        let mut refused: Option<(usize, String)> = None;
         let mut died: Option<(usize, String)> = None;
+        let deadline = now_ns().saturating_add(secs_to_ns(self.sc.timing.connect_timeout_s));
+        let stop = self.opts.stop.clone();
+        let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
+        let topology = self.topology;
         let out = wait_until(
-            &timing_waker,
-            wait,
-            connect_deadline,
+            &self.timing_waker,
+            self.wait,
+            deadline,
             || {
-                timing_sub.poll();
-                for a in timing_sub.since(timing_mark) {
-                    if a.sample.payload.cycle == READY_CYCLE {
-                        if let Some(i) = ParticipantId::try_from(a.sample.payload.participant)
-                            .ok()
-                            .and_then(index_of)
-                        {
-                            ready[i] = true;
+                for r in self.ports.ready_records() {
+                    if let Some(i) = topology.index_of_code(r.participant) {
+                        match r.mismatch() {
+                            None => ready[i] = true,
+                            Some(why) => refused = Some((i, why)),
                         }
                     }
                 }
-                timing_mark = timing_sub.arrivals();
-                ready.iter().all(|r| *r)
+                refused.is_some() || ready[..n].iter().all(|r| *r)
             },
             || {
                 if stopped() {
                     return false;
                 }
-                died = first_death(&mut procs, [false; 3]);
+                died = first_death(&mut self.procs, [false; MAX_PARTICIPANTS]);
                 died.is_none()
             },
         );
-        let mut abort: Option<String> = None;
-        if out != WaitOutcome::Ready {
-            abort = Some(if stopped() {
-                "interrupted before the first cycle".to_string()
-            } else if let Some((i, how)) = &died {
-                format!("{} {how} before connecting", role_name(PARTICIPANTS[*i]))
-            } else {
-                let missing: Vec<_> = (0..3)
-                    .filter(|i| !ready[*i])
-                    .map(|i| role_name(PARTICIPANTS[i]))
-                    .collect();
-                format!(
-                    "{} did not connect within {} s",
-                    missing.join(", "),
-                    sc.timing.connect_timeout_s
-                )
-            });
-        }
+        let name = |i: usize| topology.participants()[i].name.clone();
+        self.abort = if let Some((i, why)) = refused {
+            Some(Abort::of(&name(i), None, AbortCause::Refused { why }))
+        } else if out == WaitOutcome::Ready {
+            None
+        } else if stopped() {
+            Some(Abort::anonymous(None, AbortCause::Interrupted))
+        } else if let Some((i, how)) = died {
+            Some(Abort::of(
+                &name(i),
+                None,
+                AbortCause::DiedBeforeConnect { how },
+            ))
+        } else {
+            Some(Abort {
+                participants: (0..n).filter(|i| !ready[*i]).map(name).collect(),
+                cycle: None,
+                cause: AbortCause::NotConnected {
+                    timeout_s: self.sc.timing.connect_timeout_s,
+                },
+            })
+        };
+    }
 
-        let lead_ns = (20 * period_ns).max(20_000_000);
-        let ticker = Ticker::starting_in(lead_ns, period_ns);
-
-        if !realtime && abort.is_none() {
-            let cpu = cpus.first().copied();
-            if sc.timing.lockstep_priority.is_some() || cpu.is_some() {
+    /// Scheduling of the supervisor thread, the host probe, the clock.
+    fn set_up_timing(&mut self) {
+        let lead_ns = (20 * self.period_ns).max(20_000_000);
+        self.ticker = Ticker::starting_in(lead_ns, self.period_ns);
+        if !self.realtime {
+            let cpu = self.cpus.first().copied();
+            if self.sc.timing.lockstep_priority.is_some() || cpu.is_some() {
                 let st = crate::rt::apply(&RtRequest {
-                    fifo_priority: sc.timing.lockstep_priority,
+                    fifo_priority: self.sc.timing.lockstep_priority,
                     cpu,
                     ..RtRequest::default()
                 });
-                sink.warnings.extend(st.warnings);
+                self.sink.warnings.extend(st.warnings);
             }
-        }
-
-        // ---- real-time set-up --------------------------------------------------------------
-        let mut probe = None;
-        let mut timing_label = None;
-        if realtime && abort.is_none() {
+        } else {
+            let rt = |slot: usize| RtRequest {
+                fifo_priority: Some(self.sc.timing.priority),
+                lock_memory: self.sc.timing.lock_memory,
+                cpu: self.cpus.get(slot).copied(),
+            };
             crate::rt::minimise_timer_slack();
-            let st = crate::rt::apply(&rt_req(0));
+            let st = crate::rt::apply(&rt(0));
             for w in &st.warnings {
-                if !opts.quiet {
+                if !self.opts.quiet {
                     eprintln!("warning: {w}");
                 }
-                sink.warnings.push(w.clone());
+                self.sink.warnings.push(w.clone());
             }
-            timing_label = Some(crate::doctor::run_label(&st));
-            if sc.timing.host_probe {
+            self.timing_label = Some(crate::doctor::run_label(&st));
+            if self.sc.timing.host_probe {
                 // Half a period out of phase with the releases: the probe measures the host,
                 // not its competition with the participants for the two cores.
-                let t0 = ticker.t0_ns + period_ns / 2;
-                probe = HostProbe::start(
+                let t0 = self.ticker.t0_ns + self.period_ns / 2;
+                self.probe = HostProbe::start(
                     t0,
-                    period_ns,
+                    self.period_ns,
                     RtRequest {
                         lock_memory: false,
-                        ..rt_req(4)
+                        // The probe is the last entry of `timing.cpus`.
+                        ..rt(4)
                     },
                 )
                 .ok();
             }
         }
+        self.ports.warm_up();
+        self.sink.start_clock();
+    }
 
-        // ---- cycles ------------------------------------------------------------------------
-        let injector = ProcessFaultInjector::new(sink.schedule());
-        let mut tick_seal = Sealer::default();
-        let n = sc.cycles();
-        let mut sensor_mark = 0u64;
-        let publish = |k: u64,
-                       sink: &Sink,
-                       tick_pub: &mut Publisher<Tick>,
-                       seal: &mut Sealer|
-         -> anyhow::Result<Released> {
-            let mut tick = Tick::step(k, period_ns);
-            if realtime {
-                tick.release_time_ns = ticker.release_ns(k);
+    // ---- 2. and 3. the cycles -----------------------------------------------------------
+
+    fn cycles(&mut self) -> anyhow::Result<()> {
+        let n = self.sc.cycles();
+        while self.abort.is_none() && self.k < n {
+            let resume_pids = self.process_faults();
+            if self.abort.is_some() {
+                break;
             }
-            let edges = sink.schedule().fill_tick(&mut tick);
-            let mut s = seal.seal(ParticipantId::Supervisor, k, tick);
-            tick_pub.send(&mut s)?;
-            tick_pub.notify();
-            Ok(Released {
-                tick,
-                sample: s,
-                edges,
-            })
-        };
-        for w in [
-            &driver_sub as &dyn WarmUp,
-            &sensors_sub,
-            &act_sub,
-            &truth_sub,
-            &timing_sub,
-        ] {
-            w.warm();
-        }
-        tick_pub.warm_up();
-        sink.start_clock();
-        let slot_of = |cycle: u64| (cycle % MAX_LOCKSTEP_WINDOW as u64) as usize;
-        // Released ticks and the timing records that arrived for them, by cycle.
-        let mut released: [Option<Released>; MAX_LOCKSTEP_WINDOW as usize] = Default::default();
-        let mut records: [[Option<(TimingRecord, u64)>; 3]; MAX_LOCKSTEP_WINDOW as usize] =
-            Default::default();
-        let mut published = 0u64;
-        let mut k = 0u64;
-        // Realtime: (first cycle, deadline) since which a participant sent no record.
-        let mut silent_since: [Option<(u64, u64)>; 3] = [None; 3];
-        while abort.is_none() && k < n {
-            // ---- process faults due at this cycle, then release it (and, in a lockstep
-            // window, the ones after it) ------------------------------------------------------
-            // A resume (SIGCONT) waits until this cycle's tick is on the bus: the resumed
-            // shell then finds its backlog ending in tick k and resynchronises to it, instead
-            // of racing the release and replaying cycle k-1 (see `Common::next_tick`).
-            let mut resume_pids: [Option<i32>; 3] = [None; 3];
-            if k > 0 && !injector.is_empty() {
-                let actions = injector.on_cycle(
-                    k,
-                    |p| index_of(p).and_then(|i| procs[i].as_ref().and_then(|r| r.pid())),
-                    |pid, sig| {
-                        if sig == libc::SIGCONT {
-                            if let Some(slot) = resume_pids.iter_mut().find(|s| s.is_none()) {
-                                *slot = Some(pid);
-                                return pid > 0;
-                            }
-                        }
-                        crate::faults::send_signal(pid, sig)
-                    },
-                );
-                for a in actions.iter() {
-                    if let ProcessRequest::Restart(p) = a.request {
-                        if let Some(i) = index_of(p) {
-                            if let Some(mut old) = procs[i].take() {
-                                old.kill();
-                            }
-                            bus.cleanup_dead_nodes();
-                            procs[i] = Some(launcher.launch(p, &shell_opts(i), &scen_file.0)?);
-                            if let Err(e) = wait_ready(
-                                &mut timing_sub,
-                                &timing_waker,
-                                &mut timing_mark,
-                                p,
-                                wait,
-                                connect_deadline_from_now(sc),
-                            ) {
-                                abort = Some(format!(
-                                    "{} could not be restarted in cycle {k}: {e}",
-                                    role_name(p)
-                                ));
-                            }
-                        }
-                    }
-                }
-                if abort.is_some() {
-                    break;
-                }
-            }
-            while published < n.min(k + window) {
-                released[slot_of(published)] =
-                    Some(publish(published, &sink, &mut tick_pub, &mut tick_seal)?);
-                published += 1;
-            }
+            self.release(n)?;
             for pid in resume_pids.iter().flatten() {
                 crate::faults::send_signal(*pid, libc::SIGCONT);
             }
-            let Some(Released {
-                tick,
-                sample: tick_sample,
-                edges,
-            }) = released[slot_of(k)].take()
-            else {
-                unreachable!("tick {k} was released above");
-            };
-            sink.fault_edges(k, edges);
-            let excluded = excluded_by_faults(&tick, |p| injector.policy_for(p, k));
-            let deadline = if realtime {
-                ticker.deadline_ns(k)
-            } else {
-                now_ns().saturating_add(cycle_timeout_ns)
-            };
-            let mut died: Option<(usize, String)> = None;
-            let check_deaths = !realtime || k.is_multiple_of(64);
-            let out = wait_until(
-                &timing_waker,
-                sup_wait,
-                deadline,
-                || {
-                    timing_sub.poll();
-                    for a in timing_sub.since(timing_mark) {
-                        let r = a.sample.payload;
-                        // Late records (of cycles already closed) are ignored: in realtime
-                        // they were deadline misses.
-                        if (k..published).contains(&r.cycle) && a.sample.checksum_ok() {
-                            if let Some(i) = ParticipantId::try_from(r.participant)
-                                .ok()
-                                .and_then(index_of)
-                            {
-                                records[slot_of(r.cycle)][i] = Some((r, a.receive_time_ns));
-                            }
-                        }
-                    }
-                    timing_mark = timing_sub.arrivals();
-                    let slots = &records[slot_of(k)];
-                    (0..3).all(|i| excluded[i] || slots[i].is_some())
-                },
-                || {
-                    if stopped() {
-                        return false;
-                    }
-                    if check_deaths {
-                        died = first_death(&mut procs, excluded);
-                    }
-                    died.is_none()
-                },
-            );
-            let slots = std::mem::take(&mut records[slot_of(k)]);
-            for i in 0..3 {
-                if excluded[i]
-                    && slots[i].is_none()
-                    && injector.policy_for(PARTICIPANTS[i], k) == FailurePolicy::Restart
-                {
-                    sink.output_missing(PARTICIPANTS[i], k);
-                }
+            self.collect();
+            if self.abort.is_none() {
+                self.k += 1;
             }
-            match out {
-                WaitOutcome::Ready => {}
-                WaitOutcome::Aborted => {
-                    abort = Some(match &died {
-                        Some((i, how)) => {
-                            format!("{} {how} in cycle {k}", role_name(PARTICIPANTS[*i]))
-                        }
-                        None => format!("interrupted by a signal in cycle {k}"),
-                    });
-                    break;
-                }
-                WaitOutcome::Deadline => {
-                    if let Some((i, how)) = first_death(&mut procs, excluded) {
-                        abort = Some(format!("{} {how} in cycle {k}", role_name(PARTICIPANTS[i])));
-                        break;
-                    }
-                    if !realtime {
-                        let mut silent: [bool; 3] =
-                            [0, 1, 2].map(|i| !excluded[i] && slots[i].is_none());
-                        // Name the one that hangs, not the one waiting for it: a plant that
-                        // has published its truth is only waiting for the ECU's command; an
-                        // ECU whose plant has not published is only waiting for the plant.
-                        truth_sub.poll();
-                        let plant_done = truth_sub.find_cycle(k).is_some();
-                        if silent[PLANT] && silent[ECU] {
-                            if plant_done {
-                                silent[PLANT] = false;
-                            } else {
-                                silent[ECU] = false;
-                            }
-                        }
-                        let missing: Vec<_> = (0..3)
-                            .filter(|i| silent[*i])
-                            .map(|i| role_name(PARTICIPANTS[i]))
-                            .collect();
-                        abort = Some(format!(
-                            "{} did not finish cycle {k} within {} s (hung)",
-                            missing.join(", "),
-                            sc.timing.cycle_timeout_s
-                        ));
-                        break;
-                    }
-                }
-            }
-            let mut missed = [false; 3];
-            let mut hung: Option<String> = None;
-            if realtime {
-                for i in 0..3 {
-                    missed[i] = !excluded[i] && slots[i].is_none_or(|(_, t)| t > deadline);
-                    // No record at all for `cycle_timeout_s`: the participant hangs; the
-                    // failure policy (abort) applies as in lockstep.
-                    if slots[i].is_some() || excluded[i] {
-                        silent_since[i] = None;
-                    } else {
-                        let (first, since) = *silent_since[i].get_or_insert((k, deadline));
-                        if hung.is_none() && now_ns().saturating_sub(since) > cycle_timeout_ns {
-                            hung = Some(format!(
-                                "{} sent nothing from cycle {first} to cycle {k} ({} s, hung)",
-                                role_name(PARTICIPANTS[i]),
-                                sc.timing.cycle_timeout_s
-                            ));
-                        }
-                    }
-                }
-            }
-            // ---- collect the cycle ---------------------------------------------------------
-            driver_sub.poll();
-            sensors_sub.poll();
-            act_sub.poll();
-            truth_sub.poll();
-            // Sensors are recorded as the ECU received them: nothing new (a lost frame) stays
-            // an empty sample, exactly as in the in-process mode. With ticks released ahead
-            // the plant may already have published later frames; a window is only used
-            // without communication faults, where cycle k's frame is the one stamped k.
-            let sensors = if window > 1 {
-                sensors_sub.find_cycle(k)
-            } else {
-                sensors_sub.newest_since(sensor_mark)
-            };
-            // A driver, ECU or plant output that missed its deadline is recorded as the newest
-            // earlier one: that is what its consumer used, and its stamp (actuators_cycle
-            // column) shows the age. Recording zeros instead would invent a vehicle at rest.
-            let rec = CycleRecord {
-                tick: tick_sample,
-                driver: recv(
-                    driver_sub
-                        .find_cycle(k)
-                        .or_else(|| driver_sub.newest_up_to(k)),
-                ),
-                sensors: recv(sensors),
-                actuators: recv(act_sub.find_cycle(k).or_else(|| act_sub.newest_up_to(k))),
-                truth: recv(
-                    truth_sub
-                        .find_cycle(k)
-                        .or_else(|| truth_sub.newest_up_to(k)),
-                ),
-                timing: [0, 1, 2].map(|i| {
-                    slots[i].map(|s| s.0).unwrap_or(TimingRecord {
-                        cycle: k,
-                        participant: PARTICIPANTS[i].code(),
-                        ..Default::default()
-                    })
-                }),
-                host_wake_latency_ns: probe.as_ref().map_or(0, |p: &HostProbe| p.latest_ns()),
-            };
-            sensor_mark = sensors_sub.arrivals();
-            let mut rec = rec;
-            for (t, m) in rec.timing.iter_mut().zip(missed) {
-                // What the supervisor saw (a late or missing record) is a miss in timing.csv too.
-                if m {
-                    t.flags |= bus_types::TimingFlag::DeadlineMiss.code();
-                }
-            }
-            if let Some(r) = sink.push(rec) {
-                abort = Some(r);
-                break;
-            }
-            if let Some(h) = hung {
-                abort = Some(h);
-                break;
-            }
-            k += 1;
         }
+        Ok(())
+    }
 
-        // ---- stop --------------------------------------------------------------------------
+    /// Process faults due at this cycle. A resume (SIGCONT) waits until this cycle's tick is
+    /// on the bus (returned here, sent after the release): the resumed shell then finds its
+    /// backlog ending in tick k and resynchronises to it, instead of racing the release and
+    /// replaying cycle k-1 (see `Common::next_tick`).
+    fn process_faults(&mut self) -> [Option<i32>; MAX_PARTICIPANTS] {
+        let k = self.k;
+        let mut resume_pids = [None; MAX_PARTICIPANTS];
+        if k == 0 || self.injector.is_empty() {
+            return resume_pids;
+        }
+        let topology = self.topology;
+        let procs = &self.procs;
+        let actions = self.injector.on_cycle(
+            k,
+            |p| {
+                topology
+                    .index_of_code(p.code())
+                    .and_then(|i| procs[i].as_ref().and_then(|r| r.pid()))
+            },
+            |pid, sig| {
+                if sig == libc::SIGCONT {
+                    if let Some(slot) = resume_pids.iter_mut().find(|s| s.is_none()) {
+                        *slot = Some(pid);
+                        return pid > 0;
+                    }
+                }
+                crate::faults::send_signal(pid, sig)
+            },
+        );
+        for a in actions.iter() {
+            let ProcessRequest::Restart(p) = a.request else {
+                continue;
+            };
+            let Some(i) = topology.index_of_code(p.code()) else {
+                continue;
+            };
+            if let Some(mut old) = self.procs[i].take() {
+                old.kill();
+            }
+            self.bus.cleanup_dead_nodes();
+            let restarted = self.launch(i).and_then(|proc| {
+                self.procs[i] = Some(proc);
+                self.wait_ready(p.code()).map_err(|e| anyhow::anyhow!(e))
+            });
+            if let Err(e) = restarted {
+                self.abort = Some(Abort::of(
+                    &topology.participants()[i].name,
+                    Some(k),
+                    AbortCause::RestartFailed {
+                        detail: format!("{e:#}"),
+                    },
+                ));
+                break;
+            }
+        }
+        resume_pids
+    }
+
+    /// Waits for the ready record of one (restarted) participant.
+    fn wait_ready(&mut self, code: u32) -> Result<(), String> {
+        let mut ok = false;
+        let deadline = now_ns().saturating_add(secs_to_ns(self.sc.timing.connect_timeout_s));
+        let out = wait_until(
+            &self.timing_waker,
+            self.wait,
+            deadline,
+            || {
+                ok |= self
+                    .ports
+                    .ready_records()
+                    .iter()
+                    .any(|r| r.participant == code);
+                ok
+            },
+            || true,
+        );
+        if out == WaitOutcome::Ready {
+            Ok(())
+        } else {
+            Err("no ready signal".into())
+        }
+    }
+
+    /// Puts tick k (and, in a lockstep window, the ones after it) on the bus.
+    fn release(&mut self, n: u64) -> anyhow::Result<()> {
+        while self.published < n.min(self.k + self.window) {
+            let k = self.published;
+            let mut tick = Tick::step(k, self.period_ns);
+            if self.realtime {
+                tick.release_time_ns = self.ticker.release_ns(k);
+            }
+            let edges = self.sink.schedule().fill_tick(&mut tick);
+            let mut s = self
+                .ports
+                .tick_seal
+                .seal(ParticipantId::Supervisor, k, tick);
+            self.ports.tick_pub.send(&mut s)?;
+            self.ports.tick_pub.notify();
+            self.released[slot_of(k)] = Some(Released {
+                tick,
+                sample: s,
+                edges,
+            });
+            self.published += 1;
+        }
+        Ok(())
+    }
+
+    /// Waits for cycle k's timing records, decides about deaths, hangs and misses, and hands
+    /// the cycle to the recorder.
+    fn collect(&mut self) {
+        let k = self.k;
+        let Some(Released {
+            tick,
+            sample: tick_sample,
+            edges,
+        }) = self.released[slot_of(k)].take()
+        else {
+            unreachable!("tick {k} was released before it is collected");
+        };
+        self.sink.fault_edges(k, edges);
+        let topology = self.topology;
+        let n = topology.len();
+        let injector = &self.injector;
+        let excluded = excluded_by_faults(&tick, topology, |p| injector.policy_for(p, k));
+        let deadline = if self.realtime {
+            self.ticker.deadline_ns(k)
+        } else {
+            now_ns().saturating_add(self.cycle_timeout_ns)
+        };
+        let stop = self.opts.stop.clone();
+        let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
+        let mut died: Option<(usize, String)> = None;
+        let check_deaths = !self.realtime || k.is_multiple_of(64);
+        let published = self.published;
+        let out = wait_until(
+            &self.timing_waker,
+            self.sup_wait,
+            deadline,
+            || {
+                let sub = &mut self.ports.timing_sub;
+                sub.poll();
+                for a in sub.since(self.ports.timing_mark) {
+                    let r = a.sample.payload;
+                    // Late records (of cycles already closed) are ignored: in realtime
+                    // they were deadline misses.
+                    if (k..published).contains(&r.cycle) && a.sample.checksum_ok() {
+                        if let Some(i) = topology.index_of_code(r.participant) {
+                            self.records[slot_of(r.cycle)][i] = Some((r, a.receive_time_ns));
+                        }
+                    }
+                }
+                self.ports.timing_mark = sub.arrivals();
+                let slots = &self.records[slot_of(k)];
+                (0..n).all(|i| excluded[i] || slots[i].is_some())
+            },
+            || {
+                if stopped() {
+                    return false;
+                }
+                if check_deaths {
+                    died = first_death(&mut self.procs, excluded);
+                }
+                died.is_none()
+            },
+        );
+        let slots = std::mem::take(&mut self.records[slot_of(k)]);
+        for i in 0..n {
+            if excluded[i] && slots[i].is_none() {
+                if let Ok(p) = ParticipantId::try_from(topology.participants()[i].code) {
+                    if self.injector.policy_for(p, k) == FailurePolicy::Restart {
+                        self.sink.output_missing(p, k);
+                    }
+                }
+            }
+        }
+        let name = |i: usize| topology.participants()[i].name.clone();
+        match out {
+            WaitOutcome::Ready => {}
+            WaitOutcome::Aborted => {
+                self.abort = Some(match died {
+                    Some((i, how)) => Abort::of(&name(i), Some(k), AbortCause::Died { how }),
+                    None => Abort::anonymous(Some(k), AbortCause::Interrupted),
+                });
+                return;
+            }
+            WaitOutcome::Deadline => {
+                if let Some((i, how)) = first_death(&mut self.procs, excluded) {
+                    self.abort = Some(Abort::of(&name(i), Some(k), AbortCause::Died { how }));
+                    return;
+                }
+                if !self.realtime {
+                    let silent = self.hung_in_lockstep(&slots, &excluded);
+                    self.abort = Some(Abort {
+                        participants: (0..n).filter(|i| silent[*i]).map(name).collect(),
+                        cycle: Some(k),
+                        cause: AbortCause::Hung {
+                            timeout_s: self.sc.timing.cycle_timeout_s,
+                        },
+                    });
+                    return;
+                }
+            }
+        }
+        let mut missed = [false; MAX_PARTICIPANTS];
+        let mut hung: Option<Abort> = None;
+        if self.realtime {
+            for i in 0..n {
+                missed[i] = !excluded[i] && slots[i].is_none_or(|(_, t)| t > deadline);
+                // No record at all for `cycle_timeout_s`: the participant hangs; the
+                // failure policy (abort) applies as in lockstep.
+                if slots[i].is_some() || excluded[i] {
+                    self.silent_since[i] = None;
+                } else {
+                    let (first, since) = *self.silent_since[i].get_or_insert((k, deadline));
+                    if hung.is_none() && now_ns().saturating_sub(since) > self.cycle_timeout_ns {
+                        hung = Some(Abort::of(
+                            &name(i),
+                            Some(k),
+                            AbortCause::Silent {
+                                first,
+                                timeout_s: self.sc.timing.cycle_timeout_s,
+                            },
+                        ));
+                    }
+                }
+            }
+        }
+        let rec = self.cycle_record(tick_sample, &slots, &missed);
+        if let Some(r) = self.sink.push(rec) {
+            self.abort = Some(Abort::anonymous(Some(k), AbortCause::PlantState(r)));
+            return;
+        }
+        self.abort = hung;
+    }
+
+    /// Which participants hang in a lockstep cycle without all records: the silent ones,
+    /// except those only waiting for another. A plant that has published its truth is only
+    /// waiting for the ECU's command; an ECU whose plant has not published is only waiting
+    /// for the plant.
+    fn hung_in_lockstep(
+        &mut self,
+        slots: &[Option<(TimingRecord, u64)>; MAX_PARTICIPANTS],
+        excluded: &Flags,
+    ) -> Flags {
+        let t = self.topology;
+        let mut silent = [false; MAX_PARTICIPANTS];
+        for (i, s) in silent.iter_mut().enumerate().take(t.len()) {
+            *s = !excluded[i] && slots[i].is_none();
+        }
+        let Some(plant) = t.index_of_role(Role::Plant) else {
+            return silent;
+        };
+        let ecus: Vec<usize> = (0..t.len())
+            .filter(|i| t.participants()[*i].role == Role::Ecu)
+            .collect();
+        if silent[plant] && ecus.iter().any(|e| silent[*e]) {
+            self.ports.truth_sub.poll();
+            if self.ports.truth_sub.find_cycle(self.k).is_some() {
+                silent[plant] = false;
+            } else {
+                for e in ecus {
+                    silent[e] = false;
+                }
+            }
+        }
+        silent
+    }
+
+    /// The recorder's view of cycle k.
+    fn cycle_record(
+        &mut self,
+        tick: bus_types::TickSample,
+        slots: &[Option<(TimingRecord, u64)>; MAX_PARTICIPANTS],
+        missed: &Flags,
+    ) -> CycleRecord {
+        let k = self.k;
+        let p = &mut self.ports;
+        p.driver_sub.poll();
+        p.sensors_sub.poll();
+        p.act_sub.poll();
+        p.truth_sub.poll();
+        for s in &mut p.shadow_subs {
+            s.poll();
+        }
+        // Sensors are recorded as the ECU received them: nothing new (a lost frame) stays
+        // an empty sample, exactly as in the in-process mode. With ticks released ahead
+        // the plant may already have published later frames; a window is only used
+        // without communication faults, where cycle k's frame is the one stamped k.
+        let sensors = if self.window > 1 {
+            p.sensors_sub.find_cycle(k)
+        } else {
+            p.sensors_sub.newest_since(p.sensor_mark)
+        };
+        // A driver, ECU or plant output that missed its deadline is recorded as the newest
+        // earlier one: that is what its consumer used, and its stamp (actuators_cycle
+        // column) shows the age. Recording zeros instead would invent a vehicle at rest.
+        let latest =
+            |s: &Subscriber<ActuatorCommand>| recv(s.find_cycle(k).or_else(|| s.newest_up_to(k)));
+        let mut shadows = [Received::default(); MAX_SHADOWS];
+        for (r, s) in shadows.iter_mut().zip(&p.shadow_subs) {
+            *r = latest(s);
+        }
+        let mut timing = [TimingRecord::default(); MAX_PARTICIPANTS];
+        for (i, t) in timing.iter_mut().enumerate().take(self.topology.len()) {
+            *t = slots[i].map(|s| s.0).unwrap_or(TimingRecord {
+                cycle: k,
+                participant: self.topology.participants()[i].code,
+                ..Default::default()
+            });
+            // What the supervisor saw (a late or missing record) is a miss in timing.csv too.
+            if missed[i] {
+                t.flags |= bus_types::TimingFlag::DeadlineMiss.code();
+            }
+        }
+        let rec = CycleRecord {
+            tick,
+            driver: recv(
+                p.driver_sub
+                    .find_cycle(k)
+                    .or_else(|| p.driver_sub.newest_up_to(k)),
+            ),
+            sensors: recv(sensors),
+            actuators: latest(&p.act_sub),
+            truth: recv(
+                p.truth_sub
+                    .find_cycle(k)
+                    .or_else(|| p.truth_sub.newest_up_to(k)),
+            ),
+            shadows,
+            timing,
+            host_wake_latency_ns: self.probe.as_ref().map_or(0, |p: &HostProbe| p.latest_ns()),
+        };
+        p.sensor_mark = p.sensors_sub.arrivals();
+        rec
+    }
+
+    // ---- 4. stop ------------------------------------------------------------------------
+
+    fn stop(mut self) -> anyhow::Result<RunOutcome> {
+        let k = self.k;
         let mut stop_tick = Tick {
             cycle: k,
             command: TickCommand::Stop.code(),
-            period_ns,
+            period_ns: self.period_ns,
             ..Default::default()
         };
-        stop_tick.time_s = k as f64 * period_ns as f64 * 1e-9;
-        let mut s = tick_seal.seal(ParticipantId::Supervisor, k, stop_tick);
-        let _ = tick_pub.send(&mut s);
-        tick_pub.notify();
+        stop_tick.time_s = k as f64 * self.period_ns as f64 * 1e-9;
+        let mut s = self
+            .ports
+            .tick_seal
+            .seal(ParticipantId::Supervisor, k, stop_tick);
+        let _ = self.ports.tick_pub.send(&mut s);
+        self.ports.tick_pub.notify();
         // One second in all for a clean exit on the Stop tick, then SIGTERM, then SIGKILL (a
         // stopped or hung participant answers neither).
         let grace_end = std::time::Instant::now() + Duration::from_secs(1);
-        for p in procs.iter_mut().flatten() {
+        for p in self.procs.iter_mut().flatten() {
             let left = grace_end.saturating_duration_since(std::time::Instant::now());
             if !p.wait_exit(left) {
                 p.terminate();
             }
         }
-        for p in procs.iter_mut().flatten() {
+        for p in self.procs.iter_mut().flatten() {
             if !p.wait_exit(Duration::from_millis(300)) {
                 p.kill();
             }
         }
-        if !cpus.is_empty() {
+        if !self.cpus.is_empty() {
             // This thread may run further work (campaign jobs, tests): undo its pin.
             crate::rt::allow_all_cpus();
         }
-        let host = probe.map(|p| p.finish().0);
-        bus.cleanup_dead_nodes();
-        sink.finish(abort, host.as_ref(), timing_label)
-    }
-}
-
-trait WarmUp {
-    fn warm(&self);
-}
-impl<T: bus_types::Payload> WarmUp for Subscriber<T> {
-    fn warm(&self) {
-        self.warm_up();
+        let host = self.probe.take().map(|p| p.finish().0);
+        self.bus.cleanup_dead_nodes();
+        self.sink
+            .finish(self.abort, host.as_ref(), self.timing_label)
     }
 }
 
@@ -610,27 +903,12 @@ fn recv<T: bus_types::Payload>(
     }
 }
 
-/// A tick on the bus, kept until its cycle is collected.
-struct Released {
-    tick: Tick,
-    sample: bus_types::TickSample,
-    edges: crate::faults::FaultEdges,
-}
-
-/// How many ticks a run keeps on the bus at once. Realtime: 1 (the clock releases cycles).
-/// Lockstep: `timing.lockstep_window`, except with communication or process faults: a delayed,
-/// lost or babbled sample cannot be told apart by its stamp from one of a later cycle, and a
-/// process fault must act at an exact cycle boundary, so those runs keep one tick at a time.
-fn lockstep_window(sc: &Scenario, realtime: bool) -> u64 {
-    let faults_need_one = sc
-        .fault_schedule()
-        .faults()
-        .iter()
-        .any(|f| f.kind.is_communication() || f.kind.is_process());
-    if realtime || faults_need_one {
-        1
+/// Seconds (validated finite and positive at load) as nanoseconds, saturating.
+fn secs_to_ns(s: f64) -> u64 {
+    if s.is_finite() && s > 0.0 {
+        (s * 1e9).min(u64::MAX as f64) as u64
     } else {
-        u64::from(sc.timing.lockstep_window.clamp(1, MAX_LOCKSTEP_WINDOW))
+        0
     }
 }
 
@@ -650,50 +928,8 @@ fn auto_lockstep_cpus() -> Vec<usize> {
     vec![a, b, a, b]
 }
 
-fn connect_deadline_from_now(sc: &Scenario) -> u64 {
-    now_ns() + (sc.timing.connect_timeout_s * 1e9) as u64
-}
-
-/// Waits for the ready record of one (restarted) participant.
-fn wait_ready(
-    timing_sub: &mut Subscriber<TimingRecord>,
-    waker: &bus_types::transport::Waker,
-    mark: &mut u64,
-    who: ParticipantId,
-    wait: WaitPolicy,
-    deadline: u64,
-) -> Result<(), String> {
-    let mut ok = false;
-    let out = wait_until(
-        waker,
-        wait,
-        deadline,
-        || {
-            timing_sub.poll();
-            for a in timing_sub.since(*mark) {
-                if a.sample.payload.cycle == READY_CYCLE
-                    && a.sample.payload.participant == who.code()
-                {
-                    ok = true;
-                }
-            }
-            *mark = timing_sub.arrivals();
-            ok
-        },
-        || true,
-    );
-    if out == WaitOutcome::Ready {
-        Ok(())
-    } else {
-        Err("no ready signal".into())
-    }
-}
-
 /// The first participant (not excluded) that has exited, with how.
-fn first_death(
-    procs: &mut [Option<Box<dyn Running>>],
-    excluded: [bool; 3],
-) -> Option<(usize, String)> {
+fn first_death(procs: &mut [Option<Box<dyn Running>>], excluded: Flags) -> Option<(usize, String)> {
     for (i, p) in procs.iter_mut().enumerate() {
         if excluded[i] {
             continue;
@@ -742,19 +978,30 @@ mod tests {
 
     #[test]
     fn process_faults_exclude_their_target() {
-        let mut t = Tick::step(5, 1_000_000);
-        t.active_faults = 1;
-        t.faults[0].kind = FaultKind::ProcessFreeze.code();
-        t.faults[0].target = ParticipantId::Ecu.code();
+        let t = Topology::default();
+        let mut tick = Tick::step(5, 1_000_000);
+        tick.active_faults = 1;
+        tick.faults[0].kind = FaultKind::ProcessFreeze.code();
+        tick.faults[0].target = ParticipantId::Ecu.code();
+        let ecu = t.index_of_code(ParticipantId::Ecu.code()).unwrap();
+        let ex = excluded_by_faults(&tick, &t, |_| FailurePolicy::Restart);
+        assert_eq!(ex.iter().filter(|e| **e).count(), 1);
+        assert!(ex[ecu]);
         assert_eq!(
-            excluded_by_faults(&t, |_| FailurePolicy::Restart),
-            [false, false, true]
+            excluded_by_faults(&tick, &t, |_| FailurePolicy::Abort),
+            [false; MAX_PARTICIPANTS]
         );
-        assert_eq!(excluded_by_faults(&t, |_| FailurePolicy::Abort), [false; 3]);
-        t.faults[0].kind = FaultKind::SensorBias.code();
+        tick.faults[0].kind = FaultKind::SensorBias.code();
         assert_eq!(
-            excluded_by_faults(&t, |_| FailurePolicy::Restart),
-            [false; 3]
+            excluded_by_faults(&tick, &t, |_| FailurePolicy::Restart),
+            [false; MAX_PARTICIPANTS]
         );
+    }
+
+    #[test]
+    fn seconds_saturate_instead_of_overflowing() {
+        assert_eq!(secs_to_ns(1.5), 1_500_000_000);
+        assert_eq!(secs_to_ns(1e300), u64::MAX);
+        assert_eq!(secs_to_ns(f64::NAN), 0);
     }
 }

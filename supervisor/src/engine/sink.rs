@@ -35,6 +35,8 @@ impl Sink {
                     seed: sc.seed,
                     period_us: sc.timing.period_us,
                     duration_s: sc.duration_s,
+                    timing_layout: crate::output::TimingLayout::of(&sc.topology),
+                    signal_layout: crate::output::SignalLayout::of(&sc.topology),
                 };
                 let mut ro = opts
                     .recorder
@@ -57,7 +59,7 @@ impl Sink {
         Ok(Self {
             recorder,
             records: opts.keep_records.then(|| Vec::with_capacity(n)),
-            acc: TimingAccumulator::default(),
+            acc: TimingAccumulator::new(&sc.topology),
             schedule: sc.fault_schedule(),
             analyser: crate::faults::FaultAnalyser::new(sc.fault_schedule(), reference),
             cycles: 0,
@@ -146,11 +148,12 @@ impl Sink {
     /// Closes the run: writes summary and plots when there is a recorder.
     pub fn finish(
         mut self,
-        abort_reason: Option<String>,
+        abort: Option<super::abort::Abort>,
         host: Option<&LatencyHistogram>,
         timing_label: Option<String>,
     ) -> anyhow::Result<RunOutcome> {
         let wall_s = self.started.elapsed().as_secs_f64();
+        let abort_reason = abort.as_ref().map(ToString::to_string);
         let timing = self.acc.report(host);
         let result = if abort_reason.is_some() {
             RunResult::Aborted
@@ -199,6 +202,7 @@ impl Sink {
             mode: self.mode,
             result,
             abort_reason,
+            abort,
             cycles: self.cycles,
             timing,
             timing_label,

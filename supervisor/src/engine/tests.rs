@@ -8,7 +8,8 @@ use crate::participant::shell::{run_driver, run_ecu, run_plant};
 use crate::participant::testing::{LagPlant, PEcu, SineDriver};
 use crate::participant::EcuModel;
 use crate::scenario::Overrides;
-use bus_types::{ActuatorCommand, ParticipantId, SensorSample, Tick};
+use crate::topology::Role;
+use bus_types::{ActuatorCommand, SensorSample, Tick};
 
 fn scenario(duration_s: f64, extra: &str) -> Scenario {
     let text = format!(
@@ -28,8 +29,8 @@ fn threads<E: EcuModel + Send + Clone + 'static>(ecu: E) -> impl Launcher {
         let ecu = ecu.clone();
         std::thread::spawn(move || {
             let r = match who {
-                ParticipantId::Plant => run_plant(&opts, LagPlant::default(), &stop),
-                ParticipantId::Ecu => run_ecu(&opts, ecu, &stop),
+                Role::Plant => run_plant(&opts, LagPlant::default(), &stop),
+                Role::Ecu => run_ecu(&opts, ecu, &stop),
                 _ => run_driver(&opts, SineDriver, &stop),
             };
             r.expect("shell");

@@ -27,7 +27,7 @@
 
 use super::mcap_write::{ChunkCompression, McapFile};
 use super::{FaultEvent, RunMeta};
-use crate::record::{CycleRecord, Received, PARTICIPANTS};
+use crate::record::{CycleRecord, Received};
 use anyhow::Context;
 use bus_types::{
     ActuatorCommand, DriverCommand, Payload, PlantTruth, Sample, SensorFrame, Stamp, Tick,
@@ -37,25 +37,37 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::Path;
 
-/// Topic names, in channel order.
-pub const TOPICS: [&str; 9] = [
-    "/tick",
-    "/driver",
-    "/sensors",
-    "/actuators",
-    "/truth",
-    "/timing/driver",
-    "/timing/plant",
-    "/timing/ecu",
-    "/faults",
-];
+/// The channels every run has first, in channel order; then come `/timing/<participant>` in
+/// record order, `/<shadow>/actuators` for each shadow ECU, and `/faults` last
+/// ([`topics`]).
+pub const SAMPLE_TOPICS: [&str; 5] = ["/tick", "/driver", "/sensors", "/actuators", "/truth"];
 const TICK: usize = 0;
 const DRIVER_CH: usize = 1;
 const SENSORS_CH: usize = 2;
 const ACTUATORS_CH: usize = 3;
 const TRUTH_CH: usize = 4;
 const TIMING_CH0: usize = 5;
-const FAULTS_CH: usize = 8;
+
+/// Every channel of a run's recording, in channel order (for the built-in participants:
+/// `/tick`, `/driver`, `/sensors`, `/actuators`, `/truth`, `/timing/driver`,
+/// `/timing/plant`, `/timing/ecu`, `/faults`).
+pub fn topics(meta: &RunMeta) -> Vec<String> {
+    let mut t: Vec<String> = SAMPLE_TOPICS.iter().map(|s| s.to_string()).collect();
+    t.extend(
+        meta.timing_layout
+            .names
+            .iter()
+            .map(|n| format!("/timing/{n}")),
+    );
+    t.extend(
+        meta.signal_layout
+            .shadows
+            .iter()
+            .map(|n| format!("/{n}/actuators")),
+    );
+    t.push("/faults".into());
+    t
+}
 
 /// ros2msg names of the nested types, as referenced in the schemas.
 const STAMP_TYPE: &str = "sbw/Stamp";
@@ -291,8 +303,16 @@ fn schema_name(type_name: &str) -> String {
 pub struct McapRecorder {
     /// None once finished (or given up after an error).
     writer: Option<McapFile>,
-    channels: [u16; TOPICS.len()],
-    last_log: [u64; TOPICS.len()],
+    channels: Vec<u16>,
+    last_log: Vec<u64>,
+    /// First `/timing/<participant>` channel.
+    timing_ch0: usize,
+    /// First shadow ECU channel.
+    shadow_ch0: usize,
+    /// The `/faults` channel.
+    faults_ch: usize,
+    n_timing: usize,
+    n_shadows: usize,
     /// log_time minus simulated time of the newest tick, to place fault events on the
     /// same time axis as the samples.
     clock_offset_ns: i128,
@@ -320,7 +340,10 @@ impl McapRecorder {
                 sample_schema(TimingRecord::FIELDS, false),
             )
         };
-        let schemas: [(String, Vec<u8>); TOPICS.len()] = [
+        let topics = topics(meta);
+        let n_timing = meta.timing_layout.names.len();
+        let n_shadows = meta.signal_layout.shadows.len();
+        let mut schemas: Vec<(String, Vec<u8>)> = vec![
             (schema_name(Tick::TYPE_NAME), tick_schema()),
             (
                 schema_name(DriverCommand::TYPE_NAME),
@@ -338,15 +361,19 @@ impl McapRecorder {
                 schema_name(PlantTruth::TYPE_NAME),
                 sample_schema(PlantTruth::FIELDS, true),
             ),
-            timing(),
-            timing(),
-            timing(),
-            ("sbw/FaultEvent".into(), sample_schema(EVENT_FIELDS, false)),
         ];
-        let mut channels = [0u16; TOPICS.len()];
-        // One schema per distinct type (the three timing channels share theirs).
+        schemas.extend((0..n_timing).map(|_| timing()));
+        schemas.extend((0..n_shadows).map(|_| {
+            (
+                schema_name(ActuatorCommand::TYPE_NAME),
+                sample_schema(ActuatorCommand::FIELDS, true),
+            )
+        }));
+        schemas.push(("sbw/FaultEvent".into(), sample_schema(EVENT_FIELDS, false)));
+        let mut channels = vec![0u16; topics.len()];
+        // One schema per distinct type (the timing channels share theirs).
         let mut schema_ids: Vec<(String, u16)> = Vec::new();
-        for (i, (topic, (name, data))) in TOPICS.iter().zip(schemas).enumerate() {
+        for (i, (topic, (name, data))) in topics.iter().zip(schemas).enumerate() {
             let id = match schema_ids.iter().find(|(n, _)| *n == name) {
                 Some((_, id)) => *id,
                 None => {
@@ -373,8 +400,13 @@ impl McapRecorder {
         writer.flush()?;
         Ok(McapRecorder {
             writer: Some(writer),
+            last_log: vec![0; channels.len()],
+            timing_ch0: TIMING_CH0,
+            shadow_ch0: TIMING_CH0 + n_timing,
+            faults_ch: TIMING_CH0 + n_timing + n_shadows,
+            n_timing,
+            n_shadows,
             channels,
-            last_log: [0; TOPICS.len()],
             clock_offset_ns: 0,
         })
     }
@@ -460,14 +492,17 @@ impl McapRecorder {
         self.write_sample(SENSORS_CH, &r.sensors, t, sim_ns)?;
         self.write_sample(ACTUATORS_CH, &r.actuators, t, sim_ns)?;
         self.write_sample(TRUTH_CH, &r.truth, t, sim_ns)?;
-        for (i, _) in PARTICIPANTS.iter().enumerate() {
+        for i in 0..self.n_shadows {
+            self.write_sample(self.shadow_ch0 + i, &r.shadows[i], t, sim_ns)?;
+        }
+        for i in 0..self.n_timing {
             let rec = &r.timing[i];
             let done = if rec.wake_time_ns != 0 {
                 rec.wake_time_ns.saturating_add(rec.exec_ns)
             } else {
                 sim_ns
             };
-            self.emit(TIMING_CH0 + i, tick.cycle, done, done, |c| {
+            self.emit(self.timing_ch0 + i, tick.cycle, done, done, |c| {
                 c.f(t);
                 rec.write(c);
             })?;
@@ -479,7 +514,7 @@ impl McapRecorder {
     pub fn write_event(&mut self, ev: &FaultEvent, meta: &RunMeta) -> anyhow::Result<()> {
         let sim_ns = ev.cycle.saturating_mul(meta.period_ns()) as i128;
         let log = (sim_ns + self.clock_offset_ns).clamp(0, u64::MAX as i128) as u64;
-        self.emit(FAULTS_CH, ev.cycle, log, log, |c| {
+        self.emit(self.faults_ch, ev.cycle, log, log, |c| {
             c.f(ev.time_s);
             c.u64(ev.cycle);
             c.f(ev.time_s);

@@ -15,7 +15,7 @@
 //! | `reference_path.csv` | [`Recorder::finish`], when [`SummaryInputs::reference_path`] is given |
 //! | `plots/compare/` | [`plot_command`] with several runs: overlays and `metrics.csv` |
 //!
-//! `summary.json` has the keys of interface.md plus `criteria` (every stated criterion with
+//! `summary.json` has the keys of docs/interface.md plus `criteria` (every stated criterion with
 //! `value`, `limit`, `bound`, `passed`, `measured`), `timing_label`, `duration_s`, `recorder`
 //! (`recorded_cycles`, `dropped_records`, `in_memory_stride`), `sbw_version` and the engine's
 //! `extra` keys.
@@ -75,8 +75,8 @@ pub use metrics::{sample_path, Metrics};
 pub use plots::{plot_command, plot_command_to};
 pub use progress::Progress;
 pub use rows::{
-    for_each_signal_row, read_signals_csv, read_signals_csv_every, read_timing_csv, SignalRow,
-    TimingRow,
+    for_each_signal_row, read_signals_csv, read_signals_csv_every, read_timing_csv,
+    ParticipantTimingRow, SignalLayout, SignalRow, TimingLayout, TimingRow, TimingTable,
 };
 
 use crate::faults::FaultReport;
@@ -139,6 +139,10 @@ pub struct RunMeta {
     pub period_us: u64,
     /// Planned duration [s] (for the progress line).
     pub duration_s: f64,
+    /// The participants' timing columns.
+    pub timing_layout: rows::TimingLayout,
+    /// The shadow ECUs' signal columns.
+    pub signal_layout: rows::SignalLayout,
 }
 
 impl RunMeta {
@@ -258,8 +262,8 @@ pub struct RunData {
     pub run_dir: PathBuf,
     /// Every row of signals.csv.
     pub signals: Vec<SignalRow>,
-    /// Every row of timing.csv.
-    pub timing: Vec<TimingRow>,
+    /// Every row of timing.csv, with its columns.
+    pub timing: TimingTable,
     /// Vehicle metrics (the `metrics` object).
     pub metrics: Metrics,
     /// Every criterion of the scenario with its value and limit.

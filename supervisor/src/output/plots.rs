@@ -31,7 +31,7 @@
 //! plotters and the PNG encoder with `opt-level = 3` even in the dev profile.
 
 use super::metrics::path_y_at;
-use super::rows::{read_signals_csv, read_timing_csv, SignalRow, TimingRow, TIMING_PARTICIPANTS};
+use super::rows::{read_signals_csv, read_timing_csv, SignalRow, TimingTable};
 use anyhow::{bail, Context};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -600,10 +600,12 @@ fn ccdf(values: &[f64]) -> Vec<(f64, f64)> {
 }
 
 /// The timing figures, or none when the run has no wall-clock timing.
-fn timing_figures(rows: &[TimingRow]) -> Vec<Figure> {
+fn timing_figures(table: &TimingTable) -> Vec<Figure> {
+    let rows = &table.rows;
+    let names = &table.layout.names;
     let measured = rows
         .iter()
-        .any(|r| (0..3).any(|i| r.wake_latency_us(i) > 0.0 || r.exec_us(i) > 0.0));
+        .any(|r| (0..r.count).any(|i| r.wake_latency_us(i) > 0.0 || r.exec_us(i) > 0.0));
     if !measured {
         return Vec::new();
     }
@@ -612,14 +614,14 @@ fn timing_figures(rows: &[TimingRow]) -> Vec<Figure> {
     let mut wake = Vec::new();
     let mut exec = Vec::new();
     let mut tails = Vec::new();
-    for (i, name) in TIMING_PARTICIPANTS.iter().enumerate() {
+    for (i, name) in names.iter().enumerate() {
         let w: Vec<f64> = rows.iter().map(|r| r.wake_latency_us(i)).collect();
         let e: Vec<f64> = rows.iter().map(|r| r.exec_us(i)).collect();
         wake.push(hist_panel(name, &w, i));
         exec.push(hist_panel(name, &e, i));
         tails.push(Series {
             label: name.to_string(),
-            color: COLORS[i],
+            color: COLORS[i % COLORS.len()],
             dashed: false,
             points: ccdf(&w),
         });
@@ -990,7 +992,7 @@ impl FigureWorkers {
         mut self,
         dir: &Path,
         signals: &std::sync::Arc<Vec<SignalRow>>,
-        timing: &[TimingRow],
+        timing: &TimingTable,
         reference_path: Option<&[[f64; 2]]>,
     ) -> anyhow::Result<Drawn> {
         if signals.is_empty() {
@@ -1142,7 +1144,7 @@ fn collect(
 pub fn draw_run(
     dir: &Path,
     signals: &[SignalRow],
-    timing: &[TimingRow],
+    timing: &TimingTable,
     reference_path: Option<&[[f64; 2]]>,
 ) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
     if signals.is_empty() {
@@ -1232,7 +1234,7 @@ pub fn plot_command_to(runs: &[PathBuf], out: Option<&Path>) -> anyhow::Result<P
             let timing = if tp.is_file() {
                 read_timing_csv(&tp)?
             } else {
-                Vec::new()
+                TimingTable::default()
             };
             let refp = read_reference_path(one)?;
             let dir = out.map_or_else(|| one.join("plots"), Path::to_path_buf);

@@ -350,25 +350,31 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         let _ = writeln!(h, "<tr><td><code>{f}</code></td><td>{what}</td></tr>");
     }
     h.push_str("</table>\n");
-    for (file, cols, units, docs) in [
-        (
-            "signals.csv",
-            super::SignalRow::COLUMNS,
-            super::SignalRow::UNITS,
-            super::SignalRow::DESCRIPTIONS,
-        ),
-        (
-            "timing.csv",
-            super::TimingRow::COLUMNS,
-            super::TimingRow::UNITS,
-            super::TimingRow::DESCRIPTIONS,
-        ),
+    let own = |cols: &[&str],
+               units: &[&'static str],
+               docs: &[&str]|
+     -> Vec<(String, &'static str, String)> {
+        cols.iter()
+            .zip(units)
+            .zip(docs)
+            .map(|((c, u), d)| (c.to_string(), *u, d.to_string()))
+            .collect()
+    };
+    let mut signal_cols = own(
+        super::SignalRow::COLUMNS,
+        super::SignalRow::UNITS,
+        super::SignalRow::DESCRIPTIONS,
+    );
+    signal_cols.extend(r.meta.signal_layout.shadow_columns());
+    for (file, cols) in [
+        ("signals.csv", signal_cols),
+        ("timing.csv", r.meta.timing_layout.columns()),
     ] {
         let _ = writeln!(
             h,
             "<details><summary>Columns of <code>{file}</code></summary>\n<table><tr><th>column</th><th>unit</th><th>meaning</th></tr>"
         );
-        for ((c, u), d) in cols.iter().zip(units.iter()).zip(docs.iter()) {
+        for (c, u, d) in &cols {
             let _ = writeln!(
                 h,
                 "<tr><td><code>{c}</code></td><td>{}</td><td>{}</td></tr>",

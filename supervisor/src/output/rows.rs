@@ -2,7 +2,7 @@
 //! list, the CSV header, the in-memory [`RunData`](super::RunData) and the reader can never
 //! disagree. Values are printed in the shortest form that parses back to the same bits.
 
-use crate::record::{CycleRecord, DRIVER, ECU, PLANT};
+use crate::record::{CycleRecord, MAX_PARTICIPANTS};
 use anyhow::{bail, Context};
 use bus_types::TimingFlag;
 use std::path::Path;
@@ -71,7 +71,7 @@ macro_rules! row_struct {
 
 row_struct! {
     /// One row of signals.csv: the state of cycle k at t_k. The first 23 columns are the
-    /// contract of interface.md, in its order; the rest follow.
+    /// contract of docs/interface.md, in its order; the rest follow.
     SignalRow {
         t: "s", "simulated time t_k = k T";
         x: "m", "CG position, global x (true)";
@@ -118,7 +118,7 @@ row_struct! {
     }
 }
 
-/// Columns of the user-facing contract (interface.md), in order.
+/// Columns of the user-facing contract (docs/interface.md), in order.
 pub const CONTRACT_SIGNAL_COLUMNS: [&str; 23] = [
     "t",
     "x",
@@ -200,72 +200,343 @@ impl SignalRow {
     }
 }
 
-row_struct! {
-    /// One row of timing.csv: what each participant's [`TimingRecord`](bus_types::TimingRecord)
-    /// of the cycle says, in microseconds, plus the host-baseline probe.
-    TimingRow {
-        cycle: "1", "cycle number k";
-        t: "s", "simulated time t_k";
-        driver_wake_latency_us: "us", "driver wake minus scheduled release";
-        driver_exec_us: "us", "driver wake to output published";
-        driver_deadline_miss: "0/1", "driver finished after its deadline";
-        driver_input_missing: "0/1", "driver used an older input";
-        plant_wake_latency_us: "us", "plant wake minus scheduled release";
-        plant_exec_us: "us", "plant wake to output published";
-        plant_deadline_miss: "0/1", "plant finished after its deadline";
-        plant_input_missing: "0/1", "plant used an older input";
-        ecu_wake_latency_us: "us", "ECU wake minus scheduled release";
-        ecu_exec_us: "us", "ECU wake to output published";
-        ecu_deadline_miss: "0/1", "ECU finished after its deadline";
-        ecu_input_missing: "0/1", "ECU used an older input";
-        e2e_latency_us: "us", "sensor frame publish to ECU command receipt at the plant";
-        host_wake_latency_us: "us", "host-baseline probe wake latency (0 = no probe)";
+/// The columns of each shadow ECU in signals.csv, after the built-in columns:
+/// (suffix, unit, meaning); the shadow `<name>` has `<name>_<suffix>`.
+pub const SHADOW_SIGNAL_COLUMNS: [(&str, &str, &str); 8] = [
+    (
+        "v_s",
+        "V",
+        "steering-wheel motor voltage it commands (not applied)",
+    ),
+    (
+        "v_w",
+        "V",
+        "front-wheel motor voltage it commands (not applied)",
+    ),
+    (
+        "road_wheel_angle_ref",
+        "rad",
+        "its road-wheel angle command",
+    ),
+    (
+        "steer_wheel_angle_ref",
+        "rad",
+        "its steering-wheel reference angle",
+    ),
+    ("yaw_rate_ref", "rad/s", "its reference yaw rate"),
+    ("afs_correction", "rad", "its AFS correction"),
+    ("ecu_state", "code", "its EcuState code"),
+    ("actuators_cycle", "1", "cycle stamp of its command"),
+];
+
+/// Most columns of a signals.csv row.
+pub const SIGNAL_MAX_COLUMNS: usize =
+    SignalRow::N + SHADOW_SIGNAL_COLUMNS.len() * crate::record::MAX_SHADOWS;
+
+/// The columns of a run's signals.csv: the built-in ones, then those of its shadow ECUs.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SignalLayout {
+    /// Names of the shadow ECUs, in the order of `CycleRecord::shadows`.
+    pub shadows: Vec<String>,
+}
+
+impl SignalLayout {
+    /// The layout of a run of `topology`.
+    pub fn of(topology: &crate::topology::Topology) -> Self {
+        Self {
+            shadows: topology
+                .shadows()
+                .iter()
+                .map(|(i, _)| topology.participants()[*i].name.clone())
+                .collect(),
+        }
+    }
+
+    /// (column, unit, meaning) of the shadow columns, in file order.
+    pub fn shadow_columns(&self) -> Vec<(String, &'static str, String)> {
+        let mut c = Vec::new();
+        for n in &self.shadows {
+            for (suffix, unit, what) in SHADOW_SIGNAL_COLUMNS {
+                c.push((format!("{n}_{suffix}"), unit, format!("{n}: {what}")));
+            }
+        }
+        c
+    }
+
+    /// The CSV header line (with newline).
+    pub fn header(&self) -> String {
+        let mut s = SignalRow::header();
+        s.pop();
+        for (c, _, _) in self.shadow_columns() {
+            s.push(',');
+            s.push_str(&c);
+        }
+        s.push('\n');
+        s
+    }
+
+    /// The values of one cycle in column order; the first `len` of the array are the row.
+    pub fn values(&self, row: &SignalRow, r: &CycleRecord) -> ([f64; SIGNAL_MAX_COLUMNS], usize) {
+        let mut v = [0.0; SIGNAL_MAX_COLUMNS];
+        v[..SignalRow::N].copy_from_slice(&row.to_array());
+        let mut i = SignalRow::N;
+        for s in r.shadows.iter().take(self.shadows.len()) {
+            let a = &s.sample.payload;
+            let cols = [
+                a.sw_motor_voltage_v,
+                a.fw_motor_voltage_v,
+                a.road_wheel_angle_ref_rad,
+                a.steer_wheel_angle_ref_rad,
+                a.yaw_rate_ref_rad_s,
+                a.afs_correction_rad,
+                a.ecu_state as f64,
+                s.sample.stamp.cycle as f64,
+            ];
+            v[i..i + cols.len()].copy_from_slice(&cols);
+            i += cols.len();
+        }
+        (v, i)
     }
 }
 
-/// Participant names in the order of the timing columns.
-pub const TIMING_PARTICIPANTS: [&str; 3] = ["driver", "plant", "ecu"];
+/// The per-participant columns of timing.csv: (suffix, unit, meaning); each participant
+/// `<name>` has `<name>_<suffix>`, in this order.
+pub const PARTICIPANT_TIMING_COLUMNS: [(&str, &str, &str); 4] = [
+    ("wake_latency_us", "us", "wake minus scheduled release"),
+    ("exec_us", "us", "wake to output published"),
+    ("deadline_miss", "0/1", "finished after its deadline"),
+    ("input_missing", "0/1", "used an older input"),
+];
+
+/// Most columns of a timing.csv row.
+pub const TIMING_MAX_COLUMNS: usize = 4 + 4 * MAX_PARTICIPANTS;
+
+/// What one participant's timing record of a cycle says, in microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ParticipantTimingRow {
+    /// Wake minus scheduled release \[us\].
+    pub wake_latency_us: f64,
+    /// Wake to output published \[us\].
+    pub exec_us: f64,
+    /// 1 when it finished after its deadline.
+    pub deadline_miss: f64,
+    /// 1 when it used an older input.
+    pub input_missing: f64,
+}
+
+/// One row of timing.csv: cycle, time, each participant's timing (in record order), the
+/// end-to-end latency and the host-baseline probe.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TimingRow {
+    /// Cycle number k.
+    pub cycle: f64,
+    /// Simulated time t_k \[s\].
+    pub t: f64,
+    /// Per participant, in the run's record order; the first `count` are used.
+    pub participants: [ParticipantTimingRow; MAX_PARTICIPANTS],
+    /// Participants in the row.
+    pub count: usize,
+    /// Sensor frame publish to command receipt at the plant \[us\].
+    pub e2e_latency_us: f64,
+    /// Host-baseline probe wake latency \[us\] (0 = no probe).
+    pub host_wake_latency_us: f64,
+}
+
+/// The columns of a run's timing.csv: its participants' names in record order, and which
+/// one's records carry the end-to-end latency (the plant).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimingLayout {
+    /// Participant names, in record order.
+    pub names: Vec<String>,
+    /// Record index of the plant.
+    pub e2e_from: Option<usize>,
+}
+
+impl Default for TimingLayout {
+    fn default() -> Self {
+        Self::of(&crate::topology::Topology::default())
+    }
+}
+
+impl TimingLayout {
+    /// The layout of a run of `topology`.
+    pub fn of(topology: &crate::topology::Topology) -> Self {
+        let n = topology.len().min(MAX_PARTICIPANTS);
+        Self {
+            names: topology.participants()[..n]
+                .iter()
+                .map(|p| p.name.clone())
+                .collect(),
+            e2e_from: topology.index_of_role(crate::topology::Role::Plant),
+        }
+    }
+
+    /// (column, unit, meaning) in file order.
+    pub fn columns(&self) -> Vec<(String, &'static str, String)> {
+        let mut c = vec![
+            ("cycle".to_string(), "1", "cycle number k".to_string()),
+            ("t".to_string(), "s", "simulated time t_k".to_string()),
+        ];
+        for n in &self.names {
+            for (suffix, unit, what) in PARTICIPANT_TIMING_COLUMNS {
+                c.push((format!("{n}_{suffix}"), unit, format!("{n}: {what}")));
+            }
+        }
+        c.push((
+            "e2e_latency_us".into(),
+            "us",
+            "sensor frame publish to ECU command receipt at the plant".into(),
+        ));
+        c.push((
+            "host_wake_latency_us".into(),
+            "us",
+            "host-baseline probe wake latency (0 = no probe)".into(),
+        ));
+        c
+    }
+
+    /// Number of columns.
+    pub fn len(&self) -> usize {
+        4 + 4 * self.names.len()
+    }
+
+    /// Never true (cycle, t, e2e and host are always there).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// The CSV header line (with newline).
+    pub fn header(&self) -> String {
+        let names: Vec<String> = self.columns().into_iter().map(|c| c.0).collect();
+        let mut s = names.join(",");
+        s.push('\n');
+        s
+    }
+
+    /// The layout a header line describes (participants from the `<name>_wake_latency_us`
+    /// columns); None if it is not a timing.csv header.
+    pub fn from_header(header: &str) -> Option<Self> {
+        let cols: Vec<&str> = header.trim_end().split(',').collect();
+        let names: Vec<String> = cols
+            .iter()
+            .filter_map(|c| c.strip_suffix("_wake_latency_us"))
+            .filter(|n| *n != "host")
+            .map(str::to_string)
+            .collect();
+        let layout = Self {
+            e2e_from: names.iter().position(|n| n == "plant"),
+            names,
+        };
+        let expected = layout.columns();
+        (cols.len() >= expected.len()
+            && cols.iter().zip(&expected).all(|(a, b)| *a == b.0)
+            && layout.names.len() <= MAX_PARTICIPANTS)
+            .then_some(layout)
+    }
+
+    /// Index of participant `name` in the rows.
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+}
 
 impl TimingRow {
     /// The row of one cycle.
-    pub fn from_record(r: &CycleRecord) -> Self {
+    pub fn from_record(r: &CycleRecord, layout: &TimingLayout) -> Self {
         let us = |ns: u64| ns as f64 / 1000.0; // division: 12345 ns prints as 12.345
-        let flag = |i: usize, f: TimingFlag| ((r.timing[i].flags & f.code()) != 0) as u8 as f64;
-        let d = &r.timing[DRIVER];
-        let p = &r.timing[PLANT];
-        let e = &r.timing[ECU];
+        let flag =
+            |t: &bus_types::TimingRecord, f: TimingFlag| ((t.flags & f.code()) != 0) as u8 as f64;
+        let count = layout.names.len();
+        let mut participants = [ParticipantTimingRow::default(); MAX_PARTICIPANTS];
+        for (p, t) in participants.iter_mut().zip(&r.timing).take(count) {
+            *p = ParticipantTimingRow {
+                wake_latency_us: us(t.wake_latency_ns),
+                exec_us: us(t.exec_ns),
+                deadline_miss: flag(t, TimingFlag::DeadlineMiss),
+                input_missing: flag(t, TimingFlag::InputMissing),
+            };
+        }
         TimingRow {
             cycle: r.tick.payload.cycle as f64,
             t: r.tick.payload.time_s,
-            driver_wake_latency_us: us(d.wake_latency_ns),
-            driver_exec_us: us(d.exec_ns),
-            driver_deadline_miss: flag(DRIVER, TimingFlag::DeadlineMiss),
-            driver_input_missing: flag(DRIVER, TimingFlag::InputMissing),
-            plant_wake_latency_us: us(p.wake_latency_ns),
-            plant_exec_us: us(p.exec_ns),
-            plant_deadline_miss: flag(PLANT, TimingFlag::DeadlineMiss),
-            plant_input_missing: flag(PLANT, TimingFlag::InputMissing),
-            ecu_wake_latency_us: us(e.wake_latency_ns),
-            ecu_exec_us: us(e.exec_ns),
-            ecu_deadline_miss: flag(ECU, TimingFlag::DeadlineMiss),
-            ecu_input_missing: flag(ECU, TimingFlag::InputMissing),
-            e2e_latency_us: us(p.e2e_latency_ns),
+            participants,
+            count,
+            e2e_latency_us: layout
+                .e2e_from
+                .map_or(0.0, |i| us(r.timing[i].e2e_latency_ns)),
             host_wake_latency_us: us(r.host_wake_latency_ns),
         }
     }
 
-    /// Wake latency of participant `i` (index into [`TIMING_PARTICIPANTS`]) [us].
-    pub fn wake_latency_us(&self, i: usize) -> f64 {
-        [
-            self.driver_wake_latency_us,
-            self.plant_wake_latency_us,
-            self.ecu_wake_latency_us,
-        ][i]
+    /// The values in column order; the first `len` of the array are the row.
+    pub fn to_array(&self) -> ([f64; TIMING_MAX_COLUMNS], usize) {
+        let mut v = [0.0; TIMING_MAX_COLUMNS];
+        v[0] = self.cycle;
+        v[1] = self.t;
+        let mut i = 2;
+        for p in &self.participants[..self.count] {
+            v[i..i + 4].copy_from_slice(&[
+                p.wake_latency_us,
+                p.exec_us,
+                p.deadline_miss,
+                p.input_missing,
+            ]);
+            i += 4;
+        }
+        v[i] = self.e2e_latency_us;
+        v[i + 1] = self.host_wake_latency_us;
+        (v, i + 2)
     }
 
-    /// Execution time of participant `i` [us].
+    /// A row from values in column order for `count` participants.
+    pub fn from_slice(v: &[f64], count: usize) -> Option<Self> {
+        if v.len() != 4 + 4 * count || count > MAX_PARTICIPANTS {
+            return None;
+        }
+        let mut participants = [ParticipantTimingRow::default(); MAX_PARTICIPANTS];
+        for (i, p) in participants.iter_mut().take(count).enumerate() {
+            let c = &v[2 + 4 * i..6 + 4 * i];
+            *p = ParticipantTimingRow {
+                wake_latency_us: c[0],
+                exec_us: c[1],
+                deadline_miss: c[2],
+                input_missing: c[3],
+            };
+        }
+        Some(TimingRow {
+            cycle: v[0],
+            t: v[1],
+            participants,
+            count,
+            e2e_latency_us: v[2 + 4 * count],
+            host_wake_latency_us: v[3 + 4 * count],
+        })
+    }
+
+    /// Wake latency of participant `i` (record order) \[us\].
+    pub fn wake_latency_us(&self, i: usize) -> f64 {
+        self.participants[i].wake_latency_us
+    }
+
+    /// Execution time of participant `i` \[us\].
     pub fn exec_us(&self, i: usize) -> f64 {
-        [self.driver_exec_us, self.plant_exec_us, self.ecu_exec_us][i]
+        self.participants[i].exec_us
+    }
+}
+
+/// timing.csv in memory: the layout and the rows.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TimingTable {
+    /// The columns.
+    pub layout: TimingLayout,
+    /// The rows, in cycle order.
+    pub rows: Vec<TimingRow>,
+}
+
+impl std::ops::Deref for TimingTable {
+    type Target = [TimingRow];
+    fn deref(&self) -> &[TimingRow] {
+        &self.rows
     }
 }
 
@@ -382,6 +653,13 @@ impl<const N: usize> RowFormatter<N> {
     /// [`write_f64`] of each value, comma-separated.
     #[inline]
     pub fn write(&mut self, values: &[f64; N], buf: &mut Vec<u8>) {
+        self.write_slice(values, buf);
+    }
+
+    /// As [`RowFormatter::write`] for the first `values.len()` (at most N) columns.
+    #[inline]
+    pub fn write_slice(&mut self, values: &[f64], buf: &mut Vec<u8>) {
+        debug_assert!(values.len() <= N);
         let mut pos = 0usize;
         for (i, v) in values.iter().enumerate() {
             let b = v.to_bits();
@@ -395,7 +673,7 @@ impl<const N: usize> RowFormatter<N> {
             self.line[pos] = b',';
             pos += 1;
         }
-        if N == 0 {
+        if pos == 0 {
             buf.push(b'\n');
             return;
         }
@@ -539,11 +817,24 @@ pub fn for_each_signal_row(path: &Path, each: impl FnMut(SignalRow)) -> anyhow::
 }
 
 /// Reads `timing.csv` of a run directory.
-pub fn read_timing_csv(path: &Path) -> anyhow::Result<Vec<TimingRow>> {
-    read_rows(path, TimingRow::COLUMNS, TimingRow::from_slice, 1)
+pub fn read_timing_csv(path: &Path) -> anyhow::Result<TimingTable> {
+    read_timing_csv_every(path, 1)
 }
 
 /// Reads every `stride`-th row of `timing.csv`.
-pub fn read_timing_csv_every(path: &Path, stride: usize) -> anyhow::Result<Vec<TimingRow>> {
-    read_rows(path, TimingRow::COLUMNS, TimingRow::from_slice, stride)
+pub fn read_timing_csv_every(path: &Path, stride: usize) -> anyhow::Result<TimingTable> {
+    use std::io::BufRead;
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut header = String::new();
+    std::io::BufReader::new(file)
+        .read_line(&mut header)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let layout = TimingLayout::from_header(&header)
+        .with_context(|| format!("{}: not a timing.csv header", path.display()))?;
+    let columns = layout.columns();
+    let names: Vec<&str> = columns.iter().map(|c| c.0.as_str()).collect();
+    let count = layout.names.len();
+    let rows = read_rows(path, &names, |v| TimingRow::from_slice(v, count), stride)?;
+    Ok(TimingTable { layout, rows })
 }

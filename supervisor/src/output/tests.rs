@@ -21,6 +21,8 @@ fn meta(name: &str, mode: &str, toml: &str) -> RunMeta {
         seed: 7,
         period_us: 1000,
         duration_s: 1.0,
+        timing_layout: TimingLayout::default(),
+        signal_layout: SignalLayout::default(),
     }
 }
 
@@ -83,15 +85,18 @@ fn synth(k: u64) -> CycleRecord {
         .seal(ParticipantId::Ecu, k, k, T0_NS + k * PERIOD_NS + 80_000);
     c.actuators.receive_time_ns = T0_NS + k * PERIOD_NS + 85_000;
     c.actuators.checksum_ok = c.actuators.sample.checksum_ok();
-    for (i, p) in crate::record::PARTICIPANTS.iter().enumerate() {
+    // The built-in participants in record order: driver, plant, ecu.
+    let topology = crate::topology::Topology::default();
+    let index = |name: &str| topology.participants().iter().position(|p| p.name == name);
+    for (i, p) in topology.participants().iter().enumerate() {
         c.timing[i] = bus_types::TimingRecord {
             cycle: k,
             wake_time_ns: T0_NS + k * PERIOD_NS + 20_000 + i as u64,
             wake_latency_ns: 20_000 + (k % 17) * 1000 + i as u64 * 333,
             exec_ns: 5_000 + i as u64 * 1000,
-            e2e_latency_ns: if i == crate::record::PLANT { 45_000 } else { 0 },
-            participant: p.code(),
-            flags: if k == 100 && i == crate::record::ECU {
+            e2e_latency_ns: if Some(i) == index("plant") { 45_000 } else { 0 },
+            participant: p.code,
+            flags: if k == 100 && Some(i) == index("ecu") {
                 TimingFlag::DeadlineMiss.code()
             } else {
                 0
@@ -202,19 +207,24 @@ fn signals_csv_has_the_contract_columns_and_round_trips_every_bit() {
     // timing.csv: one row per cycle, microseconds.
     let timing = read_timing_csv(&dir.path().join("timing.csv")).unwrap();
     assert_eq!(timing.len() as u64, n);
-    assert_eq!(timing[100].ecu_deadline_miss, 1.0);
-    assert_eq!(timing[100].plant_deadline_miss, 0.0);
+    let (plant, ecu) = (
+        timing.layout.index_of("plant").unwrap(),
+        timing.layout.index_of("ecu").unwrap(),
+    );
+    assert_eq!(timing[100].participants[ecu].deadline_miss, 1.0);
+    assert_eq!(timing[100].participants[plant].deadline_miss, 0.0);
     assert_eq!(
-        timing[5].plant_wake_latency_us,
+        timing[5].participants[plant].wake_latency_us,
         (20_000.0 + 5000.0 + 333.0) / 1000.0
     );
     assert_eq!(timing[5].e2e_latency_us, 45.0);
     // Integer nanoseconds print as exact decimal microseconds (no 25.333000000000002).
     let text = std::fs::read_to_string(dir.path().join("timing.csv")).unwrap();
     let line6: Vec<&str> = text.lines().nth(6).unwrap().split(',').collect();
-    let col = TimingRow::COLUMNS
+    let col = TimingLayout::default()
+        .columns()
         .iter()
-        .position(|c| *c == "plant_wake_latency_us")
+        .position(|c| c.0 == "plant_wake_latency_us")
         .unwrap();
     assert_eq!(line6[col], "25.333");
     assert_eq!(
@@ -379,8 +389,9 @@ fn mcap_has_every_sample_with_stamps_and_the_scenario() {
     for (t, l, p, v) in msgs {
         per.entry(t).or_default().push((l, p, v));
     }
-    for topic in &mcap_rec::TOPICS[..8] {
-        let m = &per[*topic];
+    let topics = mcap_rec::topics(&meta("x", "lockstep", ""));
+    for topic in &topics[..8] {
+        let m = &per[topic.as_str()];
         assert_eq!(m.len() as u64, n, "{topic}");
         assert!(
             m.windows(2).all(|w| w[0].0 <= w[1].0),
@@ -1443,7 +1454,10 @@ fn mcap_indexes_lead_to_every_message_in_both_chunk_formats() {
         let s = mcap::Summary::read(&bytes).unwrap().expect("summary");
         let stats = s.stats.clone().expect("statistics");
         assert_eq!(stats.message_count, 8 * n + 1, "{mode}");
-        assert_eq!(stats.channel_count as usize, mcap_rec::TOPICS.len());
+        assert_eq!(
+            stats.channel_count as usize,
+            mcap_rec::topics(&meta("x", mode, "")).len()
+        );
         assert_eq!(stats.chunk_count as usize, s.chunk_indexes.len());
         assert!(s.chunk_indexes.len() >= 2, "{mode}: a chunk per flush");
         let mut seen = 0u64;

@@ -3,7 +3,9 @@
 
 use super::mcap_rec::McapRecorder;
 use super::metrics::{Metrics, MetricsAcc};
-use super::rows::{RowFormatter, SignalRow, TimingRow};
+use super::rows::{
+    RowFormatter, SignalRow, TimingRow, TimingTable, SIGNAL_MAX_COLUMNS, TIMING_MAX_COLUMNS,
+};
 use super::{FaultEvent, Msg, RunMeta, Shared, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
 use crate::record::CycleRecord;
 use anyhow::Context;
@@ -92,8 +94,8 @@ impl Files {
             Ok((f, path))
         };
         let opened = (|| {
-            let s = open("signals.csv", &SignalRow::header())?;
-            let t = open("timing.csv", &TimingRow::header())?;
+            let s = open("signals.csv", &meta.signal_layout.header())?;
+            let t = open("timing.csv", &meta.timing_layout.header())?;
             let m = if mcap {
                 Some(McapRecorder::create(&dir.join("recording.mcap"), meta)?)
             } else {
@@ -121,10 +123,10 @@ impl Files {
         Ok(Files {
             signals,
             signals_path,
-            signals_len: SignalRow::header().len() as u64,
+            signals_len: meta.signal_layout.header().len() as u64,
             timing,
             timing_path,
-            timing_len: TimingRow::header().len() as u64,
+            timing_len: meta.timing_layout.header().len() as u64,
             mcap,
             set_aside: set_aside_files,
         })
@@ -134,7 +136,7 @@ impl Files {
 /// What the writer thread hands back when the channel closes.
 pub(super) struct WriterOutput {
     pub signals: Vec<SignalRow>,
-    pub timing: Vec<TimingRow>,
+    pub timing: TimingTable,
     /// Rows written to the files (equal to `signals.len()` unless `truncated`).
     pub rows_written: u64,
     /// The run outgrew `keep_rows`: `signals` and `timing` were given up (read the files).
@@ -181,7 +183,10 @@ pub(super) fn run(
     let reserve = expected.min(keep_rows).min(MAX_RESERVE_ROWS);
     let mut out = WriterOutput {
         signals: Vec::with_capacity(reserve),
-        timing: Vec::with_capacity(reserve),
+        timing: TimingTable {
+            layout: meta.timing_layout.clone(),
+            rows: Vec::with_capacity(reserve),
+        },
         rows_written: 0,
         truncated: false,
         events: Vec::new(),
@@ -192,8 +197,8 @@ pub(super) fn run(
     let mut metrics = MetricsAcc::new(None);
     let mut sig_buf = Vec::with_capacity(1 << 20);
     let mut tim_buf = Vec::with_capacity(1 << 17);
-    let mut sig_fmt = RowFormatter::<{ SignalRow::N }>::new();
-    let mut tim_fmt = RowFormatter::<{ TimingRow::N }>::new();
+    let mut sig_fmt = RowFormatter::<SIGNAL_MAX_COLUMNS>::new();
+    let mut tim_fmt = RowFormatter::<TIMING_MAX_COLUMNS>::new();
     let mut since_mcap_flush = 0u64;
     let flush_cycles = if meta.mode == "realtime" {
         MCAP_FLUSH_CYCLES
@@ -216,20 +221,22 @@ pub(super) fn run(
                 Msg::Cycles(mut recs) => {
                     for rec in &recs {
                         let s = SignalRow::from_record(rec);
-                        let t = TimingRow::from_record(rec);
-                        sig_fmt.write(&s.to_array(), &mut sig_buf);
-                        tim_fmt.write(&t.to_array(), &mut tim_buf);
+                        let t = TimingRow::from_record(rec, &meta.timing_layout);
+                        let (sv, sn) = meta.signal_layout.values(&s, rec);
+                        sig_fmt.write_slice(&sv[..sn], &mut sig_buf);
+                        let (tv, tn) = t.to_array();
+                        tim_fmt.write_slice(&tv[..tn], &mut tim_buf);
                         metrics.push(&s);
                         out.rows_written += 1;
                         if !out.truncated {
                             if out.signals.len() < keep_rows {
                                 out.signals.push(s);
-                                out.timing.push(t);
+                                out.timing.rows.push(t);
                             } else {
                                 // Too long to hold: free it now; finish() streams the files.
                                 out.truncated = true;
                                 out.signals = Vec::new();
-                                out.timing = Vec::new();
+                                out.timing.rows = Vec::new();
                             }
                         }
                         if let (Some(m), true) = (files.mcap.as_mut(), mcap_ok) {

@@ -74,10 +74,10 @@ pub struct Sealer {
 }
 
 impl Sealer {
-    /// Seals `payload` for `cycle`.
+    /// Seals `payload` for `cycle`; `source` is the publisher's participant code.
     pub fn seal<T: bus_types::Payload>(
         &mut self,
-        source: ParticipantId,
+        source: impl Into<u32>,
         cycle: u64,
         payload: T,
     ) -> Sample<T> {
@@ -100,6 +100,8 @@ pub struct PlantCycle {
 /// The plant with its sealing and its side of the communication fault layer.
 pub struct PlantNode<P: PlantModel> {
     model: P,
+    /// Participant code its samples are sealed with.
+    code: u32,
     sensor_seal: Sealer,
     truth_seal: Sealer,
     sensor_faults: CommFaultLayer<SensorFrame>,
@@ -112,10 +114,16 @@ pub struct PlantNode<P: PlantModel> {
 }
 
 impl<P: PlantModel> PlantNode<P> {
-    /// Wraps a model.
+    /// Wraps a model (the built-in plant's code).
     pub fn new(model: P) -> Self {
+        Self::with_code(model, ParticipantId::Plant.code())
+    }
+
+    /// Wraps a model that seals as participant `code`.
+    pub fn with_code(model: P, code: u32) -> Self {
         Self {
             model,
+            code,
             sensor_seal: Sealer::default(),
             truth_seal: Sealer::default(),
             sensor_faults: CommFaultLayer::new(),
@@ -148,8 +156,8 @@ impl<P: PlantModel> PlantNode<P> {
     pub fn step(&mut self, tick: &Tick) -> PlantCycle {
         let out = self.model.step(tick, &self.held_driver, &self.held_act);
         let k = tick.cycle;
-        let sensor = self.sensor_seal.seal(ParticipantId::Plant, k, out.sensors);
-        let truth = self.truth_seal.seal(ParticipantId::Plant, k, out.truth);
+        let sensor = self.sensor_seal.seal(self.code, k, out.sensors);
+        let truth = self.truth_seal.seal(self.code, k, out.truth);
         let sensors = self
             .sensor_faults
             .apply(tick, Topic::Sensors, Some(&sensor));
@@ -160,42 +168,56 @@ impl<P: PlantModel> PlantNode<P> {
 /// The ECU with its sealing.
 pub struct EcuNode<E: EcuModel> {
     model: E,
+    code: u32,
     seal: Sealer,
 }
 
 impl<E: EcuModel> EcuNode<E> {
-    /// Wraps a model.
+    /// Wraps a model (the built-in ECU's code).
     pub fn new(model: E) -> Self {
+        Self::with_code(model, ParticipantId::Ecu.code())
+    }
+
+    /// Wraps a model that seals as participant `code`.
+    pub fn with_code(model: E, code: u32) -> Self {
         Self {
             model,
+            code,
             seal: Sealer::default(),
         }
     }
     /// One ECU cycle.
     pub fn cycle(&mut self, tick: &Tick, sensors: Option<&SensorSample>) -> ActuatorSample {
         let a = self.model.step(tick, sensors);
-        self.seal.seal(ParticipantId::Ecu, tick.cycle, a)
+        self.seal.seal(self.code, tick.cycle, a)
     }
 }
 
 /// The driver with its sealing.
 pub struct DriverNode<D: DriverModel> {
     model: D,
+    code: u32,
     seal: Sealer,
 }
 
 impl<D: DriverModel> DriverNode<D> {
-    /// Wraps a model.
+    /// Wraps a model (the built-in driver's code).
     pub fn new(model: D) -> Self {
+        Self::with_code(model, ParticipantId::Driver.code())
+    }
+
+    /// Wraps a model that seals as participant `code`.
+    pub fn with_code(model: D, code: u32) -> Self {
         Self {
             model,
+            code,
             seal: Sealer::default(),
         }
     }
     /// One driver cycle; `truth` is the plant truth of the previous cycle.
     pub fn cycle(&mut self, tick: &Tick, truth: Option<&TruthSample>) -> DriverSample {
         let d = self.model.step(tick, truth.map(|t| &t.payload));
-        self.seal.seal(ParticipantId::Driver, tick.cycle, d)
+        self.seal.seal(self.code, tick.cycle, d)
     }
 }
 

@@ -13,9 +13,10 @@
 
 use super::{DriverModel, DriverNode, EcuModel, EcuNode, PlantModel, PlantNode, Sealer};
 use crate::clock::{now_ns, sleep_until_ns};
-use crate::scenario::Mode;
+use crate::scenario::{Mode, Scenario};
+use crate::topology::{Participant, Role};
 use anyhow::Context;
-use bus_types::services::{RunPrefix, Service};
+use bus_types::services::{RunPrefix, Service, Topic};
 use bus_types::transport::{
     wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker,
 };
@@ -26,11 +27,51 @@ use bus_types::{
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Cycle number of the "connected and ready" record each shell sends once at start.
-pub const READY_CYCLE: u64 = u64::MAX;
+pub use bus_types::contract::READY_CYCLE;
+
+/// Position of a built-in participant in `timing.cpus` (supervisor clock first, probe last);
+/// an added participant takes the slot of its role.
+fn cpu_slot(role: Role) -> Option<usize> {
+    match role {
+        Role::Plant => Some(1),
+        Role::Ecu => Some(2),
+        Role::Driver => Some(3),
+        Role::Custom => None,
+    }
+}
+
+/// Ticks a lockstep run keeps on the bus at once. Realtime: 1 (the clock releases cycles).
+/// Lockstep: `timing.lockstep_window`, except
+/// - with communication or process faults: a delayed, lost or babbled sample cannot be told
+///   apart by its stamp from one of a later cycle, and a process fault must act at an exact
+///   cycle boundary, so those runs keep one tick at a time;
+/// - with a foreign participant: one tick at a time is the simplest contract to implement;
+/// - with more participants than the timing ring holds records of a full window.
+pub fn lockstep_window(sc: &Scenario, mode: Mode) -> u64 {
+    let faults_need_one = sc
+        .fault_schedule()
+        .faults()
+        .iter()
+        .any(|f| f.kind.is_communication() || f.kind.is_process());
+    if mode == Mode::Realtime || faults_need_one || sc.topology.has_foreign() {
+        return 1;
+    }
+    let fits = (bus_types::transport::RING / sc.topology.len().max(1)).max(1) as u64;
+    u64::from(
+        sc.timing
+            .lockstep_window
+            .clamp(1, crate::engine::MAX_LOCKSTEP_WINDOW),
+    )
+    .min(fits)
+}
 
 /// How a shell runs.
 #[derive(Debug, Clone)]
 pub struct ShellOptions {
+    /// Who this shell is: name, role, code, topics.
+    pub participant: Participant,
+    /// The run has participants of other programs: wake-ups through iceoryx2 events only.
+    pub foreign_peers: bool,
     /// Run prefix (iceoryx2 file prefix and service names).
     pub prefix: RunPrefix,
     /// Realtime or lockstep (inprocess has no shells).
@@ -52,6 +93,55 @@ pub struct ShellOptions {
     pub release_offset_ns: u64,
 }
 
+impl ShellOptions {
+    /// Everything the shell of participant `p` needs, from the scenario as run: the
+    /// supervisor computes its launch options with this function and a shell started as
+    /// `sbw <role> --scenario F --name N` computes the same ones from the same file.
+    pub fn resolve(
+        sc: &Scenario,
+        p: &Participant,
+        mode: Mode,
+        prefix: RunPrefix,
+        parent_pid: i32,
+    ) -> Self {
+        let realtime = mode == Mode::Realtime;
+        let cpu = p
+            .cpu
+            .or_else(|| cpu_slot(p.role).and_then(|i| sc.timing.cpus.get(i).copied()));
+        let rt = if realtime {
+            crate::rt::RtRequest {
+                fifo_priority: Some(sc.timing.priority),
+                lock_memory: sc.timing.lock_memory,
+                cpu,
+            }
+        } else {
+            crate::rt::RtRequest {
+                fifo_priority: sc.timing.lockstep_priority,
+                cpu,
+                ..crate::rt::RtRequest::default()
+            }
+        };
+        ShellOptions {
+            participant: p.clone(),
+            foreign_peers: sc.topology.has_foreign(),
+            prefix,
+            mode,
+            wait: WaitPolicy {
+                spin_ns: sc.timing.spin_us.saturating_mul(1000),
+                slice_ns: WAIT_SLICE_NS,
+            },
+            rt,
+            hang_timeout_ns: (sc.timing.cycle_timeout_s * 1e9) as u64,
+            lockstep_window: lockstep_window(sc, mode),
+            parent_pid,
+            release_offset_ns: sc.timing.period_ns() * u64::from(p.offset_pct(&sc.timing)) / 100,
+        }
+    }
+}
+
+/// Longest single block of a wait before the caller's liveness check runs again \[ns\].
+pub const WAIT_SLICE_NS: u64 = 20_000_000;
+
 /// Why a shell ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ShellExit {
@@ -64,7 +154,8 @@ pub enum ShellExit {
 /// The part every shell shares: tick input, timing output, liveness.
 struct Common<'a> {
     bus: Bus,
-    me: ParticipantId,
+    /// This participant's code (stamps, timing records).
+    me: u32,
     opts: ShellOptions,
     stop: &'a AtomicBool,
     ticks: Subscriber<Tick>,
@@ -80,17 +171,15 @@ struct Common<'a> {
 }
 
 impl<'a> Common<'a> {
-    fn new(
-        me: ParticipantId,
-        opts: &ShellOptions,
-        stop: &'a AtomicBool,
-        tick_wake: bool,
-    ) -> anyhow::Result<Self> {
+    fn new(opts: &ShellOptions, stop: &'a AtomicBool, tick_wake: bool) -> anyhow::Result<Self> {
         // A supervisor pinned by `timing.cpus` passes its mask on to the processes it starts
         // (restarts, later runs of the same process); each shell pins itself or not.
         crate::rt::allow_all_cpus();
-        let mut bus = Bus::new(&opts.prefix, super::role_name(me)).context("connect to the bus")?;
+        let me = opts.participant.code;
+        let mut bus =
+            Bus::new(&opts.prefix, &opts.participant.name).context("connect to the bus")?;
         bus.set_conditional_notify(opts.mode != Mode::Realtime);
+        bus.set_foreign_peers(opts.foreign_peers);
         let ticks = bus.subscriber::<Tick>(Service::Tick)?;
         let tick_waker = if tick_wake {
             Some(bus.waker(Service::Tick)?)
@@ -134,11 +223,7 @@ impl<'a> Common<'a> {
     }
 
     fn ready(&mut self) -> anyhow::Result<()> {
-        let rec = TimingRecord {
-            cycle: READY_CYCLE,
-            participant: self.me.code(),
-            ..Default::default()
-        };
+        let rec = bus_types::contract::ReadyRecord::this_build(self.me).to_timing();
         let mut s = self.timing_seal.seal(self.me, READY_CYCLE, rec);
         self.timing.send(&mut s)?;
         self.timing.notify();
@@ -268,8 +353,9 @@ impl<'a> Common<'a> {
         e2e_ns: u64,
         mut flags: u32,
     ) -> anyhow::Result<()> {
-        let burnt = crate::faults::burn_for_overrun(tick, self.me);
-        let _ = burnt;
+        if let Ok(me) = ParticipantId::try_from(self.me) {
+            crate::faults::burn_for_overrun(tick, me);
+        }
         let end = now_ns();
         if tick.release_time_ns > 0 && end > tick.release_time_ns + tick.period_ns {
             flags |= TimingFlag::DeadlineMiss.code();
@@ -280,7 +366,7 @@ impl<'a> Common<'a> {
             wake_latency_ns: wake.1,
             exec_ns: end.saturating_sub(wake.0),
             e2e_latency_ns: e2e_ns,
-            participant: self.me.code(),
+            participant: self.me,
             flags,
         };
         let mut s = self.timing_seal.seal(self.me, tick.cycle, rec);
@@ -332,6 +418,16 @@ fn wait_input<T: bus_types::Payload>(
     }
 }
 
+/// The topic of `kind` participant `p` subscribes (its role's default when not listed).
+fn input_topic(p: &Participant, kind: Service) -> Topic {
+    p.input(kind).cloned().unwrap_or_else(|| kind.into())
+}
+
+/// The topic of `kind` participant `p` publishes.
+fn output_topic(p: &Participant, kind: Service) -> Topic {
+    p.output(kind).cloned().unwrap_or_else(|| kind.into())
+}
+
 fn exit_of(c: &Common<'_>) -> ShellExit {
     if c.stopping {
         ShellExit::Stopped
@@ -359,16 +455,23 @@ pub fn run_plant<P: PlantModel>(
     model: P,
     stop: &AtomicBool,
 ) -> anyhow::Result<ShellExit> {
-    let mut c = Common::new(ParticipantId::Plant, opts, stop, true)?;
-    let mut driver_in = c.bus.subscriber::<DriverCommand>(Service::Driver)?;
-    let driver_waker = c.bus.waker(Service::Driver)?;
-    let mut act_in = c.bus.subscriber::<ActuatorCommand>(Service::Actuators)?;
-    let act_waker = c.bus.waker(Service::Actuators)?;
-    let mut sensors_out = c.bus.publisher::<SensorFrame>(Service::Sensors, true)?;
+    let mut c = Common::new(opts, stop, true)?;
+    let me = &opts.participant;
+    let driver_topic = input_topic(me, Service::Driver);
+    let act_topic = input_topic(me, Service::Actuators);
+    let mut driver_in = c.bus.subscriber::<DriverCommand>(driver_topic.clone())?;
+    let driver_waker = c.bus.waker(driver_topic)?;
+    let mut act_in = c.bus.subscriber::<ActuatorCommand>(act_topic.clone())?;
+    let act_waker = c.bus.waker(act_topic)?;
+    let mut sensors_out = c
+        .bus
+        .publisher::<SensorFrame>(output_topic(me, Service::Sensors), true)?;
     // The driver may wait for the truth in every mode: in realtime when the plant is late, in
     // lockstep when the supervisor has released ticks ahead and the driver runs in front.
-    let mut truth_out = c.bus.publisher::<PlantTruth>(Service::Truth, true)?;
-    let mut node = PlantNode::new(model);
+    let mut truth_out = c
+        .bus
+        .publisher::<PlantTruth>(output_topic(me, Service::Truth), true)?;
+    let mut node = PlantNode::with_code(model, me.code);
     setup_rt(opts);
     c.ready()?;
     let mut prev_tick: Option<Tick> = None;
@@ -473,17 +576,21 @@ pub fn run_ecu<E: EcuModel>(
     // sensor event (tick k is on the bus before the plant starts k), which saves the tick
     // wake-up of one process per cycle.
     let lockstep = opts.mode != Mode::Realtime;
-    let mut c = Common::new(ParticipantId::Ecu, opts, stop, !lockstep)?;
-    let mut sensors_in = c.bus.subscriber::<SensorFrame>(Service::Sensors)?;
-    let sensors_waker = c.bus.waker(Service::Sensors)?;
+    let mut c = Common::new(opts, stop, !lockstep)?;
+    let me = &opts.participant;
+    let sensors_topic = input_topic(me, Service::Sensors);
+    let mut sensors_in = c.bus.subscriber::<SensorFrame>(sensors_topic.clone())?;
+    let sensors_waker = c.bus.waker(sensors_topic)?;
     // Only the cycle number of the truth is used: it tells the ECU that the plant has sent
     // everything it will send this cycle (zero frames under message loss, several when
     // babbling). The ECU never reads the truth's content.
-    let mut plant_done = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
+    let mut plant_done = c
+        .bus
+        .subscriber::<PlantTruth>(input_topic(me, Service::Truth))?;
     let mut act_out = c
         .bus
-        .publisher::<ActuatorCommand>(Service::Actuators, true)?;
-    let mut node = EcuNode::new(model);
+        .publisher::<ActuatorCommand>(output_topic(me, Service::Actuators), true)?;
+    let mut node = EcuNode::with_code(model, me.code);
     setup_rt(opts);
     c.ready()?;
     let mut mark = 0u64;
@@ -521,7 +628,14 @@ pub fn run_ecu<E: EcuModel>(
             flags |= TimingFlag::InputMissing.code();
         }
         sensors_in.poll();
-        let delivered = sensors_in.newest_since(mark).copied();
+        // With ticks released ahead (a lockstep window, only without communication faults,
+        // so cycle k's frame is the one stamped k) a plant that does not wait for this ECU
+        // (it is a shadow) may already have published later frames: take the one of k.
+        let delivered = if opts.lockstep_window > 1 {
+            sensors_in.find_cycle(k).copied()
+        } else {
+            sensors_in.newest_since(mark).copied()
+        };
         mark = sensors_in.arrivals();
         let mut act = node.cycle(&tick, delivered.as_ref().map(|a| &a.sample));
         act_out.send(&mut act)?;
@@ -540,12 +654,16 @@ pub fn run_driver<D: DriverModel>(
     model: D,
     stop: &AtomicBool,
 ) -> anyhow::Result<ShellExit> {
-    let mut c = Common::new(ParticipantId::Driver, opts, stop, true)?;
-    let mut truth_in = c.bus.subscriber::<PlantTruth>(Service::Truth)?;
-    let truth_waker = c.bus.waker(Service::Truth)?;
+    let mut c = Common::new(opts, stop, true)?;
+    let me = &opts.participant;
+    let truth_topic = input_topic(me, Service::Truth);
+    let mut truth_in = c.bus.subscriber::<PlantTruth>(truth_topic.clone())?;
+    let truth_waker = c.bus.waker(truth_topic)?;
     // As for the truth: the plant may find the command late and block on it.
-    let mut cmd_out = c.bus.publisher::<DriverCommand>(Service::Driver, true)?;
-    let mut node = DriverNode::new(model);
+    let mut cmd_out = c
+        .bus
+        .publisher::<DriverCommand>(output_topic(me, Service::Driver), true)?;
+    let mut node = DriverNode::with_code(model, me.code);
     setup_rt(opts);
     c.ready()?;
     let mut first = true;

@@ -1,0 +1,253 @@
+//! What a participant of another program agrees to when it joins a run: the contract version,
+//! the layout hash and the ready handshake (docs/participants.md is the page for a reader).
+//!
+//! The layout hash is FNV-1a (64 bit) over a canonical text of every sample layout: type name,
+//! size, then each field's name, offset and type in declaration order. A participant written in
+//! another language computes the same text from its own structure definitions (the Python ECU
+//! does, from its `ctypes` structures), so equal hashes mean equal layouts field by field, not
+//! only equal sizes.
+
+use crate::{
+    ActuatorCommand, DriverCommand, FaultSlot, PlantTruth, SensorFrame, Stamp, Tick, TimingRecord,
+    MAX_ACTIVE_FAULTS,
+};
+use core::mem::{offset_of, size_of};
+
+/// Version of the participant protocol (handshake, cycle rules, services); bump on any change
+/// a foreign participant must follow. Independent of [`crate::BUS_LAYOUT_VERSION`], which the
+/// layout hash supersedes for checking.
+pub const CONTRACT_VERSION: u32 = 1;
+
+/// Cycle number of the ready record a participant sends once, when its ports are open.
+pub const READY_CYCLE: u64 = u64::MAX;
+
+/// The canonical layout text (see the module docs), e.g. `Stamp:32{cycle@0:u64,...};...`.
+pub fn layout_text() -> String {
+    let mut s = String::new();
+    macro_rules! ty {
+        ($t:ident { $($f:ident : $k:expr),+ $(,)? }) => {{
+            if !s.is_empty() {
+                s.push(';');
+            }
+            s.push_str(&format!("{}:{}{{", stringify!($t), size_of::<$t>()));
+            let fields: &[(&str, usize, String)] = &[$((stringify!($f), offset_of!($t, $f), $k.to_string())),+];
+            let body: Vec<String> = fields.iter().map(|(n, o, k)| format!("{n}@{o}:{k}")).collect();
+            s.push_str(&body.join(","));
+            s.push('}');
+        }};
+    }
+    let slots = format!("FaultSlot[{MAX_ACTIVE_FAULTS}]");
+    ty!(Stamp {
+        cycle: "u64",
+        sequence: "u64",
+        publish_time_ns: "u64",
+        source: "u32",
+        checksum: "u32"
+    });
+    ty!(FaultSlot {
+        kind: "u32",
+        target: "u32",
+        schedule_index: "u32",
+        reserved: "u32",
+        start_cycle: "u64",
+        param0: "f64",
+        param1: "f64",
+        seed: "u64",
+    });
+    ty!(Tick {
+        cycle: "u64",
+        time_s: "f64",
+        period_ns: "u64",
+        release_time_ns: "u64",
+        command: "u32",
+        active_faults: "u32",
+        faults: slots,
+    });
+    ty!(DriverCommand {
+        driver_torque_nm: "f64",
+        steer_wheel_angle_target_rad: "f64",
+        speed_target_m_s: "f64"
+    });
+    ty!(SensorFrame {
+        steer_wheel_angle_rad: "f64",
+        steer_wheel_rate_rad_s: "f64",
+        column_torque_nm: "f64",
+        road_wheel_angle_rad: "f64",
+        road_wheel_rate_rad_s: "f64",
+        yaw_rate_rad_s: "f64",
+        lateral_accel_m_s2: "f64",
+        speed_m_s: "f64",
+        aligning_torque_nm: "f64",
+        sw_motor_current_a: "f64",
+        fw_motor_current_a: "f64",
+        valid_mask: "u32",
+        reserved: "u32",
+    });
+    ty!(ActuatorCommand {
+        sw_motor_voltage_v: "f64",
+        fw_motor_voltage_v: "f64",
+        yaw_rate_ref_rad_s: "f64",
+        steer_wheel_angle_ref_rad: "f64",
+        road_wheel_angle_ref_rad: "f64",
+        afs_correction_rad: "f64",
+        lateral_velocity_est_m_s: "f64",
+        ecu_state: "u32",
+        ecu_mode: "u32",
+        monitor_flags: "u32",
+        reserved: "u32",
+    });
+    ty!(PlantTruth {
+        time_s: "f64",
+        x_m: "f64",
+        y_m: "f64",
+        psi_rad: "f64",
+        vx_m_s: "f64",
+        vy_m_s: "f64",
+        yaw_rate_rad_s: "f64",
+        ay_m_s2: "f64",
+        roll_rad: "f64",
+        driver_torque_nm: "f64",
+        steer_wheel_angle_rad: "f64",
+        steer_wheel_rate_rad_s: "f64",
+        road_wheel_angle_rad: "f64",
+        sw_motor_torque_nm: "f64",
+        fw_motor_torque_nm: "f64",
+        aligning_torque_nm: "f64",
+        sw_motor_voltage_v: "f64",
+        fw_motor_voltage_v: "f64",
+        status: "u32",
+        bad_state_index: "u32",
+    });
+    ty!(TimingRecord {
+        cycle: "u64",
+        wake_time_ns: "u64",
+        wake_latency_ns: "u64",
+        exec_ns: "u64",
+        e2e_latency_ns: "u64",
+        participant: "u32",
+        flags: "u32",
+    });
+    s
+}
+
+/// FNV-1a, 64 bit.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// The layout hash of this build's samples.
+pub fn layout_hash() -> u64 {
+    fnv1a64(layout_text().as_bytes())
+}
+
+/// What a ready record says about its sender (see [`ReadyRecord::of`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadyRecord {
+    /// Participant code (`Stamp::source`, `TimingRecord::participant`).
+    pub participant: u32,
+    /// The sender's [`CONTRACT_VERSION`].
+    pub contract_version: u32,
+    /// The sender's layout hash.
+    pub layout_hash: u64,
+    /// The sender's process id (0 = not given).
+    pub pid: u32,
+}
+
+impl ReadyRecord {
+    /// The ready record of this build for participant `code`.
+    pub fn this_build(code: u32) -> Self {
+        Self {
+            participant: code,
+            contract_version: CONTRACT_VERSION,
+            layout_hash: layout_hash(),
+            pid: std::process::id(),
+        }
+    }
+
+    /// As a [`TimingRecord`] on the `timing` topic: cycle [`READY_CYCLE`], the layout hash in
+    /// `wake_time_ns`, the contract version in `wake_latency_ns`, the pid in `exec_ns`.
+    pub fn to_timing(self) -> TimingRecord {
+        TimingRecord {
+            cycle: READY_CYCLE,
+            wake_time_ns: self.layout_hash,
+            wake_latency_ns: u64::from(self.contract_version),
+            exec_ns: u64::from(self.pid),
+            e2e_latency_ns: 0,
+            participant: self.participant,
+            flags: 0,
+        }
+    }
+
+    /// The ready record carried by `r`, if `r` is one.
+    pub fn of(r: &TimingRecord) -> Option<Self> {
+        (r.cycle == READY_CYCLE).then(|| Self {
+            participant: r.participant,
+            contract_version: u32::try_from(r.wake_latency_ns).unwrap_or(u32::MAX),
+            layout_hash: r.wake_time_ns,
+            pid: u32::try_from(r.exec_ns).unwrap_or(0),
+        })
+    }
+
+    /// None if the sender speaks this build's contract, else the sentence that says why not.
+    pub fn mismatch(&self) -> Option<String> {
+        if self.contract_version != CONTRACT_VERSION {
+            Some(format!(
+                "speaks contract version {} but this sbw speaks version {CONTRACT_VERSION}",
+                self.contract_version
+            ))
+        } else if self.layout_hash != layout_hash() {
+            Some(format!(
+                "has sample layout hash {:#018x} but this sbw's is {:#018x} (docs/participants.md, `layout_text`)",
+                self.layout_hash,
+                layout_hash()
+            ))
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fnv1a_matches_published_vectors() {
+        // Test vectors of the FNV reference (Fowler, Noll, Vo): "" and "a".
+        assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a64(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn layout_text_names_every_type_and_ends_each_at_its_size() {
+        let t = layout_text();
+        assert!(t.starts_with("Stamp:32{cycle@0:u64,"), "{t}");
+        assert!(t.contains("Tick:424{"), "{t}");
+        assert!(t.contains("faults@40:FaultSlot[8]"), "{t}");
+        assert_eq!(t.matches(';').count(), 7);
+    }
+
+    #[test]
+    fn ready_record_round_trips_and_names_a_mismatch() {
+        let r = ReadyRecord::this_build(7);
+        assert_eq!(ReadyRecord::of(&r.to_timing()), Some(r));
+        assert_eq!(r.mismatch(), None);
+        let old = ReadyRecord {
+            contract_version: 0,
+            ..r
+        };
+        assert!(old.mismatch().unwrap().contains("version 0"));
+        let other = ReadyRecord {
+            layout_hash: 1,
+            ..r
+        };
+        assert!(other.mismatch().unwrap().contains("layout hash"));
+        assert_eq!(ReadyRecord::of(&TimingRecord::default()), None);
+    }
+}
