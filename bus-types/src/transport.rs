@@ -560,9 +560,24 @@ impl Waker {
     /// its data, which it does after every return.
     pub fn wait_ns(&self, seen: u32, timeout_ns: u64) -> bool {
         if let Some(l) = &self.listener {
-            let got = l
-                .timed_wait(|_| {}, std::time::Duration::from_nanos(timeout_ns))
-                .unwrap_or(0);
+            // ppoll on the listener's socket: an hrtimer timeout, where the listener's own
+            // timed wait is a socket timeout in jiffies (4-8 ms here), far longer than a cycle.
+            // SAFETY: the descriptor belongs to the listener, which outlives this call; it is
+            // only polled, never closed or read here.
+            let fd = unsafe { l.file_descriptor().native_handle() };
+            let mut pfd = libc::pollfd {
+                fd,
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            let ts = libc::timespec {
+                tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+                tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+            };
+            // SAFETY: one valid pollfd, a valid relative timeout, no signal mask.
+            unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+            // Drain: iceoryx2 merges events, and the caller re-checks its data anyway.
+            let got = l.try_wait(|_| {}).unwrap_or(0);
             return got > 0;
         }
         let seq = self.board.sequence(self.slot);

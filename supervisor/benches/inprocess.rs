@@ -12,7 +12,8 @@ use std::path::Path;
 use std::time::Instant;
 use supervisor::engine::{self, RunOptions};
 use supervisor::output::{
-    plots, Recorder, RecorderOptions, RunMeta, SignalRow, SummaryInputs, TimingRow,
+    plots, Recorder, RecorderOptions, RunMeta, SignalLayout, SignalRow, SummaryInputs,
+    TimingLayout, TimingRow, TimingTable,
 };
 use supervisor::record::CycleRecord;
 use supervisor::scenario::{Mode, Overrides, Scenario};
@@ -117,6 +118,8 @@ fn benches(c: &mut Criterion) {
         seed: sc10.seed,
         period_us: sc10.timing.period_us,
         duration_s: sc10.duration_s,
+        timing_layout: TimingLayout::of(&sc10.topology),
+        signal_layout: SignalLayout::of(&sc10.topology),
     };
     for (name, o) in variants() {
         let dir = tmp.path().join(name);
@@ -134,7 +137,14 @@ fn benches(c: &mut Criterion) {
     .unwrap()
     .records;
     let signals60: Vec<SignalRow> = records60.iter().map(SignalRow::from_record).collect();
-    let timing60: Vec<TimingRow> = records60.iter().map(TimingRow::from_record).collect();
+    let layout = TimingLayout::of(&sc60.topology);
+    let timing60 = TimingTable {
+        rows: records60
+            .iter()
+            .map(|r| TimingRow::from_record(r, &layout))
+            .collect(),
+        layout,
+    };
     drop(records60);
     let plot_dir = tmp.path().join("plots60");
     g.bench_function("plots_60s", |b| {

@@ -7,6 +7,8 @@
 //!
 //! Helpers shared by the test files live here.
 
+pub mod python;
+
 use std::path::Path;
 
 /// One parsed CSV file: header and rows of raw fields.

@@ -20,6 +20,10 @@ pub trait Running: Send {
     fn wait_exit(&mut self, timeout: Duration) -> bool;
     /// Ends it for sure (SIGKILL) and reaps it.
     fn kill(&mut self);
+    /// The command line it was started with (None for a thread).
+    fn command_line(&self) -> Option<&[String]> {
+        None
+    }
 }
 
 /// The files a started participant reads.
@@ -74,6 +78,7 @@ impl ProcessLauncher {
 struct ChildProcess {
     child: Child,
     exited: Option<String>,
+    argv: Vec<String>,
 }
 
 fn describe(status: std::process::ExitStatus) -> String {
@@ -120,6 +125,9 @@ impl Running for ChildProcess {
             }
             std::thread::sleep(Duration::from_millis(2));
         }
+    }
+    fn command_line(&self) -> Option<&[String]> {
+        Some(&self.argv)
     }
     fn kill(&mut self) {
         if self.poll_exit().is_none() {
@@ -186,6 +194,7 @@ impl Launcher for ProcessLauncher {
         Ok(Box::new(ChildProcess {
             child,
             exited: None,
+            argv,
         }))
     }
 }

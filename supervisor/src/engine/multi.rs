@@ -331,6 +331,9 @@ impl<'a> Run<'a> {
             } else {
                 Some(run.launch(i)?)
             };
+            if let Some(argv) = proc.as_ref().and_then(|p| p.command_line()) {
+                run.sink.participants[i] = super::sink::participant_entry(p, Some(argv));
+            }
             run.procs.push(proc);
         }
         run.connect();

@@ -21,7 +21,30 @@ pub(crate) struct Sink {
     pub input_missing: u64,
     mode: Mode,
     pub warnings: Vec<String>,
+    /// summary.json `participants`: one object per participant in record order (name, role,
+    /// code, how it started, the command line that ran).
+    pub participants: Vec<serde_json::Value>,
     started: std::time::Instant,
+}
+
+/// The summary entry of one participant; `argv` is the command line that started it (none
+/// for an in-process node or an attached program).
+pub(crate) fn participant_entry(
+    p: &crate::topology::Participant,
+    argv: Option<&[String]>,
+) -> serde_json::Value {
+    use crate::topology::Start;
+    serde_json::json!({
+        "name": p.name,
+        "role": p.role.name(),
+        "code": p.code,
+        "start": match p.start {
+            Start::BuiltIn => "built-in",
+            Start::Command(_) => "command",
+            Start::Attach => "attach",
+        },
+        "command": argv,
+    })
 }
 
 impl Sink {
@@ -66,6 +89,12 @@ impl Sink {
             input_missing: 0,
             mode,
             warnings: Vec::new(),
+            participants: sc
+                .topology
+                .participants()
+                .iter()
+                .map(|p| participant_entry(p, None))
+                .collect(),
             started: std::time::Instant::now(),
         })
     }
@@ -165,6 +194,10 @@ impl Sink {
         extra.insert("late_cycles".into(), self.acc.late_cycles.into());
         extra.insert("input_missing_cycles".into(), self.input_missing.into());
         extra.insert("wall_time_s".into(), wall_s.into());
+        extra.insert(
+            "participants".into(),
+            serde_json::Value::Array(std::mem::take(&mut self.participants)),
+        );
         if !self.warnings.is_empty() {
             extra.insert("warnings".into(), self.warnings.clone().into());
         }
