@@ -1,13 +1,18 @@
 /*
  * sbw_bus.h: the sbw-cosim bus contract for C and C++ participants.
  *
- * Mirrors bus-types/src/lib.rs (BUS_LAYOUT_VERSION 1). A test in bus-types compiles this
- * header with the system C compiler and compares every size and field offset with the Rust
- * definitions, so the two cannot drift apart silently.
+ * Mirrors the sample layouts of bus-types/src/lib.rs (BUS_LAYOUT_VERSION 1). A test in
+ * bus-types compiles this header with the system C compiler and compares every size and field
+ * offset with the Rust definitions, and the contract version and layout hash below with
+ * bus-types/src/contract.rs, so the two cannot drift apart silently.
  *
- * An ECU written against iceoryx2's C/C++ bindings subscribes to "<prefix>/sensors" with
- * payload type name "sbw::Sample<SensorFrame>" (see services.rs) and publishes
- * "<prefix>/actuators"; each sample is an sbw_stamp_t followed by the payload. The checksum is
+ * How to join a run (services, the ready handshake, which cycle's samples to consume and when
+ * to publish, waiting, stamps, what the supervisor does when a participant is late or dies):
+ * docs/participants.md. In short, an ECU written against iceoryx2's C/C++ bindings uses the
+ * run prefix as iceoryx2's global.prefix, subscribes to "<prefix>/tick", "<prefix>/sensors"
+ * and "<prefix>/truth", publishes "<prefix>/actuators" and "<prefix>/timing"; the payload type
+ * names are "sbw::Sample<SensorFrame>" and so on (the TYPE_NAME of each payload in
+ * bus-types/src/lib.rs); each sample is an sbw_stamp_t followed by the payload. The checksum is
  * CRC-32/AUTOSAR over data id, cycle, sequence, source (little-endian) and the payload bytes
  * (for sbw_tick_t only the bytes up to the end of faults[active_faults - 1]).
  */
@@ -17,6 +22,11 @@
 #include <stdint.h>
 
 #define SBW_BUS_LAYOUT_VERSION 1u
+/* Ready handshake (docs/participants.md): contract version and layout hash (FNV-1a 64 of the
+ * canonical layout text, bus_types::contract::layout_text). */
+#define SBW_CONTRACT_VERSION 1u
+#define SBW_LAYOUT_HASH 0xcdd5342f6eda732dull
+#define SBW_READY_CYCLE 0xffffffffffffffffull
 #define SBW_MAX_ACTIVE_FAULTS 8
 
 #define SBW_DATA_ID_TICK 0x5B01u

@@ -234,6 +234,28 @@ mod tests {
     }
 
     #[test]
+    fn the_worked_checksum_example_of_docs_participants_md_holds() {
+        let mut s = crate::Sample::new(crate::ActuatorCommand {
+            fw_motor_voltage_v: 1.0,
+            ecu_state: 1,
+            ecu_mode: 1,
+            ..Default::default()
+        });
+        s.seal(3u32, 5, 5, 0);
+        assert_eq!(s.stamp.checksum, 0x7166_ee8b);
+        // The same bytes through the plain CRC: header (data id, cycle, sequence, source, all
+        // little-endian) then the 72 payload bytes.
+        let mut bytes = Vec::new();
+        bytes.extend_from_slice(&0x5B04u32.to_le_bytes());
+        bytes.extend_from_slice(&5u64.to_le_bytes());
+        bytes.extend_from_slice(&5u64.to_le_bytes());
+        bytes.extend_from_slice(&3u32.to_le_bytes());
+        bytes.extend_from_slice(crate::Payload::as_bytes(&s.payload));
+        assert_eq!(bytes.len(), 24 + 72);
+        assert_eq!(crate::e2e::crc32_autosar(&bytes), 0x7166_ee8b);
+    }
+
+    #[test]
     fn ready_record_round_trips_and_names_a_mismatch() {
         let r = ReadyRecord::this_build(7);
         assert_eq!(ReadyRecord::of(&r.to_timing()), Some(r));

@@ -154,7 +154,7 @@ fn c_header_matches_rust_layout() {
         prog.push_str(&format!("  printf(\"%zu\\n\", (size_t)({expr}));\n"));
     }
     prog.push_str(
-        "  printf(\"%u\\n\", SBW_BUS_LAYOUT_VERSION);\n  printf(\"%u %u\\n\", SBW_DATA_ID_SENSOR_FRAME, SBW_DATA_ID_ACTUATOR_COMMAND);\n  return 0;\n}\n",
+        "  printf(\"%u\\n\", SBW_BUS_LAYOUT_VERSION);\n  printf(\"%u %u\\n\", SBW_DATA_ID_SENSOR_FRAME, SBW_DATA_ID_ACTUATOR_COMMAND);\n  printf(\"%u %llu %llu\\n\", SBW_CONTRACT_VERSION, (unsigned long long)SBW_LAYOUT_HASH, (unsigned long long)SBW_READY_CYCLE);\n  return 0;\n}\n",
     );
     let src = dir.join("layout.c");
     let exe = dir.join("layout");
@@ -188,6 +188,16 @@ fn c_header_matches_rust_layout() {
     assert_eq!(
         lines[layout.len() + 1],
         format!("{} {}", SensorFrame::DATA_ID, ActuatorCommand::DATA_ID)
+    );
+    assert_eq!(
+        lines[layout.len() + 2],
+        format!(
+            "{} {} {}",
+            contract::CONTRACT_VERSION,
+            contract::layout_hash(),
+            contract::READY_CYCLE
+        ),
+        "SBW_CONTRACT_VERSION, SBW_LAYOUT_HASH, SBW_READY_CYCLE"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -72,6 +72,9 @@ enum Cmd {
         #[arg(long, default_value_t = 80)]
         priority: u8,
     },
+    /// Participants: check that one keeps the bus contract (docs/participants.md).
+    #[command(subcommand)]
+    Participant(ParticipantCmd),
     /// Participant shell: the plant (started by `sbw run`).
     #[command(hide = true)]
     Plant(ShellArgs),
@@ -81,6 +84,22 @@ enum Cmd {
     /// Participant shell: the driver.
     #[command(hide = true)]
     Driver(ShellArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum ParticipantCmd {
+    /// Run a short lockstep run and check one participant against the contract: ready record,
+    /// stamps, sequence numbers, checksums, timing records, exit on the Stop tick.
+    Check {
+        /// Scenario that names the participant (its `[participants.<name>]` table).
+        scenario: PathBuf,
+        /// The participant to check.
+        #[arg(long)]
+        name: String,
+        /// Cycles to run (2..=100000).
+        #[arg(long, default_value_t = 500)]
+        cycles: u64,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -219,6 +238,11 @@ pub fn main() -> i32 {
             print!("{}", r.render(seconds));
             0
         }
+        Cmd::Participant(ParticipantCmd::Check {
+            scenario,
+            name,
+            cycles,
+        }) => cmd_participant_check(&scenario, &name, cycles),
         Cmd::Plant(a) => cmd_shell(Role::Plant, a),
         Cmd::Ecu(a) => cmd_shell(Role::Ecu, a),
         Cmd::Driver(a) => cmd_shell(Role::Driver, a),
@@ -230,6 +254,56 @@ fn load(path: &Path, ov: &Overrides) -> Result<Scenario, i32> {
         eprintln!("{e}");
         EXIT_USAGE
     })
+}
+
+fn cmd_participant_check(path: &Path, name: &str, cycles: u64) -> i32 {
+    if !(2..=100_000).contains(&cycles) {
+        eprintln!("sbw participant check: --cycles: must be 2..=100000, got {cycles}");
+        return EXIT_USAGE;
+    }
+    let sc = match load(path, &Overrides::default()) {
+        Ok(s) => s,
+        Err(c) => return c,
+    };
+    let Some(p) = sc.topology.by_name(name) else {
+        let names: Vec<&str> = sc
+            .topology
+            .participants()
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect();
+        eprintln!(
+            "{}: participants.{name}: no such participant (this scenario has {})",
+            path.display(),
+            names.join(", ")
+        );
+        return EXIT_USAGE;
+    };
+    println!(
+        "checking participant {} (role {}, code {}) of {} in lockstep",
+        p.name,
+        p.role.name(),
+        p.code,
+        path.display()
+    );
+    match crate::conformance::check(&sc, name, cycles) {
+        Ok(r) => {
+            print!("{}", r.render());
+            if r.conforms() {
+                0
+            } else {
+                EXIT_ABORTED
+            }
+        }
+        Err(e) => {
+            eprintln!("sbw participant check: {}", one_line(&e));
+            if engine::is_input_error(&e) {
+                EXIT_USAGE
+            } else {
+                EXIT_ABORTED
+            }
+        }
+    }
 }
 
 fn cmd_check(path: &Path, set: Vec<String>) -> i32 {

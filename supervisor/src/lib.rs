@@ -5,6 +5,7 @@
 pub mod campaign;
 pub mod cli;
 pub mod clock;
+pub mod conformance;
 pub mod doctor;
 pub mod engine;
 pub mod faults;

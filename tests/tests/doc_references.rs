@@ -22,8 +22,7 @@
 //!
 //! A target counts as present when git lists it (or a file under it, for a directory) and it is
 //! on disk, so a reference to an ignored or deleted file fails too. The failure lists every
-//! problem as `file:line: reference -> what is missing`, with the files that another change is
-//! rewriting (see `OWNED_ELSEWHERE`) in a list of their own.
+//! problem as `file:line: reference -> what is missing`.
 //!
 //! Git is required: without it the test fails rather than skips, because a skipped check would
 //! look like a passed one.
@@ -34,31 +33,6 @@ use std::process::Command;
 
 /// This file: it spells out the patterns it looks for.
 const SELF: &str = "tests/tests/doc_references.rs";
-
-/// Files another engineer is rewriting at the time of writing (the supervisor restructuring);
-/// their problems are listed separately so that whoever finishes that work fixes them. They
-/// still fail the test.
-const OWNED_ELSEWHERE: &[&str] = &[
-    "supervisor/src/engine/",
-    "supervisor/src/participant/",
-    "supervisor/src/record.rs",
-    "supervisor/src/scenario.rs",
-    "supervisor/src/cli.rs",
-    "supervisor/src/timing.rs",
-    "supervisor/src/output/rows.rs",
-    "supervisor/src/faults.rs",
-    "bus-types/src/lib.rs",
-    "bus-types/src/services.rs",
-    "bus-types/src/transport.rs",
-    "bus-types/src/contract.rs",
-    "ARCHITECTURE.md",
-    "README.md",
-    // Not in the list handed over, but with uncommitted edits of the same restructuring when
-    // this test was written, so left alone too.
-    "supervisor/src/output/mod.rs",
-    // The Python participant examples, new with the same work.
-    "examples/",
-];
 
 /// A reference that is allowed although its target is not in the repository, with the reason.
 struct Allowed {
@@ -75,24 +49,18 @@ struct Allowed {
 const ALLOWED: &[Allowed] = &[
     Allowed {
         file: "docs/interface.md",
-        reference: "scenarios/python-ecu.toml",
-        reason:
-            "planned scenario (participants as data, Python ECU); issue number not in the notes",
-    },
-    Allowed {
-        file: "docs/interface.md",
         reference: "scenarios/redundant-lane-change.toml",
-        reason: "planned scenario (redundant ECU channels); issue number not in the notes",
+        reason: "planned scenario of issue 13 (fail-operational steer-by-wire)",
     },
     Allowed {
         file: "docs/interface.md",
         reference: "scenarios/redundant-ecu-crash.toml",
-        reason: "planned scenario (redundant ECU channels); issue number not in the notes",
+        reason: "planned scenario of issue 13 (fail-operational steer-by-wire)",
     },
     Allowed {
         file: "docs/interface.md",
         reference: "campaigns/single-point-faults.toml",
-        reason: "planned campaign (redundant ECU channels); issue number not in the notes",
+        reason: "planned campaign of issue 13 (fail-operational steer-by-wire)",
     },
 ];
 
@@ -569,16 +537,6 @@ fn check(root: &Path) -> Vec<Problem> {
     problems
 }
 
-fn owned_elsewhere(file: &str) -> bool {
-    OWNED_ELSEWHERE.iter().any(|p| {
-        if p.ends_with('/') {
-            file.starts_with(p)
-        } else {
-            file == *p
-        }
-    })
-}
-
 #[test]
 fn every_reference_to_a_repository_file_resolves() {
     let problems = check(&workspace_root());
@@ -586,22 +544,13 @@ fn every_reference_to_a_repository_file_resolves() {
         return;
     }
     let line = |p: &Problem| format!("  {}:{}: {} -> {}", p.file, p.line, p.reference, p.missing);
-    let (elsewhere, ours): (Vec<&Problem>, Vec<&Problem>) =
-        problems.iter().partition(|p| owned_elsewhere(&p.file));
     let mut msg = format!(
         "{} reference(s) to files that are not in the repository:\n",
         problems.len()
     );
-    for p in &ours {
+    for p in &problems {
         msg.push_str(&line(p));
         msg.push('\n');
-    }
-    if !elsewhere.is_empty() {
-        msg.push_str("in files being rewritten by another change (fix them there):\n");
-        for p in &elsewhere {
-            msg.push_str(&line(p));
-            msg.push('\n');
-        }
     }
     panic!("{msg}");
 }

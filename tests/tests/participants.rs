@@ -338,3 +338,79 @@ fn bad_participant_tables_are_refused_and_an_early_exit_is_named() {
         "{reason}"
     );
 }
+
+/// `sbw participant check`: the Python ECU keeps the contract; the same ECU claiming another
+/// sample layout is refused with a sentence naming both hashes, and one that sends under a
+/// wrong participant code never counts as connected.
+#[test]
+fn participant_check_passes_the_python_ecu_and_fails_a_wrong_layout_or_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let check = |sc: &Path| {
+        Command::new(SBW)
+            .args([
+                "participant",
+                "check",
+                sc.to_str().unwrap(),
+                "--name",
+                "ecu",
+            ])
+            .args(["--cycles", "200"])
+            .env("SBW_PYTHON", tests::python::python())
+            .output()
+            .unwrap()
+    };
+    let sc = scenario(dir.path(), 0.1, "sbw", &python_ecu());
+    let o = check(&sc);
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{out}{}", text(&o.stderr));
+    assert!(
+        out.contains("ok    actuators: stamped cycle k, source 3"),
+        "{out}"
+    );
+    assert!(
+        out.contains("participant ecu keeps the contract (200 cycles)"),
+        "{out}"
+    );
+
+    // The same program, told its layout hash is another one.
+    let ecu_dir = tests::python::python_ecu_dir();
+    let liar = dir.path().join("liar.py");
+    std::fs::write(
+        &liar,
+        format!(
+            "import runpy, sys\nsys.path.insert(0, {dir:?})\nimport sbw_bus\nsbw_bus.layout_hash = lambda: 0x1234\n\
+             sys.argv[0] = 'ecu.py'\nrunpy.run_path({ecu:?}, run_name='__main__')\n",
+            dir = ecu_dir.display().to_string(),
+            ecu = ecu_dir.join("ecu.py").display().to_string()
+        ),
+    )
+    .unwrap();
+    let table = python_ecu().replace(
+        &ecu_dir.join("ecu.py").display().to_string(),
+        &liar.display().to_string(),
+    );
+    let sc = scenario(dir.path(), 0.1, "sbw", &table);
+    let o = check(&sc);
+    let out = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    let expected = format!(
+        "FAIL  ready record: ecu was refused: it has sample layout hash 0x0000000000001234 but this sbw's is {:#018x}",
+        bus_types::contract::layout_hash()
+    );
+    assert!(out.contains(&expected), "{out}");
+
+    // A wrong participant code: its ready record names nobody of this run.
+    let table = python_ecu().replace("\"{code}\"", "\"9\"");
+    let sc = scenario(dir.path(), 0.1, "sbw", &table);
+    let text_sc = std::fs::read_to_string(&sc)
+        .unwrap()
+        .replace("connect_timeout_s = 20", "connect_timeout_s = 2");
+    std::fs::write(&sc, text_sc).unwrap();
+    let o = check(&sc);
+    let out = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("FAIL  connected: ecu did not connect within 2 s"),
+        "{out}"
+    );
+}

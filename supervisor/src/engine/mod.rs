@@ -113,6 +113,21 @@ pub struct RunOutcome {
     pub wall_s: f64,
     /// One-line problems that did not stop the run (no SCHED_FIFO, ...).
     pub warnings: Vec<String>,
+    /// How each participant process ended, in record order (empty in process).
+    pub exits: Vec<ParticipantExit>,
+}
+
+/// How a participant process ended at the end of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParticipantExit {
+    /// It exited by itself on the Stop tick (within the one-second grace).
+    OnStop,
+    /// It needed SIGTERM.
+    Terminated,
+    /// It answered neither and was killed.
+    Killed,
+    /// Not a process of this supervisor (attached by the user).
+    NotWatched,
 }
 
 impl RunOutcome {

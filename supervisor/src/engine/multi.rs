@@ -30,7 +30,9 @@
 use super::abort::{Abort, AbortCause};
 use super::launch::{builtin_command, LaunchFiles, Launcher, Running};
 use super::sink::Sink;
-use super::{fresh_prefix, remove_run_files, RunOptions, RunOutcome, MAX_LOCKSTEP_WINDOW};
+use super::{
+    fresh_prefix, remove_run_files, ParticipantExit, RunOptions, RunOutcome, MAX_LOCKSTEP_WINDOW,
+};
 use crate::clock::{now_ns, Ticker};
 use crate::faults::{FailurePolicy, ProcessFaultInjector, ProcessRequest};
 use crate::participant::shell::{lockstep_window, ShellOptions, READY_CYCLE};
@@ -875,15 +877,22 @@ impl<'a> Run<'a> {
         // One second in all for a clean exit on the Stop tick, then SIGTERM, then SIGKILL (a
         // stopped or hung participant answers neither).
         let grace_end = std::time::Instant::now() + Duration::from_secs(1);
-        for p in self.procs.iter_mut().flatten() {
+        let mut exits = vec![ParticipantExit::NotWatched; self.procs.len()];
+        for (p, e) in self.procs.iter_mut().zip(exits.iter_mut()) {
+            let Some(p) = p else { continue };
             let left = grace_end.saturating_duration_since(std::time::Instant::now());
-            if !p.wait_exit(left) {
+            *e = if p.wait_exit(left) {
+                ParticipantExit::OnStop
+            } else {
                 p.terminate();
-            }
+                ParticipantExit::Terminated
+            };
         }
-        for p in self.procs.iter_mut().flatten() {
+        for (p, e) in self.procs.iter_mut().zip(exits.iter_mut()) {
+            let Some(p) = p else { continue };
             if !p.wait_exit(Duration::from_millis(300)) {
                 p.kill();
+                *e = ParticipantExit::Killed;
             }
         }
         if !self.cpus.is_empty() {
@@ -892,8 +901,11 @@ impl<'a> Run<'a> {
         }
         let host = self.probe.take().map(|p| p.finish().0);
         self.bus.cleanup_dead_nodes();
-        self.sink
-            .finish(self.abort, host.as_ref(), self.timing_label)
+        let mut out = self
+            .sink
+            .finish(self.abort, host.as_ref(), self.timing_label)?;
+        out.exits = exits;
+        Ok(out)
     }
 }
 

@@ -245,6 +245,7 @@ impl Sink {
             data,
             wall_s,
             warnings: self.warnings,
+            exits: Vec::new(),
         })
     }
 }
