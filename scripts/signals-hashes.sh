@@ -21,6 +21,9 @@ trap 'rm -rf "$tmp"' EXIT
 table() {
   for f in scenarios/*.toml; do
     name=$(basename "$f" .toml)
+    # A scenario whose participant is another program (a `command`) is left out: its bits
+    # are that program's, and it needs that program's environment.
+    grep -q '^command *=' "$f" && continue
     for mode in lockstep inprocess; do
       out="$tmp/$name-$mode"
       set +e

@@ -5,7 +5,8 @@
 //! bad input. Failures print one sentence naming file, key and reason, never a backtrace.
 
 use crate::engine::{self, RunOptions};
-use crate::participant::shell::{self, ShellExit, ShellOptions};
+use crate::participant::roles;
+use crate::participant::shell::{ShellExit, ShellOptions};
 use crate::scenario::{Mode, Overrides, Scenario};
 use crate::topology::Role;
 use bus_types::services::RunPrefix;
@@ -583,15 +584,15 @@ fn cmd_shell(role: Role, a: ShellArgs) -> i32 {
     let opts = ShellOptions::resolve(&sc, p, mode, prefix, a.parent);
     let r = match role {
         Role::Plant => match plant::Plant::new(&sc.vehicle, sc.seed) {
-            Ok(m) => shell::run_plant(&opts, m, stop),
+            Ok(m) => roles::run_plant(&opts, m, stop),
             Err(e) => Err(anyhow::anyhow!("vehicle.{e}")),
         },
         Role::Ecu => match ecu::Ecu::new(&sc.ecu) {
-            Ok(m) => shell::run_ecu(&opts, m, stop),
+            Ok(m) => roles::run_ecu(&opts, m, stop),
             Err(e) => Err(anyhow::anyhow!("ecu.{e}")),
         },
         Role::Driver => match driver::Driver::new(&sc.driver, sc.speed_m_s(), sc.seed) {
-            Ok(m) => shell::run_driver(&opts, m, stop),
+            Ok(m) => roles::run_driver(&opts, m, stop),
             Err(e) => Err(anyhow::anyhow!("driver.{e}")),
         },
         Role::Custom => Err(anyhow::anyhow!(

@@ -4,7 +4,7 @@
 
 use super::launch::ThreadLauncher;
 use super::*;
-use crate::participant::shell::{run_driver, run_ecu, run_plant};
+use crate::participant::roles::{run_driver, run_ecu, run_plant};
 use crate::participant::testing::{LagPlant, PEcu, SineDriver};
 use crate::participant::EcuModel;
 use crate::scenario::Overrides;

@@ -927,16 +927,29 @@ fn plot_command_rejects_what_is_not_a_run_directory() {
     assert!(plot_command_to(&[], None).is_err());
 }
 
-/// Opens the report in headless Chromium (when installed) and checks that every figure
-/// decoded (the page's script writes the count into `#figures-status`).
+/// The browser the way `.ci/run` finds it: `chromium` on PATH (Debian's package).
+fn find_chromium() -> Option<std::path::PathBuf> {
+    crate::topology::find_program("chromium")
+}
+
+/// Opens the report in headless Chromium and checks that every figure decoded (the page's
+/// script writes the count into `#figures-status`). Without a browser the check is skipped
+/// with a note on a developer's machine, and fails under CI (`CI=true`), where `.ci/run`
+/// installs it: a skipped check must never pass as a passed one there.
 fn chromium_shows_figures(report: &Path, expected: usize) {
-    let chromium = Path::new("/usr/bin/chromium");
-    if !chromium.exists() {
-        eprintln!("note: /usr/bin/chromium not installed; report rendering check skipped");
+    let Some(chromium) = find_chromium() else {
+        let ci = std::env::var("CI").is_ok_and(|v| v == "true" || v == "1");
+        assert!(
+            !ci,
+            "CI=true but no `chromium` on PATH: the report rendering check cannot run (.ci/run installs Debian's chromium)"
+        );
+        eprintln!(
+            "note: no `chromium` on PATH; report rendering check skipped (it fails under CI=true)"
+        );
         return;
-    }
+    };
     let profile = tempfile::tempdir().unwrap();
-    let out = std::process::Command::new(chromium)
+    let out = std::process::Command::new(&chromium)
         .args([
             "--headless",
             "--no-sandbox",

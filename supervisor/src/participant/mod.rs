@@ -15,6 +15,7 @@
 //! - ECU: `cycle(tick_k, newest sensor frame delivered in cycle k)` -> ActuatorCommand k.
 //! - driver: `cycle(tick_k, PlantTruth_{k-1})` -> DriverCommand k.
 
+pub mod roles;
 pub mod shell;
 
 use bus_types::comm_faults::{CommFaultLayer, Delivery};

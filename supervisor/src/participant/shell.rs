@@ -11,7 +11,7 @@
 //! input is used and the record says so (`InputMissing`). A shell ends on a Stop tick, on
 //! SIGTERM, or when its parent (the supervisor) is gone.
 
-use super::{DriverModel, DriverNode, EcuModel, EcuNode, PlantModel, PlantNode, Sealer};
+use super::Sealer;
 use crate::clock::{now_ns, sleep_until_ns};
 use crate::scenario::{Mode, Scenario};
 use crate::topology::{Participant, Role};
@@ -20,10 +20,7 @@ use bus_types::services::{RunPrefix, Service, Topic};
 use bus_types::transport::{
     wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker,
 };
-use bus_types::{
-    ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand,
-    TimingFlag, TimingRecord,
-};
+use bus_types::{ParticipantId, Tick, TickCommand, TimingFlag, TimingRecord};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Cycle number of the "connected and ready" record each shell sends once at start.
@@ -152,8 +149,8 @@ pub enum ShellExit {
 }
 
 /// The part every shell shares: tick input, timing output, liveness.
-struct Common<'a> {
-    bus: Bus,
+pub(super) struct Common<'a> {
+    pub(super) bus: Bus,
     /// This participant's code (stamps, timing records).
     me: u32,
     opts: ShellOptions,
@@ -203,13 +200,13 @@ impl<'a> Common<'a> {
         })
     }
 
-    fn alive(&self) -> bool {
+    pub(super) fn alive(&self) -> bool {
         !self.stop.load(Ordering::Relaxed)
             && (self.opts.parent_pid <= 0 || crate::rt::process_alive(self.opts.parent_pid))
     }
 
     /// Polls the tick topic for a Stop command (checked while waiting for inputs too).
-    fn stop_seen(&mut self) -> bool {
+    pub(super) fn stop_seen(&mut self) -> bool {
         if self.stopping {
             return true;
         }
@@ -299,13 +296,13 @@ impl<'a> Common<'a> {
 
     /// Tick `cycle` if it is still in this shell's ring (a shell resumed after a freeze
     /// never took the ticks of the cycles it was frozen in, but they were released).
-    fn tick_of(&self, cycle: u64) -> Option<Tick> {
+    pub(super) fn tick_of(&self, cycle: u64) -> Option<Tick> {
         self.ticks.find_cycle(cycle).map(|a| a.sample.payload)
     }
 
     /// True if a process fault acted on `producer` in cycle `tick.cycle - 1`, whose output
     /// this shell consumes now: a producer frozen then, resumed now, never made that output.
-    fn faulted_before(&self, tick: &Tick, producer: ParticipantId) -> bool {
+    pub(super) fn faulted_before(&self, tick: &Tick, producer: ParticipantId) -> bool {
         tick.cycle > 0
             && self
                 .tick_of(tick.cycle - 1)
@@ -326,7 +323,7 @@ impl<'a> Common<'a> {
 
     /// Deadline for input waits: realtime 90% into the cycle (so this shell's own record
     /// still reaches the supervisor in time), lockstep the hang timeout.
-    fn input_deadline(&self, tick: &Tick) -> u64 {
+    pub(super) fn input_deadline(&self, tick: &Tick) -> u64 {
         if self.opts.mode == Mode::Realtime && tick.release_time_ns > 0 {
             tick.release_time_ns + tick.period_ns * 9 / 10
         } else {
@@ -334,7 +331,7 @@ impl<'a> Common<'a> {
         }
     }
 
-    fn policy(&self) -> WaitPolicy {
+    pub(super) fn policy(&self) -> WaitPolicy {
         if self.opts.mode == Mode::Realtime {
             // A SCHED_FIFO spinner starves everything below it on its core: spin briefly.
             WaitPolicy {
@@ -394,7 +391,7 @@ pub fn producer_faulted(tick: &Tick, producer: ParticipantId) -> bool {
 
 /// Waits for the sample of `cycle` on `sub`; on timeout returns the newest one of an older
 /// cycle that arrived after `after` (None if none) and false.
-fn wait_input<T: bus_types::Payload>(
+pub(super) fn wait_input<T: bus_types::Payload>(
     c: &mut Common<'_>,
     sub: &mut Subscriber<T>,
     waker: &Waker,
@@ -419,12 +416,12 @@ fn wait_input<T: bus_types::Payload>(
 }
 
 /// The topic of `kind` participant `p` subscribes (its role's default when not listed).
-fn input_topic(p: &Participant, kind: Service) -> Topic {
+pub(super) fn input_topic(p: &Participant, kind: Service) -> Topic {
     p.input(kind).cloned().unwrap_or_else(|| kind.into())
 }
 
 /// The topic of `kind` participant `p` publishes.
-fn output_topic(p: &Participant, kind: Service) -> Topic {
+pub(super) fn output_topic(p: &Participant, kind: Service) -> Topic {
     p.output(kind).cloned().unwrap_or_else(|| kind.into())
 }
 
@@ -449,264 +446,58 @@ fn setup_rt(opts: &ShellOptions) {
     }
 }
 
-/// The plant's shell.
-pub fn run_plant<P: PlantModel>(
-    opts: &ShellOptions,
-    model: P,
-    stop: &AtomicBool,
-) -> anyhow::Result<ShellExit> {
-    let mut c = Common::new(opts, stop, true)?;
-    let me = &opts.participant;
-    let driver_topic = input_topic(me, Service::Driver);
-    let act_topic = input_topic(me, Service::Actuators);
-    let mut driver_in = c.bus.subscriber::<DriverCommand>(driver_topic.clone())?;
-    let driver_waker = c.bus.waker(driver_topic)?;
-    let mut act_in = c.bus.subscriber::<ActuatorCommand>(act_topic.clone())?;
-    let act_waker = c.bus.waker(act_topic)?;
-    let mut sensors_out = c
-        .bus
-        .publisher::<SensorFrame>(output_topic(me, Service::Sensors), true)?;
-    // The driver may wait for the truth in every mode: in realtime when the plant is late, in
-    // lockstep when the supervisor has released ticks ahead and the driver runs in front.
-    let mut truth_out = c
-        .bus
-        .publisher::<PlantTruth>(output_topic(me, Service::Truth), true)?;
-    let mut node = PlantNode::with_code(model, me.code);
-    setup_rt(opts);
-    c.ready()?;
-    let mut prev_tick: Option<Tick> = None;
-    let mut last_act_index = 0u64;
-    let mut last_driver_index = 0u64;
-    while let Some(tick) = c.next_tick(None) {
-        if prev_tick.is_none() {
-            // Every peer is up once the first tick arrives: connect now, in the lead time
-            // before the first release, instead of inside cycle 0.
-            c.timing.warm_up();
-            sensors_out.warm_up();
-            truth_out.warm_up();
-            driver_in.warm_up();
-            act_in.warm_up();
-        }
-        let wake = c.wake(&tick);
-        let deadline = c.input_deadline(&tick);
-        // The command consumed is the driver's of the previous cycle.
-        let driver_deadline = if producer_faulted(&tick, ParticipantId::Driver)
-            || c.faulted_before(&tick, ParticipantId::Driver)
-        {
-            0
-        } else {
-            deadline
-        };
-        let ecu_deadline = if producer_faulted(&tick, ParticipantId::Ecu) {
-            0
-        } else {
-            deadline
-        };
-        let mut flags = 0;
-        // Resumed after a freeze (a jump over closed cycles): the previous cycle is the one
-        // before this tick, whose command the driver sent meanwhile, not the last one done here.
-        let before_tick = prev_tick.map(|pt| match tick.cycle.checked_sub(1) {
-            Some(before) if before != pt.cycle => c.tick_of(before).unwrap_or(Tick {
-                cycle: before,
-                ..pt
-            }),
-            _ => pt,
-        });
-        // The driver command of the previous cycle, through the comm-fault layer.
-        if let Some(pt) = before_tick {
-            let (got, exact) = wait_input(
-                &mut c,
-                &mut driver_in,
-                &driver_waker,
-                pt.cycle,
-                driver_deadline,
-            );
-            if !exact {
-                flags |= TimingFlag::InputMissing.code();
-            }
-            let got = got.filter(|a| a.index > last_driver_index);
-            if let Some(a) = &got {
-                last_driver_index = a.index;
-            }
-            node.receive_driver(&pt, got.as_ref().map(|a| &a.sample));
-        }
-        let out = node.step(&tick);
-        let mut sensor_publish_ns = 0;
-        for s in out.sensors.as_slice() {
-            let mut s = *s;
-            sensor_publish_ns = sensors_out.send(&mut s)?;
-        }
-        let mut truth = out.truth;
-        truth_out.send(&mut truth)?;
-        sensors_out.notify();
-        truth_out.notify();
-        // The ECU's answer to this cycle's frame: end-to-end latency, then hold it.
-        let (got, exact) = wait_input(&mut c, &mut act_in, &act_waker, tick.cycle, ecu_deadline);
-        let mut e2e = 0;
-        if exact {
-            if let Some(a) = &got {
-                if sensor_publish_ns > 0 {
-                    e2e = a.receive_time_ns.saturating_sub(sensor_publish_ns);
-                }
-            }
-        } else {
-            flags |= TimingFlag::InputMissing.code();
-        }
-        let got = got.filter(|a| a.index > last_act_index);
-        if let Some(a) = &got {
-            last_act_index = a.index;
-        }
-        node.receive_actuator(&tick, got.as_ref().map(|a| &a.sample));
-        c.finish(&tick, wake, e2e, flags)?;
-        prev_tick = Some(tick);
-        if c.stopping {
-            break;
-        }
+/// What a role adds to the shell: its ports, the event that wakes it for a tick, and its
+/// part of the cycle. The shell ([`run`]) does the rest, the same for every role: connect,
+/// ready record, ticks in order, the realtime wake, the timing record, the exit.
+pub(super) trait ShellRole {
+    /// True if the shell waits for ticks on the tick event; false if the role's
+    /// [`ShellRole::tick_source`] wakes it instead.
+    fn wakes_on_tick(opts: &ShellOptions) -> bool;
+
+    /// The waker of the event that also announces a tick (used when the shell has no tick
+    /// listener).
+    fn tick_source(&self) -> Option<&Waker> {
+        None
     }
-    Ok(exit_of(&c))
+
+    /// Connects the role's ports to every peer that exists now (called at the first tick:
+    /// every peer is up then, and it is still the lead time before the first release).
+    fn warm_up(&mut self);
+
+    /// The cycle of `tick` after the wake: wait for the inputs, step, publish. `first` is true
+    /// for the first tick this shell takes.
+    fn cycle(&mut self, c: &mut Common<'_>, tick: &Tick, first: bool) -> anyhow::Result<CycleEnd>;
 }
 
-/// The ECU's shell.
-pub fn run_ecu<E: EcuModel>(
-    opts: &ShellOptions,
-    model: E,
-    stop: &AtomicBool,
-) -> anyhow::Result<ShellExit> {
-    // In lockstep the ECU has nothing to do before the plant's frame: it is woken by the
-    // sensor event (tick k is on the bus before the plant starts k), which saves the tick
-    // wake-up of one process per cycle.
-    let lockstep = opts.mode != Mode::Realtime;
-    let mut c = Common::new(opts, stop, !lockstep)?;
-    let me = &opts.participant;
-    let sensors_topic = input_topic(me, Service::Sensors);
-    let mut sensors_in = c.bus.subscriber::<SensorFrame>(sensors_topic.clone())?;
-    let sensors_waker = c.bus.waker(sensors_topic)?;
-    // Only the cycle number of the truth is used: it tells the ECU that the plant has sent
-    // everything it will send this cycle (zero frames under message loss, several when
-    // babbling). The ECU never reads the truth's content.
-    let mut plant_done = c
-        .bus
-        .subscriber::<PlantTruth>(input_topic(me, Service::Truth))?;
-    let mut act_out = c
-        .bus
-        .publisher::<ActuatorCommand>(output_topic(me, Service::Actuators), true)?;
-    let mut node = EcuNode::with_code(model, me.code);
-    setup_rt(opts);
-    c.ready()?;
-    let mut mark = 0u64;
-    let mut first = true;
-    while let Some(tick) = c.next_tick(Some(&sensors_waker)) {
-        if first {
-            c.timing.warm_up();
-            act_out.warm_up();
-            sensors_in.warm_up();
-            plant_done.warm_up();
-            first = false;
-        }
-        let wake = c.wake(&tick);
-        let deadline = if producer_faulted(&tick, ParticipantId::Plant) {
-            0
-        } else {
-            c.input_deadline(&tick)
-        };
-        let policy = c.policy();
-        let k = tick.cycle;
-        let out = wait_until(
-            &sensors_waker,
-            policy,
-            deadline,
-            || {
-                plant_done.poll();
-                plant_done
-                    .newest()
-                    .is_some_and(|a| a.sample.stamp.cycle >= k)
-            },
-            || c.alive() && !c.stop_seen(),
-        );
-        let mut flags = 0;
-        if out != WaitOutcome::Ready {
-            flags |= TimingFlag::InputMissing.code();
-        }
-        sensors_in.poll();
-        // With ticks released ahead (a lockstep window, only without communication faults,
-        // so cycle k's frame is the one stamped k) a plant that does not wait for this ECU
-        // (it is a shadow) may already have published later frames: take the one of k.
-        let delivered = if opts.lockstep_window > 1 {
-            sensors_in.find_cycle(k).copied()
-        } else {
-            sensors_in.newest_since(mark).copied()
-        };
-        mark = sensors_in.arrivals();
-        let mut act = node.cycle(&tick, delivered.as_ref().map(|a| &a.sample));
-        act_out.send(&mut act)?;
-        act_out.notify();
-        c.finish(&tick, wake, 0, flags)?;
-        if c.stopping {
-            break;
-        }
-    }
-    Ok(exit_of(&c))
+/// What a role's cycle reports for the timing record.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct CycleEnd {
+    /// End-to-end latency measured in the cycle \[ns\] (the plant's), else 0.
+    pub e2e_ns: u64,
+    /// [`TimingFlag`] bits.
+    pub flags: u32,
 }
 
-/// The driver's shell.
-pub fn run_driver<D: DriverModel>(
+/// The one participant shell: `open` makes the role's ports on the shell's bus.
+pub(super) fn run<R: ShellRole>(
     opts: &ShellOptions,
-    model: D,
     stop: &AtomicBool,
+    open: impl FnOnce(&mut Common<'_>) -> anyhow::Result<R>,
 ) -> anyhow::Result<ShellExit> {
-    let mut c = Common::new(opts, stop, true)?;
-    let me = &opts.participant;
-    let truth_topic = input_topic(me, Service::Truth);
-    let mut truth_in = c.bus.subscriber::<PlantTruth>(truth_topic.clone())?;
-    let truth_waker = c.bus.waker(truth_topic)?;
-    // As for the truth: the plant may find the command late and block on it.
-    let mut cmd_out = c
-        .bus
-        .publisher::<DriverCommand>(output_topic(me, Service::Driver), true)?;
-    let mut node = DriverNode::with_code(model, me.code);
+    let mut c = Common::new(opts, stop, R::wakes_on_tick(opts))?;
+    let mut role = open(&mut c)?;
     setup_rt(opts);
     c.ready()?;
     let mut first = true;
-    while let Some(tick) = c.next_tick(None) {
-        // A driver restarted by the supervisor starts in a later cycle; the truth of the
-        // cycle before was published before it subscribed (topics keep no history).
-        let restarted = first && tick.cycle > 0;
+    while let Some(tick) = c.next_tick(role.tick_source()) {
         if first {
             c.timing.warm_up();
-            cmd_out.warm_up();
-            truth_in.warm_up();
-            first = false;
+            role.warm_up();
         }
         let wake = c.wake(&tick);
-        // The truth consumed is the plant's of the previous cycle.
-        let deadline = if restarted
-            || producer_faulted(&tick, ParticipantId::Plant)
-            || c.faulted_before(&tick, ParticipantId::Plant)
-        {
-            0
-        } else {
-            c.input_deadline(&tick)
-        };
-        let mut flags = 0;
-        let truth = if tick.cycle == 0 {
-            None
-        } else {
-            let (got, exact) = wait_input(
-                &mut c,
-                &mut truth_in,
-                &truth_waker,
-                tick.cycle - 1,
-                deadline,
-            );
-            if !exact {
-                flags |= TimingFlag::InputMissing.code();
-            }
-            got
-        };
-        let mut cmd = node.cycle(&tick, truth.as_ref().map(|a| &a.sample));
-        cmd_out.send(&mut cmd)?;
-        cmd_out.notify();
-        c.finish(&tick, wake, 0, flags)?;
+        let end = role.cycle(&mut c, &tick, first)?;
+        first = false;
+        c.finish(&tick, wake, end.e2e_ns, end.flags)?;
         if c.stopping {
             break;
         }
