@@ -83,6 +83,16 @@ impl FaultKind {
     pub fn is_process(self) -> bool {
         self.code() >= 60
     }
+    /// True for the process faults that stop the participant's process (freeze, crash,
+    /// driver loss): they need real processes, the supervisor acts on them, and the
+    /// participant's consumers do not wait for its outputs meanwhile. A deadline overrun is a
+    /// process fault that does not.
+    pub fn stops_process(self) -> bool {
+        matches!(
+            self,
+            FaultKind::ProcessFreeze | FaultKind::ProcessCrash | FaultKind::DriverLoss
+        )
+    }
 }
 
 bus_enum! {

@@ -40,6 +40,45 @@ pub const BUS_LAYOUT_VERSION: u32 = 1;
 /// Maximum number of faults active in one cycle, carried in every [`Tick`].
 pub const MAX_ACTIVE_FAULTS: usize = 8;
 
+/// A problem with one key of a configuration: the dotted key (`vehicle.mu`, `ecu.mode`,
+/// `participants.ecu_b.role`) and the reason, one line each. Every crate that reads a part of a
+/// scenario reports its problems as these, so the supervisor can print them all alike.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {reason}")]
+pub struct KeyError {
+    /// Dotted key, or `line N` for a syntax error.
+    pub key: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl KeyError {
+    /// A problem; key and reason are made one line each (a message is one line per problem),
+    /// an empty key is `scenario`, an empty reason `invalid`.
+    pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
+        fn one_line(s: String) -> String {
+            s.split('\n')
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect::<Vec<_>>()
+                .join("; ")
+        }
+        let (key, reason) = (one_line(key.into()), one_line(reason.into()));
+        Self {
+            key: if key.is_empty() {
+                "scenario".into()
+            } else {
+                key
+            },
+            reason: if reason.is_empty() {
+                "invalid".into()
+            } else {
+                reason
+            },
+        }
+    }
+}
+
 /// Error of decoding an integer that crossed the bus into an enum.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("invalid {what} code {code}")]

@@ -18,22 +18,14 @@ use crate::path::{PathFollower, PathGeometry, PurePursuit};
 use crate::profile::{Profile, Table};
 use crate::{Program, Source};
 
-/// A configuration error naming the key.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{key}: {reason}")]
-pub struct ConfigError {
-    /// Dotted key, e.g. `driver.amplitude_nm`.
-    pub key: String,
-    /// Why it is wrong.
-    pub reason: String,
-}
+/// A configuration error naming the key (`driver.amplitude_nm`): the workspace's one key-error type.
+pub use bus_types::KeyError as ConfigError;
 
-impl ConfigError {
-    fn new(key: &str, reason: impl Into<String>) -> Self {
-        Self {
-            key: format!("driver.{key}"),
-            reason: reason.into(),
-        }
+/// A problem with key `driver.<key>`.
+fn driver_error(key: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError {
+        key: format!("driver.{key}"),
+        reason: reason.into(),
     }
 }
 
@@ -331,7 +323,7 @@ impl DriverConfig {
     /// Validates and builds the typed program. `speed_m_s` is the vehicle's initial speed.
     pub(crate) fn compile(&self, speed_m_s: f64) -> Result<Program, ConfigError> {
         let kind = self.kind.ok_or_else(|| {
-            ConfigError::new("kind", "missing; one of hands-off, torque-step, torque-ramp, torque-sine, torque-lane-change, angle-step, angle-ramp, angle-sine, sine-with-dwell, table, csv, path-follow")
+            driver_error("kind", "missing; one of hands-off, torque-step, torque-ramp, torque-sine, torque-lane-change, angle-step, angle-ramp, angle-sine, sine-with-dwell, table, csv, path-follow")
         })?;
         // The arm exists only where an angle has to become a torque.
         let takes_arm = match kind {
@@ -353,7 +345,7 @@ impl DriverConfig {
                     takes.extend_from_slice(ARM_KEYS);
                 }
                 takes.extend_from_slice(COMMON_KEYS);
-                return Err(ConfigError::new(
+                return Err(driver_error(
                     key,
                     format!(
                         "not a parameter of kind \"{}\" (it takes: {})",
@@ -368,7 +360,7 @@ impl DriverConfig {
             Some(v) => non_negative("speed_kmh", v)? / 3.6,
             None => {
                 if !(speed_m_s.is_finite() && speed_m_s >= 0.0) {
-                    return Err(ConfigError::new(
+                    return Err(driver_error(
                         "speed_kmh",
                         format!("the vehicle's initial speed {speed_m_s} m/s is not a finite, non-negative number"),
                     ));
@@ -451,7 +443,7 @@ impl DriverConfig {
                 match self.shape.unwrap_or_default() {
                     LaneChangeShape::Sine => {
                         if self.ramp_s.is_some() {
-                            return Err(ConfigError::new(
+                            return Err(driver_error(
                                 "ramp_s",
                                 "only used with shape = \"pulse-pair\"",
                             ));
@@ -466,7 +458,7 @@ impl DriverConfig {
                     LaneChangeShape::PulsePair => {
                         let ramp_s = non_negative("ramp_s", self.ramp_s.unwrap_or(period_s / 8.0))?;
                         if ramp_s > period_s / 4.0 {
-                            return Err(ConfigError::new(
+                            return Err(driver_error(
                                 "ramp_s",
                                 format!(
                                     "{ramp_s} s is longer than a quarter of period_s ({} s)",
@@ -497,15 +489,14 @@ impl DriverConfig {
                 let points = req(self.points.as_ref(), "points")?;
                 let scale = self.value_scale(quantity)?;
                 let table = Table::new(points.iter().map(|p| (p[0], p[1] * scale)).collect())
-                    .map_err(|(i, why)| ConfigError::new(&format!("points[{i}]"), why))?;
+                    .map_err(|(i, why)| driver_error(&format!("points[{i}]"), why))?;
                 quantity_source(quantity, Profile::Table(table))
             }
             DriverKind::Csv => {
                 let quantity = req(self.quantity, "quantity")?;
                 let file = req(self.file.as_ref(), "file")?;
                 let scale = self.value_scale(quantity)?;
-                let table =
-                    load_csv(file, scale).map_err(|reason| ConfigError::new("file", reason))?;
+                let table = load_csv(file, scale).map_err(|reason| driver_error("file", reason))?;
                 quantity_source(quantity, Profile::Table(table))
             }
             DriverKind::PathFollow => Source::PathFollow(self.path_follower()?),
@@ -522,7 +513,7 @@ impl DriverConfig {
     fn value_scale(&self, quantity: Quantity) -> Result<f64, ConfigError> {
         Ok(match (quantity, self.angle_unit) {
             (Quantity::Torque, Some(_)) => {
-                return Err(ConfigError::new(
+                return Err(driver_error(
                     "angle_unit",
                     "only used with quantity = \"angle\"",
                 ))
@@ -542,7 +533,7 @@ impl DriverConfig {
             None => f64::INFINITY,
         };
         if self.release_s.is_some() && self.hold_s.is_none() {
-            return Err(ConfigError::new(
+            return Err(driver_error(
                 "release_s",
                 "needs hold_s (without it the step is held to the end)",
             ));
@@ -564,7 +555,7 @@ impl DriverConfig {
             Some(c) => {
                 let c = positive("cycles", c)?;
                 if (2.0 * c).fract() != 0.0 {
-                    return Err(ConfigError::new(
+                    return Err(driver_error(
                         "cycles",
                         format!("{c} is not a multiple of 0.5, so the sine would end with a jump"),
                     ));
@@ -592,7 +583,7 @@ impl DriverConfig {
             },
             PathKind::DoubleLaneChange => {
                 if self.length_m.is_some() {
-                    return Err(ConfigError::new(
+                    return Err(driver_error(
                         "length_m",
                         "the ISO 3888-1 section lengths are fixed; length_m is for single-lane-change",
                     ));
@@ -609,7 +600,7 @@ impl DriverConfig {
             self.cg_to_rear_axle_m.unwrap_or(1.4373),
         )?;
         if cg_to_rear_axle_m > wheelbase_m {
-            return Err(ConfigError::new(
+            return Err(driver_error(
                 "cg_to_rear_axle_m",
                 "is larger than wheelbase_m",
             ));
@@ -649,7 +640,7 @@ fn ramp_profile(
         Some(v) => {
             let v = nonzero(final_key, v)?;
             if v.signum() != rate.signum() {
-                return Err(ConfigError::new(
+                return Err(driver_error(
                     final_key,
                     "has the opposite sign of the ramp rate, so it is never reached",
                 ));
@@ -665,21 +656,21 @@ fn ramp_profile(
 }
 
 fn req<T>(v: Option<T>, key: &str) -> Result<T, ConfigError> {
-    v.ok_or_else(|| ConfigError::new(key, "missing (required by this kind)"))
+    v.ok_or_else(|| driver_error(key, "missing (required by this kind)"))
 }
 
 fn finite(key: &str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(ConfigError::new(key, format!("{v} is not a finite number")))
+        Err(driver_error(key, format!("{v} is not a finite number")))
     }
 }
 
 fn nonzero(key: &str, v: f64) -> Result<f64, ConfigError> {
     let v = finite(key, v)?;
     if v == 0.0 {
-        Err(ConfigError::new(key, "must not be zero"))
+        Err(driver_error(key, "must not be zero"))
     } else {
         Ok(v)
     }
@@ -688,7 +679,7 @@ fn nonzero(key: &str, v: f64) -> Result<f64, ConfigError> {
 fn non_negative(key: &str, v: f64) -> Result<f64, ConfigError> {
     let v = finite(key, v)?;
     if v < 0.0 {
-        Err(ConfigError::new(key, format!("{v} is negative")))
+        Err(driver_error(key, format!("{v} is negative")))
     } else {
         Ok(v)
     }
@@ -697,7 +688,7 @@ fn non_negative(key: &str, v: f64) -> Result<f64, ConfigError> {
 fn positive(key: &str, v: f64) -> Result<f64, ConfigError> {
     let v = finite(key, v)?;
     if v <= 0.0 {
-        Err(ConfigError::new(key, format!("{v} must be positive")))
+        Err(driver_error(key, format!("{v} must be positive")))
     } else {
         Ok(v)
     }

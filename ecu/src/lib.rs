@@ -53,15 +53,8 @@ use config::{SteerSource, VySource};
 use monitor::{channel_value, InputMonitor, Inspection, CHANNELS};
 use util::{clamp_abs, LowPass};
 
-/// A configuration error naming the key.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{key}: {reason}")]
-pub struct ConfigError {
-    /// Dotted key, e.g. `ecu.mode`.
-    pub key: String,
-    /// Why it is wrong.
-    pub reason: String,
-}
+/// A configuration error naming the key (`ecu.mode`): the workspace's one key-error type.
+pub use bus_types::KeyError as ConfigError;
 
 /// Period assumed if a tick carries none \[s\].
 const FALLBACK_PERIOD_S: f64 = 1e-3;

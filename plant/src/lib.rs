@@ -118,15 +118,8 @@ pub enum SteeringKind {
     Conventional,
 }
 
-/// A configuration error naming the key.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{key}: {reason}")]
-pub struct ConfigError {
-    /// Dotted key, e.g. `vehicle.mu`.
-    pub key: String,
-    /// Why it is wrong.
-    pub reason: String,
-}
+/// A configuration error naming the key (`vehicle.mu`): the workspace's one key-error type.
+pub use bus_types::KeyError as ConfigError;
 
 /// Names of the plant's state variables, indexed by `PlantTruth::bad_state_index`.
 pub const STATE_NAMES: [&str; 27] = [

@@ -704,8 +704,8 @@ fn run_member(
                 for r in signals.iter() {
                     a.observe(r);
                 }
-                if let Some(reason) = &o.abort_reason {
-                    a.note_abort(reason);
+                if let Some(abort) = &o.abort {
+                    a.note_abort(abort);
                 }
                 // The campaign's fault is the last in the list (after any of the base scenario).
                 a.reports().pop().unwrap_or_default()

@@ -2,6 +2,7 @@
 //!
 //! Owns the clock, starts and watches the participant processes, injects faults, measures
 //! timing and writes the run directory. The binary `sbw` is a thin wrapper over this library.
+pub mod abort;
 pub mod campaign;
 pub mod cli;
 pub mod clock;

@@ -69,6 +69,9 @@ fn d_driver_offset() -> u8 {
     5
 }
 
+/// Largest `timing.lockstep_window`: ticks a lockstep run keeps on the bus at once.
+pub const MAX_LOCKSTEP_WINDOW: u8 = 4;
+
 /// Scenario section `[timing]`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -188,13 +191,12 @@ impl TimingConfig {
                 ));
             }
         }
-        if !(1..=crate::engine::MAX_LOCKSTEP_WINDOW).contains(&self.lockstep_window) {
+        if !(1..=MAX_LOCKSTEP_WINDOW).contains(&self.lockstep_window) {
             out.push(KeyError::new(
                 "timing.lockstep_window",
                 format!(
                     "must be 1..={}, got {}",
-                    crate::engine::MAX_LOCKSTEP_WINDOW,
-                    self.lockstep_window
+                    MAX_LOCKSTEP_WINDOW, self.lockstep_window
                 ),
             ));
         }
@@ -277,40 +279,8 @@ fn default_ecu() -> ecu::EcuConfig {
     toml::from_str("").expect("EcuConfig has defaults for every key")
 }
 
-/// One problem: the key and the reason.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct KeyError {
-    /// Dotted key (`vehicle.mu`), or `line N` for a syntax error.
-    pub key: String,
-    /// What is wrong.
-    pub reason: String,
-}
-
-impl KeyError {
-    /// A problem; key and reason are made one line each (a message is one line per problem).
-    pub fn new(key: impl Into<String>, reason: impl Into<String>) -> Self {
-        fn one_line(s: String) -> String {
-            s.split('\n')
-                .map(str::trim)
-                .filter(|l| !l.is_empty())
-                .collect::<Vec<_>>()
-                .join("; ")
-        }
-        let (key, reason) = (one_line(key.into()), one_line(reason.into()));
-        Self {
-            key: if key.is_empty() {
-                "scenario".into()
-            } else {
-                key
-            },
-            reason: if reason.is_empty() {
-                "invalid".into()
-            } else {
-                reason
-            },
-        }
-    }
-}
+/// One problem: the key and the reason (the workspace's one key-error type).
+pub use bus_types::KeyError;
 
 /// Everything wrong with one scenario file.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

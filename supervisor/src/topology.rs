@@ -17,8 +17,8 @@
 //! Participant codes (in `Stamp::source` and `TimingRecord::participant`): driver 1, plant 2,
 //! ecu 3 as always, then 4, 5, ... for added participants in name order.
 
-use crate::scenario::{KeyError, TimingConfig};
 use bus_types::services::{Service, Topic};
+use bus_types::KeyError;
 use bus_types::ParticipantId;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -116,7 +116,8 @@ pub struct Participant {
     pub publishes: Vec<Topic>,
     /// Topics it subscribes (tick not listed).
     pub subscribes: Vec<Topic>,
-    /// Realtime wake offset into the cycle [% of the period]; None = from `[timing]`.
+    /// Realtime wake offset into the cycle [% of the period]; None = from `[timing]`
+    /// (`ShellOptions::resolve`).
     pub offset_pct: Option<u8>,
     /// CPU to pin to; None = from `timing.cpus` (built-in names) or not pinned.
     pub cpu: Option<usize>,
@@ -139,15 +140,6 @@ impl Participant {
     /// The topic of `kind` it subscribes.
     pub fn input(&self, kind: Service) -> Option<&Topic> {
         self.subscribes.iter().find(|t| t.kind() == kind)
-    }
-
-    /// Realtime wake offset [% of the period].
-    pub fn offset_pct(&self, timing: &TimingConfig) -> u8 {
-        self.offset_pct.unwrap_or(match self.role {
-            Role::Ecu => timing.ecu_offset_pct,
-            Role::Driver => timing.driver_offset_pct,
-            Role::Plant | Role::Custom => 0,
-        })
     }
 }
 

@@ -21,6 +21,7 @@ struct Roles {
     codes: [u32; MAX_PARTICIPANTS],
     count: usize,
     plant_code: u32,
+    plant_name: String,
     driver_code: u32,
     /// Code of the commanding ECU, then of each shadow (in `Topology::shadows` order).
     ecu_codes: Vec<u32>,
@@ -43,6 +44,9 @@ fn roles(sc: &Scenario) -> anyhow::Result<Roles> {
         codes,
         count: t.len(),
         plant_code: role(Role::Plant).unwrap_or(ParticipantId::Plant.code()),
+        plant_name: t
+            .index_of_role(Role::Plant)
+            .map_or("plant".into(), |i| t.participants()[i].name.clone()),
         driver_code: role(Role::Driver).unwrap_or(ParticipantId::Driver.code()),
         ecu_codes,
     })
@@ -120,10 +124,11 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel + Clone, D: DriverModel>(
             timing,
             host_wake_latency_ns: 0,
         };
-        if let Some(r) = sink.push(rec) {
-            abort = Some(super::Abort::anonymous(
+        if let Some(reason) = sink.push(rec) {
+            abort = Some(super::Abort::of(
+                &r.plant_name,
                 Some(k),
-                super::AbortCause::PlantState(r),
+                super::AbortCause::PlantState(reason),
             ));
             break;
         }

@@ -10,7 +10,6 @@
 //! a lockstep run and an in-process run record the same bits. [`run`] is reentrant (no global
 //! state: campaigns call it from many threads at once).
 
-pub mod abort;
 mod inprocess;
 pub mod launch;
 mod multi;
@@ -27,14 +26,13 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-pub use abort::{Abort, AbortCause};
+pub use crate::abort::{Abort, AbortCause};
 pub use launch::{Launcher, ProcessLauncher, Running};
 
-/// Most ticks a lockstep run keeps on the bus at once (`timing.lockstep_window`); bounded by
-/// the subscribers' ring ([`bus_types::transport::RING`]), which must hold one timing record
-/// per participant and cycle in flight (a run of more than four participants gets a smaller
-/// window, see `multi::lockstep_window`).
-pub const MAX_LOCKSTEP_WINDOW: u8 = 4;
+/// Most ticks a lockstep run keeps on the bus at once; bounded by the subscribers' ring, which
+/// must hold one timing record per participant and cycle in flight (a run of more than four
+/// participants gets a smaller window, see `participant::shell::lockstep_window`).
+pub use crate::scenario::MAX_LOCKSTEP_WINDOW;
 const _: () = assert!(4 * MAX_LOCKSTEP_WINDOW as usize <= bus_types::transport::RING);
 
 /// Marks an error as the user's input or environment (exit status 2): the run directory
@@ -94,7 +92,7 @@ pub struct RunOutcome {
     /// Why it was aborted: names the participant and the cycle where that applies.
     pub abort_reason: Option<String>,
     /// The same as data.
-    pub abort: Option<abort::Abort>,
+    pub abort: Option<Abort>,
     /// Cycles completed.
     pub cycles: u64,
     /// Timing statistics (the summary's `timing` object).
@@ -207,6 +205,26 @@ pub fn run_multi_with(
     launcher: &mut dyn Launcher,
 ) -> anyhow::Result<RunOutcome> {
     multi::run_with(scenario, opts, mode, launcher)
+}
+
+/// The signals of `sc` without its faults, run in process: the reference a fault run is
+/// compared with (`compare_fault_free`), made before the run starts.
+pub fn fault_free_reference(
+    sc: &Scenario,
+) -> anyhow::Result<std::sync::Arc<[crate::output::SignalRow]>> {
+    let mut clean = sc.clone();
+    clean.faults.clear();
+    let opts = RunOptions {
+        mode: Some(Mode::Inprocess),
+        keep_records: true,
+        quiet: true,
+        ..Default::default()
+    };
+    let o = run(&clean, &opts)?;
+    Ok(o.records
+        .iter()
+        .map(crate::output::SignalRow::from_record)
+        .collect())
 }
 
 /// A fresh run prefix for this process.

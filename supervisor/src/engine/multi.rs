@@ -27,12 +27,12 @@
 //! are. A participant that exits (crash, kill) is detected by its process handle; the run
 //! aborts naming it and the cycle, unless a scheduled process fault is acting on it.
 
-use super::abort::{Abort, AbortCause};
 use super::launch::{builtin_command, LaunchFiles, Launcher, Running};
 use super::sink::Sink;
 use super::{
     fresh_prefix, remove_run_files, ParticipantExit, RunOptions, RunOutcome, MAX_LOCKSTEP_WINDOW,
 };
+use crate::abort::{Abort, AbortCause};
 use crate::clock::{now_ns, Ticker};
 use crate::faults::{FailurePolicy, ProcessFaultInjector, ProcessRequest};
 use crate::participant::shell::{lockstep_window, ShellOptions, READY_CYCLE};
@@ -104,11 +104,13 @@ fn excluded_by_faults(
         let Some(i) = topology.index_of_code(p.code()) else {
             continue;
         };
+        // A lost driver is never waited for; a frozen or crashed process only under the
+        // restart policy.
         let restart = policy(p) == FailurePolicy::Restart;
-        match FaultKind::try_from(f.kind) {
-            Ok(FaultKind::DriverLoss) => ex[i] = true,
-            Ok(FaultKind::ProcessFreeze | FaultKind::ProcessCrash) if restart => ex[i] = true,
-            _ => {}
+        if let Ok(k) = FaultKind::try_from(f.kind) {
+            if k.stops_process() && (k == FaultKind::DriverLoss || restart) {
+                ex[i] = true;
+            }
         }
     }
     ex
@@ -750,7 +752,10 @@ impl<'a> Run<'a> {
         }
         let rec = self.cycle_record(tick_sample, &slots, &missed);
         if let Some(r) = self.sink.push(rec) {
-            self.abort = Some(Abort::anonymous(Some(k), AbortCause::PlantState(r)));
+            let plant = topology
+                .index_of_role(Role::Plant)
+                .map_or("plant".to_string(), name);
+            self.abort = Some(Abort::of(&plant, Some(k), AbortCause::PlantState(r)));
             return;
         }
         self.abort = hung;

@@ -74,7 +74,7 @@ impl Sink {
         // The fault-free reference run, made before this run starts so the realtime loop
         // only compares against rows already in memory.
         let reference = if sc.compare_fault_free && !sc.faults.is_empty() {
-            Some(crate::faults::reference_signals(sc).context("fault-free reference run")?)
+            Some(super::fault_free_reference(sc).context("fault-free reference run")?)
         } else {
             None
         };
@@ -177,7 +177,7 @@ impl Sink {
     /// Closes the run: writes summary and plots when there is a recorder.
     pub fn finish(
         mut self,
-        abort: Option<super::abort::Abort>,
+        abort: Option<crate::abort::Abort>,
         host: Option<&LatencyHistogram>,
         timing_label: Option<String>,
     ) -> anyhow::Result<RunOutcome> {
@@ -201,8 +201,8 @@ impl Sink {
         if !self.warnings.is_empty() {
             extra.insert("warnings".into(), self.warnings.clone().into());
         }
-        if let Some(r) = &abort_reason {
-            self.analyser.note_abort(r);
+        if let Some(a) = &abort {
+            self.analyser.note_abort(a);
         }
         let faults = self.analyser.reports();
         let data = match self.recorder {

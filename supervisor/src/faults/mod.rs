@@ -29,7 +29,7 @@
 //!   (restart, resumed), [`send_signal`], and [`burn_for_overrun`] for a deadline overrun.
 //! - `reaction.rs`, the measurement: [`FaultAnalyser`] turns the recorded rows into
 //!   [`FaultReport`]s (detection, reaction, time to safe state, recovery, peak errors against the
-//!   fault-free run of [`reference_signals`]); [`analyse`] does it offline; [`reaction_events`]
+//!   fault-free run of `engine::fault_free_reference`); [`analyse`] does it offline; [`reaction_events`]
 //!   are its events for the recording.
 //!
 //! # How a fault flows, from the file to the tick to the reaction
@@ -55,7 +55,7 @@
 //! 5. **Reaction.** Every recorded cycle goes to a [`FaultAnalyser`] as a
 //!    [`SignalRow`](crate::output::SignalRow), together with what the supervisor noticed
 //!    ([`FaultAnalyser::note_supervisor_detection`] for a missing output,
-//!    [`FaultAnalyser::note_abort`] with the abort reason). [`FaultAnalyser::reports`] gives the
+//!    [`FaultAnalyser::note_abort`] with the typed abort). [`FaultAnalyser::reports`] gives the
 //!    `faults` array of summary.json, and [`reaction_events`] its `detected`, `reaction` and
 //!    `recovered` events.
 
@@ -65,16 +65,16 @@ mod schedule;
 mod spec;
 
 pub use process::{
-    burn_for_overrun, send_signal, FailurePolicy, ProcessAction, ProcessActions,
-    ProcessFaultInjector, ProcessRequest, MAX_PROCESS_ACTIONS,
+    burn_for_overrun, send_signal, ProcessAction, ProcessActions, ProcessFaultInjector,
+    ProcessRequest, MAX_PROCESS_ACTIONS,
 };
-pub use reaction::{analyse, reaction_events, reference_signals, FaultAnalyser, FaultReport};
+pub use reaction::{analyse, reaction_events, FaultAnalyser, FaultReport};
 pub use schedule::{
-    derive_seed, recorder_events, FaultEdge, FaultEdges, FaultEvent, FaultSchedule, ScheduledFault,
-    MAX_SCHEDULED_FAULTS,
+    derive_seed, recorder_events, validate_faults, FaultEdge, FaultEdges, FaultEvent,
+    FaultSchedule, ScheduledFault, MAX_SCHEDULED_FAULTS,
 };
 pub use spec::{
-    kebab, kind_names, param_names, parse_kind, target_name, targets_of, validate_faults,
+    kebab, kind_names, param_names, parse_kind, target_name, targets_of, FailurePolicy,
     FaultConfigError, FaultSpec, ParamName, ProbabilityPer, MAX_BABBLE_COPIES, MAX_DELAY_CYCLES,
 };
 

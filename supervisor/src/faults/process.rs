@@ -6,31 +6,9 @@
 
 use bus_types::faults::FaultKind;
 use bus_types::{ParticipantId, Tick};
-use serde::{Deserialize, Serialize};
 
 use super::schedule::{FaultSchedule, ScheduledFault};
-
-/// What the supervisor does when a participant dies or hangs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FailurePolicy {
-    /// Stop the run, exit status 1, `abort_reason` names the participant and the cycle.
-    #[default]
-    Abort,
-    /// Restart the participant (or, after a freeze, resume it) and resynchronise it to the
-    /// current cycle; the run goes on.
-    Restart,
-}
-
-/// True for the process faults that stop the participant's process (freeze, crash, driver
-/// loss): they need real processes, and the supervisor, not the participant, acts on them. A
-/// deadline overrun is a process fault that does not.
-pub(super) fn stops_process(kind: FaultKind) -> bool {
-    matches!(
-        kind,
-        FaultKind::ProcessFreeze | FaultKind::ProcessCrash | FaultKind::DriverLoss
-    )
-}
+use super::spec::FailurePolicy;
 
 /// A request the injector cannot carry out itself: the engine owns the processes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

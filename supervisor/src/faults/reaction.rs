@@ -6,9 +6,9 @@ use bus_types::{EcuState, ParticipantId};
 use serde::Serialize;
 use std::sync::Arc;
 
-use super::process::FailurePolicy;
 use super::schedule::{FaultSchedule, ScheduledFault};
 use super::spec::kebab;
+use super::spec::FailurePolicy;
 use crate::output::{FaultEvent as OutputFaultEvent, RunData, SignalRow};
 
 /// One entry of the `faults` array of summary.json: the fault and the measured reaction.
@@ -274,28 +274,20 @@ impl FaultAnalyser {
         }
     }
 
-    /// The engine aborted the run with `reason` (e.g. "ecu exited (killed by signal 9) in
-    /// cycle 2001"): a participant named in it, in the cycle named in it, counts as the
-    /// supervisor's detection of the process fault on that participant (abort policy).
-    ///
-    /// The reason is the engine's prose, read back: the cycle is the first number after the
-    /// first `cycle `, and a participant counts as named when its name is a whole word of it.
-    pub fn note_abort(&mut self, reason: &str) {
-        let lower = reason.to_ascii_lowercase();
-        let cycle = lower
-            .split("cycle ")
-            .nth(1)
-            .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
-            .and_then(|n| n.parse::<u64>().ok());
+    /// The engine aborted the run: a participant the abort names, in its detection cycle,
+    /// counts as the supervisor's detection of a process fault under way on that participant
+    /// (abort policy). When no fault under way targets a named participant (a plant reported
+    /// hung while it waits for a dead ECU's command), the abort is the reaction to every one
+    /// under way.
+    pub fn note_abort(&mut self, abort: &crate::abort::Abort) {
+        let cycle = abort.detection_cycle();
         let Some(cycle) = cycle else { return };
         let under_way =
             |f: &ScheduledFault| f.kind.is_process() && f.occurs && cycle >= f.start_cycle;
         let named = |f: &ScheduledFault| {
             ParticipantId::try_from(f.target).is_ok_and(|p| {
                 let name = p.name().to_ascii_lowercase();
-                lower
-                    .split(|c: char| !c.is_ascii_alphanumeric())
-                    .any(|w| w == name)
+                abort.participants.contains(&name)
             })
         };
         // The participant the supervisor names is not always the one that failed (the plant
@@ -373,21 +365,6 @@ impl FaultAnalyser {
             })
             .collect()
     }
-}
-
-/// The signals of the fault-free reference run of `sc`: the same scenario (seed, driver, car)
-/// with its fault list emptied, run in process (fast, and bit-identical to the other modes).
-pub fn reference_signals(sc: &crate::scenario::Scenario) -> anyhow::Result<Arc<[SignalRow]>> {
-    let mut clean = sc.clone();
-    clean.faults.clear();
-    let opts = crate::engine::RunOptions {
-        mode: Some(crate::scenario::Mode::Inprocess),
-        keep_records: true,
-        quiet: true,
-        ..Default::default()
-    };
-    let o = crate::engine::run(&clean, &opts)?;
-    Ok(o.records.iter().map(SignalRow::from_record).collect())
 }
 
 /// Offline reaction analysis of a finished run against an optional fault-free reference run.
@@ -587,7 +564,11 @@ mod tests {
             ));
         }
         // The plant waits for the frozen ECU and is the one reported hung.
-        a.note_abort("plant did not finish cycle 700 within 2 s (hung)");
+        a.note_abort(&crate::abort::Abort::of(
+            "plant",
+            Some(700),
+            crate::abort::AbortCause::Hung { timeout_s: 2.0 },
+        ));
         let r = a.reports();
         assert_eq!(r[0].detection_latency_cycles, Some(200));
         assert_eq!(r[0].detected_by.as_deref(), Some("supervisor"));

@@ -13,8 +13,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::process::{stops_process, FailurePolicy};
-use super::spec::{target_name, FaultConfigError, FaultSpec, ProbabilityPer};
+use super::spec::{
+    target_name, FailurePolicy, FaultConfigError, FaultSpec, ProbabilityPer, CHECK_PERIOD_NS,
+};
 use crate::output::FaultEvent as OutputFaultEvent;
 
 /// Most faults one scenario may list (the onset/clear edges of a cycle are a `u64` bit set).
@@ -380,7 +381,7 @@ impl FaultSchedule {
 
     /// True if any fault needs real processes (signals), i.e. cannot run in inprocess mode.
     pub fn needs_processes(&self) -> bool {
-        self.faults.iter().any(|f| stops_process(f.kind))
+        self.faults.iter().any(|f| f.kind.stops_process())
     }
 }
 
@@ -409,6 +410,44 @@ pub fn recorder_events(
             ),
         })
         .collect()
+}
+
+impl FaultSpec {
+    /// Resolves the spec (entry `i` of the file) into cycles, codes, parameters and its seed.
+    pub fn resolve(
+        &self,
+        i: usize,
+        scenario_seed: u64,
+        period_ns: u64,
+    ) -> Result<ScheduledFault, Vec<FaultConfigError>> {
+        let c = self.checked(i)?;
+        Ok(ScheduledFault::from_checked(
+            self,
+            i,
+            c.kind,
+            c.target_code,
+            c.params,
+            scenario_seed,
+            period_ns,
+        ))
+    }
+}
+
+/// Validates a scenario's whole fault list: each entry, the list length, and that no cycle has
+/// more than [`MAX_ACTIVE_FAULTS`](bus_types::MAX_ACTIVE_FAULTS) faults active at once.
+pub fn validate_faults(specs: &[FaultSpec]) -> Vec<FaultConfigError> {
+    let mut errs: Vec<FaultConfigError> = specs
+        .iter()
+        .enumerate()
+        .flat_map(|(i, s)| s.validate(i))
+        .collect();
+    errs.extend(too_many_faults(specs.len()));
+    if errs.is_empty() {
+        if let Err(e) = FaultSchedule::new(specs, 0, CHECK_PERIOD_NS) {
+            errs.extend(e);
+        }
+    }
+    errs
 }
 
 #[cfg(test)]

@@ -10,9 +10,6 @@ use bus_types::faults::{Actuator, FaultKind, SensorChannel, Topic};
 use bus_types::ParticipantId;
 use serde::{Deserialize, Serialize};
 
-use super::process::{stops_process, FailurePolicy};
-use super::schedule::{too_many_faults, FaultSchedule, ScheduledFault};
-
 /// Longest message delay a communication fault can impose \[cycles\]; the ring buffer of
 /// [`bus_types::comm_faults::CommFaultLayer`] has this many slots.
 pub const MAX_DELAY_CYCLES: u64 = bus_types::comm_faults::MAX_DELAY_CYCLES as u64;
@@ -23,7 +20,7 @@ pub const MAX_BABBLE_COPIES: u64 = (bus_types::comm_faults::MAX_DELIVERY - 1) as
 /// Cycle period a fault list is checked with when its scenario's is not at hand
 /// ([`FaultSpec::validate`], [`validate_faults`]) \[ns\]: 1 ms. A scenario checks its list with
 /// its own seed and period (`Scenario::validate` builds the [`FaultSchedule`]).
-const CHECK_PERIOD_NS: u64 = 1_000_000;
+pub(super) const CHECK_PERIOD_NS: u64 = 1_000_000;
 
 /// Whether a `probability` is drawn once per run or once per active cycle.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
@@ -267,19 +264,15 @@ impl FaultSpec {
 
     /// Checks this spec (index `i` in the scenario) and returns every problem found.
     pub fn validate(&self, i: usize) -> Vec<FaultConfigError> {
-        match self.resolve(i, 0, CHECK_PERIOD_NS) {
+        match self.checked(i) {
             Ok(_) => Vec::new(),
             Err(e) => e,
         }
     }
 
-    /// Resolves the spec into cycles, codes and parameters.
-    pub fn resolve(
-        &self,
-        i: usize,
-        scenario_seed: u64,
-        period_ns: u64,
-    ) -> Result<ScheduledFault, Vec<FaultConfigError>> {
+    /// Checks the spec (entry `i` of the file) and decodes its kind, target and parameters;
+    /// `FaultSpec::resolve` (schedule.rs) turns the result into cycles and seeds.
+    pub(super) fn checked(&self, i: usize) -> Result<CheckedFault, Vec<FaultConfigError>> {
         let mut errs = Vec::new();
         let mut err = |field: &str, reason: String| {
             errs.push(FaultConfigError {
@@ -351,7 +344,7 @@ impl FaultSpec {
                 ),
             );
         }
-        if self.policy == Some(FailurePolicy::Restart) && kind.is_process() && !stops_process(kind)
+        if self.policy == Some(FailurePolicy::Restart) && kind.is_process() && !kind.stops_process()
         {
             err(
                 "policy",
@@ -457,39 +450,42 @@ impl FaultSpec {
             return Err(errs);
         }
 
-        Ok(ScheduledFault::from_checked(
-            self,
-            i,
+        Ok(CheckedFault {
             kind,
             target_code,
             params,
-            scenario_seed,
-            period_ns,
-        ))
+        })
     }
 }
 
-/// Validates a scenario's whole fault list: each entry, the list length, and that no cycle has
-/// more than [`MAX_ACTIVE_FAULTS`](bus_types::MAX_ACTIVE_FAULTS) faults active at once.
-pub fn validate_faults(specs: &[FaultSpec]) -> Vec<FaultConfigError> {
-    let mut errs: Vec<FaultConfigError> = specs
-        .iter()
-        .enumerate()
-        .flat_map(|(i, s)| s.validate(i))
-        .collect();
-    errs.extend(too_many_faults(specs.len()));
-    if errs.is_empty() {
-        if let Err(e) = FaultSchedule::new(specs, 0, CHECK_PERIOD_NS) {
-            errs.extend(e);
-        }
-    }
-    errs
+/// A fault entry that passed its checks, decoded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct CheckedFault {
+    /// The kind.
+    pub kind: FaultKind,
+    /// Target code (meaning depends on the kind).
+    pub target_code: u32,
+    /// param0, param1 with defaults applied.
+    pub params: [f64; 2],
+}
+
+/// What the supervisor does when a participant dies or hangs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FailurePolicy {
+    /// Stop the run, exit status 1, `abort_reason` names the participant and the cycle.
+    #[default]
+    Abort,
+    /// Restart the participant (or, after a freeze, resume it) and resynchronise it to the
+    /// current cycle; the run goes on.
+    Restart,
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::faults::test_support::{spec, MS};
+    use crate::faults::validate_faults;
 
     fn keys(errs: &[FaultConfigError]) -> Vec<&str> {
         errs.iter().map(|e| e.key.as_str()).collect()

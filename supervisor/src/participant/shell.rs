@@ -57,7 +57,7 @@ pub fn lockstep_window(sc: &Scenario, mode: Mode) -> u64 {
     u64::from(
         sc.timing
             .lockstep_window
-            .clamp(1, crate::engine::MAX_LOCKSTEP_WINDOW),
+            .clamp(1, crate::scenario::MAX_LOCKSTEP_WINDOW),
     )
     .min(fits)
 }
@@ -131,9 +131,19 @@ impl ShellOptions {
             hang_timeout_ns: (sc.timing.cycle_timeout_s * 1e9) as u64,
             lockstep_window: lockstep_window(sc, mode),
             parent_pid,
-            release_offset_ns: sc.timing.period_ns() * u64::from(p.offset_pct(&sc.timing)) / 100,
+            release_offset_ns: sc.timing.period_ns() * u64::from(offset_pct(sc, p)) / 100,
         }
     }
+}
+
+/// Realtime wake offset of `p` [% of the period]: its own `offset_pct`, else the scenario's
+/// offset for its role (the ECU after the plant's frame, the driver between the two).
+fn offset_pct(sc: &Scenario, p: &Participant) -> u8 {
+    p.offset_pct.unwrap_or(match p.role {
+        Role::Ecu => sc.timing.ecu_offset_pct,
+        Role::Driver => sc.timing.driver_offset_pct,
+        Role::Plant | Role::Custom => 0,
+    })
 }
 
 /// Longest single block of a wait before the caller's liveness check runs again \[ns\].
@@ -379,13 +389,7 @@ pub fn producer_faulted(tick: &Tick, producer: ParticipantId) -> bool {
     use bus_types::faults::FaultKind;
     tick.faults().iter().any(|f| {
         f.target == producer.code()
-            && [
-                FaultKind::ProcessFreeze,
-                FaultKind::ProcessCrash,
-                FaultKind::DriverLoss,
-            ]
-            .iter()
-            .any(|k| k.code() == f.kind)
+            && FaultKind::try_from(f.kind).is_ok_and(FaultKind::stops_process)
     })
 }
 

@@ -1,6 +1,6 @@
 //! Why a run stopped early, as data: who, in which cycle, and what happened. The summary's
-//! `abort_reason` is its one-line text ([`Abort`]'s `Display`); the fault analysis reads the
-//! fields, never the text.
+//! `abort_reason` is its one-line text ([`Abort`]'s `Display`); the fault analysis
+//! (`faults::FaultAnalyser::note_abort`) reads the fields, never the text.
 
 use std::fmt;
 
@@ -62,6 +62,15 @@ pub struct Abort {
 }
 
 impl Abort {
+    /// The cycle the fault analysis credits with the detection: where the silence began for a
+    /// participant that went silent, else the cycle of the abort.
+    pub fn detection_cycle(&self) -> Option<u64> {
+        match self.cause {
+            AbortCause::Silent { first, .. } => Some(first),
+            _ => self.cycle,
+        }
+    }
+
     /// An abort naming one participant.
     pub fn of(participant: &str, cycle: Option<u64>, cause: AbortCause) -> Self {
         Self {
