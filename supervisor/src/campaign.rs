@@ -854,7 +854,9 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
     let members = prepare(&c, &base_path, variants).map_err(|e| anyhow::anyhow!(e.join("\n")))?;
     let out_dir = match &opts.out {
         Some(d) => d.clone(),
-        None => PathBuf::from("runs").join(format!("campaign-{}-{}", c.name, utc_stamp())),
+        None => {
+            PathBuf::from("runs").join(format!("campaign-{}-{}", c.name, crate::clock::utc_stamp()))
+        }
     };
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
@@ -1125,30 +1127,6 @@ fn plot_summary(path: &Path, rows: &[ResultRow]) -> anyhow::Result<()> {
     .map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))?;
     Ok(())
-}
-
-/// `YYYYMMDDTHHMMSSZ` of now (UTC), for default output directory names.
-fn utc_stamp() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs()) as i64;
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
-        rem / 3600,
-        (rem % 3600) / 60,
-        rem % 60
-    )
 }
 
 /// `sbw campaign CAMPAIGN.toml [--jobs N] [--out DIR]`: runs the campaign, prints where the

@@ -332,31 +332,6 @@ fn cmd_check(path: &Path, set: Vec<String>) -> i32 {
     }
 }
 
-/// `YYYYMMDDTHHMMSSZ` of the current UTC time (civil-from-days, no time-zone database).
-pub fn utc_stamp() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0) as i64;
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    // Howard Hinnant's days-to-civil algorithm.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
-}
-
 fn cmd_run(a: RunArgs) -> i32 {
     let ov = Overrides {
         set: a.set,
@@ -371,9 +346,9 @@ fn cmd_run(a: RunArgs) -> i32 {
     if mode != Mode::Inprocess {
         engine::remove_stale_run_files();
     }
-    let run_dir = a
-        .out
-        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", sc.name, utc_stamp())));
+    let run_dir = a.out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{}", sc.name, crate::clock::utc_stamp()))
+    });
     let flag = crate::rt::termination_flag();
     let stop = Arc::new(AtomicBool::new(false));
     // Forward the process-wide signal flag into this run's stop flag.
@@ -583,17 +558,17 @@ fn cmd_shell(role: Role, a: ShellArgs) -> i32 {
     let mode = a.mode.unwrap_or(sc.timing.mode);
     let opts = ShellOptions::resolve(&sc, p, mode, prefix, a.parent);
     let r = match role {
-        Role::Plant => match plant::Plant::new(&sc.vehicle, sc.seed) {
+        Role::Plant => match sc.plant() {
             Ok(m) => roles::run_plant(&opts, m, stop),
-            Err(e) => Err(anyhow::anyhow!("vehicle.{e}")),
+            Err(e) => Err(e.into()),
         },
-        Role::Ecu => match ecu::Ecu::new(&sc.ecu) {
+        Role::Ecu => match sc.ecu() {
             Ok(m) => roles::run_ecu(&opts, m, stop),
-            Err(e) => Err(anyhow::anyhow!("ecu.{e}")),
+            Err(e) => Err(e.into()),
         },
-        Role::Driver => match driver::Driver::new(&sc.driver, sc.speed_m_s(), sc.seed) {
+        Role::Driver => match sc.driver() {
             Ok(m) => roles::run_driver(&opts, m, stop),
-            Err(e) => Err(anyhow::anyhow!("driver.{e}")),
+            Err(e) => Err(e.into()),
         },
         Role::Custom => Err(anyhow::anyhow!(
             "a custom participant has no built-in shell"

@@ -487,15 +487,9 @@ impl Scenario {
             ));
         }
         self.timing.validate(&mut out);
-        if let Err(e) = plant::Plant::new(&self.vehicle, self.seed) {
-            out.push(KeyError::new(prefixed("vehicle", &e.key), e.reason));
-        }
-        if let Err(e) = ecu::Ecu::new(&self.ecu) {
-            out.push(KeyError::new(prefixed("ecu", &e.key), e.reason));
-        }
-        if let Err(e) = driver::Driver::new(&self.driver, self.speed_m_s(), self.seed) {
-            out.push(KeyError::new(prefixed("driver", &e.key), e.reason));
-        }
+        out.extend(self.plant().err());
+        out.extend(self.ecu().err());
+        out.extend(self.driver().err());
         if let Err(e) = crate::output::Criteria::from_table(&self.criteria_table) {
             out.push(KeyError::new(e.key, e.reason));
         }
@@ -531,6 +525,24 @@ impl Scenario {
             toml::Value::String(dir.display().to_string()),
         );
         toml::to_string(&root).unwrap_or_else(|_| self.source_toml.clone())
+    }
+
+    /// The built-in plant of this scenario (`[vehicle]`, the seed); the error's key is the
+    /// scenario key.
+    pub fn plant(&self) -> Result<plant::Plant, KeyError> {
+        plant::Plant::new(&self.vehicle, self.seed)
+            .map_err(|e| KeyError::new(prefixed("vehicle", &e.key), e.reason))
+    }
+
+    /// The built-in ECU of this scenario (`[ecu]`).
+    pub fn ecu(&self) -> Result<ecu::Ecu, KeyError> {
+        ecu::Ecu::new(&self.ecu).map_err(|e| KeyError::new(prefixed("ecu", &e.key), e.reason))
+    }
+
+    /// The built-in driver of this scenario (`[driver]`, the initial speed, the seed).
+    pub fn driver(&self) -> Result<driver::Driver, KeyError> {
+        driver::Driver::new(&self.driver, self.speed_m_s(), self.seed)
+            .map_err(|e| KeyError::new(prefixed("driver", &e.key), e.reason))
     }
 
     /// The pass/fail criteria (validated at load).

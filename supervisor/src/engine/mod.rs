@@ -160,12 +160,13 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome>
                 )
                 .context(InputError));
             }
-            let plant = plant::Plant::new(&scenario.vehicle, scenario.seed)
-                .map_err(|e| anyhow::anyhow!("vehicle.{e}"))?;
-            let ecu = ecu::Ecu::new(&scenario.ecu).map_err(|e| anyhow::anyhow!("ecu.{e}"))?;
-            let driver = driver::Driver::new(&scenario.driver, scenario.speed_m_s(), scenario.seed)
-                .map_err(|e| anyhow::anyhow!("driver.{e}"))?;
-            inprocess::run_with(scenario, opts, plant, ecu, driver)
+            inprocess::run_with(
+                scenario,
+                opts,
+                scenario.plant()?,
+                scenario.ecu()?,
+                scenario.driver()?,
+            )
         }
         Mode::Lockstep | Mode::Realtime => {
             let exe = match &opts.participant_exe {
