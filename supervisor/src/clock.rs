@@ -82,25 +82,6 @@ impl Ticker {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Absolute sleeps never return early, and the schedule does not drift: 20 cycles of
-    /// 1 ms end at t0 + 20 ms whatever the individual wake latencies were.
-    #[test]
-    fn absolute_sleeps_never_return_early_and_do_not_drift() {
-        let t = Ticker::starting_in(1_000_000, 1_000_000);
-        for k in 0..20 {
-            let w = t.wait(k);
-            assert!(w.wake_ns >= t.release_ns(k));
-        }
-        assert!(now_ns() >= t.release_ns(19));
-        assert_eq!(t.cycle_at(t.release_ns(7) + 5), 7);
-        assert_eq!(t.deadline_ns(3), t.release_ns(4));
-    }
-}
-
 /// `YYYYMMDDTHHMMSSZ` of the current UTC time (civil-from-days, no time-zone database).
 pub fn utc_stamp() -> String {
     let secs = std::time::SystemTime::now()
@@ -125,3 +106,23 @@ pub fn utc_stamp() -> String {
         rem % 60
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Absolute sleeps never return early, and the schedule does not drift: 20 cycles of
+    /// 1 ms end at t0 + 20 ms whatever the individual wake latencies were.
+    #[test]
+    fn absolute_sleeps_never_return_early_and_do_not_drift() {
+        let t = Ticker::starting_in(1_000_000, 1_000_000);
+        for k in 0..20 {
+            let w = t.wait(k);
+            assert!(w.wake_ns >= t.release_ns(k));
+        }
+        assert!(now_ns() >= t.release_ns(19));
+        assert_eq!(t.cycle_at(t.release_ns(7) + 5), 7);
+        assert_eq!(t.deadline_ns(3), t.release_ns(4));
+    }
+}
+

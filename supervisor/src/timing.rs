@@ -128,12 +128,10 @@ impl Default for TimingAccumulator {
 impl TimingAccumulator {
     /// An accumulator for the participants of `topology` (allocates its histograms now).
     pub fn new(topology: &crate::topology::Topology) -> Self {
-        let n = topology.len().min(crate::record::MAX_PARTICIPANTS);
+        // A validated topology has at most MAX_PARTICIPANTS (the record's arrays).
+        let n = topology.len();
         Self {
-            names: topology.participants()[..n]
-                .iter()
-                .map(|p| p.name.clone())
-                .collect(),
+            names: topology.names(),
             e2e_from: topology.index_of_role(crate::topology::Role::Plant),
             wake: vec![LatencyHistogram::new(); n],
             exec: vec![LatencyHistogram::new(); n],

@@ -246,6 +246,11 @@ impl Topology {
         self.participants.is_empty()
     }
 
+    /// The names in record order (the per-participant columns and summary keys).
+    pub fn names(&self) -> Vec<String> {
+        self.participants.iter().map(|p| p.name.clone()).collect()
+    }
+
     /// The participant called `name`.
     pub fn by_name(&self, name: &str) -> Option<&Participant> {
         self.participants.iter().find(|p| p.name == name)

@@ -361,12 +361,8 @@ impl Default for TimingLayout {
 impl TimingLayout {
     /// The layout of a run of `topology`.
     pub fn of(topology: &crate::topology::Topology) -> Self {
-        let n = topology.len().min(MAX_PARTICIPANTS);
         Self {
-            names: topology.participants()[..n]
-                .iter()
-                .map(|p| p.name.clone())
-                .collect(),
+            names: topology.names(),
             e2e_from: topology.index_of_role(crate::topology::Role::Plant),
         }
     }
