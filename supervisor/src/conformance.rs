@@ -130,14 +130,12 @@ fn findings(sc: &Scenario, p: &Participant, out: &RunOutcome) -> Vec<Finding> {
     let shadows = t.shadows();
     let commanding = t.commanding().map(|(i, _)| i);
     let me = t.index_of_code(p.code);
-    type Pick = fn(&CycleRecord) -> Received<Sample<bus_types::ActuatorCommand>>;
     match p.role {
         Role::Ecu => {
             if me == commanding {
                 f.push(stamps("actuators", p, &out.records, |r| r.actuators));
             } else if let Some(s) = shadows.iter().position(|(i, _)| Some(*i) == me) {
-                let picks: [Pick; 3] = [|r| r.shadows[0], |r| r.shadows[1], |r| r.shadows[2]];
-                f.push(stamps("its actuator topic", p, &out.records, picks[s]));
+                f.push(stamps("its actuator topic", p, &out.records, |r| r.shadows[s]));
             }
         }
         Role::Plant => {
