@@ -321,12 +321,12 @@ fn check_row(
             supervisor::record::MAX_PARTICIPANTS],
         host_wake_latency_ns: timing.map_or(0, |t| t.stamp.publish_time_ns),
     };
-    let header_cols = supervisor::output::rows::SignalRow::header()
+    let header_cols = supervisor::rows::SignalRow::header()
         .trim_end()
         .split(',')
         .count();
     let mut buf = Vec::new();
-    supervisor::output::rows::SignalRow::from_record(&rec).write_csv(&mut buf);
+    supervisor::rows::SignalRow::from_record(&rec).write_csv(&mut buf);
     let row = String::from_utf8(buf).expect("CSV rows are ASCII");
     assert!(row.ends_with('\n'), "row without its newline: {row:?}");
     assert_eq!(row.matches('\n').count(), 1, "more than one line: {row:?}");

@@ -10,12 +10,12 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::Path;
 use std::time::Instant;
+use supervisor::analysis::SummaryInputs;
 use supervisor::engine::{self, RunOptions};
-use supervisor::output::{
-    plots, Recorder, RecorderOptions, RunMeta, SignalLayout, SignalRow, SummaryInputs,
-    TimingLayout, TimingRow, TimingTable,
-};
 use supervisor::record::CycleRecord;
+use supervisor::recorder::{Recorder, RecorderOptions};
+use supervisor::report::plots;
+use supervisor::rows::{RunMeta, SignalLayout, SignalRow, TimingLayout, TimingRow, TimingTable};
 use supervisor::scenario::{Mode, Overrides, Scenario};
 
 fn lane_change(duration_s: f64) -> Scenario {

@@ -595,7 +595,7 @@ struct Member {
 
 /// Result of one member run, before the verdict.
 struct MemberResult {
-    signals: Arc<[crate::output::SignalRow]>,
+    signals: Arc<[crate::rows::SignalRow]>,
     result: String,
     abort_reason: Option<String>,
     report: Option<crate::faults::FaultReport>,
@@ -671,12 +671,13 @@ fn prepare(
 
 fn run_member(
     m: &Member,
-    reference: Option<Arc<[crate::output::SignalRow]>>,
+    reference: Option<Arc<[crate::rows::SignalRow]>>,
     opts: &CampaignOptions,
     out_dir: &Path,
 ) -> MemberResult {
     use crate::engine::{RunOptions, RunResult};
-    use crate::output::{RecorderOptions, SignalRow};
+    use crate::recorder::RecorderOptions;
+    use crate::rows::SignalRow;
     let ro = RunOptions {
         mode: Some(m.mode),
         run_dir: opts
@@ -774,7 +775,7 @@ fn verdict(c: &CampaignFile, v: &Variant, r: &MemberResult) -> (bool, String) {
 /// Runs `members` on `jobs` threads; `done` counts finished runs for the progress bar.
 fn run_parallel(
     members: &[Member],
-    references: &[Option<Arc<[crate::output::SignalRow]>>],
+    references: &[Option<Arc<[crate::rows::SignalRow]>>],
     jobs: usize,
     opts: &CampaignOptions,
     out_dir: &Path,
@@ -878,7 +879,7 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
         }
         // 1. Fault-free references, 2. in-process variants, 3. lockstep variants one at a time
         //    (each is three processes already).
-        let mut reference_signals: Vec<Option<Arc<[crate::output::SignalRow]>>> = vec![None; total];
+        let mut reference_signals: Vec<Option<Arc<[crate::rows::SignalRow]>>> = vec![None; total];
         let phases: [(Vec<&Member>, usize); 3] = [(refs, jobs), (inproc, jobs), (lockstep, 1)];
         for (phase, n) in phases {
             let owned: Vec<Member> = phase
@@ -946,7 +947,18 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
         serde_json::to_string_pretty(&summary)? + "\n",
     )
     .with_context(|| format!("cannot write {}", out_dir.join("campaign.json").display()))?;
-    if let Err(e) = plot_summary(&out_dir.join("summary.png"), &outcome.rows) {
+    let fault_runs: Vec<crate::report::FaultRun> = outcome
+        .rows
+        .iter()
+        .filter(|r| r.kind != "none")
+        .map(|r| crate::report::FaultRun {
+            pass: r.pass,
+            detection_latency_cycles: r.detection_latency_cycles,
+            peak_lateral_deviation_m: r.peak_lateral_deviation_m,
+        })
+        .collect();
+    if let Err(e) = crate::report::draw_campaign_summary(&out_dir.join("summary.png"), &fault_runs)
+    {
         eprintln!("warning: summary.png: {e:#}");
     }
     Ok(outcome)
@@ -1027,104 +1039,6 @@ fn write_results(path: &Path, rows: &[ResultRow]) -> anyhow::Result<()> {
 pub fn read_results(path: &Path) -> anyhow::Result<Vec<csv::StringRecord>> {
     let mut r = csv::Reader::from_path(path)?;
     Ok(r.records().collect::<Result<Vec<_>, _>>()?)
-}
-
-/// summary.png: detection latency and peak lateral deviation per variant, pass green, fail red.
-fn plot_summary(path: &Path, rows: &[ResultRow]) -> anyhow::Result<()> {
-    use plotters::prelude::*;
-    let err = |e: &dyn std::fmt::Debug| anyhow::anyhow!("{e:?}");
-    let faults: Vec<&ResultRow> = rows.iter().filter(|r| r.kind != "none").collect();
-    let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    let root = root
-        .titled(
-            &format!(
-                "campaign: {} fault runs, {} failed",
-                faults.len(),
-                faults.iter().filter(|r| !r.pass).count()
-            ),
-            ("sans-serif", 22),
-        )
-        .map_err(|e| err(&e))?;
-    let (top_area, bottom) = root.split_vertically(440);
-    let n = faults.len().max(1) as f64;
-    let color = |r: &ResultRow| {
-        if r.pass {
-            RGBColor(0, 140, 60)
-        } else {
-            RGBColor(200, 30, 30)
-        }
-    };
-    // Latency + 1 on a log axis (0 cycles = detected in the onset cycle); undetected faults
-    // as crosses along the top edge so they stay visible.
-    let lat: Vec<(f64, Option<f64>, RGBColor)> = faults
-        .iter()
-        .enumerate()
-        .map(|(i, r)| {
-            (
-                i as f64,
-                r.detection_latency_cycles.map(|c| c as f64 + 1.0),
-                color(r),
-            )
-        })
-        .collect();
-    let top = lat.iter().filter_map(|p| p.1).fold(10.0, f64::max) * 3.0;
-    let mut ch = ChartBuilder::on(&top_area)
-        .caption(
-            "detection latency + 1 [cycles] (1 = detected in the onset cycle; x at the top = not detected)",
-            ("sans-serif", 16),
-        )
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(60)
-        .build_cartesian_2d(-0.5..n - 0.5, (0.8..top).log_scale())
-        .map_err(|e| err(&e))?;
-    ch.configure_mesh()
-        .x_desc("variant")
-        .draw()
-        .map_err(|e| err(&e))?;
-    ch.draw_series(
-        lat.iter()
-            .filter_map(|(x, y, c)| y.map(|y| Circle::new((*x, y), 3, c.filled()))),
-    )
-    .map_err(|e| err(&e))?;
-    ch.draw_series(
-        lat.iter()
-            .filter(|p| p.1.is_none())
-            .map(|(x, _, c)| Cross::new((*x, top / 1.3), 4, c.stroke_width(2))),
-    )
-    .map_err(|e| err(&e))?;
-    let dev: Vec<(f64, f64, RGBColor)> = faults
-        .iter()
-        .enumerate()
-        .filter_map(|(i, r)| {
-            r.peak_lateral_deviation_m
-                .filter(|d| d.is_finite())
-                .map(|d| (i as f64, d, color(r)))
-        })
-        .collect();
-    let dev_max = dev.iter().map(|p| p.1).fold(0.01, f64::max) * 1.1;
-    let mut ch = ChartBuilder::on(&bottom)
-        .caption(
-            "peak lateral deviation from the fault-free run [m]",
-            ("sans-serif", 16),
-        )
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(60)
-        .build_cartesian_2d(-0.5..n - 0.5, 0.0..dev_max)
-        .map_err(|e| err(&e))?;
-    ch.configure_mesh()
-        .x_desc("variant")
-        .draw()
-        .map_err(|e| err(&e))?;
-    ch.draw_series(
-        dev.iter()
-            .map(|(x, y, c)| Circle::new((*x, *y), 3, c.filled())),
-    )
-    .map_err(|e| err(&e))?;
-    root.present().map_err(|e| err(&e))?;
-    Ok(())
 }
 
 /// `YYYYMMDDTHHMMSSZ` of now (UTC), for default output directory names.

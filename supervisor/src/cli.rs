@@ -207,7 +207,7 @@ pub fn main() -> i32 {
             }
         },
         Cmd::TyreCurve(a) => cmd_tyre_curve(&a),
-        Cmd::Plot { runs } => match crate::output::plot_command(&runs) {
+        Cmd::Plot { runs } => match crate::report::plot_command(&runs) {
             Ok(()) => 0,
             Err(e) => {
                 eprintln!("sbw plot: {e:#}");
@@ -314,7 +314,7 @@ fn cmd_run(a: RunArgs) -> i32 {
             }
         })
     };
-    let mut recorder = crate::output::RecorderOptions::for_mode(mode.name());
+    let mut recorder = crate::recorder::RecorderOptions::for_mode(mode.name());
     if a.no_plots {
         recorder.plots = false;
         recorder.report = false;

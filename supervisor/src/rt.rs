@@ -234,3 +234,15 @@ pub fn set_thread_name(name: &str) {
     // which is 16 bytes with a NUL at index n <= 15.
     unsafe { libc::prctl(libc::PR_SET_NAME, buf.as_ptr() as libc::c_ulong, 0, 0, 0) };
 }
+
+/// Puts the calling thread in the normal time-sharing class. A thread inherits the policy
+/// of the thread that spawned it; a recorder, progress or figure thread spawned from the
+/// SCHED_FIFO clock thread would otherwise compete with the 1 kHz loop for the CPU.
+pub fn demote_to_normal_priority() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pthread_setschedparam on the calling thread with a valid, initialised
+    // parameter; failure only leaves the policy as it was.
+    unsafe {
+        libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param);
+    }
+}

@@ -262,7 +262,7 @@ pub struct Scenario {
     #[serde(default)]
     pub compare_fault_free: bool,
     /// Pass/fail criteria as written; [`Scenario::criteria`] parses them. Kept raw here so that
-    /// a bad entry is reported by `output::Criteria` with its own key (`criteria.max_ay: ...`).
+    /// a bad entry is reported by `analysis::Criteria` with its own key (`criteria.max_ay: ...`).
     #[serde(default, rename = "criteria")]
     pub criteria_table: toml::Table,
     /// The scenario as run (overrides applied), for `scenario.toml` in the run directory.
@@ -526,7 +526,7 @@ impl Scenario {
         if let Err(e) = driver::Driver::new(&self.driver, self.speed_m_s(), self.seed) {
             out.push(KeyError::new(prefixed("driver", &e.key), e.reason));
         }
-        if let Err(e) = crate::output::Criteria::from_table(&self.criteria_table) {
+        if let Err(e) = crate::analysis::Criteria::from_table(&self.criteria_table) {
             out.push(KeyError::new(e.key, e.reason));
         }
         if self.timing.period_us > 0 {
@@ -564,8 +564,8 @@ impl Scenario {
     }
 
     /// The pass/fail criteria (validated at load).
-    pub fn criteria(&self) -> crate::output::Criteria {
-        crate::output::Criteria::from_table(&self.criteria_table).unwrap_or_default()
+    pub fn criteria(&self) -> crate::analysis::Criteria {
+        crate::analysis::Criteria::from_table(&self.criteria_table).unwrap_or_default()
     }
 
     /// Initial speed [m/s].

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use supervisor::engine::{self, RunOptions};
 use supervisor::faults::{FaultAnalyser, FaultReport};
-use supervisor::output::SignalRow;
+use supervisor::rows::SignalRow;
 use supervisor::scenario::{Mode, Overrides, Scenario};
 
 fn root() -> PathBuf {
@@ -203,7 +203,7 @@ fn summary_json_carries_the_measured_reaction() {
     let opts = RunOptions {
         mode: Some(Mode::Inprocess),
         run_dir: Some(dir.path().join("run")),
-        recorder: Some(supervisor::output::RecorderOptions::campaign()),
+        recorder: Some(supervisor::recorder::RecorderOptions::campaign()),
         quiet: true,
         ..Default::default()
     };
@@ -330,7 +330,7 @@ fn lockstep_fault_summary(fault: &str, duration_s: f64) -> (Option<String>, serd
     let opts = RunOptions {
         mode: Some(Mode::Lockstep),
         run_dir: Some(dir.path().join("run")),
-        recorder: Some(supervisor::output::RecorderOptions::campaign()),
+        recorder: Some(supervisor::recorder::RecorderOptions::campaign()),
         participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
         quiet: true,
         ..Default::default()
@@ -927,7 +927,7 @@ fn ecu_crash_in_realtime_under_both_policies_leaves_nothing_behind() {
         let opts = RunOptions {
             mode: Some(Mode::Realtime),
             run_dir: Some(dir.clone()),
-            recorder: Some(supervisor::output::RecorderOptions::campaign()),
+            recorder: Some(supervisor::recorder::RecorderOptions::campaign()),
             prefix: Some(bus_types::services::RunPrefix::new(&prefix).unwrap()),
             participant_exe: Some(env!("CARGO_BIN_EXE_sbw").into()),
             quiet: true,

@@ -12,8 +12,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use supervisor::analysis::Criteria;
 use supervisor::engine::{self, RunOptions, RunOutcome};
-use supervisor::output::{Criteria, RecorderOptions, SignalRow};
+use supervisor::recorder::RecorderOptions;
+use supervisor::rows::SignalRow;
 use supervisor::scenario::{Mode, Overrides, Scenario};
 
 const DEG: f64 = 180.0 / std::f64::consts::PI;

@@ -18,8 +18,8 @@ mod sink;
 #[cfg(test)]
 mod tests;
 
-use crate::output::{RecorderOptions, RunData};
 use crate::record::CycleRecord;
+use crate::recorder::{RecorderOptions, RunData};
 use crate::scenario::{Mode, Scenario};
 use crate::timing::TimingReport;
 use bus_types::services::RunPrefix;

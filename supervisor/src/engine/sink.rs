@@ -2,9 +2,11 @@
 //! optional in-memory copy, and the checks that turn a bad plant state into an abort.
 
 use super::{RunOptions, RunOutcome, RunResult};
+use crate::analysis::SummaryInputs;
 use crate::faults::FaultSchedule;
-use crate::output::{Recorder, RecorderOptions, RunMeta, SummaryInputs};
 use crate::record::CycleRecord;
+use crate::recorder::{Recorder, RecorderOptions};
+use crate::rows::RunMeta;
 use crate::scenario::{Mode, Scenario};
 use crate::timing::{LatencyHistogram, TimingAccumulator};
 use anyhow::Context;
@@ -58,8 +60,8 @@ impl Sink {
                     seed: sc.seed,
                     period_us: sc.timing.period_us,
                     duration_s: sc.duration_s,
-                    timing_layout: crate::output::TimingLayout::of(&sc.topology),
-                    signal_layout: crate::output::SignalLayout::of(&sc.topology),
+                    timing_layout: crate::rows::TimingLayout::of(&sc.topology),
+                    signal_layout: crate::rows::SignalLayout::of(&sc.topology),
                 };
                 let mut ro = opts
                     .recorder
@@ -143,7 +145,7 @@ impl Sink {
         let k = rec.tick.payload.cycle;
         if !self.analyser.is_empty() {
             self.analyser
-                .observe(&crate::output::SignalRow::from_record(&rec));
+                .observe(&crate::rows::SignalRow::from_record(&rec));
         }
         if let Some(v) = &mut self.records {
             v.push(rec);

@@ -53,7 +53,7 @@
 //!    dead or hung participant ends the run or is restarted. A deadline overrun is burnt by the
 //!    participant itself ([`burn_for_overrun`]).
 //! 5. **Reaction.** Every recorded cycle goes to a [`FaultAnalyser`] as a
-//!    [`SignalRow`](crate::output::SignalRow), together with what the supervisor noticed
+//!    [`SignalRow`](crate::rows::SignalRow), together with what the supervisor noticed
 //!    ([`FaultAnalyser::note_supervisor_detection`] for a missing output,
 //!    [`FaultAnalyser::note_abort`] with the abort reason). [`FaultAnalyser::reports`] gives the
 //!    `faults` array of summary.json, and [`reaction_events`] its `detected`, `reaction` and

@@ -9,7 +9,8 @@ use std::sync::Arc;
 use super::process::FailurePolicy;
 use super::schedule::{FaultSchedule, ScheduledFault};
 use super::spec::kebab;
-use crate::output::{FaultEvent as OutputFaultEvent, RunData, SignalRow};
+use crate::recorder::RunData;
+use crate::rows::{FaultEvent as OutputFaultEvent, SignalRow};
 
 /// One entry of the `faults` array of summary.json: the fault and the measured reaction.
 ///

@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use super::process::{stops_process, FailurePolicy};
 use super::spec::{target_name, FaultConfigError, FaultSpec, ProbabilityPer};
-use crate::output::FaultEvent as OutputFaultEvent;
+use crate::rows::FaultEvent as OutputFaultEvent;
 
 /// Most faults one scenario may list (the onset/clear edges of a cycle are a `u64` bit set).
 pub const MAX_SCHEDULED_FAULTS: usize = 64;

@@ -17,17 +17,19 @@
 //! players stay ordered; the raw stamps are always in the body.
 //!
 //! Metadata records: `scenario` (name, mode, seed, period, the scenario TOML as run) at the
-//! start, `summary` (summary.json) at the end. Chunks are closed every
-//! [`MCAP_FLUSH_CYCLES`](super::MCAP_FLUSH_CYCLES) cycles in real time
-//! ([`MCAP_FLUSH_CYCLES_FAST`](super::MCAP_FLUSH_CYCLES_FAST) otherwise), so a crash loses
-//! at most one. Real-time runs LZ4-compress their chunks (the writer has a millisecond per
+//! start, `summary` (summary.json) at the end. Chunks are closed every [`MCAP_FLUSH_CYCLES`]
+//! cycles in real time ([`MCAP_FLUSH_CYCLES_FAST`] otherwise), so a crash loses at most
+//! one. Real-time runs LZ4-compress their chunks (the writer has a millisecond per
 //! cycle); the lockstep and in-process modes store them uncompressed: LZ4 at ~400 MB/s took
 //! longer than the whole simulation of such a run, for a file about 2.5x smaller. Written
-//! with [`McapFile`](super::mcap_write::McapFile), read back by any MCAP reader.
+//! with [`McapFile`](super::mcap_write::McapFile), read back by any MCAP reader. The
+//! recorder's writer thread drives it through the `Artifact` trait (`artifact.rs`).
 
+use super::artifact::{Artifact, Cycle, FlushPoint};
 use super::mcap_write::{ChunkCompression, McapFile};
-use super::{FaultEvent, RunMeta};
+use super::{RecorderOptions, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
 use crate::record::{CycleRecord, Received};
+use crate::rows::{FaultEvent, RunMeta};
 use anyhow::Context;
 use bus_types::{
     ActuatorCommand, DriverCommand, Payload, PlantTruth, Sample, SensorFrame, Stamp, Tick,
@@ -316,11 +318,16 @@ pub struct McapRecorder {
     /// log_time minus simulated time of the newest tick, to place fault events on the
     /// same time axis as the samples.
     clock_offset_ns: i128,
+    /// Cycles written since the chunk was last closed.
+    since_flush: u64,
+    /// The chunk is closed every this many cycles ([`MCAP_FLUSH_CYCLES`] in real time,
+    /// [`MCAP_FLUSH_CYCLES_FAST`] otherwise).
+    flush_cycles: u64,
 }
 
 impl McapRecorder {
     /// Creates the file, its channels and the `scenario` metadata.
-    pub fn create(path: &Path, meta: &RunMeta) -> anyhow::Result<McapRecorder> {
+    fn open(path: &Path, meta: &RunMeta) -> anyhow::Result<McapRecorder> {
         let file =
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         // LZ4 where there is time for it (see the module doc); zstd, the crate's default,
@@ -333,7 +340,7 @@ impl McapRecorder {
         let mut writer = McapFile::create(file, "sbw-cosim", compression)
             .with_context(|| format!("cannot write {}", path.display()))?;
         // One chunk of the fast modes: about 1.1 kB of records per cycle.
-        writer.reserve_chunk(super::MCAP_FLUSH_CYCLES_FAST as usize * 1280);
+        writer.reserve_chunk(MCAP_FLUSH_CYCLES_FAST as usize * 1280);
         let timing = || {
             (
                 schema_name(TimingRecord::TYPE_NAME),
@@ -408,6 +415,12 @@ impl McapRecorder {
             n_shadows,
             channels,
             clock_offset_ns: 0,
+            since_flush: 0,
+            flush_cycles: if meta.mode == "realtime" {
+                MCAP_FLUSH_CYCLES
+            } else {
+                MCAP_FLUSH_CYCLES_FAST
+            },
         })
     }
 
@@ -462,7 +475,7 @@ impl McapRecorder {
     }
 
     /// Writes the samples and timing records of one cycle.
-    pub fn write_cycle(&mut self, r: &CycleRecord, meta: &RunMeta) -> anyhow::Result<()> {
+    fn cycle(&mut self, r: &CycleRecord, meta: &RunMeta) -> anyhow::Result<()> {
         let tick = &r.tick.payload;
         let t = tick.time_s;
         let sim_ns = tick.cycle.saturating_mul(meta.period_ns());
@@ -511,7 +524,7 @@ impl McapRecorder {
     }
 
     /// Writes one fault event.
-    pub fn write_event(&mut self, ev: &FaultEvent, meta: &RunMeta) -> anyhow::Result<()> {
+    fn event(&mut self, ev: &FaultEvent, meta: &RunMeta) -> anyhow::Result<()> {
         let sim_ns = ev.cycle.saturating_mul(meta.period_ns()) as i128;
         let log = (sim_ns + self.clock_offset_ns).clamp(0, u64::MAX as i128) as u64;
         self.emit(self.faults_ch, ev.cycle, log, log, |c| {
@@ -526,7 +539,7 @@ impl McapRecorder {
     }
 
     /// Closes the current chunk and flushes it to the file.
-    pub fn flush(&mut self) -> anyhow::Result<()> {
+    fn close_chunk(&mut self) -> anyhow::Result<()> {
         self.writer
             .as_mut()
             .context("recording already closed")?
@@ -535,13 +548,56 @@ impl McapRecorder {
     }
 
     /// Adds the `summary` metadata and writes the summary section and footer.
-    pub fn finish(&mut self, summary: &serde_json::Value) -> anyhow::Result<()> {
+    fn close(&mut self, summary: &serde_json::Value) -> anyhow::Result<()> {
         let md = [("summary_json".to_string(), serde_json::to_string(summary)?)];
         let w = self.writer.as_mut().context("recording already closed")?;
         w.metadata("summary", &md)?;
         let r = w.finish();
         self.writer = None;
         Ok(r?)
+    }
+}
+
+impl Artifact for McapRecorder {
+    const FILES: &'static [&'static str] = &["recording.mcap"];
+
+    fn wanted(options: &RecorderOptions) -> bool {
+        options.mcap
+    }
+
+    fn create(dir: &Path, meta: &RunMeta) -> anyhow::Result<Self> {
+        Self::open(&dir.join("recording.mcap"), meta)
+    }
+
+    #[inline]
+    fn write_cycle(&mut self, cycle: &Cycle<'_>, meta: &RunMeta) -> anyhow::Result<()> {
+        self.cycle(cycle.record, meta).context("recording.mcap")?;
+        self.since_flush += 1;
+        Ok(())
+    }
+
+    fn write_event(&mut self, event: &FaultEvent, meta: &RunMeta) -> anyhow::Result<()> {
+        self.event(event, meta).context("recording.mcap")
+    }
+
+    /// Closes the chunk every `flush_cycles` cycles, on an idle wake when cycles are
+    /// waiting in it, and at the end.
+    fn flush(&mut self, at: FlushPoint) -> anyhow::Result<bool> {
+        let due = match at {
+            FlushPoint::Batch => self.since_flush >= self.flush_cycles,
+            FlushPoint::Idle => self.since_flush > 0,
+            FlushPoint::End => true,
+        };
+        if !due {
+            return Ok(false);
+        }
+        self.since_flush = 0;
+        self.close_chunk().context("recording.mcap")?;
+        Ok(true)
+    }
+
+    fn finish(mut self, summary: &serde_json::Value) -> anyhow::Result<()> {
+        self.close(summary).context("recording.mcap")
     }
 }
 

@@ -1,9 +1,14 @@
-//! Tests of the run directory: the files read back with independent readers (the `csv`
-//! crate, `serde_json`, the `mcap` crate's reader, headless Chromium when installed) and the
-//! metrics and criteria against hand-computed values.
+//! Tests of the run directory a [`Recorder`] leaves, end to end: the files read back with
+//! independent readers (the `csv` crate, `serde_json`, the `mcap` crate's reader, headless
+//! Chromium when installed), the summary and criteria verdicts as `finish` writes them, the
+//! figures and report it draws, and the writer's behaviour under drops, crashes and reruns.
 
 use super::*;
-use crate::timing::{ParticipantTiming, Percentiles};
+use crate::report::{plot_command_to, REFERENCE_PATH_FILE};
+use crate::rows::{
+    read_signals_csv, read_signals_csv_every, read_timing_csv, SignalLayout, TimingLayout,
+};
+use crate::timing::{ParticipantTiming, Percentiles, TimingReport};
 use bus_types::{ParticipantId, TimingFlag};
 use std::collections::BTreeMap;
 
@@ -179,7 +184,7 @@ fn signals_csv_has_the_contract_columns_and_round_trips_every_bit() {
             ..Default::default()
         },
     );
-    let mut rd = csv::Reader::from_path(dir.path().join("signals.csv")).unwrap();
+    let mut rd = ::csv::Reader::from_path(dir.path().join("signals.csv")).unwrap();
     let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
     assert_eq!(&header[..23], &rows::CONTRACT_SIGNAL_COLUMNS[..]);
     assert_eq!(header, SignalRow::COLUMNS);
@@ -231,42 +236,6 @@ fn signals_csv_has_the_contract_columns_and_round_trips_every_bit() {
         timing[5].host_wake_latency_us,
         (18_000.0 + 5.0 * 700.0) / 1000.0
     );
-}
-
-#[test]
-fn write_f64_parses_back_to_the_same_bits() {
-    let specials = [
-        0.0,
-        -0.0,
-        1.0,
-        -3.0,
-        0.1,
-        1e-7,
-        1e300,
-        -1e-300,
-        f64::MIN_POSITIVE / 7.0,
-        1e15,
-        123456789012345.0,
-        f64::MAX,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    for v in specials {
-        let mut b = Vec::new();
-        rows::write_f64(&mut b, v);
-        let s = String::from_utf8(b).unwrap();
-        assert_eq!(s.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{s}");
-    }
-    let mut b = Vec::new();
-    rows::write_f64(&mut b, f64::NAN);
-    assert!(std::str::from_utf8(&b)
-        .unwrap()
-        .parse::<f64>()
-        .unwrap()
-        .is_nan());
-    let mut b = Vec::new();
-    rows::write_f64(&mut b, 4.0);
-    assert_eq!(b, b"4"); // codes read as integers
 }
 
 #[test]
@@ -474,89 +443,6 @@ fn inprocess_mcap_uses_simulated_time_where_no_clock_was_read() {
 }
 
 #[test]
-fn metrics_match_hand_computed_values() {
-    // 2000 rows, t = k ms: yaw-rate error e = A sin(2 pi t) over two whole periods, so
-    // mean(e^2) = A^2/2 exactly in the limit of the sampled sum (error below 1e-12 here).
-    let a = 0.05;
-    let rows: Vec<SignalRow> = (0..2000)
-        .map(|k| {
-            let t = k as f64 * 1e-3;
-            let e = a * (2.0 * std::f64::consts::PI * t).sin();
-            SignalRow {
-                t,
-                x: 20.0 * t,
-                y: 0.5 + if k == 700 { 0.3 } else { 0.0 },
-                yaw_rate: 0.1 + e,
-                yaw_rate_ref: 0.1,
-                ay: if k == 1500 { -7.5 } else { 1.0 },
-                sw_motor_torque: if k == 10 { -0.42 } else { 0.1 },
-                fw_motor_torque: 3.0 * (k as f64 / 1999.0),
-                ..Default::default()
-            }
-        })
-        .collect();
-    let m = Metrics::compute(&rows, None);
-    assert!(
-        (m.rms_yaw_rate_error - a / 2f64.sqrt()).abs() < 1e-12,
-        "{}",
-        m.rms_yaw_rate_error
-    );
-    // sin peaks at t = 0.25 s (k = 250), exactly sampled.
-    assert!((m.max_abs_yaw_rate_error - a).abs() < 1e-15);
-    assert_eq!(m.max_abs_ay, 7.5);
-    assert_eq!(m.max_lateral_deviation_m, 0.8); // |y| vs y = 0
-    assert_eq!(m.lateral_deviation_reference, "y=0");
-    assert_eq!(m.max_sw_motor_torque_nm, 0.42);
-    assert_eq!(m.max_fw_motor_torque_nm, 3.0);
-    // 1997 straight steps of 0.02 m, and the bump's two slanted steps.
-    let expect = 1997.0 * 0.02 + 2.0 * 0.02f64.hypot(0.3);
-    assert!((m.distance_m - expect).abs() < 1e-9, "{}", m.distance_m);
-    assert!(m.yaw_rate_at_3s_rad_s.is_none()); // run ends at 1.999 s
-                                               // Against a path: the line y = 0.5 from x = 0 to x = 100 leaves only the bump.
-    let m = Metrics::compute(&rows, Some(&[[0.0, 0.5], [100.0, 0.5]]));
-    assert!((m.max_lateral_deviation_m - 0.3).abs() < 1e-15);
-    assert_eq!(m.lateral_deviation_reference, "driver_path");
-    // A NaN anywhere poisons the metric (never passes a criterion).
-    let mut bad = rows.clone();
-    bad[3].ay = f64::NAN;
-    let m = Metrics::compute(&bad, None);
-    assert!(m.max_abs_ay.is_nan());
-    assert_eq!(m.nonfinite_rows, 1);
-    assert!(Metrics::compute(&[], None).max_abs_ay.is_nan());
-    // KEYS names every serialised field, in order.
-    let keys: Vec<String> = match serde_json::to_value(&m).unwrap() {
-        Value::Object(o) => o.keys().cloned().collect(),
-        _ => unreachable!(),
-    };
-    let mut sorted: Vec<&str> = Metrics::KEYS.to_vec();
-    sorted.sort_unstable();
-    assert_eq!(keys, sorted);
-}
-
-#[test]
-fn sampled_path_interpolates_back_to_the_function() {
-    let f = |x: f64| 1.75 * (1.0 - (x / 30.0).cos());
-    let p = sample_path(f, 100.0, 0.5);
-    assert_eq!(p.len(), 201);
-    assert_eq!(p[200], [100.0, f(100.0)]);
-    // Linear interpolation error of a cosine: below h^2/8 * max|f''| = 0.25/8 * 1.75/900.
-    for x in [0.3, 17.77, 60.1, 99.9] {
-        assert!((metrics::path_y_at(&p, x) - f(x)).abs() < 0.25 / 8.0 * 1.75 / 900.0 + 1e-15);
-    }
-    assert!(sample_path(f, f64::NAN, 0.5).is_empty());
-}
-
-#[test]
-fn path_interpolation_holds_the_ends() {
-    let p = [[0.0, 0.0], [10.0, 1.0], [20.0, 1.0], [30.0, 4.0]];
-    assert_eq!(metrics::path_y_at(&p, -5.0), 0.0);
-    assert_eq!(metrics::path_y_at(&p, 5.0), 0.5);
-    assert_eq!(metrics::path_y_at(&p, 15.0), 1.0);
-    assert_eq!(metrics::path_y_at(&p, 25.0), 2.5);
-    assert_eq!(metrics::path_y_at(&p, 99.0), 4.0);
-}
-
-#[test]
 fn failed_criterion_aborts_the_run_and_names_the_criterion() {
     let dir = tempfile::tempdir().unwrap();
     // V R = 6.875 m/s^2; the synthetic run has one deadline miss (timing_report(1)).
@@ -640,71 +526,6 @@ fn engine_abort_reason_comes_first_and_is_kept() {
 }
 
 #[test]
-fn bad_criteria_are_rejected_with_their_key() {
-    let e = Criteria::from_scenario_toml("[criteria]\nmax_abs_ay_m_s2 = -1.0\n").unwrap_err();
-    assert_eq!(e.key, "criteria.max_abs_ay_m_s2");
-    let e = Criteria::from_scenario_toml("[criteria]\nmax_abs_ay_m_s2 = nan\n").unwrap_err();
-    assert_eq!(e.key, "criteria.max_abs_ay_m_s2");
-    let e = Criteria::from_scenario_toml("[criteria]\nmax_ay = 1.0\n").unwrap_err();
-    assert_eq!(e.key, "criteria.max_ay");
-    assert!(e.reason.contains("unknown field"), "{e}");
-    let e = Criteria::from_scenario_toml(
-        "[criteria]\nmax_abs_ay_m_s2 = 1.0\nmax_deadline_misses = \"big\"\n",
-    )
-    .unwrap_err();
-    assert_eq!(e.key, "criteria.max_deadline_misses", "{e}");
-    let e = Criteria::from_scenario_toml("criteria = 3\n").unwrap_err();
-    assert_eq!(e.key, "criteria");
-    assert!(Criteria::from_scenario_toml("[vehicle]\nspeed_kmh = 100\n")
-        .unwrap()
-        .is_empty());
-    // A recorder refuses to start on bad criteria.
-    let dir = tempfile::tempdir().unwrap();
-    let r = Recorder::start(
-        dir.path(),
-        &meta("x", "inprocess", "[criteria]\nmax_ay = 1\n"),
-    );
-    assert!(r.is_err());
-}
-
-#[test]
-fn undetected_fault_fails_the_detection_criterion() {
-    let c: Criteria = toml::from_str("max_fault_detection_s = 0.05").unwrap();
-    let m = Metrics::default();
-    let t = TimingReport::default();
-    let detected = [crate::faults::FaultReport {
-        start_s: 1.0,
-        detected_s: Some(1.02),
-        ..Default::default()
-    }];
-    let ctx = criteria::EvalContext {
-        metrics: &m,
-        timing: &t,
-        faults: &detected,
-        dropped_records: 0,
-    };
-    let r = c.evaluate(&ctx);
-    assert!(r[0].passed);
-    assert!((r[0].value - 0.02).abs() < 1e-12);
-    // A timing limit in a mode without wall clock is reported as not measured, and passes.
-    let c2: Criteria = toml::from_str("max_e2e_latency_p99_us = 200.0").unwrap();
-    let r = c2.evaluate(&ctx);
-    assert!(r[0].passed && !r[0].measured);
-    let missed = [crate::faults::FaultReport {
-        start_s: 1.0,
-        detected_s: None,
-        ..Default::default()
-    }];
-    let ctx = criteria::EvalContext {
-        metrics: &m,
-        timing: &t,
-        faults: &missed,
-        dropped_records: 0,
-    };
-    assert!(!c.evaluate(&ctx)[0].passed);
-}
-
-#[test]
 fn unwritable_run_directory_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("plain-file");
@@ -732,11 +553,7 @@ fn a_crash_mid_run_leaves_files_that_parse_up_to_the_last_full_row() {
     }
     // Wait (no timing assertion) until the rows are written and the writer's idle flush has
     // closed the last MCAP chunk.
-    let flushed = |r: &Recorder| {
-        r.shared
-            .mcap_flushed
-            .load(std::sync::atomic::Ordering::Acquire)
-    };
+    let flushed = |r: &Recorder| r.shared.flushed.load(std::sync::atomic::Ordering::Acquire);
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
     while (rec.written() < n || flushed(&rec) < n) && std::time::Instant::now() < deadline {
         std::thread::sleep(std::time::Duration::from_millis(10));
@@ -806,26 +623,6 @@ fn dropping_the_recorder_without_finish_keeps_every_record() {
 }
 
 #[test]
-fn base64_matches_rfc4648_vectors() {
-    let v = [
-        ("", ""),
-        ("f", "Zg=="),
-        ("fo", "Zm8="),
-        ("foo", "Zm9v"),
-        ("foob", "Zm9vYg=="),
-        ("fooba", "Zm9vYmE="),
-        ("foobar", "Zm9vYmFy"),
-    ];
-    for (i, o) in v {
-        assert_eq!(report::base64(i.as_bytes()), o);
-    }
-    assert_eq!(
-        report::escape("<a href=\"x\">&'"),
-        "&lt;a href=&quot;x&quot;&gt;&amp;&#39;"
-    );
-}
-
-#[test]
 fn full_run_writes_plots_and_a_self_contained_report() {
     let dir = tempfile::tempdir().unwrap();
     let toml =
@@ -860,7 +657,7 @@ fn full_run_writes_plots_and_a_self_contained_report() {
     }
     let png = std::fs::read(dir.path().join("plots/yaw_rate.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-    assert!(dir.path().join(plots::REFERENCE_PATH_FILE).is_file());
+    assert!(dir.path().join(REFERENCE_PATH_FILE).is_file());
     let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
     assert_eq!(html.matches("<img class=\"plot\"").count(), plots.len());
     assert!(html.contains("data:image/png;base64,iVBORw0KGgo")); // PNG signature in base64
@@ -911,20 +708,6 @@ fn full_run_writes_plots_and_a_self_contained_report() {
             V * R
         );
     }
-}
-
-#[test]
-fn plot_command_rejects_what_is_not_a_run_directory() {
-    let dir = tempfile::tempdir().unwrap();
-    let e = plot_command_to(&[dir.path().to_path_buf()], None)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("not a run directory"), "{e}");
-    let e = plot_command_to(&[dir.path().join("nope")], None)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("no such run directory"), "{e}");
-    assert!(plot_command_to(&[], None).is_err());
 }
 
 /// Opens the report in headless Chromium (when installed) and checks that every figure
@@ -1275,150 +1058,6 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
 }
 
 #[test]
-fn figure_png_decodes_to_the_same_pixels() {
-    //! The figures are encoded with a fixed filter and fast deflate: decode them again and
-    //! compare every pixel, for a plot-like and a noisy image.
-    for (w, h) in [(1u32, 1u32), (7, 5), (300, 200)] {
-        let mut rgb = vec![255u8; (w * h * 3) as usize];
-        let mut x = 0x2545_f491u32;
-        for (i, p) in rgb.iter_mut().enumerate() {
-            if i % 11 < 4 {
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                *p = x as u8;
-            }
-        }
-        let bytes = super::plots::encode_png(&rgb, (w, h)).unwrap();
-        let dec = png::Decoder::new(std::io::Cursor::new(bytes));
-        let mut r = dec.read_info().unwrap();
-        let mut buf = vec![0; r.output_buffer_size()];
-        let info = r.next_frame(&mut buf).unwrap();
-        assert_eq!((info.width, info.height), (w, h));
-        assert_eq!(info.color_type, png::ColorType::Rgb);
-        assert_eq!(info.bit_depth, png::BitDepth::Eight);
-        assert_eq!(&buf[..info.buffer_size()], &rgb[..]);
-    }
-}
-
-#[test]
-fn csv_numbers_parse_back_to_the_same_bits() {
-    //! The CSV contract: every value reads back bit for bit (zmij/itoa fast path), and the
-    //! text of non-integers is as short as `{:?}`'s and in the same notation.
-    let mut x = 0x9e37_79b9_7f4a_7c15u64;
-    let mut vals = vec![
-        0.0,
-        -0.0,
-        1.0,
-        -3.0,
-        0.1,
-        1e-7,
-        123456.789,
-        1e15,
-        -1e15,
-        9.999e14,
-        f64::MIN_POSITIVE,
-        5e-324,
-        f64::MAX,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::NAN,
-    ];
-    for _ in 0..50_000 {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        vals.push(f64::from_bits(x));
-        vals.push((x >> 11) as f64 * 1e-6);
-        // Every decade the signals cover, around both ends of the fast path.
-        let m = (x >> 12) as f64 / (1u64 << 52) as f64;
-        vals.push((m + 1.0) * 10f64.powi((x % 40) as i32 - 20));
-        vals.push(-(m * 1e13));
-        vals.push(m * 2e-4);
-    }
-    let mut buf = Vec::new();
-    for v in vals {
-        buf.clear();
-        rows::write_f64(&mut buf, v);
-        let text = std::str::from_utf8(&buf).unwrap();
-        let back: f64 = text.parse().unwrap();
-        if v.is_nan() {
-            assert!(back.is_nan(), "{text}");
-        } else {
-            assert_eq!(back.to_bits(), v.to_bits(), "{v:?} -> {text}");
-        }
-        // As short as the std formatter's shortest round-trip text, same notation.
-        let std_text = format!("{v:?}");
-        if v.fract() != 0.0 || v.abs() >= 1e15 {
-            assert_eq!(text.len(), std_text.len(), "{std_text} -> {text}");
-            assert_eq!(
-                text.contains('e'),
-                std_text.contains('e'),
-                "{std_text} -> {text}"
-            );
-        }
-    }
-}
-
-#[test]
-fn write_f64_prints_what_debug_prints() {
-    //! Not just round-trip: the very text of `{:?}` (what the CSV files held before zmij),
-    //! for every non-integer, on random bit patterns and on every decade around the notation
-    //! switches at 1e-5, 1e-4, 1e15 and 1e16.
-    let mut x = 0x2545_f491_4f6c_dd1du64;
-    let mut next = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
-    let mut vals = vec![
-        1e-5,
-        -1e-5,
-        1e-4,
-        1.5e-5,
-        9.999999999999999e-5,
-        1.2345678901234567e-5,
-        1e15 + 0.5,
-        1e16,
-        1.5e16,
-        4503599627370496.5,
-        // Exactly halfway between two shortest candidates (zmij and `{:?}` round differently).
-        f64::from_bits(0x431c_8e23_30e3_9f35), // 2009395285780429.25
-        8.0 + 1.0 / 65536.0,
-        0.5,
-        12.125,
-        f64::from_bits(1e-4f64.to_bits() - 1),
-        f64::from_bits(1e-5f64.to_bits() - 1),
-        5e-324,
-        f64::MAX,
-        -0.0,
-    ];
-    for _ in 0..250_000 {
-        let r = next();
-        vals.push(f64::from_bits(r));
-        let m = (r >> 12) as f64 / (1u64 << 52) as f64;
-        vals.push(-(m + 1.0) * 10f64.powi((r % 44) as i32 - 22));
-        vals.push((m + 1.0) * 1e-5);
-        vals.push((r >> 11) as f64 * 0.25);
-        // Short binary fractions: where ties live.
-        vals.push((r >> 40) as f64 / (1u64 << (r % 30)) as f64);
-    }
-    let mut buf = Vec::new();
-    for v in vals {
-        buf.clear();
-        rows::write_f64(&mut buf, v);
-        let text = std::str::from_utf8(&buf).unwrap();
-        let is_int = v.fract() == 0.0 && v.abs() < 1e15 && !(v == 0.0 && v.is_sign_negative());
-        if is_int {
-            assert_eq!(text, format!("{}", v as i64));
-        } else {
-            assert_eq!(text, format!("{v:?}"), "bits {:#x}", v.to_bits());
-        }
-    }
-}
-
-#[test]
 fn mcap_indexes_lead_to_every_message_in_both_chunk_formats() {
     //! Foxglove and the indexed readers seek through the summary: every chunk index, message
     //! index and metadata index must point at the record it names, in the LZ4 chunks of a
@@ -1497,68 +1136,6 @@ fn mcap_indexes_lead_to_every_message_in_both_chunk_formats() {
             .collect();
         assert_eq!(names, ["scenario", "summary"], "{mode}");
     }
-}
-
-#[test]
-fn row_formatter_writes_the_bytes_of_write_f64_per_field() {
-    //! The writer thread's formatter remembers each column's last text: rows with repeated,
-    //! changed and awkward values (signed zeros, NaN, the 1e-5 notation switch, ties, huge
-    //! and integer values) must come out byte for byte as `write_f64` of every field, in
-    //! the order written.
-    let specials = [
-        0.0,
-        -0.0,
-        f64::NAN,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        1.5e-5,
-        -9.999999999999999e-5,
-        1e16,
-        f64::from_bits(0x431c_8e23_30e3_9f35),
-        2047.0,
-        -3.0,
-        0.1,
-        1e15 + 0.5,
-        f64::MAX,
-        5e-324,
-    ];
-    let mut x = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
-    let mut f = rows::RowFormatter::<5>::new();
-    let mut got = Vec::new();
-    let mut want = Vec::new();
-    let mut row = [0.0f64; 5];
-    for k in 0..50_000 {
-        for (c, v) in row.iter_mut().enumerate() {
-            let r = next();
-            // Column c changes with probability about 1 - c/5: column 0 every row, 4 rarely.
-            if (r % 5) as usize >= c || k == 0 {
-                *v = match r % 7 {
-                    0 => specials[(r >> 8) as usize % specials.len()],
-                    1 => (r >> 40) as f64,
-                    2 => f64::from_bits(r),
-                    _ => {
-                        ((r >> 12) as f64 / (1u64 << 52) as f64 - 0.5)
-                            * 10f64.powi((r % 40) as i32 - 25)
-                    }
-                };
-            }
-        }
-        f.write(&row, &mut got);
-        for (c, v) in row.iter().enumerate() {
-            if c > 0 {
-                want.push(b',');
-            }
-            rows::write_f64(&mut want, *v);
-        }
-        want.push(b'\n');
-    }
-    assert!(got == want, "formatted rows differ from write_f64");
 }
 
 #[test]
@@ -1656,4 +1233,14 @@ fn a_rerun_that_cannot_create_its_files_leaves_the_earlier_run_as_it_was() {
         .filter(|n| n.starts_with('.'))
         .collect();
     assert!(hidden.is_empty(), "{hidden:?}");
+}
+
+#[test]
+fn a_recorder_refuses_to_start_on_bad_criteria() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = Recorder::start(
+        dir.path(),
+        &meta("x", "inprocess", "[criteria]\nmax_ay = 1\n"),
+    );
+    assert!(r.is_err());
 }

@@ -61,7 +61,7 @@ impl Progress {
         let thread = std::thread::Builder::new()
             .name("sbw-progress".into())
             .spawn(move || {
-                super::writer::demote_to_normal_priority();
+                crate::rt::demote_to_normal_priority();
                 while !s.stop.load(Ordering::Acquire) {
                     std::thread::park_timeout(REFRESH);
                     let line = format_line(&s, total_cycles, period_s);

@@ -1,4 +1,4 @@
-//! # output: the run directory
+//! # recorder: the run directory, written while the run goes on
 //!
 //! Everything a finished run leaves behind, and the machinery that writes it without
 //! disturbing the 1 kHz loop:
@@ -6,20 +6,20 @@
 //! | file | written by |
 //! |---|---|
 //! | `scenario.toml` | [`Recorder::start`]: the scenario text exactly as run |
-//! | `signals.csv` | writer thread, one row per cycle ([`SignalRow`]) |
-//! | `timing.csv` | writer thread, one row per cycle ([`TimingRow`]) |
+//! | `signals.csv` | writer thread, one row per cycle ([`SignalRow`]; `csv.rs`) |
+//! | `timing.csv` | writer thread, one row per cycle ([`TimingRow`](crate::rows::TimingRow); `csv.rs`) |
 //! | `recording.mcap` | writer thread: every sample with publish and receive stamps ([`mcap_rec`]) |
-//! | `summary.json` | [`Recorder::finish`]: run facts, timing, faults, [`Metrics`], [`Criteria`] |
-//! | `plots/*.png` | [`Recorder::finish`] and [`plot_command`] ([`plots`]) |
-//! | `report.html` | [`Recorder::finish`]: one self-contained page ([`report`]) |
+//! | `summary.json` | [`Recorder::finish`], assembled by [`crate::analysis::summary`]: run facts, timing, faults, metrics, criteria |
+//! | `plots/*.png` | [`Recorder::finish`] and `sbw plot` ([`crate::report::plots`]) |
+//! | `report.html` | [`Recorder::finish`]: one self-contained page ([`crate::report::html`]) |
 //! | `reference_path.csv` | [`Recorder::finish`], when [`SummaryInputs::reference_path`] is given |
-//! | `plots/compare/` | [`plot_command`] with several runs: overlays and `metrics.csv` |
+//! | `plots/compare/` | `sbw plot` with several runs ([`crate::report::plot_command`](mod@crate::report::plot_command)) |
 //!
-//! `summary.json` has the keys of docs/interface.md plus `criteria` (every stated criterion with
-//! `value`, `limit`, `bound`, `passed`, `measured`), `timing_label`, `duration_s`, `recorder`
-//! (`recorded_cycles`, `dropped_records`, `in_memory_stride`), `sbw_version` and the engine's
-//! `extra` keys.
-//! A failed criterion turns `result` into `aborted` and names itself in `abort_reason`.
+//! The files written while the run goes on are the output formats of `artifact.rs`: each one
+//! implements its trait `Artifact`, and adding a format is one implementation and one line in
+//! that file's list. The rows and their text are [`crate::rows`]; what the
+//! summary says is [`crate::analysis`]; the figures and the page are [`crate::report`]. The
+//! recorder calls the last two when the run finishes; neither imports the recorder.
 //!
 //! The engine calls [`Recorder::record`] once per cycle. That call only copies the
 //! [`CycleRecord`] into a batch taken from a pool allocated at start, hands full batches to
@@ -44,8 +44,10 @@
 //! for the report while another thread writes summary.json and closes the MCAP file.
 //!
 //! ```no_run
-//! use supervisor::output::{Recorder, RunMeta, SummaryInputs};
+//! use supervisor::analysis::SummaryInputs;
+//! use supervisor::recorder::Recorder;
 //! use supervisor::record::CycleRecord;
+//! use supervisor::rows::RunMeta;
 //! # fn main() -> anyhow::Result<()> {
 //! let meta = RunMeta { scenario_name: "demo".into(), mode: "inprocess".into(), period_us: 1000,
 //!                      duration_s: 1.0, ..Default::default() };
@@ -60,32 +62,22 @@
 //! # Ok(()) }
 //! ```
 
-pub mod criteria;
+pub(crate) mod artifact;
+pub(crate) mod csv;
 pub mod mcap_rec;
 mod mcap_write;
-pub mod metrics;
-pub mod plots;
 pub mod progress;
-pub mod report;
-pub mod rows;
 mod writer;
 
-pub use criteria::{Criteria, CriteriaError, CriterionResult};
-pub use metrics::{sample_path, Metrics};
-pub use plots::{plot_command, plot_command_to};
 pub use progress::Progress;
-pub use rows::{
-    for_each_signal_row, read_signals_csv, read_signals_csv_every, read_timing_csv,
-    ParticipantTimingRow, SignalLayout, SignalRow, TimingLayout, TimingRow, TimingTable,
-};
 
-use crate::faults::FaultReport;
+use crate::analysis::{self, Criteria, CriterionResult, Metrics, MetricsAcc, SummaryInputs};
 use crate::record::CycleRecord;
-use crate::timing::TimingReport;
+use crate::report;
+use crate::rows::{self, FaultEvent, RunMeta, SignalRow, TimingTable};
 use anyhow::{bail, Context};
 use crossbeam::channel::{self, Receiver, Sender, TrySendError};
-use serde::Serialize;
-use serde_json::{json, Map, Value};
+use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -122,35 +114,6 @@ pub const MCAP_FLUSH_CYCLES: u64 = 100;
 /// (600 per minute simulated, each with its own compressor, index and seek) cost more than
 /// compressing the data.
 pub const MCAP_FLUSH_CYCLES_FAST: u64 = 2000;
-
-/// What the run is, for the files' headers, the summary and the report.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct RunMeta {
-    /// Scenario name (the file stem or its `name` key).
-    pub scenario_name: String,
-    /// The scenario exactly as run (overrides and seed applied), written to `scenario.toml`
-    /// and into the MCAP metadata; its `[criteria]` table is evaluated by [`Recorder::finish`].
-    pub scenario_toml: String,
-    /// `realtime`, `lockstep` or `inprocess`.
-    pub mode: String,
-    /// Seed of the run.
-    pub seed: u64,
-    /// Cycle period [us].
-    pub period_us: u64,
-    /// Planned duration [s] (for the progress line).
-    pub duration_s: f64,
-    /// The participants' timing columns.
-    pub timing_layout: rows::TimingLayout,
-    /// The shadow ECUs' signal columns.
-    pub signal_layout: rows::SignalLayout,
-}
-
-impl RunMeta {
-    /// Cycle period [ns].
-    pub fn period_ns(&self) -> u64 {
-        self.period_us.saturating_mul(1000)
-    }
-}
 
 /// Which outputs a [`Recorder`] produces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -214,47 +177,6 @@ impl RecorderOptions {
     }
 }
 
-/// What happened to a fault, for the MCAP `/faults` channel and the report. Rare (a few per
-/// run), so owned strings are fine even on the engine's thread.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct FaultEvent {
-    /// Cycle of the event.
-    pub cycle: u64,
-    /// Simulated time of the event [s].
-    pub time_s: f64,
-    /// `injected`, `cleared`, `detected`, `reaction`, ...
-    pub event: String,
-    /// Fault kind name (`FaultKind::name()`).
-    pub kind: String,
-    /// Target name.
-    pub target: String,
-    /// Free text (ECU state entered, policy taken, ...).
-    pub detail: String,
-}
-
-/// What only the engine knows at the end of a run.
-#[derive(Debug, Clone, Default)]
-pub struct SummaryInputs {
-    /// `ok` or `aborted` as the engine saw it (a failed criterion turns `ok` into `aborted`).
-    pub result: String,
-    /// Why the engine aborted.
-    pub abort_reason: Option<String>,
-    /// Cycles completed.
-    pub cycles: u64,
-    /// The `timing` object.
-    pub timing: TimingReport,
-    /// The `faults` array.
-    pub faults: Vec<FaultReport>,
-    /// One line describing the timing set-up (scheduling policy, priority, host), for the
-    /// summary (`timing_label`) and the report.
-    pub timing_label: Option<String>,
-    /// Extra top-level keys for summary.json (never overwriting the contract's keys).
-    pub extra: Map<String, Value>,
-    /// The driver's desired path as (x, y) points [m] sorted by x, when the driver follows one;
-    /// `max_lateral_deviation_m` is measured against it (else against y = 0).
-    pub reference_path: Option<Vec<[f64; 2]>>,
-}
-
 /// The run in memory, for campaigns, fault-reaction analysis and tests.
 #[derive(Debug, Clone, Default)]
 pub struct RunData {
@@ -307,8 +229,9 @@ struct Shared {
     dropped: AtomicU64,
     /// Cycle records whose rows have reached the files.
     written: AtomicU64,
-    /// Cycle records whose MCAP chunk has been closed and flushed.
-    mcap_flushed: AtomicU64,
+    /// Cycle records every output format has put into its files (the CSV rows written and
+    /// the MCAP chunk closed).
+    flushed: AtomicU64,
 }
 
 /// Writes one run directory. Create with [`Recorder::start`], feed with [`Recorder::record`],
@@ -334,7 +257,7 @@ pub struct Recorder {
     pending_events: Vec<FaultEvent>,
     /// The threads that draw the figures at the end, started with the run (they load the
     /// plot font meanwhile; the first also deletes the files of an earlier run).
-    workers: Option<plots::FigureWorkers>,
+    workers: Option<report::plots::FigureWorkers>,
     /// The thread that deletes the files of an earlier run when no figures are drawn.
     cleanup: Option<JoinHandle<()>>,
 }
@@ -379,8 +302,7 @@ impl Recorder {
                 scenario_path.display()
             )
         })?;
-        let mut files = writer::Files::create(run_dir, meta, options.mcap)?;
-        let set_aside = std::mem::take(&mut files.set_aside);
+        let (artifacts, set_aside) = artifact::open_all(run_dir, meta, &options)?;
         // Every batch is allocated here, none on the engine's thread later. Real-time runs keep
         // the full `capacity` in flight (drops mean a stalled writer); the faster modes wait
         // for the writer anyway and keep fewer, for the cache.
@@ -405,7 +327,7 @@ impl Recorder {
         let meta_w = meta.clone();
         let writer = std::thread::Builder::new()
             .name("sbw-recorder".into())
-            .spawn(move || writer::run(rx, pool_tx, files, meta_w, shared_w, keep_rows))
+            .spawn(move || writer::run(rx, pool_tx, artifacts, meta_w, shared_w, keep_rows))
             .context("cannot start the recorder thread")?;
         let total_cycles = if meta.duration_s.is_finite() && meta.duration_s > 0.0 {
             // Cycles 0..=N: the prime cycle at t = 0 plus one per period.
@@ -426,19 +348,21 @@ impl Recorder {
         if !options.beside_run {
             // Figures on threads started at the end; old files deleted below, before the run.
         } else if options.plots || options.report {
-            workers = plots::FigureWorkers::start(set_aside.clone());
+            let files = set_aside.clone();
+            workers =
+                report::plots::FigureWorkers::start(move || artifact::remove_set_aside(&files));
         } else if !set_aside.is_empty() {
             let files = set_aside.clone();
             cleanup = std::thread::Builder::new()
                 .name("sbw-cleanup".into())
                 .spawn(move || {
-                    writer::demote_to_normal_priority();
-                    writer::remove_set_aside(&files);
+                    crate::rt::demote_to_normal_priority();
+                    artifact::remove_set_aside(&files);
                 })
                 .ok();
         }
         if workers.is_none() && cleanup.is_none() {
-            writer::remove_set_aside(&set_aside);
+            artifact::remove_set_aside(&set_aside);
         }
         Ok(Recorder {
             run_dir: run_dir.to_path_buf(),
@@ -600,7 +524,7 @@ impl Recorder {
             rows_written,
             truncated,
             events,
-            mcap,
+            artifacts,
             metrics: streamed,
             errors,
         } = out;
@@ -613,7 +537,7 @@ impl Recorder {
             // Too long for memory: exact metrics in one streaming pass, plots from every
             // k-th row.
             let sig_path = self.run_dir.join("signals.csv");
-            let mut acc = metrics::MetricsAcc::new(ref_path);
+            let mut acc = MetricsAcc::new(ref_path);
             rows::for_each_signal_row(&sig_path, |r| acc.push(&r))?;
             let stride = rows_written.div_ceil(DECIMATED_ROWS).max(1) as usize;
             let s = rows::read_signals_csv_every(&sig_path, stride)?;
@@ -625,24 +549,21 @@ impl Recorder {
         } else {
             (Metrics::compute(&signals, ref_path), signals, timing, 1)
         };
-        let ctx = criteria::EvalContext {
-            metrics: &metrics,
-            timing: &inputs.timing,
-            faults: &inputs.faults,
-            dropped_records: dropped,
-        };
-        let criteria = self.criteria.evaluate(&ctx);
-        let (result, abort_reason) = final_result(&inputs, &criteria);
-        let summary = build_summary(
+        let analysis::Summary {
+            criteria,
+            result,
+            abort_reason,
+            json: summary,
+        } = analysis::summarise(
             &self.meta,
             &inputs,
             &metrics,
-            &criteria,
-            &result,
-            &abort_reason,
-            dropped,
-            rows_written,
-            stride,
+            &self.criteria,
+            analysis::RecorderCounts {
+                recorded_cycles: rows_written,
+                dropped_records: dropped,
+                in_memory_stride: stride,
+            },
         );
         // The summary, the reference path and the end of the MCAP file are small writes
         // that mostly wait for the file system (tens of ms on the project's VM when the run
@@ -656,18 +577,16 @@ impl Recorder {
         }
         let (io, plotted, signals) = std::thread::scope(|s| {
             let io = s.spawn(|| -> anyhow::Result<Vec<String>> {
-                let text = serde_json::to_string_pretty(&summary)?;
-                std::fs::write(&summary_path, text + "\n")
-                    .with_context(|| format!("cannot write {}", summary_path.display()))?;
+                analysis::summary::write(&summary_path, &summary)?;
                 let mut warnings = Vec::new();
                 if let Some(p) = inputs.reference_path.as_deref().filter(|p| !p.is_empty()) {
-                    if let Err(e) = plots::write_reference_path(&run_dir, p) {
+                    if let Err(e) = report::plot_command::write_reference_path(&run_dir, p) {
                         warnings.push(format!("{e:#}"));
                     }
                 }
-                if let Some(mut m) = mcap {
-                    if let Err(e) = m.finish(&summary) {
-                        warnings.push(format!("recording.mcap: {e}"));
+                for a in artifacts {
+                    if let Err(e) = a.finish(&summary) {
+                        warnings.push(format!("{e:#}"));
                     }
                 }
                 Ok(warnings)
@@ -686,7 +605,7 @@ impl Recorder {
                     (Some(r), signals)
                 }
                 (true, None) => {
-                    let r = plots::draw_run(&plot_dir, &signals, &timing, ref_path)
+                    let r = report::draw_run(&plot_dir, &signals, &timing, ref_path)
                         .map(|(f, w)| (f, w, None));
                     (Some(r), signals)
                 }
@@ -710,7 +629,7 @@ impl Recorder {
             None => {}
         }
         if self.options.report {
-            let page = report::ReportInput {
+            let page = report::html::ReportInput {
                 meta: &self.meta,
                 summary: &summary,
                 criteria: &criteria,
@@ -719,7 +638,7 @@ impl Recorder {
                 plots_base64: plots_base64.as_deref(),
                 warnings: &warnings,
             };
-            if let Err(e) = report::write(&self.run_dir.join("report.html"), &page) {
+            if let Err(e) = report::html::write(&self.run_dir.join("report.html"), &page) {
                 warnings.push(format!("report.html: {e:#}"));
             }
         }
@@ -776,75 +695,6 @@ impl Drop for Recorder {
             let _ = h.join();
         }
     }
-}
-
-/// Combines the engine's result with the criteria: a failed criterion aborts an `ok` run.
-fn final_result(inputs: &SummaryInputs, criteria: &[CriterionResult]) -> (String, Option<String>) {
-    let failed: Vec<String> = criteria
-        .iter()
-        .filter(|c| !c.passed)
-        .map(|c| c.describe())
-        .collect();
-    let engine_ok = inputs.result == "ok";
-    if engine_ok && failed.is_empty() {
-        return ("ok".into(), None);
-    }
-    let mut reasons = Vec::new();
-    if !engine_ok {
-        reasons.push(
-            inputs
-                .abort_reason
-                .clone()
-                .unwrap_or_else(|| "aborted by the engine".into()),
-        );
-    }
-    reasons.extend(failed);
-    ("aborted".into(), Some(reasons.join("; ")))
-}
-
-#[allow(clippy::too_many_arguments)]
-fn build_summary(
-    meta: &RunMeta,
-    inputs: &SummaryInputs,
-    metrics: &Metrics,
-    criteria: &[CriterionResult],
-    result: &str,
-    abort_reason: &Option<String>,
-    dropped: u64,
-    recorded: u64,
-    stride: usize,
-) -> Value {
-    let mut crit = Map::new();
-    for c in criteria {
-        crit.insert(
-            c.name.clone(),
-            serde_json::to_value(c).unwrap_or(Value::Null),
-        );
-    }
-    let mut s = json!({
-        "scenario": meta.scenario_name,
-        "mode": meta.mode,
-        "seed": meta.seed,
-        "cycles": inputs.cycles,
-        "period_us": meta.period_us,
-        "result": result,
-        "abort_reason": abort_reason,
-        "timing": serde_json::to_value(&inputs.timing).unwrap_or(Value::Null),
-        "faults": serde_json::to_value(&inputs.faults).unwrap_or(Value::Null),
-        "metrics": metrics.to_json(),
-        "criteria": Value::Object(crit),
-        "timing_label": inputs.timing_label,
-        // Divide (not multiply by 1e-6) so 5001 cycles of 1000 us print as 5.001, not 5.0009999999999994.
-        "duration_s": (inputs.cycles as f64 * meta.period_us as f64) / 1e6,
-        "recorder": {"recorded_cycles": recorded, "dropped_records": dropped, "in_memory_stride": stride},
-        "sbw_version": env!("CARGO_PKG_VERSION"),
-    });
-    if let Value::Object(map) = &mut s {
-        for (k, v) in &inputs.extra {
-            map.entry(k.clone()).or_insert_with(|| v.clone());
-        }
-    }
-    s
 }
 
 #[cfg(test)]

@@ -25,13 +25,13 @@
 //! in-process mode). Several runs (`sbw plot RUN_A RUN_B ...`) give the vehicle figures with
 //! one line per run (legend: scenario and mode, or the directory name when those repeat),
 //! and `metrics.csv` with the runs' metrics side by side, written to `RUN_A/plots/compare/`
-//! unless another directory is given ([`plot_command_to`]).
+//! unless another directory is given ([`plot_command_to`](super::plot_command_to)).
 //!
 //! Drawing is slow in unoptimised builds (about 1 s per figure): the workspace should build
 //! plotters and the PNG encoder with `opt-level = 3` even in the dev profile.
 
-use super::metrics::path_y_at;
-use super::rows::{read_signals_csv, read_timing_csv, SignalRow, TimingTable};
+use crate::analysis::path_y_at;
+use crate::rows::{SignalRow, TimingTable};
 use anyhow::{bail, Context};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -943,25 +943,28 @@ pub(crate) struct FigureWorkers {
 
 impl FigureWorkers {
     /// Starts up to [`PLOT_THREADS`] threads (one per CPU) at normal priority; the first
-    /// deletes `delete_first` before loading the font. None if no thread could start (the
-    /// caller then deletes the files itself).
-    pub(crate) fn start(delete_first: Vec<PathBuf>) -> Option<FigureWorkers> {
+    /// runs `first` (the recorder's deletion of an earlier run's files) before loading the
+    /// font. None if no thread could start (`first` is then dropped unrun: the caller does
+    /// that work itself).
+    pub(crate) fn start(first: impl FnOnce() + Send + 'static) -> Option<FigureWorkers> {
         let n = std::thread::available_parallelism()
             .map_or(1, |n| n.get())
             .clamp(1, PLOT_THREADS);
         let (jobs, job_rx) = crossbeam::channel::unbounded::<(usize, Job)>();
         let (done_tx, done) = crossbeam::channel::unbounded();
-        let mut delete = Some(delete_first);
+        let mut first = Some(first);
         let mut handles = Vec::new();
         for k in 0..n {
             let job_rx = job_rx.clone();
             let done_tx = done_tx.clone();
-            let files = delete.take().unwrap_or_default();
+            let first = first.take();
             let spawned = std::thread::Builder::new()
                 .name(format!("sbw-plot{k}"))
                 .spawn(move || {
-                    super::writer::demote_to_normal_priority();
-                    super::writer::remove_set_aside(&files);
+                    crate::rt::demote_to_normal_priority();
+                    if let Some(first) = first {
+                        first();
+                    }
                     warm_up_fonts();
                     let mut rgb = Vec::new();
                     for (i, job) in job_rx.iter() {
@@ -1012,14 +1015,14 @@ impl FigureWorkers {
                     .expect("a figure of the list");
                 let f = make();
                 let r = draw_figure_png(&dir, &f, rgb);
-                (f.file, r.map(|(p, png)| (p, super::report::base64(&png))))
+                (f.file, r.map(|(p, png)| (p, super::html::base64(&png))))
             }));
         }
         for f in timing_figures(timing) {
             let dir = dir.to_path_buf();
             jobs.push(Box::new(move |rgb| {
                 let r = draw_figure_png(&dir, &f, rgb);
-                (f.file, r.map(|(p, png)| (p, super::report::base64(&png))))
+                (f.file, r.map(|(p, png)| (p, super::html::base64(&png))))
             }));
         }
         let n = jobs.len();
@@ -1139,6 +1142,16 @@ fn collect(
     Ok((files, warnings))
 }
 
+/// Draws the vehicle figures of several runs into `dir`, one line per run (labelled with
+/// the run's name); returns the files drawn and the figures that failed.
+pub fn draw_overlay(
+    dir: &Path,
+    runs: &[(String, &[SignalRow])],
+    reference_path: Option<&[[f64; 2]]>,
+) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
+    draw_all(dir, vehicle_figures(runs, reference_path))
+}
+
 /// Draws every figure of one run into `dir`; returns the files drawn and the figures that
 /// failed.
 pub fn draw_run(
@@ -1156,196 +1169,6 @@ pub fn draw_run(
         figs.push(Box::new(move || f));
     }
     draw_all(dir, figs)
-}
-
-/// Writes the driver's desired path next to the signals, so `sbw plot` can redraw it.
-pub fn write_reference_path(run_dir: &Path, path: &[[f64; 2]]) -> anyhow::Result<()> {
-    let mut s = String::from("x,y\n");
-    for p in path {
-        let mut b = Vec::new();
-        super::rows::write_f64(&mut b, p[0]);
-        b.push(b',');
-        super::rows::write_f64(&mut b, p[1]);
-        s.push_str(&String::from_utf8_lossy(&b));
-        s.push('\n');
-    }
-    let f = run_dir.join(REFERENCE_PATH_FILE);
-    std::fs::write(&f, s).with_context(|| format!("cannot write {}", f.display()))
-}
-
-/// File name of the driver's desired path in a run directory.
-pub const REFERENCE_PATH_FILE: &str = "reference_path.csv";
-
-fn read_reference_path(run_dir: &Path) -> anyhow::Result<Option<Vec<[f64; 2]>>> {
-    let f = run_dir.join(REFERENCE_PATH_FILE);
-    if !f.exists() {
-        return Ok(None);
-    }
-    let text =
-        std::fs::read_to_string(&f).with_context(|| format!("cannot read {}", f.display()))?;
-    let mut out = Vec::new();
-    for (i, l) in text.lines().enumerate().skip(1) {
-        let mut it = l.split(',').map(|v| v.trim().parse::<f64>());
-        match (it.next(), it.next()) {
-            (Some(Ok(x)), Some(Ok(y))) => out.push([x, y]),
-            _ => bail!("{}: line {}: expected two numbers x,y", f.display(), i + 1),
-        }
-    }
-    Ok(Some(out))
-}
-
-/// Checks that `dir` is a run directory and reads its signals.
-fn open_run(dir: &Path) -> anyhow::Result<Vec<SignalRow>> {
-    if !dir.is_dir() {
-        bail!("{}: no such run directory", dir.display());
-    }
-    let s = dir.join("signals.csv");
-    if !s.is_file() {
-        bail!(
-            "{}: not a run directory of `sbw run` (it has no signals.csv)",
-            dir.display()
-        );
-    }
-    let rows = read_signals_csv(&s)?;
-    if rows.is_empty() {
-        bail!(
-            "{}: signals.csv has no rows: nothing to plot",
-            dir.display()
-        );
-    }
-    Ok(rows)
-}
-
-/// `sbw plot RUN_DIR...`: one run redraws its `plots/`; several write overlays into
-/// `RUN_A/plots/compare/`. Prints the directory written.
-pub fn plot_command(runs: &[PathBuf]) -> anyhow::Result<()> {
-    let dir = plot_command_to(runs, None)?;
-    println!("{}", dir.display());
-    Ok(())
-}
-
-/// As [`plot_command`], writing into `out` when given. Returns the directory written.
-pub fn plot_command_to(runs: &[PathBuf], out: Option<&Path>) -> anyhow::Result<PathBuf> {
-    match runs {
-        [] => bail!("sbw plot: name at least one run directory"),
-        [one] => {
-            let signals = open_run(one)?;
-            let tp = one.join("timing.csv");
-            let timing = if tp.is_file() {
-                read_timing_csv(&tp)?
-            } else {
-                TimingTable::default()
-            };
-            let refp = read_reference_path(one)?;
-            let dir = out.map_or_else(|| one.join("plots"), Path::to_path_buf);
-            let (_, warnings) = draw_run(&dir, &signals, &timing, refp.as_deref())?;
-            for w in warnings {
-                eprintln!("warning: {w}");
-            }
-            Ok(dir)
-        }
-        many => {
-            let mut data = Vec::new();
-            for d in many {
-                let rows = open_run(d)?;
-                data.push((run_label(d), rows));
-            }
-            // Legends name the scenario and mode when that tells the runs apart.
-            let summaries: Vec<Option<serde_json::Value>> =
-                many.iter().map(|d| read_summary(d)).collect();
-            let names: Vec<Option<String>> = summaries
-                .iter()
-                .map(|s| {
-                    let s = s.as_ref()?;
-                    Some(format!(
-                        "{} ({})",
-                        s["scenario"].as_str()?,
-                        s["mode"].as_str()?
-                    ))
-                })
-                .collect();
-            let unique = names.iter().all(Option::is_some)
-                && names
-                    .iter()
-                    .collect::<std::collections::BTreeSet<_>>()
-                    .len()
-                    == names.len();
-            if unique {
-                for (d, n) in data.iter_mut().zip(&names) {
-                    d.0 = n.clone().unwrap_or_default();
-                }
-            }
-            let refp = read_reference_path(&many[0])?;
-            let runs: Vec<(String, &[SignalRow])> = data
-                .iter()
-                .map(|(n, r)| (n.clone(), r.as_slice()))
-                .collect();
-            let figs = vehicle_figures(&runs, refp.as_deref());
-            let dir = out.map_or_else(|| many[0].join("plots").join("compare"), Path::to_path_buf);
-            let (_, warnings) = draw_all(&dir, figs)?;
-            for w in warnings {
-                eprintln!("warning: {w}");
-            }
-            write_compare_metrics(&dir.join("metrics.csv"), many, &data, &summaries)?;
-            Ok(dir)
-        }
-    }
-}
-
-fn read_summary(dir: &Path) -> Option<serde_json::Value> {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
-}
-
-/// `compare/metrics.csv`: one row per run, the summary's metrics side by side (what the
-/// paper's laden / unladen / conventional comparison quotes).
-fn write_compare_metrics(
-    path: &Path,
-    dirs: &[PathBuf],
-    data: &[(String, Vec<SignalRow>)],
-    summaries: &[Option<serde_json::Value>],
-) -> anyhow::Result<()> {
-    let keys = super::metrics::Metrics::KEYS;
-    let mut out = String::from("run,label,scenario,mode,result");
-    for k in keys {
-        out.push(',');
-        out.push_str(k);
-    }
-    out.push('\n');
-    for ((dir, (label, rows)), summary) in dirs.iter().zip(data).zip(summaries) {
-        // Metrics from the summary when there is one, else recomputed from the signals.
-        let metrics = match summary.as_ref().map(|s| &s["metrics"]) {
-            Some(m) if m.is_object() => m.clone(),
-            _ => super::metrics::Metrics::compute(rows, None).to_json(),
-        };
-        let field = |v: &serde_json::Value| match v {
-            serde_json::Value::String(s) => s.replace(',', ";"),
-            serde_json::Value::Null => String::new(),
-            other => other.to_string(),
-        };
-        let sv = |k: &str| summary.as_ref().map_or(String::new(), |s| field(&s[k]));
-        out.push_str(&format!(
-            "{},{},{},{},{}",
-            dir.display().to_string().replace(',', ";"),
-            label.replace(',', ";"),
-            sv("scenario"),
-            sv("mode"),
-            sv("result")
-        ));
-        for k in keys {
-            out.push(',');
-            out.push_str(&field(&metrics[*k]));
-        }
-        out.push('\n');
-    }
-    std::fs::write(path, out).with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// Legend label of a run: its directory name.
-fn run_label(dir: &Path) -> String {
-    dir.file_name().map_or_else(
-        || dir.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
 }
 
 #[cfg(test)]

@@ -7,7 +7,8 @@
 //! the number of figures shown into `#figures-status`, so a headless browser (`chromium
 //! --dump-dom`) can check that the page really shows its figures.
 
-use super::{CriterionResult, FaultEvent, RunMeta};
+use crate::analysis::{CriterionResult, Metrics};
+use crate::rows::{FaultEvent, RunMeta, SignalRow};
 use anyhow::Context;
 use serde_json::Value;
 use std::fmt::Write as _;
@@ -213,7 +214,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     // Metrics, in the order of the `Metrics` struct (the contract's first).
     h.push_str("<h2>Metrics</h2>\n<table id=\"metrics\"><tr><th>metric</th><th>value</th></tr>\n");
     if let Some(obj) = m.as_object() {
-        let order = super::metrics::Metrics::KEYS;
+        let order = Metrics::KEYS;
         let rest = obj
             .keys()
             .filter(|k| !order.contains(&k.as_str()))
@@ -361,9 +362,9 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             .collect()
     };
     let mut signal_cols = own(
-        super::SignalRow::COLUMNS,
-        super::SignalRow::UNITS,
-        super::SignalRow::DESCRIPTIONS,
+        SignalRow::COLUMNS,
+        SignalRow::UNITS,
+        SignalRow::DESCRIPTIONS,
     );
     signal_cols.extend(r.meta.signal_layout.shadow_columns());
     for (file, cols) in [

@@ -19,7 +19,7 @@
 //! A non-finite sample makes the metrics that see it NaN (written as `null`), so a broken run
 //! can never pass a criterion. An empty run gives NaN everywhere.
 
-use super::rows::SignalRow;
+use crate::rows::SignalRow;
 use serde::Serialize;
 
 /// Simulated time of the paper's quoted values [s].

@@ -1,11 +1,68 @@
+//! # rows: what a run's files hold, shared by the recorder, the analysis and the report
+//!
 //! The rows of `signals.csv` and `timing.csv`: one struct field per column, so the column
-//! list, the CSV header, the in-memory [`RunData`](super::RunData) and the reader can never
-//! disagree. Values are printed in the shortest form that parses back to the same bits.
+//! list, the CSV header, the in-memory [`RunData`](crate::recorder::RunData) and the reader can
+//! never disagree. Values are printed in the shortest form that parses back to the same bits.
+//! Also the two descriptions every file of a run is written from: [`RunMeta`] (what the run
+//! is: name, mode, seed, period, the participants' columns) and [`FaultEvent`] (one fault
+//! event, for the MCAP `/faults` channel and the report).
+//!
+//! This module imports nothing of [`recorder`](crate::recorder), [`analysis`](crate::analysis)
+//! or [`report`](crate::report), which all read it: it is the bottom of the three.
 
 use crate::record::{CycleRecord, MAX_PARTICIPANTS};
 use anyhow::{bail, Context};
 use bus_types::TimingFlag;
+use serde::Serialize;
 use std::path::Path;
+
+/// What the run is, for the files' headers, the summary and the report.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunMeta {
+    /// Scenario name (the file stem or its `name` key).
+    pub scenario_name: String,
+    /// The scenario exactly as run (overrides and seed applied), written to `scenario.toml`
+    /// and into the MCAP metadata; its `[criteria]` table is evaluated by
+    /// [`Recorder::finish`](crate::recorder::Recorder::finish).
+    pub scenario_toml: String,
+    /// `realtime`, `lockstep` or `inprocess`.
+    pub mode: String,
+    /// Seed of the run.
+    pub seed: u64,
+    /// Cycle period [us].
+    pub period_us: u64,
+    /// Planned duration [s] (for the progress line).
+    pub duration_s: f64,
+    /// The participants' timing columns.
+    pub timing_layout: TimingLayout,
+    /// The shadow ECUs' signal columns.
+    pub signal_layout: SignalLayout,
+}
+
+impl RunMeta {
+    /// Cycle period [ns].
+    pub fn period_ns(&self) -> u64 {
+        self.period_us.saturating_mul(1000)
+    }
+}
+
+/// What happened to a fault, for the MCAP `/faults` channel and the report. Rare (a few per
+/// run), so owned strings are fine even on the engine's thread.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct FaultEvent {
+    /// Cycle of the event.
+    pub cycle: u64,
+    /// Simulated time of the event [s].
+    pub time_s: f64,
+    /// `injected`, `cleared`, `detected`, `reaction`, ...
+    pub event: String,
+    /// Fault kind name (`FaultKind::name()`).
+    pub kind: String,
+    /// Target name.
+    pub target: String,
+    /// Free text (ECU state entered, policy taken, ...).
+    pub detail: String,
+}
 
 /// Declares a row struct of `f64` columns with their names, units and descriptions.
 macro_rules! row_struct {
@@ -838,3 +895,6 @@ pub fn read_timing_csv_every(path: &Path, stride: usize) -> anyhow::Result<Timin
     let rows = read_rows(path, &names, |v| TimingRow::from_slice(v, count), stride)?;
     Ok(TimingTable { layout, rows })
 }
+
+#[cfg(test)]
+mod tests;
