@@ -125,4 +125,3 @@ mod tests {
         assert_eq!(t.deadline_ns(3), t.release_ns(4));
     }
 }
-

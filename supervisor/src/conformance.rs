@@ -135,7 +135,9 @@ fn findings(sc: &Scenario, p: &Participant, out: &RunOutcome) -> Vec<Finding> {
             if me == commanding {
                 f.push(stamps("actuators", p, &out.records, |r| r.actuators));
             } else if let Some(s) = shadows.iter().position(|(i, _)| Some(*i) == me) {
-                f.push(stamps("its actuator topic", p, &out.records, |r| r.shadows[s]));
+                f.push(stamps("its actuator topic", p, &out.records, |r| {
+                    r.shadows[s]
+                }));
             }
         }
         Role::Plant => {

@@ -17,8 +17,8 @@ mod sink;
 #[cfg(test)]
 mod tests;
 
-use crate::output::{RecorderOptions, RunData};
 use crate::record::CycleRecord;
+use crate::recorder::{RecorderOptions, RunData};
 use crate::scenario::{Mode, Scenario};
 use crate::timing::TimingReport;
 use bus_types::services::RunPrefix;
@@ -212,7 +212,7 @@ pub fn run_multi_with(
 /// compared with (`compare_fault_free`), made before the run starts.
 pub fn fault_free_reference(
     sc: &Scenario,
-) -> anyhow::Result<std::sync::Arc<[crate::output::SignalRow]>> {
+) -> anyhow::Result<std::sync::Arc<[crate::rows::SignalRow]>> {
     let mut clean = sc.clone();
     clean.faults.clear();
     let opts = RunOptions {
@@ -224,7 +224,7 @@ pub fn fault_free_reference(
     let o = run(&clean, &opts)?;
     Ok(o.records
         .iter()
-        .map(crate::output::SignalRow::from_record)
+        .map(crate::rows::SignalRow::from_record)
         .collect())
 }
 
