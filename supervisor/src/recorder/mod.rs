@@ -64,6 +64,7 @@
 
 pub(crate) mod artifact;
 pub(crate) mod csv;
+mod formats;
 pub mod mcap_rec;
 mod mcap_write;
 pub mod progress;
@@ -302,7 +303,7 @@ impl Recorder {
                 scenario_path.display()
             )
         })?;
-        let (artifacts, set_aside) = artifact::open_all(run_dir, meta, &options)?;
+        let (artifacts, set_aside) = formats::open_all(run_dir, meta, &options)?;
         // Every batch is allocated here, none on the engine's thread later. Real-time runs keep
         // the full `capacity` in flight (drops mean a stalled writer); the faster modes wait
         // for the writer anyway and keep fewer, for the cache.
@@ -350,19 +351,19 @@ impl Recorder {
         } else if options.plots || options.report {
             let files = set_aside.clone();
             workers =
-                report::plots::FigureWorkers::start(move || artifact::remove_set_aside(&files));
+                report::plots::FigureWorkers::start(move || formats::remove_set_aside(&files));
         } else if !set_aside.is_empty() {
             let files = set_aside.clone();
             cleanup = std::thread::Builder::new()
                 .name("sbw-cleanup".into())
                 .spawn(move || {
                     crate::rt::demote_to_normal_priority();
-                    artifact::remove_set_aside(&files);
+                    formats::remove_set_aside(&files);
                 })
                 .ok();
         }
         if workers.is_none() && cleanup.is_none() {
-            artifact::remove_set_aside(&set_aside);
+            formats::remove_set_aside(&set_aside);
         }
         Ok(Recorder {
             run_dir: run_dir.to_path_buf(),

@@ -2,7 +2,8 @@
 //! feeds every output format ([`Artifact`](super::artifact::Artifact)) and keeps the run in
 //! memory for the summary.
 
-use super::artifact::{AnyArtifact, Cycle, FlushPoint};
+use super::artifact::{Cycle, FlushPoint};
+use super::formats::AnyArtifact;
 use super::{Msg, Shared};
 use crate::analysis::{Metrics, MetricsAcc};
 use crate::record::CycleRecord;
