@@ -5,6 +5,13 @@
 //! [`Stamp`] that lets a consumer detect stale, lost, repeated, out-of-order or corrupted data
 //! (the idea of AUTOSAR E2E protection, profile-4-like: data id, counter, CRC-32/AUTOSAR).
 //!
+//! The crate is the contract and nothing else: the samples and stamps (this module), the E2E
+//! checks and CRC ([`e2e`]), the fault codes a [`Tick`] carries ([`faults`]), the service and
+//! topic names of a run ([`services`]), and the contract version and layout hash a participant
+//! reports ([`contract`]); `include/sbw_bus.h` is the same contract for C. How sbw's processes
+//! move the samples (the iceoryx2 adapter) is the `transport` crate; the communication-fault
+//! layer is in the supervisor's participant nodes, which apply it.
+//!
 //! The same structs are the inputs and outputs of the pure step functions in `plant`, `ecu`
 //! and `driver`, so the in-process mode and the multi-process modes run the very same data
 //! through the very same code; only the transport differs.
@@ -23,13 +30,10 @@
 //! -> ECU `ActuatorCommand{k}` (computed from `SensorFrame{k}`) -> plant consumes
 //! `ActuatorCommand{k}` and `DriverCommand{k}` in cycle `k+1`.
 
-pub mod alloc_count;
-pub mod comm_faults;
 pub mod contract;
 pub mod e2e;
 pub mod faults;
 pub mod services;
-pub mod transport;
 
 use core::fmt;
 use iceoryx2::prelude::ZeroCopySend;

@@ -8,11 +8,10 @@ use common::{all_kinds, run_loop, write_csv};
 use driver::Driver;
 
 #[global_allocator]
-static GLOBAL: bus_types::alloc_count::CountingAllocator =
-    bus_types::alloc_count::CountingAllocator;
+static GLOBAL: support::alloc_count::CountingAllocator = support::alloc_count::CountingAllocator;
 
 fn allocs() -> u64 {
-    bus_types::alloc_count::allocations()
+    support::alloc_count::allocations()
 }
 
 #[test]

@@ -515,7 +515,7 @@ def minimise_timer_slack() -> bool:
     return prctl(pr_set_timerslack, ctypes.c_ulong(1), zero, zero, zero) == 0
 
 
-# --- transport (bus-types/src/transport.rs) ---------------------------------------------------
+# --- transport (transport/src/lib.rs) ---------------------------------------------------------
 
 
 class Publisher:

@@ -8,11 +8,10 @@ use bus_types::{ActuatorCommand, DriverCommand, FaultSlot, Tick};
 use plant::{Plant, PlantConfig};
 
 #[global_allocator]
-static GLOBAL: bus_types::alloc_count::CountingAllocator =
-    bus_types::alloc_count::CountingAllocator;
+static GLOBAL: support::alloc_count::CountingAllocator = support::alloc_count::CountingAllocator;
 
 fn allocations() -> u64 {
-    bus_types::alloc_count::allocations()
+    support::alloc_count::allocations()
 }
 
 fn faulted_tick(k: u64, period_ns: u64) -> Tick {

@@ -6,7 +6,6 @@
 //! printed lines convert them to "x real time".
 
 use bus_types::services::{RunPrefix, Service};
-use bus_types::transport::{monotonic_ns, wait_until, Bus, WaitOutcome, WaitPolicy};
 use bus_types::{ParticipantId, Sample, TimingRecord};
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::path::Path;
@@ -14,6 +13,7 @@ use std::time::{Duration, Instant};
 use supervisor::engine::{self, RunOptions};
 use supervisor::participant::testing::{LagPlant, PEcu, SineDriver};
 use supervisor::scenario::{Mode, Overrides, Scenario};
+use transport::{monotonic_ns, wait_until, Bus, WaitOutcome, WaitPolicy};
 
 fn lane_change(duration_s: f64) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/lane-change.toml");
@@ -186,7 +186,7 @@ fn handoff(c: &mut Criterion) {
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         let _ = echo.join();
         drop((publ, sub, w, bus));
-        bus_types::transport::remove_prefix_files(&prefix);
+        transport::remove_prefix_files(&prefix);
     }
 }
 
@@ -249,7 +249,7 @@ fn raw_handoff(c: &mut Criterion) {
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = echo.join();
     drop((publ, sub, bus));
-    bus_types::transport::remove_prefix_files(&prefix);
+    transport::remove_prefix_files(&prefix);
 }
 
 criterion_group!(benches, inprocess, lockstep, handoff);

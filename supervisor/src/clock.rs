@@ -4,7 +4,7 @@
 //! does not (`next += period; sleep_until(next)`, embassy's `Ticker`). Late cycles are
 //! counted, never merged: [`Ticker::wait`] reports how many releases were already past.
 
-pub use bus_types::transport::monotonic_ns as now_ns;
+pub use transport::monotonic_ns as now_ns;
 
 /// Sleeps until CLOCK_MONOTONIC reaches `t_ns` (returns at once if it already has).
 pub fn sleep_until_ns(t_ns: u64) {

@@ -394,9 +394,9 @@ static ALLOC: alloc_count::Counting = alloc_count::Counting;
 
 #[test]
 fn fault_schedule_comm_layer_and_analyser_do_not_allocate_per_cycle() {
-    use bus_types::comm_faults::CommFaultLayer;
     use bus_types::faults::Topic;
     use bus_types::{ParticipantId, Sample, SensorFrame, Tick};
+    use supervisor::participant::comm_faults::CommFaultLayer;
     let sc = scenario(
         &(fault("message-delay", "sensors", 0.1, 0.5, "cycles = 4")
             + &fault(
@@ -487,9 +487,9 @@ fn bundled_campaign_throughput() {
 #[test]
 #[ignore = "measurement; run in release"]
 fn per_cycle_fault_overhead() {
-    use bus_types::comm_faults::CommFaultLayer;
     use bus_types::faults::Topic;
     use bus_types::{ActuatorCommand, DriverCommand, ParticipantId, Sample, SensorFrame, Tick};
+    use supervisor::participant::comm_faults::CommFaultLayer;
     let sc = scenario(
         &(fault("sensor-dropout", "yaw-rate", 0.5, 100.0, "")
             + &fault("message-loss", "sensors", 1.0, 100.0, "probability = 0.1")),

@@ -3,20 +3,17 @@
 //! allocate nothing per cycle, and the transport's own share is measured and bounded.
 
 use bus_types::services::{RunPrefix, Service};
-use bus_types::transport::{
-    monotonic_ns, remove_prefix_files, wait_until, Bus, WaitOutcome, WaitPolicy,
-};
 use bus_types::{ParticipantId, Sample, SensorFrame, Tick};
 use std::path::Path;
 use supervisor::participant::{DriverNode, EcuNode, PlantNode};
 use supervisor::scenario::{Overrides, Scenario};
+use transport::{monotonic_ns, remove_prefix_files, wait_until, Bus, WaitOutcome, WaitPolicy};
 
 #[global_allocator]
-static GLOBAL: bus_types::alloc_count::CountingAllocator =
-    bus_types::alloc_count::CountingAllocator;
+static GLOBAL: support::alloc_count::CountingAllocator = support::alloc_count::CountingAllocator;
 
 fn allocs() -> u64 {
-    bus_types::alloc_count::allocations()
+    support::alloc_count::allocations()
 }
 
 fn lane_change() -> Scenario {

@@ -1,6 +1,6 @@
 //! Conformance of the Python ECU (`examples/python-ecu/ecu.py`) with the participant contract,
 //! against the real Rust transport and without the supervisor: this test plays the supervisor
-//! and the plant by hand over `bus_types::transport` and checks every sample the ECU sends.
+//! and the plant by hand over the `transport` crate and checks every sample the ECU sends.
 //!
 //! * the ready record (contract version, layout hash, pid) once its ports are open;
 //! * per cycle k an ActuatorCommand k (valid checksum, stamp cycle k, source 3, own sequence
@@ -14,12 +14,12 @@
 use bus_types::contract::{ReadyRecord, READY_CYCLE};
 use bus_types::faults::SensorChannel;
 use bus_types::services::{RunPrefix, Service};
-use bus_types::transport::{remove_prefix_files, Bus, Publisher, Subscriber};
 use bus_types::*;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 use tests::python::{python, python_ecu_dir};
+use transport::{remove_prefix_files, Bus, Publisher, Subscriber};
 
 const ECU_CODE: u32 = 3;
 const PERIOD_NS: u64 = 1_000_000;
@@ -262,7 +262,7 @@ enum Finish {
 }
 
 fn monotonic() -> u64 {
-    bus_types::transport::monotonic_ns()
+    transport::monotonic_ns()
 }
 
 fn frame(sw: f64, rw: f64) -> SensorFrame {

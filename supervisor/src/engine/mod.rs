@@ -31,11 +31,11 @@ pub use abort::{Abort, AbortCause};
 pub use launch::{Launcher, ProcessLauncher, Running};
 
 /// Most ticks a lockstep run keeps on the bus at once (`timing.lockstep_window`); bounded by
-/// the subscribers' ring ([`bus_types::transport::RING`]), which must hold one timing record
+/// the subscribers' ring ([`transport::RING`]), which must hold one timing record
 /// per participant and cycle in flight (a run of more than four participants gets a smaller
 /// window, see `multi::lockstep_window`).
 pub const MAX_LOCKSTEP_WINDOW: u8 = 4;
-const _: () = assert!(4 * MAX_LOCKSTEP_WINDOW as usize <= bus_types::transport::RING);
+const _: () = assert!(4 * MAX_LOCKSTEP_WINDOW as usize <= transport::RING);
 
 /// Marks an error as the user's input or environment (exit status 2): the run directory
 /// cannot be written, or the scenario cannot run in the requested mode.
@@ -231,13 +231,13 @@ pub fn fresh_prefix() -> RunPrefix {
 /// Removes files this run's prefix left in /dev/shm and /tmp/iceoryx2 (after a participant
 /// was killed, iceoryx2 cannot remove its own resources).
 pub fn remove_run_files(prefix: &RunPrefix) -> usize {
-    bus_types::transport::remove_prefix_files(prefix)
+    transport::remove_prefix_files(prefix)
 }
 
 /// Removes what earlier runs of `sbw` left behind when their supervisor was killed (SIGKILL
 /// leaves no chance to clean up): files of prefixes `sbw<pid>_...` whose process is gone.
 pub fn remove_stale_run_files() -> usize {
-    bus_types::transport::remove_files_matching(|name| {
+    transport::remove_files_matching(|name| {
         let Some(rest) = name.strip_prefix("sbw") else {
             return false;
         };

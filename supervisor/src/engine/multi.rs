@@ -45,9 +45,6 @@ use crate::topology::{Role, Start, Topology};
 use bus_types::contract::ReadyRecord;
 use bus_types::faults::FaultKind;
 use bus_types::services::{RunPrefix, Service};
-use bus_types::transport::{
-    wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker,
-};
 use bus_types::{
     ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TickCommand,
     TimingRecord,
@@ -55,6 +52,7 @@ use bus_types::{
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
+use transport::{wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker};
 
 const W: usize = MAX_LOCKSTEP_WINDOW as usize;
 
@@ -910,7 +908,7 @@ impl<'a> Run<'a> {
 }
 
 fn recv<T: bus_types::Payload>(
-    a: Option<&bus_types::transport::Arrival<T>>,
+    a: Option<&transport::Arrival<T>>,
 ) -> Received<bus_types::Sample<T>> {
     match a {
         Some(a) => Received::checked(a.sample, a.receive_time_ns),

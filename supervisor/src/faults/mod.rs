@@ -5,10 +5,10 @@
 //! decisions) and, every cycle, writes the active faults into the [`Tick`](bus_types::Tick) with
 //! [`FaultSchedule::fill_tick`]. Every participant sees the same tick, so each fault is applied
 //! where it physically happens: sensor and actuator faults in the plant's models, communication
-//! faults in [`bus_types::comm_faults::CommFaultLayer`] between producer and consumer, process
-//! faults by the supervisor itself through [`ProcessFaultInjector`]. Because the schedule is a
-//! pure function of (specs, seed, period, cycle), the same seed gives the same faults in every
-//! run mode.
+//! faults in [`crate::participant::comm_faults::CommFaultLayer`] between producer and
+//! consumer, process faults by the supervisor itself through [`ProcessFaultInjector`]. Because
+//! the schedule is a pure function of (specs, seed, period, cycle), the same seed gives the same
+//! faults in every run mode.
 //!
 //! After a run, [`analyse`] turns the recorded signals into one [`FaultReport`] per fault:
 //! when the ECU noticed, what it did, how long it took to reach a safe state, and how far the

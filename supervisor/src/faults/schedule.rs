@@ -28,7 +28,7 @@ pub(super) fn too_many_faults(n: usize) -> Option<FaultConfigError> {
     })
 }
 
-/// SplitMix64 finaliser: decorrelates neighbouring seeds. (`bus_types::comm_faults` has its own
+/// SplitMix64 finaliser: decorrelates neighbouring seeds. (`participant::comm_faults` has its own
 /// private copy, for its per-cycle hashes.)
 fn mix(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);

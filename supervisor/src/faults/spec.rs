@@ -14,11 +14,11 @@ use super::process::{stops_process, FailurePolicy};
 use super::schedule::{too_many_faults, FaultSchedule, ScheduledFault};
 
 /// Longest message delay a communication fault can impose \[cycles\]; the ring buffer of
-/// [`bus_types::comm_faults::CommFaultLayer`] has this many slots.
-pub const MAX_DELAY_CYCLES: u64 = bus_types::comm_faults::MAX_DELAY_CYCLES as u64;
+/// [`crate::participant::comm_faults::CommFaultLayer`] has this many slots.
+pub const MAX_DELAY_CYCLES: u64 = crate::participant::comm_faults::MAX_DELAY_CYCLES as u64;
 
 /// Most extra copies a babbling fault can add in one cycle.
-pub const MAX_BABBLE_COPIES: u64 = (bus_types::comm_faults::MAX_DELIVERY - 1) as u64;
+pub const MAX_BABBLE_COPIES: u64 = (crate::participant::comm_faults::MAX_DELIVERY - 1) as u64;
 
 /// Cycle period a fault list is checked with when its scenario's is not at hand
 /// ([`FaultSpec::validate`], [`validate_faults`]) \[ns\]: 1 ms. A scenario checks its list with

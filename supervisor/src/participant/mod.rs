@@ -15,15 +15,16 @@
 //! - ECU: `cycle(tick_k, newest sensor frame delivered in cycle k)` -> ActuatorCommand k.
 //! - driver: `cycle(tick_k, PlantTruth_{k-1})` -> DriverCommand k.
 
+pub mod comm_faults;
 pub mod roles;
 pub mod shell;
 
-use bus_types::comm_faults::{CommFaultLayer, Delivery};
 use bus_types::faults::Topic;
 use bus_types::{
     ActuatorCommand, ActuatorSample, DriverCommand, DriverSample, ParticipantId, PlantOutput,
     PlantTruth, Sample, SensorFrame, SensorSample, Tick, TruthSample,
 };
+use comm_faults::{CommFaultLayer, Delivery};
 
 /// Lower-case name of a participant: subcommand, file and summary key (`plant`, `ecu`, ...).
 pub const fn role_name(p: ParticipantId) -> &'static str {

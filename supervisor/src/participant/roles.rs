@@ -16,11 +16,11 @@ use super::shell::{
 use super::{DriverModel, DriverNode, EcuModel, EcuNode, PlantModel, PlantNode};
 use crate::scenario::Mode;
 use bus_types::services::Service;
-use bus_types::transport::{wait_until, Publisher, Subscriber, WaitOutcome, Waker};
 use bus_types::{
     ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TimingFlag,
 };
 use std::sync::atomic::AtomicBool;
+use transport::{wait_until, Publisher, Subscriber, WaitOutcome, Waker};
 
 /// The plant's shell.
 pub fn run_plant<P: PlantModel>(

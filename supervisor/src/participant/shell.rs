@@ -17,11 +17,9 @@ use crate::scenario::{Mode, Scenario};
 use crate::topology::{Participant, Role};
 use anyhow::Context;
 use bus_types::services::{RunPrefix, Service, Topic};
-use bus_types::transport::{
-    wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker,
-};
 use bus_types::{ParticipantId, Tick, TickCommand, TimingFlag, TimingRecord};
 use std::sync::atomic::{AtomicBool, Ordering};
+use transport::{wait_until, Bus, Publisher, Subscriber, WaitOutcome, WaitPolicy, Waker};
 
 /// Cycle number of the "connected and ready" record each shell sends once at start.
 pub use bus_types::contract::READY_CYCLE;
@@ -53,7 +51,7 @@ pub fn lockstep_window(sc: &Scenario, mode: Mode) -> u64 {
     if mode == Mode::Realtime || faults_need_one || sc.topology.has_foreign() {
         return 1;
     }
-    let fits = (bus_types::transport::RING / sc.topology.len().max(1)).max(1) as u64;
+    let fits = (transport::RING / sc.topology.len().max(1)).max(1) as u64;
     u64::from(
         sc.timing
             .lockstep_window
@@ -397,7 +395,7 @@ pub(super) fn wait_input<T: bus_types::Payload>(
     waker: &Waker,
     cycle: u64,
     deadline: u64,
-) -> (Option<bus_types::transport::Arrival<T>>, bool) {
+) -> (Option<transport::Arrival<T>>, bool) {
     let policy = c.policy();
     let out = wait_until(
         waker,

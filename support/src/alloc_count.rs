@@ -6,10 +6,10 @@
 //!
 //! ```text
 //! #[global_allocator]
-//! static GLOBAL: bus_types::alloc_count::CountingAllocator = bus_types::alloc_count::CountingAllocator;
-//! let before = bus_types::alloc_count::allocations();
+//! static GLOBAL: support::alloc_count::CountingAllocator = support::alloc_count::CountingAllocator;
+//! let before = support::alloc_count::allocations();
 //! // ... the code under test ...
-//! assert_eq!(bus_types::alloc_count::allocations(), before);
+//! assert_eq!(support::alloc_count::allocations(), before);
 //! ```
 
 use std::alloc::{GlobalAlloc, Layout, System};

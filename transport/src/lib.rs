@@ -1,3 +1,10 @@
+//! # transport: the iceoryx2 adapter of sbw-cosim
+//!
+//! Its own crate because it is not part of the bus contract. `bus-types` says what crosses the
+//! bus (sample layouts, stamps, checksums, service names) and is all a participant of another
+//! program needs; this crate is how sbw's own processes move those samples: iceoryx2 ports,
+//! the run-wide futex wait board in shared memory (libc), the cleanup of a run's files.
+//!
 //! iceoryx2 adapter: one node per participant, typed publishers that stamp the publish time
 //! and wake the receivers, subscribers that keep a short ring of the newest samples, and
 //! spin-then-block waiting.
@@ -26,8 +33,8 @@
 //! Allocation: `loan_uninit` allocates once per send inside iceoryx2 (upstream issue #101);
 //! `receive`, `notify`, `try_wait` and everything in this module's hot path do not.
 
-use crate::services::{RunPrefix, Topic, BOARD_SLOTS};
-use crate::{Payload, Sample};
+use bus_types::services::{RunPrefix, Topic, BOARD_SLOTS};
+use bus_types::{Payload, Sample};
 use core::sync::atomic::{fence, AtomicU32, Ordering};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -723,8 +730,8 @@ pub fn remove_files_matching(matches: impl Fn(&str) -> bool) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::services::Service;
-    use crate::{ParticipantId, SensorFrame};
+    use bus_types::services::Service;
+    use bus_types::{ParticipantId, SensorFrame};
 
     fn prefix(tag: &str) -> RunPrefix {
         RunPrefix::new(&format!("bt{}_{}_", std::process::id(), tag)).unwrap()

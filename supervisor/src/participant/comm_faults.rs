@@ -6,15 +6,15 @@
 //! into the samples that arrive: none (loss), a late one (delay), an old one (repeat), a
 //! corrupted one (sequence counter, checksum, payload bits) or several (babbling). Neither the
 //! producer nor the consumer is changed, so a user's own ECU meets the same faults, and its E2E
-//! checks ([`crate::e2e::E2eMonitor`]) are what finds them.
+//! checks ([`bus_types::e2e::E2eMonitor`]) are what finds them.
 //!
 //! Pure and fixed-size: no allocation, no clock, no I/O; randomised effects (bit positions,
 //! checksum corruption) are a hash of the fault's seed and the cycle, so every mode gets the
 //! same bits. If several faults act on one topic in a cycle they combine in a fixed order:
 //! delay, loss, repeat, then sequence / checksum / bit corruption, then babbling.
 
-use crate::faults::{FaultKind, Topic};
-use crate::{FaultSlot, Payload, Sample, Tick};
+use bus_types::faults::{FaultKind, Topic};
+use bus_types::{FaultSlot, Payload, Sample, Tick};
 
 /// Longest delay a [`FaultKind::MessageDelay`] can impose \[cycles\] (ring-buffer length).
 pub const MAX_DELAY_CYCLES: usize = 32;
@@ -108,7 +108,7 @@ impl<T: Payload> CommFaultLayer<T> {
         let k = tick.cycle;
         self.ring[(k % MAX_DELAY_CYCLES as u64) as usize] = (k, sent.copied());
 
-        let mut mine = [FaultSlot::default(); crate::MAX_ACTIVE_FAULTS];
+        let mut mine = [FaultSlot::default(); bus_types::MAX_ACTIVE_FAULTS];
         let mut n = 0;
         for s in tick.faults() {
             if s.target == topic.code()
@@ -215,8 +215,8 @@ impl<T: Payload> CommFaultLayer<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::e2e::{E2eMonitor, E2eStatus};
-    use crate::{ParticipantId, SensorFrame};
+    use bus_types::e2e::{E2eMonitor, E2eStatus};
+    use bus_types::{ParticipantId, SensorFrame};
 
     fn tick(cycle: u64, faults: &[FaultSlot]) -> Tick {
         let mut t = Tick::step(cycle, 1_000_000);
@@ -242,7 +242,7 @@ mod tests {
         let mut s = Sample::new(SensorFrame {
             yaw_rate_rad_s: 0.01 * cycle as f64,
             speed_m_s: 27.8,
-            valid_mask: crate::faults::SensorChannel::ALL_VALID,
+            valid_mask: bus_types::faults::SensorChannel::ALL_VALID,
             ..Default::default()
         });
         s.seal(ParticipantId::Plant, cycle, cycle, 0);
