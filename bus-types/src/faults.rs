@@ -143,3 +143,30 @@ bus_enum! {
         FwMotor = 1,
     }
 }
+
+/// SplitMix64 (Steele, Lea, Flood 2014, the finaliser of `java.util.SplittableRandom`): a
+/// counter-based hash. Fault seeds are derived with it, and randomised faults draw their effect
+/// in cycle k from `splitmix64(seed ^ splitmix64(k))`, so no state carries from cycle to cycle
+/// and every mode draws the same bits.
+pub const fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod splitmix_tests {
+    use super::splitmix64;
+
+    /// The reference generator seeded with 0 (state += 0x9E3779B97F4A7C15, then the finaliser)
+    /// gives 0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4, 0x06C45D188009454F (Vigna's
+    /// splitmix64.c): our function of the state before the increment must give the same.
+    #[test]
+    fn splitmix64_matches_the_reference_sequence() {
+        let golden = 0x9E37_79B9_7F4A_7C15u64;
+        assert_eq!(splitmix64(0), 0xE220_A839_7B1D_CDAF);
+        assert_eq!(splitmix64(golden), 0x6E78_9E6A_A1B9_65F4);
+        assert_eq!(splitmix64(golden.wrapping_mul(2)), 0x06C4_5D18_8009_454F);
+    }
+}

@@ -74,7 +74,7 @@ fn record(dir: &Path, meta: &RunMeta, records: &[CycleRecord], o: RecorderOption
         r.record(*c);
     }
     r.finish(SummaryInputs {
-        result: "ok".into(),
+        result: supervisor::abort::RunResult::Ok,
         cycles: records.len() as u64,
         ..Default::default()
     })
@@ -114,7 +114,7 @@ fn benches(c: &mut Criterion) {
     let meta = RunMeta {
         scenario_name: sc10.name.clone(),
         scenario_toml: sc10.source_toml.clone(),
-        mode: "inprocess".into(),
+        mode: Mode::Inprocess,
         seed: sc10.seed,
         period_us: sc10.timing.period_us,
         duration_s: sc10.duration_s,

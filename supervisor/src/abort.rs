@@ -4,6 +4,33 @@
 
 use std::fmt;
 
+/// How a run ended: the word of summary.json's `result` and of the one-line result.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunResult {
+    /// Every cycle completed (and, once judged, every criterion passed).
+    #[default]
+    Ok,
+    /// Stopped early, or (today's contract) a criterion failed; see the reason.
+    Aborted,
+}
+
+impl RunResult {
+    /// The word: `ok` or `aborted`.
+    pub fn name(self) -> &'static str {
+        match self {
+            RunResult::Ok => "ok",
+            RunResult::Aborted => "aborted",
+        }
+    }
+}
+
+impl fmt::Display for RunResult {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// What stopped the run.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AbortCause {

@@ -695,7 +695,7 @@ fn run_member(
         Ok(o) => {
             let signals: Arc<[SignalRow]> = o.records.iter().map(SignalRow::from_record).collect();
             let (result, abort_reason) = match (&o.data, o.result) {
-                (Some(d), _) => (d.result.clone(), d.abort_reason.clone()),
+                (Some(d), _) => (d.result.name().to_string(), d.abort_reason.clone()),
                 (None, RunResult::Ok) => ("ok".to_string(), None),
                 (None, RunResult::Aborted) => ("aborted".to_string(), o.abort_reason.clone()),
             };

@@ -364,7 +364,7 @@ fn cmd_run(a: RunArgs) -> i32 {
             }
         })
     };
-    let mut recorder = crate::recorder::RecorderOptions::for_mode(mode.name());
+    let mut recorder = crate::recorder::RecorderOptions::for_mode(mode);
     if a.no_plots {
         recorder.plots = false;
         recorder.report = false;

@@ -20,6 +20,7 @@ pub mod conformance;
 pub mod doctor;
 pub mod engine;
 pub mod faults;
+pub mod mode;
 pub mod participant;
 pub mod record;
 pub mod recorder;

@@ -26,7 +26,7 @@ pub struct RunMeta {
     /// [`Recorder::finish`](crate::recorder::Recorder::finish).
     pub scenario_toml: String,
     /// `realtime`, `lockstep` or `inprocess`.
-    pub mode: String,
+    pub mode: crate::mode::Mode,
     /// Seed of the run.
     pub seed: u64,
     /// Cycle period [us].

@@ -9,6 +9,7 @@
 
 use super::criteria::{Criteria, CriterionResult, EvalContext};
 use super::metrics::Metrics;
+use crate::abort::RunResult;
 use crate::faults::FaultReport;
 use crate::rows::RunMeta;
 use crate::timing::TimingReport;
@@ -20,7 +21,7 @@ use std::path::Path;
 #[derive(Debug, Clone, Default)]
 pub struct SummaryInputs {
     /// `ok` or `aborted` as the engine saw it (a failed criterion turns `ok` into `aborted`).
-    pub result: String,
+    pub result: RunResult,
     /// Why the engine aborted.
     pub abort_reason: Option<String>,
     /// Cycles completed.
@@ -56,7 +57,7 @@ pub struct Summary {
     /// Every criterion of the scenario with its value and limit.
     pub criteria: Vec<CriterionResult>,
     /// Final result: `ok` or `aborted`.
-    pub result: String,
+    pub result: RunResult,
     /// Why the run was aborted (engine reason or failed criteria).
     pub abort_reason: Option<String>,
     /// summary.json.
@@ -84,7 +85,7 @@ pub fn summarise(
         inputs,
         metrics,
         &criteria,
-        &result,
+        result,
         &abort_reason,
         counts,
     );
@@ -103,15 +104,18 @@ pub fn write(path: &Path, summary: &Value) -> anyhow::Result<()> {
 }
 
 /// Combines the engine's result with the criteria: a failed criterion aborts an `ok` run.
-fn final_result(inputs: &SummaryInputs, criteria: &[CriterionResult]) -> (String, Option<String>) {
+fn final_result(
+    inputs: &SummaryInputs,
+    criteria: &[CriterionResult],
+) -> (RunResult, Option<String>) {
     let failed: Vec<String> = criteria
         .iter()
         .filter(|c| !c.passed)
         .map(|c| c.describe())
         .collect();
-    let engine_ok = inputs.result == "ok";
+    let engine_ok = inputs.result == RunResult::Ok;
     if engine_ok && failed.is_empty() {
-        return ("ok".into(), None);
+        return (RunResult::Ok, None);
     }
     let mut reasons = Vec::new();
     if !engine_ok {
@@ -123,7 +127,7 @@ fn final_result(inputs: &SummaryInputs, criteria: &[CriterionResult]) -> (String
         );
     }
     reasons.extend(failed);
-    ("aborted".into(), Some(reasons.join("; ")))
+    (RunResult::Aborted, Some(reasons.join("; ")))
 }
 
 fn build_summary(
@@ -131,7 +135,7 @@ fn build_summary(
     inputs: &SummaryInputs,
     metrics: &Metrics,
     criteria: &[CriterionResult],
-    result: &str,
+    result: RunResult,
     abort_reason: &Option<String>,
     counts: RecorderCounts,
 ) -> Value {
@@ -149,11 +153,11 @@ fn build_summary(
     }
     let mut s = json!({
         "scenario": meta.scenario_name,
-        "mode": meta.mode,
+        "mode": meta.mode.name(),
         "seed": meta.seed,
         "cycles": inputs.cycles,
         "period_us": meta.period_us,
-        "result": result,
+        "result": result.name(),
         "abort_reason": abort_reason,
         "timing": serde_json::to_value(&inputs.timing).unwrap_or(Value::Null),
         "faults": serde_json::to_value(&inputs.faults).unwrap_or(Value::Null),

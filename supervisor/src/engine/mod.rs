@@ -26,7 +26,7 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-pub use crate::abort::{Abort, AbortCause};
+pub use crate::abort::{Abort, AbortCause, RunResult};
 pub use launch::{Launcher, ProcessLauncher, Running};
 
 /// Most ticks a lockstep run keeps on the bus at once; bounded by the subscribers' ring
@@ -72,15 +72,6 @@ pub struct RunOptions {
     pub keep_records: bool,
     /// No progress or warning lines on stderr.
     pub quiet: bool,
-}
-
-/// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RunResult {
-    /// Every cycle completed.
-    Ok,
-    /// Stopped early; see the reason.
-    Aborted,
 }
 
 /// What a run produced.

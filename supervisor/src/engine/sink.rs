@@ -56,7 +56,7 @@ impl Sink {
                 let meta = RunMeta {
                     scenario_name: sc.name.clone(),
                     scenario_toml: sc.source_toml.clone(),
-                    mode: mode.name().to_string(),
+                    mode,
                     seed: sc.seed,
                     period_us: sc.timing.period_us,
                     duration_s: sc.duration_s,
@@ -65,7 +65,7 @@ impl Sink {
                 };
                 let mut ro = opts
                     .recorder
-                    .unwrap_or_else(|| RecorderOptions::for_mode(mode.name()));
+                    .unwrap_or_else(|| RecorderOptions::for_mode(mode));
                 if opts.quiet {
                     ro.progress = false;
                 }
@@ -216,11 +216,7 @@ impl Sink {
                     r
                 }
                 .finish(SummaryInputs {
-                    result: if result == RunResult::Ok {
-                        "ok".into()
-                    } else {
-                        "aborted".into()
-                    },
+                    result,
                     abort_reason: abort_reason.clone(),
                     cycles: self.cycles,
                     timing: timing.clone(),

@@ -29,14 +29,7 @@ pub(super) fn too_many_faults(n: usize) -> Option<FaultConfigError> {
     })
 }
 
-/// SplitMix64 finaliser: decorrelates neighbouring seeds. (`participant::comm_faults` has its own
-/// private copy, for its per-cycle hashes.)
-fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+use bus_types::faults::splitmix64 as mix;
 
 /// The seed of fault `index` when the scenario gives none.
 pub fn derive_seed(scenario_seed: u64, index: u64) -> u64 {

@@ -84,13 +84,7 @@ impl<T: Payload> Default for CommFaultLayer<T> {
     }
 }
 
-/// SplitMix64: a counter-based hash, so the effect of cycle k needs no state from cycle k-1.
-const fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+use bus_types::faults::splitmix64 as mix;
 
 impl<T: Payload> CommFaultLayer<T> {
     /// A layer that has seen nothing.

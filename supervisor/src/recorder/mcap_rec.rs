@@ -28,6 +28,7 @@
 use super::artifact::{Artifact, Cycle, FlushPoint};
 use super::mcap_write::{ChunkCompression, McapFile};
 use super::{RecorderOptions, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
+use crate::mode::Mode;
 use crate::record::{CycleRecord, Received};
 use crate::rows::{FaultEvent, RunMeta};
 use anyhow::Context;
@@ -332,7 +333,7 @@ impl McapRecorder {
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         // LZ4 where there is time for it (see the module doc); zstd, the crate's default,
         // cost more CPU than all the step code of a run on a 2-core machine.
-        let compression = if meta.mode == "realtime" {
+        let compression = if meta.mode == Mode::Realtime {
             ChunkCompression::Lz4
         } else {
             ChunkCompression::None
@@ -393,7 +394,7 @@ impl McapRecorder {
         }
         let mut md = BTreeMap::new();
         md.insert("name".to_string(), meta.scenario_name.clone());
-        md.insert("mode".to_string(), meta.mode.clone());
+        md.insert("mode".to_string(), meta.mode.name().to_string());
         md.insert("seed".to_string(), meta.seed.to_string());
         md.insert("period_us".to_string(), meta.period_us.to_string());
         md.insert("duration_s".to_string(), meta.duration_s.to_string());
@@ -416,7 +417,7 @@ impl McapRecorder {
             channels,
             clock_offset_ns: 0,
             since_flush: 0,
-            flush_cycles: if meta.mode == "realtime" {
+            flush_cycles: if meta.mode == Mode::Realtime {
                 MCAP_FLUSH_CYCLES
             } else {
                 MCAP_FLUSH_CYCLES_FAST

@@ -49,7 +49,7 @@
 //! use supervisor::record::CycleRecord;
 //! use supervisor::rows::RunMeta;
 //! # fn main() -> anyhow::Result<()> {
-//! let meta = RunMeta { scenario_name: "demo".into(), mode: "inprocess".into(), period_us: 1000,
+//! let meta = RunMeta { scenario_name: "demo".into(), mode: supervisor::mode::Mode::Inprocess, period_us: 1000,
 //!                      duration_s: 1.0, ..Default::default() };
 //! let mut rec = Recorder::start("runs/demo".as_ref(), &meta)?;
 //! for k in 0..1000 {
@@ -57,7 +57,7 @@
 //!     c.tick.payload = bus_types::Tick::step(k, 1_000_000);
 //!     rec.record(c);
 //! }
-//! let data = rec.finish(SummaryInputs { result: "ok".into(), cycles: 1000, ..Default::default() })?;
+//! let data = rec.finish(SummaryInputs { result: supervisor::abort::RunResult::Ok, cycles: 1000, ..Default::default() })?;
 //! assert_eq!(data.signals.len(), 1000);
 //! # Ok(()) }
 //! ```
@@ -72,6 +72,7 @@ mod writer;
 
 pub use progress::Progress;
 
+use crate::abort::RunResult;
 use crate::analysis::{self, Criteria, CriterionResult, Metrics, MetricsAcc, SummaryInputs};
 use crate::record::CycleRecord;
 use crate::report;
@@ -156,8 +157,8 @@ impl Default for RecorderOptions {
 impl RecorderOptions {
     /// Full outputs; backpressure and work beside the run everywhere but in the real-time
     /// mode.
-    pub fn for_mode(mode: &str) -> Self {
-        let realtime = mode == "realtime";
+    pub fn for_mode(mode: crate::mode::Mode) -> Self {
+        let realtime = mode == crate::mode::Mode::Realtime;
         Self {
             backpressure: !realtime,
             beside_run: !realtime,
@@ -192,7 +193,7 @@ pub struct RunData {
     /// Every criterion of the scenario with its value and limit.
     pub criteria: Vec<CriterionResult>,
     /// Final result: `ok` or `aborted`.
-    pub result: String,
+    pub result: RunResult,
     /// Why the run was aborted (engine reason or failed criteria).
     pub abort_reason: Option<String>,
     /// summary.json as written.
@@ -212,7 +213,7 @@ pub struct RunData {
 impl RunData {
     /// True if the run completed and every criterion passed (exit status 0).
     pub fn passed(&self) -> bool {
-        self.result == "ok"
+        self.result == RunResult::Ok
     }
 }
 
@@ -267,7 +268,7 @@ impl Recorder {
     /// Creates `run_dir`, writes `scenario.toml` and starts the writer thread with the
     /// options of [`RecorderOptions::for_mode`].
     pub fn start(run_dir: &Path, meta: &RunMeta) -> anyhow::Result<Recorder> {
-        Self::start_with(run_dir, meta, RecorderOptions::for_mode(&meta.mode))
+        Self::start_with(run_dir, meta, RecorderOptions::for_mode(meta.mode))
     }
 
     /// As [`Recorder::start`], with explicit options.

@@ -22,7 +22,7 @@ fn meta(name: &str, mode: &str, toml: &str) -> RunMeta {
     RunMeta {
         scenario_name: name.into(),
         scenario_toml: toml.into(),
-        mode: mode.into(),
+        mode: crate::mode::Mode::from_name(mode).expect("a mode name"),
         seed: 7,
         period_us: 1000,
         duration_s: 1.0,
@@ -142,7 +142,7 @@ fn timing_report(misses: u64) -> TimingReport {
 
 fn inputs(cycles: u64) -> SummaryInputs {
     SummaryInputs {
-        result: "ok".into(),
+        result: crate::abort::RunResult::Ok,
         cycles,
         timing: timing_report(1),
         timing_label: Some("SCHED_FIFO 80 (test)".into()),
@@ -418,7 +418,7 @@ fn inprocess_mcap_uses_simulated_time_where_no_clock_was_read() {
     let mut rec = Recorder::start_with(
         dir.path(),
         &meta("x", "inprocess", ""),
-        quiet(RecorderOptions::for_mode("inprocess")),
+        quiet(RecorderOptions::for_mode(crate::mode::Mode::Inprocess)),
     )
     .unwrap();
     for k in 0..250 {
@@ -427,7 +427,7 @@ fn inprocess_mcap_uses_simulated_time_where_no_clock_was_read() {
         rec.record(c);
     }
     rec.finish(SummaryInputs {
-        result: "ok".into(),
+        result: crate::abort::RunResult::Ok,
         cycles: 250,
         ..Default::default()
     })
@@ -454,7 +454,7 @@ fn failed_criterion_aborts_the_run_and_names_the_criterion() {
         ..Default::default()
     };
     let data = run(dir.path(), 200, toml, opts);
-    assert_eq!(data.result, "aborted");
+    assert_eq!(data.result, crate::abort::RunResult::Aborted);
     let reason = data.abort_reason.clone().unwrap();
     assert!(reason.contains("max_abs_ay_m_s2"), "{reason}");
     assert!(!reason.contains("max_deadline_misses"), "{reason}");
@@ -486,7 +486,7 @@ fn failed_criterion_aborts_the_run_and_names_the_criterion() {
         "[criteria]\nmax_abs_ay_m_s2 = 7.0\nmax_deadline_misses = 0\n",
         opts,
     );
-    assert_eq!(data.result, "aborted");
+    assert_eq!(data.result, crate::abort::RunResult::Aborted);
     assert!(data.abort_reason.unwrap().contains("max_deadline_misses"));
 
     let dir3 = tempfile::tempdir().unwrap();
@@ -514,7 +514,7 @@ fn engine_abort_reason_comes_first_and_is_kept() {
     }
     let data = rec
         .finish(SummaryInputs {
-            result: "aborted".into(),
+            result: crate::abort::RunResult::Aborted,
             abort_reason: Some("the ECU process died".into()),
             cycles: 10,
             ..Default::default()
@@ -936,12 +936,12 @@ fn a_run_aborted_before_its_first_cycle_still_leaves_a_summary_and_report() {
     .unwrap();
     let data = rec
         .finish(SummaryInputs {
-            result: "aborted".into(),
+            result: crate::abort::RunResult::Aborted,
             abort_reason: Some("sbw-ecu did not start".into()),
             ..Default::default()
         })
         .unwrap();
-    assert_eq!(data.result, "aborted");
+    assert_eq!(data.result, crate::abort::RunResult::Aborted);
     assert!(data.summary["metrics"]["max_abs_ay"].is_null());
     assert_eq!(data.summary["criteria"]["max_abs_ay_m_s2"]["passed"], false);
     assert!(dir.path().join("summary.json").is_file());
@@ -989,7 +989,7 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
     };
     rec.record(c);
     rec.finish(SummaryInputs {
-        result: "ok".into(),
+        result: crate::abort::RunResult::Ok,
         cycles: 1,
         ..Default::default()
     })

@@ -138,7 +138,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     let _ = writeln!(
         h,
         "<table><tr><th>mode</th><td>{}</td><th>seed</th><td>{}</td><th>cycles</th><td>{}</td><th>period</th><td>{} us</td></tr></table>",
-        escape(&r.meta.mode),
+        escape(r.meta.mode.name()),
         r.meta.seed,
         s["cycles"],
         r.meta.period_us
