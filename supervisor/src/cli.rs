@@ -482,6 +482,43 @@ fn cmd_list() -> i32 {
     0
 }
 
+/// Most points of one tyre-curve sweep (the output is one CSV line each; a sweep is for a plot).
+const TYRE_CURVE_MAX_POINTS: usize = 100_000;
+
+/// The one sentence that says which `sbw tyre-curve` option is out of its range, if one is.
+fn tyre_curve_bounds(a: &TyreArgs) -> Result<(), String> {
+    let within = |v: f64, lo: f64, hi: f64| v.is_finite() && v > lo && v <= hi;
+    if !(2..=TYRE_CURVE_MAX_POINTS).contains(&a.points) {
+        return Err(format!(
+            "--points: must be 2..={TYRE_CURVE_MAX_POINTS}, got {}",
+            a.points
+        ));
+    }
+    if !within(a.fz_n, 0.0, 1e6) {
+        return Err(format!(
+            "--fz-n: must be > 0 and <= 1e6 N, got {:?}",
+            a.fz_n
+        ));
+    }
+    if !within(a.mu, 0.0, 10.0) {
+        return Err(format!("--mu: must be > 0 and <= 10, got {:?}", a.mu));
+    }
+    for (key, v) in [("--min", a.min), ("--max", a.max)] {
+        if !(v.is_finite() && v.abs() <= 1e3) {
+            return Err(format!(
+                "{key}: must be a finite number within +-1000, got {v:?}"
+            ));
+        }
+    }
+    if a.max <= a.min {
+        return Err(format!(
+            "--max: must be greater than --min ({} <= {})",
+            a.max, a.min
+        ));
+    }
+    Ok(())
+}
+
 fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
     use plant::tyre::{curve, Axle, Side, SlipKind, Tyre};
     let params = match plant::params::Params::load(&a.params) {
@@ -491,15 +528,8 @@ fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
             return EXIT_USAGE;
         }
     };
-    let positive = |v: f64| v.is_finite() && v > 0.0;
-    if a.points < 2
-        || !positive(a.fz_n)
-        || !positive(a.mu)
-        || !a.min.is_finite()
-        || !a.max.is_finite()
-        || a.max <= a.min
-    {
-        eprintln!("sbw tyre-curve: need --points >= 2, --fz-n > 0, --mu > 0 and --max > --min");
+    if let Err(problem) = tyre_curve_bounds(a) {
+        eprintln!("sbw tyre-curve: {problem}");
         return EXIT_USAGE;
     }
     let axle = if a.axle == "rear" {

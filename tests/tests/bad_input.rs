@@ -498,3 +498,40 @@ fn scenario_parser_properties_hold_on_mutated_scenarios() {
         fuzz_props::scenario_text(&text);
     }
 }
+
+/// Numeric options at their extremes (issue 14, item 7): `sbw tyre-curve` with 0, huge, NaN and
+/// infinite values exits 2 with one sentence naming the option, never a panic or an allocation
+/// abort (`--points 18446744073709551615` used to panic with a capacity overflow).
+#[test]
+fn tyre_curve_options_at_their_extremes_exit_2_naming_the_option() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--points", "18446744073709551615"], "--points"),
+        (&["--points", "100000000000"], "--points"),
+        (&["--points", "0"], "--points"),
+        (&["--fz-n", "NaN"], "--fz-n"),
+        (&["--fz-n", "1e300"], "--fz-n"),
+        (&["--fz-n=-1"], "--fz-n"),
+        (&["--mu", "inf"], "--mu"),
+        (&["--mu", "0"], "--mu"),
+        (&["--min", "-1e308"], "--min"),
+        (&["--max", "NaN"], "--max"),
+        (&["--min", "5", "--max", "-5"], "--max"),
+    ];
+    for (args, key) in cases {
+        let mut a = vec!["tyre-curve"];
+        a.extend_from_slice(args);
+        let o = sbw(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.starts_with(&format!("sbw tyre-curve: {key}: ")),
+            "{args:?}: {err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+    // And the largest sweep it takes still works.
+    let o = sbw(&["tyre-curve", "--points", "100000"]);
+    assert!(o.status.success());
+    assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 100_001);
+}
