@@ -17,13 +17,15 @@ pub struct Percentiles {
     pub max: f64,
 }
 
-/// Timing of one participant.
+/// Timing of one participant. A quantity the mode does not measure is `None` (`null` in
+/// summary.json), never zeros: in-process runs read no clock, lockstep runs have no scheduled
+/// release to be late for.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct ParticipantTiming {
-    /// Wake latency (actual wake minus scheduled release).
-    pub wake_latency_us: Percentiles,
-    /// Execution time (wake to output published).
-    pub exec_us: Percentiles,
+    /// Wake latency (actual wake minus scheduled release); realtime only.
+    pub wake_latency_us: Option<Percentiles>,
+    /// Execution time (wake to output published); lockstep and realtime.
+    pub exec_us: Option<Percentiles>,
     /// Cycles whose output came after the deadline.
     pub deadline_misses: u64,
 }
@@ -102,6 +104,11 @@ impl LatencyHistogram {
     }
 }
 
+/// The percentiles of `h`, or None when nothing was measured.
+fn measured(h: &LatencyHistogram) -> Option<Percentiles> {
+    (!h.is_empty()).then(|| h.percentiles())
+}
+
 /// Per-participant timing of a run, fed once per cycle.
 #[derive(Debug, Clone)]
 pub struct TimingAccumulator {
@@ -156,7 +163,10 @@ impl TimingAccumulator {
                 self.input_missing[i] += 1;
             }
             if t.cycle == rec.tick.payload.cycle && t.wake_time_ns > 0 {
-                self.wake[i].record_ns(t.wake_latency_ns);
+                // A wake latency needs a scheduled release (realtime ticks carry one).
+                if rec.tick.payload.release_time_ns > 0 {
+                    self.wake[i].record_ns(t.wake_latency_ns);
+                }
                 self.exec[i].record_ns(t.exec_ns);
             }
         }
@@ -196,15 +206,15 @@ impl TimingAccumulator {
             participants.insert(
                 name.clone(),
                 ParticipantTiming {
-                    wake_latency_us: self.wake[i].percentiles(),
-                    exec_us: self.exec[i].percentiles(),
+                    wake_latency_us: measured(&self.wake[i]),
+                    exec_us: measured(&self.exec[i]),
                     deadline_misses: self.misses[i],
                 },
             );
         }
         TimingReport {
             host_baseline: host.filter(|h| !h.is_empty()).map(|h| ParticipantTiming {
-                wake_latency_us: h.percentiles(),
+                wake_latency_us: Some(h.percentiles()),
                 ..Default::default()
             }),
             participants,

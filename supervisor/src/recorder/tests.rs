@@ -124,15 +124,15 @@ fn timing_report(misses: u64) -> TimingReport {
         participants.insert(
             n.to_string(),
             ParticipantTiming {
-                wake_latency_us: p,
-                exec_us: p,
+                wake_latency_us: Some(p),
+                exec_us: Some(p),
                 deadline_misses: if n == "ecu" { misses } else { 0 },
             },
         );
     }
     TimingReport {
         host_baseline: Some(ParticipantTiming {
-            wake_latency_us: p,
+            wake_latency_us: Some(p),
             ..Default::default()
         }),
         participants,
