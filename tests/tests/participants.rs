@@ -414,3 +414,31 @@ fn participant_check_passes_the_python_ecu_and_fails_a_wrong_layout_or_code() {
         "{out}"
     );
 }
+
+/// What a mode does not measure is `null` in summary.json, never zeros: an in-process run reads
+/// no clock (no execution time, no wake latency), a lockstep cycle has no scheduled release (no
+/// wake latency), and there is no host probe outside realtime.
+#[test]
+fn unmeasured_timing_is_null_not_zero() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = scenario(dir.path(), 0.1, "sbw-afs", "");
+    for mode in ["inprocess", "lockstep"] {
+        let out = dir.path().join(mode);
+        let o = run(&sc, &out, mode);
+        assert!(o.status.success(), "{mode}: {}", text(&o.stderr));
+        let s = summary(&out);
+        for p in ["driver", "plant", "ecu"] {
+            let t = &s["timing"][p];
+            assert!(t["wake_latency_us"].is_null(), "{mode} {p}: {t}");
+            if mode == "inprocess" {
+                assert!(t["exec_us"].is_null(), "{mode} {p}: {t}");
+            } else {
+                assert!(
+                    t["exec_us"]["p50"].as_f64().unwrap() > 0.0,
+                    "{mode} {p}: {t}"
+                );
+            }
+        }
+        assert!(s["timing"]["host_baseline"].is_null(), "{mode}");
+    }
+}
