@@ -71,7 +71,7 @@ fn variants() -> [(&'static str, RecorderOptions); 3] {
 fn record(dir: &Path, meta: &RunMeta, records: &[CycleRecord], o: RecorderOptions) {
     let mut r = Recorder::start_with(dir, meta, o).unwrap();
     for c in records {
-        r.record(*c);
+        r.record(c);
     }
     r.finish(SummaryInputs {
         result: supervisor::abort::RunResult::Ok,

@@ -124,7 +124,7 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel + Clone, D: DriverModel>(
             timing,
             host_wake_latency_ns: 0,
         };
-        if let Some(reason) = sink.push(rec) {
+        if let Some(reason) = sink.push(&rec) {
             abort = Some(super::Abort::of(
                 &r.plant_name,
                 Some(k),

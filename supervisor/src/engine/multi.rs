@@ -749,7 +749,7 @@ impl<'a> Run<'a> {
             }
         }
         let rec = self.cycle_record(tick_sample, &slots, &missed);
-        if let Some(r) = self.sink.push(rec) {
+        if let Some(r) = self.sink.push(&rec) {
             let plant = topology
                 .index_of_role(Role::Plant)
                 .map_or("plant".to_string(), name);

@@ -131,8 +131,8 @@ impl Sink {
     }
 
     /// Takes one completed cycle; returns an abort reason when the plant state went bad.
-    pub fn push(&mut self, rec: CycleRecord) -> Option<String> {
-        self.acc.add(&rec);
+    pub fn push(&mut self, rec: &CycleRecord) -> Option<String> {
+        self.acc.add(rec);
         if rec
             .timing
             .iter()
@@ -145,10 +145,10 @@ impl Sink {
         let k = rec.tick.payload.cycle;
         if !self.analyser.is_empty() {
             self.analyser
-                .observe(&crate::rows::SignalRow::from_record(&rec));
+                .observe(&crate::rows::SignalRow::from_record(rec));
         }
         if let Some(v) = &mut self.records {
-            v.push(rec);
+            v.push(*rec);
         }
         if let Some(r) = &mut self.recorder {
             r.record(rec);

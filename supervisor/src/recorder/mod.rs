@@ -55,7 +55,7 @@
 //! for k in 0..1000 {
 //!     let mut c = CycleRecord::default();
 //!     c.tick.payload = bus_types::Tick::step(k, 1_000_000);
-//!     rec.record(c);
+//!     rec.record(&c);
 //! }
 //! let data = rec.finish(SummaryInputs { result: supervisor::abort::RunResult::Ok, cycles: 1000, ..Default::default() })?;
 //! assert_eq!(data.signals.len(), 1000);
@@ -398,9 +398,9 @@ impl Recorder {
     /// flight the record is dropped and counted); never allocates. In the lockstep and
     /// in-process modes records go in batches of [`BATCH_CYCLES_FAST`] and a full pool waits
     /// for the writer.
-    pub fn record(&mut self, rec: CycleRecord) {
+    pub fn record(&mut self, rec: &CycleRecord) {
         if let Some(p) = &self.progress {
-            p.observe(&rec);
+            p.observe(rec);
         }
         if self.tx.is_none() {
             return;
@@ -425,7 +425,8 @@ impl Recorder {
         }
         match self.batch.as_mut() {
             Some(batch) if batch.len() < self.batch_len => {
-                batch.push(rec);
+                // The one copy of the record on the engine's side: into the batch.
+                batch.push(*rec);
                 if batch.len() >= self.batch_len {
                     self.send_batch(false);
                 }

@@ -163,7 +163,7 @@ fn run(dir: &Path, n: u64, toml: &str, opts: RecorderOptions) -> RunData {
         detail: String::new(),
     });
     for k in 0..n {
-        rec.record(synth(k));
+        rec.record(&synth(k));
     }
     rec.finish(inputs(n)).unwrap()
 }
@@ -424,7 +424,7 @@ fn inprocess_mcap_uses_simulated_time_where_no_clock_was_read() {
     for k in 0..250 {
         let mut c = CycleRecord::default();
         c.tick.payload = bus_types::Tick::step(k, PERIOD_NS);
-        rec.record(c);
+        rec.record(&c);
     }
     rec.finish(SummaryInputs {
         result: crate::abort::RunResult::Ok,
@@ -510,7 +510,7 @@ fn engine_abort_reason_comes_first_and_is_kept() {
     )
     .unwrap();
     for k in 0..10 {
-        rec.record(synth(k));
+        rec.record(&synth(k));
     }
     let data = rec
         .finish(SummaryInputs {
@@ -549,7 +549,7 @@ fn a_crash_mid_run_leaves_files_that_parse_up_to_the_last_full_row() {
     )
     .unwrap();
     for k in 0..n {
-        rec.record(synth(k));
+        rec.record(&synth(k));
     }
     // Wait (no timing assertion) until the rows are written and the writer's idle flush has
     // closed the last MCAP chunk.
@@ -605,7 +605,7 @@ fn dropping_the_recorder_without_finish_keeps_every_record() {
         )
         .unwrap();
         for k in 0..321 {
-            rec.record(synth(k));
+            rec.record(&synth(k));
         }
     }
     assert_eq!(
@@ -634,7 +634,7 @@ fn full_run_writes_plots_and_a_self_contained_report() {
     )
     .unwrap();
     for k in 0..1500 {
-        rec.record(synth(k));
+        rec.record(&synth(k));
     }
     let mut si = inputs(1500);
     si.reference_path = Some(vec![[0.0, 0.0], [50.0, 3.0]]);
@@ -825,7 +825,7 @@ fn a_full_channel_drops_and_counts_records_instead_of_blocking() {
     .unwrap();
     let n = 20_000;
     for k in 0..n {
-        rec.record(synth(k));
+        rec.record(&synth(k));
         if k == 10 {
             rec.record_event(FaultEvent {
                 cycle: k,
@@ -866,7 +866,7 @@ fn a_full_channel_drops_and_counts_records_instead_of_blocking() {
     )
     .unwrap();
     for k in 0..3000 {
-        rec.record(synth(k));
+        rec.record(&synth(k));
     }
     let data = rec.finish(inputs(3000)).unwrap();
     assert_eq!(data.dropped_records, 0);
@@ -893,7 +893,7 @@ fn a_run_too_long_for_memory_is_measured_by_streaming_the_files() {
     )
     .unwrap();
     for k in 0..n {
-        rec.record(synth(k));
+        rec.record(&synth(k));
     }
     let a = rec.finish(inputs(n)).unwrap();
     let long = tempfile::tempdir().unwrap();
@@ -906,7 +906,7 @@ fn a_run_too_long_for_memory_is_measured_by_streaming_the_files() {
     )
     .unwrap();
     for k in 0..n {
-        rec.record(synth(k));
+        rec.record(&synth(k));
     }
     let b = rec.finish(inputs(n)).unwrap();
     assert_eq!(a.signal_stride, 1);
@@ -987,7 +987,7 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
         param1: -3.5,
         seed: 99,
     };
-    rec.record(c);
+    rec.record(&c);
     rec.finish(SummaryInputs {
         result: crate::abort::RunResult::Ok,
         cycles: 1,
@@ -1090,7 +1090,7 @@ fn mcap_indexes_lead_to_every_message_in_both_chunk_formats() {
         )
         .unwrap();
         for k in 0..n {
-            rec.record(synth(k));
+            rec.record(&synth(k));
             if k == 10 {
                 rec.record_event(FaultEvent {
                     cycle: k,
