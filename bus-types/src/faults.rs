@@ -114,7 +114,7 @@ bus_enum! {
 
 impl SensorChannel {
     /// `valid_mask` with every sensor valid.
-    pub const ALL_VALID: u32 = (1 << 11) - 1;
+    pub const ALL_VALID: u32 = (1 << Self::ALL.len()) - 1;
 
     /// Bit of this channel in `valid_mask`.
     pub const fn bit(self) -> u32 {

@@ -12,8 +12,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 
-/// Number of sensor channels.
-pub const N_CHANNELS: usize = 11;
+/// Number of sensor channels: those of the bus contract (`SensorChannel`), written once.
+pub const N_CHANNELS: usize = bus_types::faults::SensorChannel::ALL.len();
 
 /// Noise and resolution of one channel, in the channel's unit (0 = off).
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
