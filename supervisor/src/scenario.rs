@@ -28,6 +28,9 @@ fn d_connect() -> f64 {
 fn d_cycle_timeout() -> f64 {
     2.0
 }
+fn d_hang_timeout() -> f64 {
+    50.0
+}
 fn d_spin() -> u64 {
     200
 }
@@ -73,6 +76,11 @@ pub struct TimingConfig {
     /// A lockstep cycle that takes longer than this means a participant hangs \[s\].
     #[serde(default = "d_cycle_timeout")]
     pub cycle_timeout_s: f64,
+    /// Realtime: a participant from which no record at all (not even a late one) arrived for
+    /// this long is hung, and its supervision policy applies \[ms of wall time\]. Wall time,
+    /// not a count of missed deadlines, so a VM stall of a few ms is no hang.
+    #[serde(default = "d_hang_timeout")]
+    pub hang_timeout_ms: f64,
     /// How long a waiting process spins before it blocks \[us\] (lockstep speed vs CPU use).
     #[serde(default = "d_spin")]
     pub spin_us: u64,
@@ -117,6 +125,7 @@ impl Default for TimingConfig {
             host_probe: true,
             connect_timeout_s: d_connect(),
             cycle_timeout_s: d_cycle_timeout(),
+            hang_timeout_ms: d_hang_timeout(),
             spin_us: d_spin(),
             ecu_offset_pct: d_ecu_offset(),
             driver_offset_pct: d_driver_offset(),
@@ -186,6 +195,15 @@ impl TimingConfig {
         }
         if !(self.connect_timeout_s > 0.0 && self.connect_timeout_s.is_finite()) {
             out.push(KeyError::new("timing.connect_timeout_s", "must be > 0"));
+        }
+        if !(self.hang_timeout_ms > 0.0 && self.hang_timeout_ms <= 3_600_000.0) {
+            out.push(KeyError::new(
+                "timing.hang_timeout_ms",
+                format!(
+                    "must be > 0 and at most an hour (3600000), got {:?}",
+                    self.hang_timeout_ms
+                ),
+            ));
         }
         if !(self.cycle_timeout_s > 0.0 && self.cycle_timeout_s.is_finite()) {
             out.push(KeyError::new("timing.cycle_timeout_s", "must be > 0"));

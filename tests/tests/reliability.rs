@@ -268,11 +268,18 @@ fn stop_participant(role: &str, mode: &str) {
             "first miss in cycle {first}, {} cycles after the stop (row {rows_before})",
             first - rows_before
         );
-        let allowed = (0.2 / 2e-3) as usize * 2 + 64;
+        // Realtime hang detection is `timing.hang_timeout_ms` (50 ms) of wall time without any
+        // record: 25 cycles of 2 ms, plus the VM's stalls (up to ~7 cycles), plus the rows on
+        // disk lagging the bus. It was `cycle_timeout_s` (here 0.2 s, 2 s by default) before.
+        let allowed = 25 + 25;
         eprintln!("[{mode}/{role} stopped] first miss in cycle {first}, abort in cycle {k} ({cycles} rows)");
         assert!(
             k as usize - first <= allowed,
-            "abort {k} long after the first miss {first}"
+            "abort {k} long after the first miss {first} (allowed {allowed} cycles)"
+        );
+        assert!(
+            reason.contains("0.05 s, hung"),
+            "the reason names the hang timeout: {reason}"
         );
     }
     let pids: Vec<i32> = parts.pids.values().copied().collect();

@@ -238,8 +238,13 @@ struct Run<'a> {
     /// Timing records that arrived, by cycle slot and participant, with their receive time.
     records: [[Option<(TimingRecord, u64)>; MAX_PARTICIPANTS]; W],
     published: u64,
-    /// Realtime: (first cycle, deadline) since which a participant sent no record.
-    silent_since: [Option<(u64, u64)>; MAX_PARTICIPANTS],
+    /// Realtime: the first cycle of which a participant sent no record, since its last one.
+    silent_since: [Option<u64>; MAX_PARTICIPANTS],
+    /// Realtime: when a record of each participant last arrived (any cycle, late ones too)
+    /// \[ns\]; silence for `timing.hang_timeout_ms` is a hang.
+    last_heard_ns: [u64; MAX_PARTICIPANTS],
+    /// `timing.hang_timeout_ms` \[ns\].
+    hang_timeout_ns: u64,
     abort: Option<Abort>,
     /// The next cycle to collect.
     k: u64,
@@ -322,6 +327,8 @@ impl<'a> Run<'a> {
             records: Default::default(),
             published: 0,
             silent_since: [None; MAX_PARTICIPANTS],
+            last_heard_ns: [0; MAX_PARTICIPANTS],
+            hang_timeout_ns: (sc.timing.hang_timeout_ms * 1e6) as u64,
             abort: None,
             k: 0,
         };
@@ -496,6 +503,7 @@ impl<'a> Run<'a> {
             }
         }
         self.ports.warm_up();
+        self.last_heard_ns = [now_ns(); MAX_PARTICIPANTS];
         self.sink.start_clock();
     }
 
@@ -564,6 +572,8 @@ impl<'a> Run<'a> {
                 self.procs[i] = Some(proc);
                 self.wait_ready(p.code()).map_err(|e| anyhow::anyhow!(e))
             });
+            // Nobody had a tick to answer while this thread restarted the process.
+            self.last_heard_ns = [now_ns(); MAX_PARTICIPANTS];
             if let Err(e) = restarted {
                 self.abort = Some(Abort::of(
                     &topology.participants()[i].name,
@@ -664,6 +674,14 @@ impl<'a> Run<'a> {
                 sub.poll();
                 for a in sub.since(self.ports.timing_mark) {
                     let r = a.sample.payload;
+                    // Heard at its publish time (the sender's clock read as it sent), not at
+                    // our receipt: a pause of this thread (a restart, a stall) is no silence.
+                    if a.sample.checksum_ok() {
+                        if let Some(i) = topology.index_of_code(r.participant) {
+                            let sent = a.sample.stamp.publish_time_ns;
+                            self.last_heard_ns[i] = self.last_heard_ns[i].max(sent);
+                        }
+                    }
                     // Late records (of cycles already closed) are ignored: in realtime
                     // they were deadline misses.
                     if (k..published).contains(&r.cycle) && a.sample.checksum_ok() {
@@ -729,19 +747,24 @@ impl<'a> Run<'a> {
         if self.realtime {
             for i in 0..n {
                 missed[i] = !excluded[i] && slots[i].is_none_or(|(_, t)| t > deadline);
-                // No record at all for `cycle_timeout_s`: the participant hangs; the
-                // failure policy (abort) applies as in lockstep.
+                // No record at all, not even a late one, for `timing.hang_timeout_ms` of
+                // wall time: the participant hangs; the failure policy (abort) applies as in
+                // lockstep. A participant excluded by a process fault is not waited for.
+                if excluded[i] {
+                    self.last_heard_ns[i] = now_ns();
+                }
                 if slots[i].is_some() || excluded[i] {
                     self.silent_since[i] = None;
                 } else {
-                    let (first, since) = *self.silent_since[i].get_or_insert((k, deadline));
-                    if hung.is_none() && now_ns().saturating_sub(since) > self.cycle_timeout_ns {
+                    let first = *self.silent_since[i].get_or_insert(k);
+                    let quiet = now_ns().saturating_sub(self.last_heard_ns[i]);
+                    if hung.is_none() && quiet > self.hang_timeout_ns {
                         hung = Some(Abort::of(
                             &name(i),
                             Some(k),
                             AbortCause::Silent {
                                 first,
-                                timeout_s: self.sc.timing.cycle_timeout_s,
+                                timeout_s: self.sc.timing.hang_timeout_ms * 1e-3,
                             },
                         ));
                     }
@@ -879,10 +902,28 @@ impl<'a> Run<'a> {
         self.ports.tick_pub.notify();
         // One second in all for a clean exit on the Stop tick, then SIGTERM, then SIGKILL (a
         // stopped or hung participant answers neither).
-        let grace_end = std::time::Instant::now() + Duration::from_secs(1);
         let mut exits = vec![ParticipantExit::NotWatched; self.procs.len()];
+        // A participant the run found hung cannot answer the Stop tick: end it now rather
+        // than after the grace below.
+        if let Some(a) = &self.abort {
+            if matches!(a.cause, AbortCause::Hung { .. } | AbortCause::Silent { .. }) {
+                for (i, p) in self.procs.iter_mut().enumerate() {
+                    let hung = a
+                        .participants
+                        .contains(&self.topology.participants()[i].name);
+                    if let (Some(p), true) = (p, hung) {
+                        p.kill();
+                        exits[i] = ParticipantExit::Killed;
+                    }
+                }
+            }
+        }
+        let grace_end = std::time::Instant::now() + Duration::from_secs(1);
         for (p, e) in self.procs.iter_mut().zip(exits.iter_mut()) {
             let Some(p) = p else { continue };
+            if *e == ParticipantExit::Killed {
+                continue;
+            }
             let left = grace_end.saturating_duration_since(std::time::Instant::now());
             *e = if p.wait_exit(left) {
                 ParticipantExit::OnStop
