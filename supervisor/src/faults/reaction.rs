@@ -9,7 +9,6 @@ use std::sync::Arc;
 use super::schedule::{FaultSchedule, ScheduledFault};
 use super::spec::kebab;
 use super::spec::FailurePolicy;
-use crate::recorder::RunData;
 use crate::rows::{FaultEvent as OutputFaultEvent, SignalRow};
 
 /// One entry of the `faults` array of summary.json: the fault and the measured reaction.
@@ -368,17 +367,15 @@ impl FaultAnalyser {
     }
 }
 
-/// Offline reaction analysis of a finished run against an optional fault-free reference run.
+/// Offline reaction analysis of a finished run's signal rows against an optional fault-free
+/// reference run's.
 pub fn analyse(
     schedule: &FaultSchedule,
-    run: &RunData,
-    reference: Option<&RunData>,
+    run: &[SignalRow],
+    reference: Option<&[SignalRow]>,
 ) -> Vec<FaultReport> {
-    let mut a = FaultAnalyser::new(
-        schedule.clone(),
-        reference.map(|r| Arc::from(r.signals.as_slice())),
-    );
-    for row in &run.signals {
+    let mut a = FaultAnalyser::new(schedule.clone(), reference.map(Arc::from));
+    for row in run {
         a.observe(row);
     }
     a.reports()
@@ -463,14 +460,7 @@ mod tests {
             }
             signals.push(r);
         }
-        let run = RunData {
-            signals,
-            ..Default::default()
-        };
-        let reference = RunData {
-            signals: reference,
-            ..Default::default()
-        };
+        let run = signals;
         let r = &analyse(&sched, &run, Some(&reference))[0];
         assert_eq!(r.kind, "sensor-dropout");
         assert_eq!(r.target, "yaw-rate");
@@ -494,10 +484,7 @@ mod tests {
         assert_eq!(r2.peak_lateral_deviation_m, None);
         assert_eq!(r2.detected_s, r.detected_s);
         // An undetected fault: nothing changes in the ECU.
-        let quiet = RunData {
-            signals: reference.signals.clone(),
-            ..Default::default()
-        };
+        let quiet = reference.clone();
         let r3 = &analyse(&sched, &quiet, Some(&reference))[0];
         assert_eq!(
             (r3.detected_s, r3.reaction.as_str(), r3.time_to_safe_s),
