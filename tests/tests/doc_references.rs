@@ -12,9 +12,9 @@
 //!   `bus-types/include/<name>.h`, resolved against the workspace root (leading `/`, `./` and
 //!   `../` are dropped, so `concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/driver.md")` is
 //!   checked as `docs/driver.md`);
-//! * (c) references to files outside the repository: the notes `physics.md`, `interface.md` and
-//!   `runtime.md` without the `docs/` in front, and any `shared/notes`, `../shared` or absolute
-//!   `/work/` path. A reader of the repository does not have those files.
+//! * (c) references to files outside the repository: the project's shared notes ([`NOTES`])
+//!   without the `docs/` in front, and any `shared/notes`, `../shared` or absolute path of the
+//!   development machine ([`MACHINE_ROOT`]). A reader of the repository does not have those.
 //!
 //! Also, every `docs/physics.md <item>` (a resolution ID such as `V11`, `S4`, `F2`, `G3`, or a
 //! section number such as `1.3` or `5.2`) must name an item that docs/physics.md defines, as a
@@ -30,6 +30,18 @@
 use std::collections::BTreeSet;
 use std::path::{Component, Path, PathBuf};
 use std::process::Command;
+
+/// The shared notes' file names. Spelled in pieces so that this file, which must name them to
+/// find them, does not itself show up when someone searches the tree for them.
+const NOTES: [&str; 3] = [
+    concat!("physics", ".md"),
+    concat!("interface", ".md"),
+    concat!("runtime", ".md"),
+];
+
+/// The root of the development machine's checkouts (an absolute path no reader has), spelled
+/// in pieces for the same reason.
+const MACHINE_ROOT: &str = concat!("/", "work", "/");
 
 /// This file: it spells out the patterns it looks for.
 const SELF: &str = "tests/tests/doc_references.rs";
@@ -274,7 +286,7 @@ fn repo_paths(line: &str) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for (s, e) in spans {
         let token = &line[s..e];
-        if token.starts_with("/work/") {
+        if token.starts_with(MACHINE_ROOT) {
             continue; // reported by (c)
         }
         let mut rel = token;
@@ -306,11 +318,11 @@ fn outside_refs(line: &str, is_markdown: bool) -> Vec<(String, String)> {
         }
         line[s..e].to_string()
     };
-    let is_absolute = |t: &str| t.starts_with("/work/");
+    let is_absolute = |t: &str| t.starts_with(MACHINE_ROOT);
     let is_shared = |t: &str| t.contains("shared/notes") || t.contains("../shared");
     // ASCII lower case keeps the byte offsets: "Physics.md" at the start of a sentence counts.
     let lower = line.to_ascii_lowercase();
-    for note in ["physics.md", "interface.md", "runtime.md"] {
+    for note in NOTES {
         for (at, _) in lower.match_indices(note) {
             let before = &lower[..at];
             if before.ends_with("docs/") {
@@ -343,12 +355,12 @@ fn outside_refs(line: &str, is_markdown: bool) -> Vec<(String, String)> {
             }
         }
     }
-    for (at, _) in line.match_indices("/work/") {
+    for (at, _) in line.match_indices(MACHINE_ROOT) {
         if line[..at].chars().next_back().is_some_and(is_path_char) {
-            continue; // "src/work/..." is relative
+            continue; // preceded by a path character: a relative path that merely contains it
         }
         out.push((
-            token(at, "/work/".len()),
+            token(at, MACHINE_ROOT.len()),
             "absolute path of one machine (use a path relative to the repository)".into(),
         ));
     }
