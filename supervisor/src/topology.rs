@@ -81,15 +81,6 @@ impl Role {
         }
     }
 
-    /// The built-in participant of this role, if there is one.
-    pub fn builtin_id(self) -> Option<ParticipantId> {
-        match self {
-            Role::Plant => Some(ParticipantId::Plant),
-            Role::Ecu => Some(ParticipantId::Ecu),
-            Role::Driver => Some(ParticipantId::Driver),
-            Role::Custom => None,
-        }
-    }
 }
 
 /// How a participant process comes to be.

@@ -316,6 +316,7 @@ impl Bus {
             board: self.board.clone(),
             slot: topic.board_slot(),
             conditional: self.conditional_notify && !self.foreign_peers,
+            futex: !self.foreign_peers,
             sent: 0,
         })
     }
@@ -378,6 +379,10 @@ pub struct Publisher<T: Payload> {
     /// Skip the wake-up when nobody is counted as blocked (see [`Bus::set_conditional_notify`]);
     /// never in a run with foreign peers, which cannot count themselves.
     conditional: bool,
+    /// Wake the board's futex: only where waiters block on it (not with foreign peers, where
+    /// every waiter waits on the iceoryx2 listener and the futex would be a wasted system call
+    /// per send).
+    futex: bool,
     sent: u64,
 }
 
@@ -408,7 +413,9 @@ impl<T: Payload> Publisher<T> {
             // Our own waiters block on the board's futex; the iceoryx2 event is for listeners
             // of other programs (a Python or C/C++ participant) and, in a run with such
             // peers, for ours too.
-            self.board.wake(self.slot);
+            if self.futex {
+                self.board.wake(self.slot);
+            }
             // A failed notify only costs the receiver its wake-up; its timeout still fires.
             let _ = n.notify();
         }
