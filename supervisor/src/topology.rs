@@ -80,7 +80,6 @@ impl Role {
             Role::Custom => &[],
         }
     }
-
 }
 
 /// How a participant process comes to be.
