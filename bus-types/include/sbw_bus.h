@@ -24,8 +24,8 @@
 #define SBW_BUS_LAYOUT_VERSION 1u
 /* Ready handshake (docs/participants.md): contract version and layout hash (FNV-1a 64 of the
  * canonical layout text, bus_types::contract::layout_text). */
-#define SBW_CONTRACT_VERSION 1u
-#define SBW_LAYOUT_HASH 0xcdd5342f6eda732dull
+#define SBW_CONTRACT_VERSION 2u
+#define SBW_LAYOUT_HASH 0xeb7167ff0a7f60e0ull
 #define SBW_READY_CYCLE 0xffffffffffffffffull
 #define SBW_MAX_ACTIVE_FAULTS 8
 
@@ -56,7 +56,7 @@ typedef struct {
     uint32_t kind;
     uint32_t target;
     uint32_t schedule_index;
-    uint32_t reserved;
+    uint32_t channel;
     uint64_t start_cycle;
     double param0;
     double param1;
@@ -106,7 +106,7 @@ typedef struct {
     uint32_t ecu_state;
     uint32_t ecu_mode;
     uint32_t monitor_flags;
-    uint32_t reserved;
+    uint32_t channel_status;
 } sbw_actuator_command_t;
 
 typedef struct {
@@ -142,6 +142,28 @@ typedef struct {
     uint32_t flags;
 } sbw_timing_record_t;
 
+/* Redundant ECU channel -> the other channel, topic <channel>/xlink. */
+typedef struct {
+    double steer_wheel_angle_rad;
+    double steer_wheel_rate_rad_s;
+    double column_torque_nm;
+    double road_wheel_angle_rad;
+    double road_wheel_rate_rad_s;
+    double yaw_rate_rad_s;
+    double lateral_accel_m_s2;
+    double speed_m_s;
+    double fw_voltage_computed_v;
+    double fw_voltage_applied_v;
+    double sw_voltage_computed_v;
+    double road_wheel_angle_ref_rad;
+    double steer_wheel_angle_ref_rad;
+    double reserved_f;
+    uint32_t valid_mask;
+    uint32_t suspect_mask;
+    uint32_t role;
+    uint32_t partner_findings;
+} sbw_cross_link_t;
+
 /* What travels: a stamp followed by the payload. */
 typedef struct { sbw_stamp_t stamp; sbw_tick_t payload; } sbw_tick_sample_t;
 typedef struct { sbw_stamp_t stamp; sbw_driver_command_t payload; } sbw_driver_sample_t;
@@ -149,5 +171,6 @@ typedef struct { sbw_stamp_t stamp; sbw_sensor_frame_t payload; } sbw_sensor_sam
 typedef struct { sbw_stamp_t stamp; sbw_actuator_command_t payload; } sbw_actuator_sample_t;
 typedef struct { sbw_stamp_t stamp; sbw_plant_truth_t payload; } sbw_truth_sample_t;
 typedef struct { sbw_stamp_t stamp; sbw_timing_record_t payload; } sbw_timing_sample_t;
+typedef struct { sbw_stamp_t stamp; sbw_cross_link_t payload; } sbw_cross_link_sample_t;
 
 #endif /* SBW_BUS_H */

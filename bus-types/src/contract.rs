@@ -8,15 +8,15 @@
 //! only equal sizes.
 
 use crate::{
-    ActuatorCommand, DriverCommand, FaultSlot, PlantTruth, SensorFrame, Stamp, Tick, TimingRecord,
-    MAX_ACTIVE_FAULTS,
+    ActuatorCommand, CrossLink, DriverCommand, FaultSlot, PlantTruth, SensorFrame, Stamp, Tick,
+    TimingRecord, MAX_ACTIVE_FAULTS,
 };
 use core::mem::{offset_of, size_of};
 
 /// Version of the participant protocol (handshake, cycle rules, services); bump on any change
 /// a foreign participant must follow. Independent of [`crate::BUS_LAYOUT_VERSION`], which the
 /// layout hash supersedes for checking.
-pub const CONTRACT_VERSION: u32 = 1;
+pub const CONTRACT_VERSION: u32 = 2;
 
 /// Cycle number of the ready record a participant sends once, when its ports are open.
 pub const READY_CYCLE: u64 = u64::MAX;
@@ -48,7 +48,7 @@ pub fn layout_text() -> String {
         kind: "u32",
         target: "u32",
         schedule_index: "u32",
-        reserved: "u32",
+        channel: "u32",
         start_cycle: "u64",
         param0: "f64",
         param1: "f64",
@@ -94,7 +94,7 @@ pub fn layout_text() -> String {
         ecu_state: "u32",
         ecu_mode: "u32",
         monitor_flags: "u32",
-        reserved: "u32",
+        channel_status: "u32",
     });
     ty!(PlantTruth {
         time_s: "f64",
@@ -126,6 +126,26 @@ pub fn layout_text() -> String {
         e2e_latency_ns: "u64",
         participant: "u32",
         flags: "u32",
+    });
+    ty!(CrossLink {
+        steer_wheel_angle_rad: "f64",
+        steer_wheel_rate_rad_s: "f64",
+        column_torque_nm: "f64",
+        road_wheel_angle_rad: "f64",
+        road_wheel_rate_rad_s: "f64",
+        yaw_rate_rad_s: "f64",
+        lateral_accel_m_s2: "f64",
+        speed_m_s: "f64",
+        fw_voltage_computed_v: "f64",
+        fw_voltage_applied_v: "f64",
+        sw_voltage_computed_v: "f64",
+        road_wheel_angle_ref_rad: "f64",
+        steer_wheel_angle_ref_rad: "f64",
+        reserved_f: "f64",
+        valid_mask: "u32",
+        suspect_mask: "u32",
+        role: "u32",
+        partner_findings: "u32",
     });
     s
 }
@@ -230,7 +250,8 @@ mod tests {
         assert!(t.starts_with("Stamp:32{cycle@0:u64,"), "{t}");
         assert!(t.contains("Tick:424{"), "{t}");
         assert!(t.contains("faults@40:FaultSlot[8]"), "{t}");
-        assert_eq!(t.matches(';').count(), 7);
+        assert_eq!(t.matches(';').count(), 8);
+        assert!(t.contains("CrossLink:128{"), "{t}");
     }
 
     #[test]

@@ -54,6 +54,14 @@ bus_enum! {
         VoltageSaturation = 42,
         /// Motor torque clamped to +/- param0 [N m].
         TorqueLimit = 43,
+        /// One winding of the redundant front-wheel motor open (target `fw-motor.a` / `.b`).
+        WindingOpen = 44,
+        /// One winding's inverter stuck: it applies param0 \[V\] whatever it is commanded.
+        WindingStuck = 45,
+        /// A winding's disable switch stuck closed: requests to open it have no effect.
+        DisableStuckClosed = 46,
+        /// A winding's watchdog dead: it never disconnects a silent channel.
+        WatchdogDead = 47,
         // --- process (target: ParticipantId) ---
         /// SIGSTOP for the fault's duration, then SIGCONT.
         ProcessFreeze = 60,
@@ -63,6 +71,13 @@ bus_enum! {
         DeadlineOverrun = 62,
         /// The driver process disappears (SIGKILL of the driver).
         DriverLoss = 63,
+        /// A redundant ECU channel babbles: param0 extra samples per cycle on its command and
+        /// cross-link topics, with seeded random voltages (sealed: only their content and
+        /// rate give it away).
+        ChannelBabbling = 64,
+        /// A redundant ECU channel's output stage is wrong: param0 \[V\] added to the
+        /// front-wheel voltage it applies and reports.
+        ChannelWrongOutput = 65,
     }
 }
 
@@ -131,6 +146,9 @@ bus_enum! {
         Actuators = 1,
         /// Driver -> plant commands.
         Driver = 2,
+        /// The cross-link between redundant ECU channels (`cross-link.a`: A's samples as B
+        /// receives them; `.b` the other way).
+        CrossLink = 3,
     }
 }
 

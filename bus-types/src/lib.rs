@@ -339,8 +339,9 @@ pub struct FaultSlot {
     pub target: u32,
     /// Index of the fault in the scenario's schedule (for reports).
     pub schedule_index: u32,
-    /// Reserved, 0.
-    pub reserved: u32,
+    /// Redundant channel the fault acts on: 0 = channel A (and the single-channel system),
+    /// 1 = channel B (scenario target suffix `.b`).
+    pub channel: u32,
     /// Cycle at which this fault became active.
     pub start_cycle: u64,
     /// First parameter (bias value, gain, sigma, delay cycles, ...; see docs/faults.md).
@@ -476,10 +477,86 @@ pub struct ActuatorCommand {
     pub ecu_mode: u32,
     /// Bit set of input-monitoring findings this cycle (see `ecu::monitor`).
     pub monitor_flags: u32,
-    /// Reserved, 0.
-    pub reserved: u32,
+    /// Redundant ECU channel status (see [`channel_status`]): role code in the low byte, then
+    /// the passivation requests and the driver warning. 0 for a single-channel ECU.
+    pub channel_status: u32,
 }
 const _: () = assert!(core::mem::size_of::<ActuatorCommand>() == 7 * 8 + 16);
+
+/// The bits of [`ActuatorCommand::channel_status`].
+pub mod channel_status {
+    /// Mask of the [`crate::ChannelRole`] code.
+    pub const ROLE_MASK: u32 = 0xff;
+    /// The channel asks its own winding's disable switch to open (self-passivation).
+    pub const OPEN_OWN: u32 = 1 << 8;
+    /// The channel asks the other channel's winding disable switch to open.
+    pub const OPEN_PARTNER: u32 = 1 << 9;
+    /// Degraded operation: the driver is warned (one channel or sensor lost).
+    pub const DEGRADED: u32 = 1 << 10;
+}
+
+bus_enum! {
+    /// The role of a redundant ECU channel in a cycle.
+    ChannelRole {
+        /// Not yet synchronised with the other channel (also every single-channel ECU).
+        Init = 0,
+        /// In command; the other channel follows its command.
+        Master = 1,
+        /// Healthy shadow: computes its own command and applies the master's.
+        Follower = 2,
+        /// In sole command: the other channel is lost and passivated.
+        Sole = 3,
+        /// Passivated: its winding is (asked to be) disconnected.
+        Passive = 4,
+    }
+}
+
+/// ECU channel -> the other ECU channel, every cycle, on `<channel>/xlink`: what this channel
+/// measured, computed and applied, and what it thinks of itself and of the other. The
+/// receiver reads the sample of cycle k-1 to cross-check its own readings of k-1, and a
+/// follower reads the master's of cycle k for the command it applies.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sbw::CrossLink")]
+pub struct CrossLink {
+    /// Own steering-wheel angle reading \[rad\].
+    pub steer_wheel_angle_rad: f64,
+    /// Own steering-wheel rate reading [rad/s].
+    pub steer_wheel_rate_rad_s: f64,
+    /// Own column-torque reading [N m].
+    pub column_torque_nm: f64,
+    /// Own road-wheel angle reading \[rad\].
+    pub road_wheel_angle_rad: f64,
+    /// Own road-wheel rate reading [rad/s].
+    pub road_wheel_rate_rad_s: f64,
+    /// Own yaw-rate reading [rad/s].
+    pub yaw_rate_rad_s: f64,
+    /// Own lateral-acceleration reading [m/s^2].
+    pub lateral_accel_m_s2: f64,
+    /// Own speed reading [m/s].
+    pub speed_m_s: f64,
+    /// Front-wheel motor voltage its own control law computed \[V\].
+    pub fw_voltage_computed_v: f64,
+    /// Front-wheel voltage it applies to its own winding \[V\] (the master's when following).
+    pub fw_voltage_applied_v: f64,
+    /// Steering-wheel motor voltage it computed \[V\].
+    pub sw_voltage_computed_v: f64,
+    /// Its road-wheel angle command \[rad\].
+    pub road_wheel_angle_ref_rad: f64,
+    /// Its steering-wheel angle reference \[rad\].
+    pub steer_wheel_angle_ref_rad: f64,
+    /// Reserved, 0.
+    pub reserved_f: f64,
+    /// Own sensors valid after its own input monitor (bit = [`faults::SensorChannel`] code).
+    pub valid_mask: u32,
+    /// Own sensors it judged wrong by the cross-check (same bits).
+    pub suspect_mask: u32,
+    /// Its [`ChannelRole`] code.
+    pub role: u32,
+    /// Its findings about the other channel (bits of `ecu::redundancy`'s partner monitor).
+    pub partner_findings: u32,
+}
+const _: () = assert!(core::mem::size_of::<CrossLink>() == 14 * 8 + 16);
 
 /// Plant -> driver and supervisor: the true vehicle state, for the closed-loop driver and
 /// for recording. An ECU must not read it (it is not a sensor).
@@ -593,6 +670,7 @@ impl_payload!(SensorFrame, 0x5B03);
 impl_payload!(ActuatorCommand, 0x5B04);
 impl_payload!(PlantTruth, 0x5B05);
 impl_payload!(TimingRecord, 0x5B06);
+impl_payload!(CrossLink, 0x5B07);
 
 /// Stamped samples as they travel.
 pub type TickSample = Sample<Tick>;
@@ -606,6 +684,8 @@ pub type ActuatorSample = Sample<ActuatorCommand>;
 pub type TruthSample = Sample<PlantTruth>;
 /// Stamped [`TimingRecord`].
 pub type TimingSample = Sample<TimingRecord>;
+/// Stamped [`CrossLink`].
+pub type CrossLinkSample = Sample<CrossLink>;
 
 /// Outputs of one plant step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

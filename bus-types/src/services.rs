@@ -23,17 +23,20 @@ pub enum Service {
     Truth,
     /// Participants -> supervisor: [`crate::TimingRecord`].
     Timing,
+    /// Redundant ECU channel -> the other: [`crate::CrossLink`].
+    CrossLink,
 }
 
 impl Service {
     /// Every service of a run.
-    pub const ALL: [Service; 6] = [
+    pub const ALL: [Service; 7] = [
         Service::Tick,
         Service::Driver,
         Service::Sensors,
         Service::Actuators,
         Service::Truth,
         Service::Timing,
+        Service::CrossLink,
     ];
 
     /// Last component of the service name.
@@ -45,6 +48,7 @@ impl Service {
             Service::Actuators => "actuators",
             Service::Truth => "truth",
             Service::Timing => "timing",
+            Service::CrossLink => "xlink",
         }
     }
 }

@@ -36,6 +36,7 @@ fn rust_layout() -> Vec<(String, usize)> {
         kind,
         target,
         schedule_index,
+        channel,
         start_cycle,
         param0,
         param1,
@@ -130,7 +131,31 @@ fn rust_layout() -> Vec<(String, usize)> {
         participant,
         flags
     );
+    s!("sbw_cross_link_t", CrossLink);
+    o!(
+        "sbw_cross_link_t",
+        CrossLink,
+        steer_wheel_angle_rad,
+        steer_wheel_rate_rad_s,
+        column_torque_nm,
+        road_wheel_angle_rad,
+        road_wheel_rate_rad_s,
+        yaw_rate_rad_s,
+        lateral_accel_m_s2,
+        speed_m_s,
+        fw_voltage_computed_v,
+        fw_voltage_applied_v,
+        sw_voltage_computed_v,
+        road_wheel_angle_ref_rad,
+        steer_wheel_angle_ref_rad,
+        reserved_f,
+        valid_mask,
+        suspect_mask,
+        role,
+        partner_findings
+    );
     s!("sbw_tick_sample_t", TickSample);
+    s!("sbw_cross_link_sample_t", CrossLinkSample);
     s!("sbw_driver_sample_t", DriverSample);
     s!("sbw_sensor_sample_t", SensorSample);
     s!("sbw_actuator_sample_t", ActuatorSample);

@@ -226,7 +226,7 @@ impl Ecu {
         cmd.ecu_state = state.code();
         cmd.ecu_mode = self.mode.code();
         cmd.monitor_flags = insp.flags;
-        cmd.reserved = 0;
+        cmd.channel_status = 0;
         self.last = cmd;
         cmd
     }

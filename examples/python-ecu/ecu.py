@@ -244,7 +244,7 @@ class FixedRatioSbw:
         c.monitor_flags = flags
         c.afs_correction_rad = 0.0
         c.lateral_velocity_est_m_s = 0.0
-        c.reserved = 0
+        c.channel_status = 0
         sb.copy_into(out, c)
 
 

@@ -23,7 +23,7 @@ import time
 # --- versions and fixed numbers ---------------------------------------------------------------
 
 #: Version of the participant protocol (handshake, cycle rules, services), `CONTRACT_VERSION`.
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2
 #: Version of the sample layouts, `BUS_LAYOUT_VERSION` (the layout hash supersedes it).
 BUS_LAYOUT_VERSION = 1
 #: Cycle number of the ready record a participant sends once its ports are open.
@@ -154,7 +154,7 @@ class FaultSlot(_Bus):
         ("kind", u32),
         ("target", u32),
         ("schedule_index", u32),
-        ("reserved", u32),
+        ("channel", u32),
         ("start_cycle", u64),
         ("param0", f64),
         ("param1", f64),
@@ -230,7 +230,7 @@ class ActuatorCommand(_Bus):
         ("ecu_state", u32),
         ("ecu_mode", u32),
         ("monitor_flags", u32),
-        ("reserved", u32),
+        ("channel_status", u32),
     ]
 
 
@@ -277,6 +277,32 @@ class TimingRecord(_Bus):
     ]
 
 
+class CrossLink(_Bus):
+    """Redundant ECU channel -> the other channel (not used by a single-channel ECU)."""
+
+    DATA_ID = 0x5B07
+    _fields_ = [
+        ("steer_wheel_angle_rad", f64),
+        ("steer_wheel_rate_rad_s", f64),
+        ("column_torque_nm", f64),
+        ("road_wheel_angle_rad", f64),
+        ("road_wheel_rate_rad_s", f64),
+        ("yaw_rate_rad_s", f64),
+        ("lateral_accel_m_s2", f64),
+        ("speed_m_s", f64),
+        ("fw_voltage_computed_v", f64),
+        ("fw_voltage_applied_v", f64),
+        ("sw_voltage_computed_v", f64),
+        ("road_wheel_angle_ref_rad", f64),
+        ("steer_wheel_angle_ref_rad", f64),
+        ("reserved_f", f64),
+        ("valid_mask", u32),
+        ("suspect_mask", u32),
+        ("role", u32),
+        ("partner_findings", u32),
+    ]
+
+
 def _sample_of(payload):
     """The ``Sample<payload>`` structure: Stamp, then the payload."""
 
@@ -299,6 +325,7 @@ SensorSample = _sample_of(SensorFrame)
 ActuatorSample = _sample_of(ActuatorCommand)
 TruthSample = _sample_of(PlantTruth)
 TimingSample = _sample_of(TimingRecord)
+CrossLinkSample = _sample_of(CrossLink)
 
 #: Every structure, in the order of the canonical layout text.
 LAYOUT_TYPES = (
@@ -310,11 +337,28 @@ LAYOUT_TYPES = (
     ActuatorCommand,
     PlantTruth,
     TimingRecord,
+    CrossLink,
 )
 #: Every payload type.
-PAYLOAD_TYPES = (Tick, DriverCommand, SensorFrame, ActuatorCommand, PlantTruth, TimingRecord)
+PAYLOAD_TYPES = (
+    Tick,
+    DriverCommand,
+    SensorFrame,
+    ActuatorCommand,
+    PlantTruth,
+    TimingRecord,
+    CrossLink,
+)
 #: Every Sample<T> wrapper.
-SAMPLE_TYPES = (TickSample, DriverSample, SensorSample, ActuatorSample, TruthSample, TimingSample)
+SAMPLE_TYPES = (
+    TickSample,
+    DriverSample,
+    SensorSample,
+    ActuatorSample,
+    TruthSample,
+    TimingSample,
+    CrossLinkSample,
+)
 
 
 # --- layout text and hash (bus-types/src/contract.rs) -----------------------------------------

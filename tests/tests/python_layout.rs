@@ -74,7 +74,7 @@ fn rust_layout() -> Layout {
         kind,
         target,
         schedule_index,
-        reserved,
+        channel,
         start_cycle,
         param0,
         param1,
@@ -120,7 +120,7 @@ fn rust_layout() -> Layout {
         ecu_state,
         ecu_mode,
         monitor_flags,
-        reserved,
+        channel_status,
     });
     t!(PlantTruth {
         time_s,
@@ -153,6 +153,26 @@ fn rust_layout() -> Layout {
         participant,
         flags,
     });
+    t!(CrossLink {
+        steer_wheel_angle_rad,
+        steer_wheel_rate_rad_s,
+        column_torque_nm,
+        road_wheel_angle_rad,
+        road_wheel_rate_rad_s,
+        yaw_rate_rad_s,
+        lateral_accel_m_s2,
+        speed_m_s,
+        fw_voltage_computed_v,
+        fw_voltage_applied_v,
+        sw_voltage_computed_v,
+        road_wheel_angle_ref_rad,
+        steer_wheel_angle_ref_rad,
+        reserved_f,
+        valid_mask,
+        suspect_mask,
+        role,
+        partner_findings,
+    });
     m
 }
 
@@ -174,6 +194,7 @@ fn rust_samples() -> Vec<(&'static str, usize, usize, usize, u32)> {
         one::<ActuatorCommand>(),
         one::<PlantTruth>(),
         one::<TimingRecord>(),
+        one::<CrossLink>(),
     ]
 }
 
@@ -216,7 +237,7 @@ fn every_size_offset_and_the_layout_hash_match_rust() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 74, "every field of the eight structures");
+    assert_eq!(checked, 92, "every field of the nine structures");
 
     // The wrappers under the names iceoryx2 compares (type name, size and alignment must be
     // identical for the services to open).
@@ -364,7 +385,7 @@ fn cases() -> Vec<Case> {
         kind: FaultKind::SensorDropout.code(),
         target: faults::SensorChannel::YawRate.code(),
         schedule_index: 0,
-        reserved: 0,
+        channel: 0,
         start_cycle: 10,
         param0: 0.0,
         param1: 0.0,

@@ -146,7 +146,7 @@ impl ScheduledFault {
             kind: self.kind.code(),
             target: self.target,
             schedule_index: self.index,
-            reserved: 0,
+            channel: 0,
             start_cycle: self.start_cycle,
             param0: self.param0,
             param1: self.param1,

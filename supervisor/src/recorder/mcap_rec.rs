@@ -186,7 +186,7 @@ cdr_fields!(ActuatorCommand {
     ecu_state: u32,
     ecu_mode: u32,
     monitor_flags: u32,
-    reserved: u32,
+    channel_status: u32,
 });
 cdr_fields!(PlantTruth {
     time_s: f,
@@ -223,6 +223,7 @@ cdr_fields!(bus_types::FaultSlot {
     kind: u32,
     target: u32,
     schedule_index: u32,
+    channel: u32,
     start_cycle: u64,
     param0: f,
     param1: f,

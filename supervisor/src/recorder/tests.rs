@@ -981,7 +981,7 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
         kind: 2,
         target: 5,
         schedule_index: 1,
-        reserved: 0,
+        channel: 0,
         start_cycle: 4,
         param0: 0.125,
         param1: -3.5,
