@@ -25,7 +25,7 @@
 /* Ready handshake (docs/participants.md): contract version and layout hash (FNV-1a 64 of the
  * canonical layout text, bus_types::contract::layout_text). */
 #define SBW_CONTRACT_VERSION 2u
-#define SBW_LAYOUT_HASH 0xeb7167ff0a7f60e0ull
+#define SBW_LAYOUT_HASH 0x116f7a310ce6b0b0ull
 #define SBW_READY_CYCLE 0xffffffffffffffffull
 #define SBW_MAX_ACTIVE_FAULTS 8
 
@@ -92,7 +92,7 @@ typedef struct {
     double sw_motor_current_a;
     double fw_motor_current_a;
     uint32_t valid_mask;
-    uint32_t reserved;
+    uint32_t actuator_status;
 } sbw_sensor_frame_t;
 
 typedef struct {

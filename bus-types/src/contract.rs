@@ -81,7 +81,7 @@ pub fn layout_text() -> String {
         sw_motor_current_a: "f64",
         fw_motor_current_a: "f64",
         valid_mask: "u32",
-        reserved: "u32",
+        actuator_status: "u32",
     });
     ty!(ActuatorCommand {
         sw_motor_voltage_v: "f64",

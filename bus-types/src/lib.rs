@@ -446,8 +446,9 @@ pub struct SensorFrame {
     pub fw_motor_current_a: f64,
     /// Bit i set = [`faults::SensorChannel`] code i is valid.
     pub valid_mask: u32,
-    /// Reserved, 0.
-    pub reserved: u32,
+    /// Redundant actuation only (0 in the single-channel system): the power stage's feedback
+    /// to this sensor channel's ECU about its own winding (bits of [`actuator_status`]).
+    pub actuator_status: u32,
 }
 const _: () = assert!(core::mem::size_of::<SensorFrame>() == 11 * 8 + 8);
 
@@ -483,6 +484,16 @@ pub struct ActuatorCommand {
 }
 const _: () = assert!(core::mem::size_of::<ActuatorCommand>() == 7 * 8 + 16);
 
+/// The bits of [`SensorFrame::actuator_status`].
+pub mod actuator_status {
+    /// The channel's winding is connected (disable switch closed, watchdog not tripped).
+    pub const WINDING_CONNECTED: u32 = 1 << 0;
+    /// The disable switch opened on the channel's test request of the previous cycle.
+    pub const SWITCH_TEST_OPENED: u32 = 1 << 1;
+    /// The winding's watchdog has tripped.
+    pub const WATCHDOG_TRIPPED: u32 = 1 << 2;
+}
+
 /// The bits of [`ActuatorCommand::channel_status`].
 pub mod channel_status {
     /// Mask of the [`crate::ChannelRole`] code.
@@ -493,6 +504,9 @@ pub mod channel_status {
     pub const OPEN_PARTNER: u32 = 1 << 9;
     /// Degraded operation: the driver is warned (one channel or sensor lost).
     pub const DEGRADED: u32 = 1 << 10;
+    /// Periodic test of the channel's own disable switch: open it for this cycle only (the
+    /// power stage reports the outcome in the next sensor frame).
+    pub const TEST_SWITCH: u32 = 1 << 11;
 }
 
 bus_enum! {

@@ -211,7 +211,7 @@ class SensorFrame(_Bus):
         ("sw_motor_current_a", f64),
         ("fw_motor_current_a", f64),
         ("valid_mask", u32),
-        ("reserved", u32),
+        ("actuator_status", u32),
     ]
 
 

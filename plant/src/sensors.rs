@@ -243,7 +243,7 @@ impl Sensors {
             sw_motor_current_a: v[9],
             fw_motor_current_a: v[10],
             valid_mask: valid,
-            reserved: 0,
+            actuator_status: 0,
         }
     }
 }

@@ -107,7 +107,7 @@ fn rust_layout() -> Layout {
         sw_motor_current_a,
         fw_motor_current_a,
         valid_mask,
-        reserved,
+        actuator_status,
     });
     t!(ActuatorCommand {
         sw_motor_voltage_v,

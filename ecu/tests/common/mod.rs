@@ -254,7 +254,7 @@ impl MiniCar {
             sw_motor_current_a: self.sw.current(),
             fw_motor_current_a: self.fw.current(),
             valid_mask: SensorChannel::ALL_VALID,
-            reserved: 0,
+            actuator_status: 0,
         }
     }
 

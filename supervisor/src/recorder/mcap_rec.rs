@@ -173,7 +173,7 @@ cdr_fields!(SensorFrame {
     sw_motor_current_a: f,
     fw_motor_current_a: f,
     valid_mask: u32,
-    reserved: u32,
+    actuator_status: u32,
 });
 cdr_fields!(ActuatorCommand {
     sw_motor_voltage_v: f,
