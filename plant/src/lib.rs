@@ -27,12 +27,14 @@
 //! ```
 
 pub mod conventional;
+mod dual_winding;
 pub mod fastmath;
 pub mod front_wheel;
 pub mod lanes;
 pub mod lti;
 pub mod motor;
 pub mod params;
+pub mod redundancy;
 pub mod sensors;
 pub mod steering_wheel;
 pub mod tyre;
@@ -40,17 +42,20 @@ pub mod vehicle;
 
 use bus_types::faults::{Actuator, FaultKind};
 use bus_types::{ActuatorCommand, DriverCommand, PlantOutput, PlantStatus, PlantTruth, Tick};
+use dual_winding::{DualOutput, DualWinding};
 use lti::Zoh;
 use motor::{MotorDrive, MotorFaults, MotorOutput};
 use nalgebra::{SVector, Vector2};
 use params::Params;
-use sensors::{SensorConfig, Sensors};
+use redundancy::{channel_truth, feel_motor_voltage_v, Passivation, RedundancyToml, WindingFaults};
+pub use redundancy::{RedundancyConfig, RedundantOutput, WindingInput, WindingState};
+use sensors::{SensorConfig, Sensors, TrueValues};
 use serde::Deserialize;
 use vehicle::{ix, SpeedController, Vehicle};
 
 /// Scenario section `[vehicle]`.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+#[serde(from = "PlantConfigToml")]
 pub struct PlantConfig {
     /// Parameter set: "unladen", "laden" or a path to a parameter TOML file.
     #[serde(default = "default_params")]
@@ -66,7 +71,43 @@ pub struct PlantConfig {
     /// Sensor noise and resolution per channel (`[vehicle.sensors.<channel>]`), default off.
     #[serde(default)]
     pub sensors: SensorConfig,
+    /// The fail-operational plant (`[vehicle.redundancy]`): two sensor channels, two windings
+    /// on the front-wheel motor, their passivation paths; absent = the single-channel plant.
+    #[serde(default)]
+    pub redundancy: Option<RedundancyConfig>,
 }
+
+/// `[vehicle]` as written (channel B's sensors default to channel A's, known only here).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+struct PlantConfigToml {
+    #[serde(default = "default_params")]
+    params: String,
+    speed_kmh: f64,
+    #[serde(default = "default_mu")]
+    mu: f64,
+    #[serde(default)]
+    steering: SteeringKind,
+    #[serde(default)]
+    sensors: SensorConfig,
+    #[serde(default)]
+    redundancy: Option<RedundancyToml>,
+}
+
+impl From<PlantConfigToml> for PlantConfig {
+    fn from(t: PlantConfigToml) -> Self {
+        let redundancy = t.redundancy.map(|r| r.resolve(&t.sensors));
+        Self {
+            params: t.params,
+            speed_kmh: t.speed_kmh,
+            mu: t.mu,
+            steering: t.steering,
+            sensors: t.sensors,
+            redundancy,
+        }
+    }
+}
+
 fn default_params() -> String {
     "unladen".into()
 }
@@ -83,6 +124,7 @@ impl PlantConfig {
             mu: default_mu(),
             steering: SteeringKind::default(),
             sensors: SensorConfig::default(),
+            redundancy: None,
         }
     }
 
@@ -103,7 +145,17 @@ impl PlantConfig {
                 reason: format!("must be in (0, 2], got {}", self.mu),
             });
         }
-        self.sensors.validate()
+        self.sensors.validate()?;
+        let Some(r) = &self.redundancy else {
+            return Ok(());
+        };
+        if self.steering != SteeringKind::Sbw {
+            return Err(ConfigError::new(
+                "vehicle.redundancy",
+                "needs steering = \"sbw\" (the windings are the front-wheel motor's)",
+            ));
+        }
+        r.validate()
     }
 }
 
@@ -176,6 +228,32 @@ struct Snapshot {
     fw: SVector<f64, 7>,
     col: Vector2<f64>,
     speed_integral_nm: f64,
+    diff_a: f64,
+}
+
+/// The parts of the plant that only the redundant configuration has.
+struct Redundant {
+    cfg: RedundancyConfig,
+    /// Channel B's sensors (channel A's are the plant's own).
+    sensors_b: Sensors,
+    dual: DualWinding,
+    paths: [Passivation; 2],
+    /// Which windings conducted in the last step.
+    connected: [bool; 2],
+    out: DualOutput,
+    last: RedundantOutput,
+}
+
+/// The front-wheel motor's input for a step.
+#[derive(Debug, Clone, Copy)]
+enum FwInput {
+    /// The single-channel motor's voltage.
+    Single(f64),
+    /// Per winding: the voltage its inverter is asked for and whether it conducts.
+    Dual {
+        volts: [f64; 2],
+        connected: [bool; 2],
+    },
 }
 
 /// The plant.
@@ -198,6 +276,7 @@ pub struct Plant {
     sw_out: MotorOutput,
     fw_out: MotorOutput,
     driver_torque_nm: f64,
+    redundant: Option<Redundant>,
 }
 
 /// Default cycle period until a tick says otherwise \[s\].
@@ -260,6 +339,10 @@ impl Plant {
             col_x: Vector2::zeros(),
             speed: speed_ctl,
             sensors: Sensors::new(&cfg.sensors, seed),
+            redundant: cfg
+                .redundancy
+                .as_ref()
+                .map(|r| Redundant::new(r, &params.front_wheel, dt, seed)),
             status: PlantStatus::Ok,
             bad_index: 0,
             last: PlantOutput::default(),
@@ -270,6 +353,11 @@ impl Plant {
         };
         plant.last.truth = plant.truth(0.0);
         Ok(plant)
+    }
+
+    /// True when built with `[vehicle.redundancy]`.
+    pub fn is_redundant(&self) -> bool {
+        self.redundant.is_some()
     }
 
     /// The parameter set in use.
@@ -387,8 +475,25 @@ impl Plant {
     }
 
     fn measure(&mut self, tick: &Tick) -> bus_types::SensorFrame {
+        let truth = self.true_values();
+        let period = self.period_s(tick);
+        self.sensors
+            .measure(&truth, tick.faults(), tick.cycle, tick.time_s, period)
+    }
+
+    /// The period sensors use for drift faults \[s\].
+    fn period_s(&self, tick: &Tick) -> f64 {
+        if tick.period_ns > 0 {
+            tick.period_s()
+        } else {
+            self.dt_s
+        }
+    }
+
+    /// The true values of the sensor signals, in `SensorChannel` order.
+    fn true_values(&self) -> TrueValues {
         let (swa, swr, col) = self.steer_wheel();
-        let truth = [
+        [
             swa,
             swr,
             col,
@@ -400,14 +505,7 @@ impl Plant {
             self.vehicle.aligning_torque_nm,
             self.sw_out.current_a,
             self.fw_out.current_a,
-        ];
-        let period = if tick.period_ns > 0 {
-            tick.period_s()
-        } else {
-            self.dt_s
-        };
-        self.sensors
-            .measure(&truth, tick.faults(), tick.cycle, tick.time_s, period)
+        ]
     }
 
     fn motor_faults(tick: &Tick) -> (MotorFaults, MotorFaults) {
@@ -442,6 +540,9 @@ impl Plant {
     fn rediscretise(&mut self, dt: f64) {
         self.sw.discretise(dt);
         self.fw.discretise(dt);
+        if let Some(r) = self.redundant.as_mut() {
+            r.dual.discretise(dt);
+        }
         self.col = Zoh::new::<4>(&self.col_a, &self.col_b, dt);
         self.dt_s = dt;
     }
@@ -456,6 +557,11 @@ impl Plant {
             self.vehicle.ay_m_s2.is_finite() && self.vehicle.aligning_torque_nm.is_finite();
         if !outputs_finite {
             return Some((PlantStatus::NonFinite, ix::VY));
+        }
+        if let Some(r) = &self.redundant {
+            if !r.dual.diff_a.is_finite() {
+                return Some((PlantStatus::NonFinite, FW0 + front_wheel::P18));
+            }
         }
         s.iter()
             .zip(STATE_LIMITS.iter())
@@ -477,32 +583,9 @@ impl Plant {
             return out;
         }
         if tick.cycle > 0 {
-            let dt = tick.period_s();
-            if dt.is_finite() && dt > 0.0 && dt != self.dt_s {
-                self.rediscretise(dt);
-            }
-            let snap = Snapshot {
-                vehicle: self.vehicle.snapshot(),
-                sw: self.sw.x,
-                fw: self.fw.x,
-                col: self.col_x,
-                speed_integral_nm: self.speed.integral_nm,
-            };
-            self.integrate(tick, driver, act);
-            if let Some((status, i)) = self.health() {
-                self.status = status;
-                self.bad_index = i as u32;
-                self.vehicle.restore(&snap.vehicle);
-                self.sw.x = snap.sw;
-                self.fw.x = snap.fw;
-                self.col_x = snap.col;
-                self.speed.integral_nm = snap.speed_integral_nm;
-                let mut out = self.last;
-                out.truth.time_s = tick.time_s;
-                out.truth.status = status.code();
-                out.truth.bad_state_index = i as u32;
-                self.last = out;
-                return out;
+            let fw = FwInput::Single(act.fw_motor_voltage_v);
+            if !self.advance(tick, driver, act.sw_motor_voltage_v, fw) {
+                return self.last;
             }
         }
         let sensors = self.measure(tick);
@@ -511,7 +594,147 @@ impl Plant {
         self.last
     }
 
-    fn integrate(&mut self, tick: &Tick, driver: &DriverCommand, act: &ActuatorCommand) {
+    /// Integrates one period (cycle > 0); on a bad state rolls back, sets the status, makes
+    /// `self.last` the frozen output and returns false.
+    fn advance(&mut self, tick: &Tick, driver: &DriverCommand, sw_v: f64, fw: FwInput) -> bool {
+        let dt = tick.period_s();
+        if dt.is_finite() && dt > 0.0 && dt != self.dt_s {
+            self.rediscretise(dt);
+        }
+        let snap = self.snapshot();
+        self.integrate(tick, driver, sw_v, fw);
+        let Some((status, i)) = self.health() else {
+            return true;
+        };
+        self.status = status;
+        self.bad_index = i as u32;
+        self.restore(&snap);
+        let mut out = self.last;
+        out.truth.time_s = tick.time_s;
+        out.truth.status = status.code();
+        out.truth.bad_state_index = i as u32;
+        self.last = out;
+        false
+    }
+
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            vehicle: self.vehicle.snapshot(),
+            sw: self.sw.x,
+            fw: self.fw.x,
+            col: self.col_x,
+            speed_integral_nm: self.speed.integral_nm,
+            diff_a: self.redundant.as_ref().map_or(0.0, |r| r.dual.diff_a),
+        }
+    }
+
+    fn restore(&mut self, snap: &Snapshot) {
+        self.vehicle.restore(&snap.vehicle);
+        self.sw.x = snap.sw;
+        self.fw.x = snap.fw;
+        self.col_x = snap.col;
+        self.speed.integral_nm = snap.speed_integral_nm;
+        if let Some(r) = self.redundant.as_mut() {
+            r.dual.diff_a = snap.diff_a;
+        }
+    }
+
+    /// One cycle of the redundant plant (same data flow as [`Plant::step`]: integrates over
+    /// the previous period with the held inputs, then measures). `windings[x]` is channel x's
+    /// held command (A = 0) and whether it is fresh. Never panics; a bad state is reported in
+    /// `truth.status` as by `step`. On a single-channel plant it runs `step` with channel A's
+    /// command and reports that frame for both channels.
+    pub fn step_redundant(
+        &mut self,
+        tick: &Tick,
+        driver: &DriverCommand,
+        windings: [WindingInput<'_>; 2],
+    ) -> RedundantOutput {
+        let Some(r) = self.redundant.as_ref() else {
+            let out = self.step(tick, driver, windings[0].command);
+            return RedundantOutput {
+                sensors: [out.sensors; 2],
+                truth: out.truth,
+                windings: [WindingState::default(); 2],
+            };
+        };
+        if self.status != PlantStatus::Ok {
+            let mut out = r.last;
+            out.truth = self.last.truth;
+            out.truth.time_s = tick.time_s;
+            return out;
+        }
+        if tick.cycle > 0 {
+            let (sw_v, fw) = self.passivate(tick, &windings);
+            if !self.advance(tick, driver, sw_v, fw) {
+                return self.frozen_redundant();
+            }
+        }
+        self.measure_redundant(tick)
+    }
+
+    /// The passivation paths for this step: the feel motor's voltage and the windings' input.
+    fn passivate(&mut self, tick: &Tick, w: &[WindingInput<'_>; 2]) -> (f64, FwInput) {
+        let Some(r) = self.redundant.as_mut() else {
+            return (0.0, FwInput::Single(0.0));
+        };
+        let faults = WindingFaults::of_tick(tick.faults());
+        let cycles = r.cfg.watchdog_cycles;
+        let mut connected = [false; 2];
+        let mut volts = [0.0; 2];
+        for x in 0..2 {
+            let conducts = r.paths[x].update(&w[x], w[1 - x].command, &faults[x], cycles);
+            connected[x] = conducts && !faults[x].open;
+            volts[x] = faults[x]
+                .stuck_voltage_v
+                .unwrap_or(w[x].command.fw_motor_voltage_v);
+        }
+        r.connected = connected;
+        let sw_v = feel_motor_voltage_v(w, &r.paths);
+        (sw_v, FwInput::Dual { volts, connected })
+    }
+
+    /// The output after a step that froze the plant.
+    fn frozen_redundant(&mut self) -> RedundantOutput {
+        let Some(r) = self.redundant.as_mut() else {
+            return RedundantOutput::default();
+        };
+        r.last.truth = self.last.truth;
+        r.last
+    }
+
+    /// Both sensor channels and the truth at the end of a redundant step.
+    fn measure_redundant(&mut self, tick: &Tick) -> RedundantOutput {
+        let shared = self.true_values();
+        let period = self.period_s(tick);
+        let truth = self.truth(tick.time_s);
+        let Some(r) = self.redundant.as_mut() else {
+            return RedundantOutput::default();
+        };
+        let (faults, cycle, t) = (tick.faults(), tick.cycle, tick.time_s);
+        let a = channel_truth(&shared, r.out.current_a[0]);
+        let b = channel_truth(&shared, r.out.current_a[1]);
+        let mut sensors = [
+            self.sensors.measure(&a, faults, cycle, t, period),
+            r.sensors_b.measure(&b, faults, cycle, t, period),
+        ];
+        let windings = [0, 1].map(|x| r.winding_state(x));
+        for (frame, x) in sensors.iter_mut().zip(0..2) {
+            frame.actuator_status = r.paths[x].status_bits(r.connected[x]);
+        }
+        r.last = RedundantOutput {
+            sensors,
+            truth,
+            windings,
+        };
+        self.last = PlantOutput {
+            sensors: sensors[0],
+            truth,
+        };
+        r.last
+    }
+
+    fn integrate(&mut self, tick: &Tick, driver: &DriverCommand, sw_v: f64, fw: FwInput) {
         let dt = self.dt_s;
         let td = driver.driver_torque_nm;
         self.driver_torque_nm = td;
@@ -520,10 +743,9 @@ impl Plant {
         match self.steering {
             SteeringKind::Sbw => {
                 let (fs, ff) = Self::motor_faults(tick);
-                let vs = self.sw.step(act.sw_motor_voltage_v, td, &fs);
-                let vw = self.fw.step(act.fw_motor_voltage_v, ta, &ff);
+                let vs = self.sw.step(sw_v, td, &fs);
+                self.fw_out = self.step_front_wheel(fw, ta, &ff);
                 self.sw_out = self.sw.output(vs);
-                self.fw_out = self.fw.output(vw);
             }
             SteeringKind::Conventional => {
                 self.col_x = self.col.step(&self.col_x, &Vector2::new(td, ta));
@@ -534,5 +756,51 @@ impl Plant {
             .speed
             .torque_nm(driver.speed_target_m_s, self.vehicle.x[ix::VX], dt);
         self.vehicle.step(dt, delta0, delta1, drive);
+    }
+}
+
+impl Plant {
+    /// The front-wheel motor over one step with aligning torque `ta_nm`.
+    fn step_front_wheel(&mut self, fw: FwInput, ta_nm: f64, faults: &MotorFaults) -> MotorOutput {
+        match (fw, self.redundant.as_mut()) {
+            (FwInput::Dual { volts, connected }, Some(r)) => {
+                r.out = r.dual.step(&mut self.fw, volts, connected, ta_nm, faults);
+                r.out.total
+            }
+            (FwInput::Single(v), _) => {
+                let vw = self.fw.step(v, ta_nm, faults);
+                self.fw.output(vw)
+            }
+            (FwInput::Dual { volts, .. }, None) => {
+                let vw = self.fw.step((volts[0] + volts[1]) * 0.5, ta_nm, faults);
+                self.fw.output(vw)
+            }
+        }
+    }
+}
+
+impl Redundant {
+    fn new(cfg: &RedundancyConfig, fp: &params::FrontWheelParams, dt_s: f64, seed: u64) -> Self {
+        // Channel B's noise: its own stream, from the run seed (A keeps the run seed itself).
+        let seed_b = bus_types::faults::splitmix64(seed);
+        Self {
+            cfg: *cfg,
+            sensors_b: Sensors::for_channel(&cfg.sensors_b, seed_b, 1, &cfg.offset_b.values()),
+            dual: DualWinding::new(fp, dt_s, cfg.winding_current_limit_a),
+            paths: [Passivation::default(); 2],
+            connected: [true; 2],
+            out: DualOutput::default(),
+            last: RedundantOutput::default(),
+        }
+    }
+
+    fn winding_state(&self, x: usize) -> WindingState {
+        WindingState {
+            connected: self.connected[x],
+            switch_open: self.paths[x].switch_open,
+            watchdog_tripped: self.paths[x].watchdog_tripped,
+            current_a: self.out.current_a[x],
+            voltage_v: self.out.voltage_v[x],
+        }
     }
 }

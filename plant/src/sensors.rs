@@ -92,15 +92,14 @@ impl SensorConfig {
 
     /// Checks that every sigma and step is finite and >= 0; keys like `vehicle.sensors.yaw_rate.noise_sigma`.
     pub fn validate(&self) -> Result<(), crate::ConfigError> {
+        self.validate_at("vehicle.sensors")
+    }
+
+    /// [`Self::validate`] for a table at dotted key `prefix` (e.g. `vehicle.redundancy.sensors_b`).
+    pub fn validate_at(&self, prefix: &str) -> Result<(), crate::ConfigError> {
         for (name, c) in CHANNEL_NAMES.iter().zip(self.channels()) {
-            crate::params::non_negative(
-                &format!("vehicle.sensors.{name}.noise_sigma"),
-                c.noise_sigma,
-            )?;
-            crate::params::non_negative(
-                &format!("vehicle.sensors.{name}.quantisation"),
-                c.quantisation,
-            )?;
+            crate::params::non_negative(&format!("{prefix}.{name}.noise_sigma"), c.noise_sigma)?;
+            crate::params::non_negative(&format!("{prefix}.{name}.quantisation"), c.quantisation)?;
         }
         Ok(())
     }
@@ -116,6 +115,12 @@ pub struct Sensors {
     rng: ChaCha8Rng,
     /// Per channel: (schedule index + 1 of the stuck fault that captured it, captured value).
     stuck: [(u32, f64); N_CHANNELS],
+    /// Redundant sensor channel this instance is (`FaultSlot::channel`): it applies only the
+    /// fault slots of its own channel. 0 = channel A and the single-channel system.
+    channel: u32,
+    /// Constant calibration offsets added to the true values (0 = none, and then not added, so
+    /// a true -0.0 stays -0.0 and channel A keeps the single-channel bits).
+    offsets: TrueValues,
 }
 
 /// A standard normal sample by Box-Muller (two uniforms, one `ln`, one `sqrt`, one `cos`).
@@ -135,6 +140,18 @@ impl Sensors {
             channels: cfg.channels(),
             rng,
             stuck: [(0, 0.0); N_CHANNELS],
+            channel: 0,
+            offsets: [0.0; N_CHANNELS],
+        }
+    }
+
+    /// The sensors of redundant channel `channel` (0 = A, 1 = B) with calibration `offsets`
+    /// (added to the true values before noise and quantisation).
+    pub fn for_channel(cfg: &SensorConfig, seed: u64, channel: u32, offsets: &TrueValues) -> Self {
+        Self {
+            channel,
+            offsets: *offsets,
+            ..Self::new(cfg, seed)
         }
     }
 
@@ -152,6 +169,9 @@ impl Sensors {
         for ch in 0..N_CHANNELS {
             let cfg = self.channels[ch];
             let mut x = truth[ch];
+            if self.offsets[ch] != 0.0 {
+                x += self.offsets[ch];
+            }
             if cfg.noise_sigma > 0.0 {
                 x += cfg.noise_sigma * std_normal(&mut self.rng);
             }
@@ -165,7 +185,8 @@ impl Sensors {
             let tag = self.stuck[ch].0;
             if tag != 0
                 && !faults.iter().any(|f| {
-                    f.kind == FaultKind::SensorStuck.code()
+                    f.channel == self.channel
+                        && f.kind == FaultKind::SensorStuck.code()
                         && f.target as usize == ch
                         && f.schedule_index + 1 == tag
                 })
@@ -177,7 +198,7 @@ impl Sensors {
             let Ok(kind) = FaultKind::try_from(f.kind) else {
                 continue;
             };
-            if !kind.is_sensor() {
+            if !kind.is_sensor() || f.channel != self.channel {
                 continue;
             }
             let Ok(channel) = SensorChannel::try_from(f.target) else {
