@@ -83,3 +83,93 @@ fn step_allocates_nothing() {
     std::hint::black_box(vec![1u8; 16]);
     assert!(allocations() > before);
 }
+
+/// Fault slots that move the redundant plant through its winding connections: B's winding
+/// open from cycle 100, A's inverter stuck from 200, B's watchdog dead, a channel-B sensor fault.
+fn redundant_tick(k: u64, period_ns: u64) -> Tick {
+    let mut t = Tick::step(k, period_ns);
+    let fw = Actuator::FwMotor.code();
+    let mut slots = vec![(
+        FaultKind::SensorStuck,
+        SensorChannel::YawRate.code(),
+        1,
+        0.0,
+    )];
+    if k >= 100 {
+        slots.push((FaultKind::WindingOpen, fw, 1, 0.0));
+    }
+    if k >= 200 {
+        slots.push((FaultKind::WindingStuck, fw, 0, 3.0));
+        slots.push((FaultKind::WatchdogDead, fw, 1, 0.0));
+    }
+    for (i, (kind, target, channel, p0)) in slots.iter().enumerate() {
+        t.faults[i] = FaultSlot {
+            kind: kind.code(),
+            target: *target,
+            channel: *channel,
+            param0: *p0,
+            ..Default::default()
+        };
+    }
+    t.active_faults = slots.len() as u32;
+    t
+}
+
+#[test]
+fn step_redundant_allocates_nothing() {
+    use bus_types::{channel_status, ChannelRole};
+    use plant::WindingInput;
+    let text = "speed_kmh = 80.0\n[sensors.yaw_rate]\nnoise_sigma = 0.01\n[redundancy]\n";
+    let mut plant = Plant::new(&toml::from_str(text).unwrap(), 1).unwrap();
+    let drv = DriverCommand {
+        driver_torque_nm: 1.0,
+        speed_target_m_s: 22.0,
+        ..Default::default()
+    };
+    let cmd = |role: ChannelRole, flags: u32| ActuatorCommand {
+        sw_motor_voltage_v: 0.5,
+        fw_motor_voltage_v: 4.0,
+        channel_status: role.code() | flags,
+        ..Default::default()
+    };
+    // Ticks built beforehand: the fault table above uses a Vec.
+    let ticks: Vec<Tick> = (0..400).map(|k| redundant_tick(k, 1_000_000)).collect();
+    let a_test = cmd(ChannelRole::Master, channel_status::TEST_SWITCH);
+    let a = cmd(ChannelRole::Master, 0);
+    let b = cmd(ChannelRole::Follower, 0);
+    let b_open = cmd(ChannelRole::Sole, channel_status::OPEN_PARTNER);
+    let before = allocations();
+    for (k, t) in ticks.iter().enumerate() {
+        let ca = if k % 50 == 0 { &a_test } else { &a };
+        let cb = if k >= 300 { &b_open } else { &b };
+        let w = [
+            WindingInput {
+                command: ca,
+                fresh: true,
+            },
+            WindingInput {
+                command: cb,
+                fresh: k < 250,
+            },
+        ];
+        std::hint::black_box(plant.step_redundant(t, &drv, w));
+    }
+    let w = [
+        WindingInput {
+            command: &a,
+            fresh: true,
+        },
+        WindingInput {
+            command: &b,
+            fresh: true,
+        },
+    ];
+    std::hint::black_box(plant.step_redundant(&Tick::step(400, 500_000), &drv, w));
+    let nan = DriverCommand {
+        driver_torque_nm: f64::NAN,
+        ..drv
+    };
+    std::hint::black_box(plant.step_redundant(&Tick::step(401, 500_000), &nan, w));
+    std::hint::black_box(plant.step_redundant(&Tick::step(402, 500_000), &drv, w));
+    assert_eq!(allocations() - before, 0, "step_redundant allocated");
+}
