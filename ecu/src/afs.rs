@@ -28,6 +28,7 @@ pub struct Afs {
     beta_1: f64,
     phi_1: f64,
     max_correction: f64,
+    authority: f64,
     min_speed: f64,
 }
 
@@ -83,6 +84,7 @@ impl Afs {
             beta_1: c.beta_1_rad_s2,
             phi_1: c.phi_1_rad_s,
             max_correction: c.max_correction_rad,
+            authority: 1.0,
             min_speed: c.min_speed_m_s,
         }
     }
@@ -100,6 +102,22 @@ impl Afs {
         self.phi_1
     }
 
+    /// Scales the authority limit on |delta_c| to `fraction` x `max_correction_rad`
+    /// (clamped to [0, 1]; 1, the default, is the full limit). Degraded redundant operation
+    /// uses it to halve the correction authority.
+    pub fn set_authority(&mut self, fraction: f64) {
+        self.authority = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// The authority fraction in force.
+    pub fn authority(&self) -> f64 {
+        self.authority
+    }
+
     /// Evaluates eq 61 (with eq 62) and the limits.
     pub fn evaluate(&self, i: &AfsInput) -> AfsOutput {
         let s = i.yaw_rate_rad_s - i.yaw_rate_ref_rad_s;
@@ -112,7 +130,7 @@ impl Afs {
         let v = i.speed_m_s.abs();
         let weight = ((v - self.min_speed) / self.min_speed).clamp(0.0, 1.0);
         let raw_correction = weight * (delta_law - i.driver_angle_rad);
-        let mut correction = clamp_abs(raw_correction, self.max_correction);
+        let mut correction = clamp_abs(raw_correction, self.max_correction * self.authority);
         let total = clamp_abs(i.driver_angle_rad + correction, i.angle_limit_rad);
         if total.is_finite() && i.driver_angle_rad.is_finite() {
             correction = total - clamp_abs(i.driver_angle_rad, i.angle_limit_rad);

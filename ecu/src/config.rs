@@ -45,6 +45,9 @@ pub struct EcuConfig {
     /// Debounce and recovery of the degradation state machine.
     #[serde(default)]
     pub state: StateConfig,
+    /// Two-channel redundancy (`[ecu.redundancy]`, used by `redundancy::EcuChannel` only).
+    #[serde(default)]
+    pub redundancy: crate::redundancy::RedundancyConfig,
 }
 
 fn default_mode() -> String {
@@ -64,6 +67,7 @@ impl Default for EcuConfig {
             open_loop: OpenLoopConfig::default(),
             monitor: MonitorConfig::default(),
             state: StateConfig::default(),
+            redundancy: crate::redundancy::RedundancyConfig::default(),
         }
     }
 }
@@ -705,6 +709,7 @@ impl EcuConfig {
             }
         }
         positive("state.ramp_rate_rad_s", s.ramp_rate_rad_s)?;
+        self.redundancy.validate()?;
         Ok(mode)
     }
 }

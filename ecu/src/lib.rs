@@ -40,12 +40,14 @@ pub mod config;
 pub mod fw_smc;
 pub mod monitor;
 pub mod observer;
+pub mod redundancy;
 pub mod reference;
 pub mod state;
 pub mod sw_pid;
 pub mod util;
 
 pub use config::EcuConfig;
+pub use redundancy::{ChannelId, EcuChannel, PartnerInput, RedundancyConfig};
 
 use bus_types::faults::SensorChannel;
 use bus_types::{ActuatorCommand, EcuMode, EcuState, SensorSample, Tick};
@@ -58,6 +60,19 @@ pub use bus_types::KeyError as ConfigError;
 
 /// Period assumed if a tick carries none \[s\].
 const FALLBACK_PERIOD_S: f64 = 1e-3;
+
+/// Sensor values that replace (or invalidate) the own frame's after the input monitor: the
+/// redundant channel's cross-check substitutes the partner's reading for a signal judged
+/// wrong or dropped out. Bits are `SensorChannel` codes.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Substitution {
+    /// Channels whose value is replaced by `values[i]` and treated as valid.
+    pub replace_mask: u32,
+    /// Channels treated as invalid whatever the frame says.
+    pub invalidate_mask: u32,
+    /// Replacement values in `SensorChannel` code order.
+    pub values: [f64; CHANNELS],
+}
 
 /// The ECU.
 #[derive(Debug, Clone)]
@@ -154,8 +169,32 @@ impl Ecu {
         self.mode
     }
 
+    /// Degraded-mode limit: the AFS correction authority as a fraction of
+    /// `afs.max_correction_rad` (clamped to [0, 1]). 1 (the default) leaves the single-channel
+    /// behaviour unchanged.
+    pub fn set_afs_authority(&mut self, fraction: f64) {
+        self.afs.set_authority(fraction);
+    }
+
+    /// The AFS authority fraction in force.
+    pub fn afs_authority(&self) -> f64 {
+        self.afs.authority()
+    }
+
     /// One cycle: `sensors` is the newest sample received (None if nothing arrived).
     pub fn step(&mut self, tick: &Tick, sensors: Option<&SensorSample>) -> ActuatorCommand {
+        self.step_substituted(tick, sensors, &Substitution::default())
+    }
+
+    /// One cycle as [`Ecu::step`], with some sensor values replaced or invalidated after the
+    /// input monitor (only when the frame itself is usable: a rejected frame stays rejected).
+    /// An empty substitution is exactly `step`.
+    pub fn step_substituted(
+        &mut self,
+        tick: &Tick,
+        sensors: Option<&SensorSample>,
+        subst: &Substitution,
+    ) -> ActuatorCommand {
         let dt = tick.period_s();
         let dt = if dt > 0.0 && dt.is_finite() {
             dt
@@ -168,9 +207,17 @@ impl Ecu {
         }
         let mut insp = self.monitor.inspect(sensors, tick.cycle, dt);
         if let (true, Some(s)) = (insp.frame_usable, sensors) {
+            let mut frame = s.payload;
+            if subst.replace_mask | subst.invalidate_mask != 0 {
+                for i in 0..CHANNELS {
+                    if subst.replace_mask & (1 << i) != 0 {
+                        monitor::set_channel_value(&mut frame, i, subst.values[i]);
+                    }
+                }
+                insp.channels_ok = (insp.channels_ok | subst.replace_mask) & !subst.invalidate_mask;
+            }
             // Model cross-check of the gyro; a confirmed mismatch makes the yaw rate unusable.
-            let read =
-                |ch: SensorChannel| insp.ok(ch).then(|| channel_value(&s.payload, ch as usize));
+            let read = |ch: SensorChannel| insp.ok(ch).then(|| channel_value(&frame, ch as usize));
             let rw = read(SensorChannel::RoadWheelAngle).unwrap_or(f64::NAN);
             let speed = read(SensorChannel::Speed).unwrap_or(f64::NAN);
             let gyro = read(SensorChannel::YawRate);
@@ -181,7 +228,7 @@ impl Ecu {
             // Usable channels update the held values; the others keep their last good value.
             for i in 0..CHANNELS {
                 if insp.channels_ok & (1 << i) != 0 {
-                    self.values[i] = channel_value(&s.payload, i);
+                    self.values[i] = channel_value(&frame, i);
                 }
             }
         }

@@ -74,6 +74,24 @@ pub fn channel_value(f: &SensorFrame, i: usize) -> f64 {
     }
 }
 
+/// Sets channel `i` (SensorChannel code order) of a frame.
+pub fn set_channel_value(f: &mut SensorFrame, i: usize, v: f64) {
+    let slot = match i {
+        0 => &mut f.steer_wheel_angle_rad,
+        1 => &mut f.steer_wheel_rate_rad_s,
+        2 => &mut f.column_torque_nm,
+        3 => &mut f.road_wheel_angle_rad,
+        4 => &mut f.road_wheel_rate_rad_s,
+        5 => &mut f.yaw_rate_rad_s,
+        6 => &mut f.lateral_accel_m_s2,
+        7 => &mut f.speed_m_s,
+        8 => &mut f.aligning_torque_nm,
+        9 => &mut f.sw_motor_current_a,
+        _ => &mut f.fw_motor_current_a,
+    };
+    *slot = v;
+}
+
 /// Result of inspecting one cycle's input.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Inspection {

@@ -196,6 +196,15 @@ impl YawCrossCheck {
     pub fn model_yaw_rate_rad_s(&self) -> f64 {
         self.yaw_rate_rad_s
     }
+
+    /// Re-anchors the model's yaw-rate state (the redundant channels' cross-check sets it to
+    /// the agreed yaw rate of both gyros, so the model only runs free during a disagreement).
+    pub fn set_model_yaw_rate(&mut self, yaw_rate_rad_s: f64) {
+        if yaw_rate_rad_s.is_finite() {
+            self.yaw_rate_rad_s = yaw_rate_rad_s;
+            self.primed = true;
+        }
+    }
 }
 
 #[cfg(test)]
