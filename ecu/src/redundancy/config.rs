@@ -20,8 +20,8 @@ pub struct RedundancyConfig {
     /// acted upon \[cycles\].
     pub confirm_cycles: u32,
     /// Follower: largest plausible |master's applied fw voltage - own computed| \[V\]. Measured
-    /// normal disagreement from independent sensor noise in the closed-loop lane change:
-    /// about 1.7 V peak (docs/ecu.md); 6 V leaves a factor 3.5.
+    /// normal disagreement from independent sensor noise in the closed-loop lane change of
+    /// tests/redundancy.rs: 0.23 V peak (docs/ecu.md); 2 V leaves a factor of about 9.
     pub command_tolerance_v: f64,
     /// Master: largest |follower's reported applied voltage - what the master sent| \[V\]
     /// (nominally 0: the follower applies the master's value bit for bit).
@@ -58,7 +58,7 @@ impl Default for RedundancyConfig {
             partner_timeout_cycles: 4,
             babble_cycles: 3,
             confirm_cycles: 5,
-            command_tolerance_v: 6.0,
+            command_tolerance_v: 2.0,
             applied_tolerance_v: 0.05,
             steer_wheel_angle_tolerance_rad: 0.02,
             column_torque_tolerance_nm: 0.3,
