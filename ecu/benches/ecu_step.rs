@@ -60,5 +60,60 @@ fn bench_crc(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench, bench_crc);
+criterion_group!(benches, bench, bench_crc, bench_channel);
 criterion_main!(benches);
+
+/// One redundant channel step (B as Follower: both phases, the cross-check included) on the
+/// same input; the partner's cross-links are pre-sealed outside the measurement.
+fn bench_channel(c: &mut Criterion) {
+    use bus_types::{CrossLink, CrossLinkSample};
+    use ecu::{ChannelId, EcuChannel, PartnerInput};
+    let n = 4096;
+    let input = frames(n);
+    let link = |k: u64, f: &SensorFrame| {
+        let mut s: CrossLinkSample = Sample::new(CrossLink {
+            steer_wheel_angle_rad: f.steer_wheel_angle_rad,
+            steer_wheel_rate_rad_s: f.steer_wheel_rate_rad_s,
+            column_torque_nm: f.column_torque_nm,
+            road_wheel_angle_rad: f.road_wheel_angle_rad,
+            road_wheel_rate_rad_s: f.road_wheel_rate_rad_s,
+            yaw_rate_rad_s: f.yaw_rate_rad_s,
+            lateral_accel_m_s2: f.lateral_accel_m_s2,
+            speed_m_s: f.speed_m_s,
+            valid_mask: 0xff,
+            role: bus_types::ChannelRole::Master.code(),
+            ..Default::default()
+        });
+        s.seal(ParticipantId::Ecu, k, k, 0);
+        s
+    };
+    let mut ch = EcuChannel::new(&EcuConfig::default(), ChannelId::B).unwrap();
+    let k = Cell::new(0u64);
+    c.bench_function("ecu_channel_step_follower", |b| {
+        b.iter_batched(
+            || {
+                let cyc = k.get();
+                k.set(cyc + 1);
+                let i = (cyc % n as u64) as usize;
+                let mut s = input[i];
+                s.payload.actuator_status = bus_types::actuator_status::WINDING_CONNECTED;
+                s.seal(ParticipantId::Plant, cyc, cyc, 0);
+                let prev = link(cyc.saturating_sub(1), &input[i.saturating_sub(1)].payload);
+                let now = link(cyc, &input[i].payload);
+                (Tick::step(cyc, 1_000_000), s, prev, now)
+            },
+            |(tick, s, prev, now)| {
+                let p = PartnerInput {
+                    sample: (tick.cycle > 0).then_some(&prev),
+                    arrivals: 0,
+                };
+                ch.compute(&tick, Some(black_box(&s)), p);
+                black_box(ch.finish(PartnerInput {
+                    sample: Some(&now),
+                    arrivals: 1,
+                }))
+            },
+            BatchSize::SmallInput,
+        )
+    });
+}

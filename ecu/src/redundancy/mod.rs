@@ -391,10 +391,12 @@ impl EcuChannel {
         }
         match (self.id, self.role) {
             (ChannelId::A, ChannelRole::Init) if usable => self.role = ChannelRole::Master,
-            (ChannelId::B, ChannelRole::Init) if usable => {
-                if partner_role == Some(ChannelRole::Master) && !self.partner_faulty() {
-                    self.role = ChannelRole::Follower;
-                }
+            (ChannelId::B, ChannelRole::Init)
+                if usable
+                    && partner_role == Some(ChannelRole::Master)
+                    && !self.partner_faulty() =>
+            {
+                self.role = ChannelRole::Follower;
             }
             _ => {}
         }
@@ -547,13 +549,11 @@ impl EcuChannel {
                 cmd.fw_motor_voltage_v = 0.0;
                 cmd.sw_motor_voltage_v = 0.0;
             }
-            ChannelRole::Follower => {
-                if self.switch_test.request(k) {
-                    status |= channel_status::TEST_SWITCH;
-                    self.test_request = true;
-                }
-            }
             _ => {}
+        }
+        if self.role == ChannelRole::Follower && self.switch_test.request(k) {
+            status |= channel_status::TEST_SWITCH;
+            self.test_request = true;
         }
         if self.degraded() {
             status |= channel_status::DEGRADED;
