@@ -6,6 +6,9 @@
 //! front-wheel bond-graph subsystems discretised exactly ([`steering_wheel`], [`front_wheel`],
 //! [`lti`], [`motor`]), the mechanical column of the conventional car ([`conventional`]), and the
 //! sensors with their faults ([`sensors`]). Parameters are data ([`params`]).
+//! With `[vehicle.redundancy]` the same plant is fail-operational ([`redundancy`]): two sensor
+//! channels, a two-winding front-wheel motor and per-winding passivation paths, stepped by
+//! [`Plant::step_redundant`] (docs/model.md, "Dual-winding front-wheel motor").
 //!
 //! One cycle (see bus-types): cycle 0 only publishes the initial state; cycle k >= 1 integrates
 //! `[t_{k-1}, t_k]` with the actuator and driver commands of cycle k-1 held, then publishes the

@@ -7,9 +7,9 @@
 //! wiring is `Plant::step_redundant`. docs/model.md, "Dual-winding front-wheel motor", derives
 //! the equations.
 
-use crate::sensors::{SensorConfig, TrueValues, CHANNEL_NAMES, N_CHANNELS};
+use crate::sensors::{SensorConfig, TrueValues, CHANNEL_NAMES};
 use crate::ConfigError;
-use bus_types::faults::{Actuator, FaultKind};
+use bus_types::faults::{Actuator, FaultKind, SensorChannel};
 use bus_types::{
     actuator_status, channel_status, ActuatorCommand, ChannelRole, FaultSlot, PlantTruth,
     SensorFrame,
@@ -305,6 +305,6 @@ pub(crate) fn feel_motor_voltage_v(
 /// channel's own winding current.
 pub(crate) fn channel_truth(shared: &TrueValues, winding_current_a: f64) -> TrueValues {
     let mut t = *shared;
-    t[N_CHANNELS - 1] = winding_current_a;
+    t[SensorChannel::FwMotorCurrent.code() as usize] = winding_current_a;
     t
 }
