@@ -21,9 +21,9 @@ pub const DEFAULT_WATCHDOG_CYCLES: u32 = 5;
 
 /// Default current limit of one winding \[A\]: the stall current of one winding (2 R_wa) at the
 /// front-wheel supply limit of the bundled parameter sets, 42 V / (2 x 0.21 Ohm) = 100 A. The
-/// fault-free lane change needs a few N m at the motor (the parameter file sizes the supply for
-/// 15 N m, 23 A in total, 11.5 A per winding), so it never gets near the limit; with one winding
-/// lost the torque available at stall halves (100 A x K instead of 200 A x K).
+/// fault-free lane change (`scenarios/lane-change.toml`) peaks at 12.4 N m of motor torque,
+/// 19 A in total, under 10 A per winding, so it never gets near the limit; with one winding lost
+/// the torque available at stall halves (100 A x K instead of 200 A x K).
 pub const DEFAULT_WINDING_CURRENT_LIMIT_A: f64 = 100.0;
 
 /// Constant calibration offsets of channel B's sensors (`[vehicle.redundancy.offset_b]`), one
