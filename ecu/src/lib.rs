@@ -99,6 +99,10 @@ pub struct Ecu {
     yaw_check: observer::YawCrossCheck,
     pid: sw_pid::SteerWheelPid,
     smc: fw_smc::FrontWheelSmc,
+    /// The same law for one winding of the redundant motor (twice the resistance), used by a
+    /// redundant channel in sole command ([`Ecu::set_single_winding`]).
+    smc_single: fw_smc::FrontWheelSmc,
+    single_winding: bool,
     cmd_filter: fw_smc::CommandFilter,
     sw_rate_filter: LowPass,
     rw_rate_fallback: LowPass,
@@ -150,6 +154,11 @@ impl Ecu {
             yaw_check: observer::YawCrossCheck::new(&cfg.vehicle, &cfg.observer),
             pid: sw_pid::SteerWheelPid::new(&cfg.sw_pid),
             smc: fw_smc::FrontWheelSmc::new(&cfg.front_wheel),
+            smc_single: fw_smc::FrontWheelSmc::new(&config::FrontWheelConfig {
+                armature_resistance_ohm: 2.0 * cfg.front_wheel.armature_resistance_ohm,
+                ..cfg.front_wheel.clone()
+            }),
+            single_winding: false,
             cmd_filter: fw_smc::CommandFilter::new(&cfg.front_wheel),
             sw_rate_filter: LowPass::new(cfg.reference.rate_filter_tau_s),
             rw_rate_fallback: LowPass::new(cfg.front_wheel.rate_fallback_tau_s),
@@ -167,6 +176,13 @@ impl Ecu {
     /// The mode this ECU runs.
     pub fn mode(&self) -> EcuMode {
         self.mode
+    }
+
+    /// Redundant motor: true when only this channel's winding drives the rack (twice the
+    /// resistance of the pair, so twice the voltage per ampere). False (the default) is the
+    /// paper's motor.
+    pub fn set_single_winding(&mut self, single: bool) {
+        self.single_winding = single;
     }
 
     /// Degraded-mode limit: the AFS correction authority as a fraction of
@@ -478,7 +494,12 @@ impl Ecu {
             self.cmd_filter.reset_to(rw, rw_rate);
         }
         let (dd, ddr, dda) = self.cmd_filter.step(delta, dt);
-        let o = self.smc.step(&fw_smc::FwSmcInput {
+        let smc = if self.single_winding {
+            &self.smc_single
+        } else {
+            &self.smc
+        };
+        let o = smc.step(&fw_smc::FwSmcInput {
             angle_rad: rw,
             rate_rad_s: rw_rate,
             aligning_torque_nm: r.aligning_torque,

@@ -536,7 +536,8 @@ fn latent_stuck_closed_switch_is_found_by_the_periodic_test() {
         c.channel_status & channel_status::DEGRADED != 0
     });
     println!("switch test requested at {req}, latent fault reported at {found}");
-    assert_eq!(req, period); // B follows from cycle 1
+    // B follows from cycle 0: its 1000th cycle as follower is cycle 999.
+    assert_eq!(req, period - 1);
     assert_eq!(found, req + window);
     assert!(r.link_b[found].partner_findings & findings::LATENT_SWITCH != 0);
     assert_eq!(role(&r.b[N - 1]), ChannelRole::Follower); // latent only: keeps following

@@ -162,7 +162,7 @@ pub struct WindingInput<'a> {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct WindingState {
     /// Connected during the step just integrated (switch closed, watchdog not tripped, no
-    /// `WindingOpen`; a switch test step counts as disconnected).
+    /// `WindingOpen`; a switch test does not disconnect it).
     pub connected: bool,
     /// Disable switch latched open.
     pub switch_open: bool,
@@ -229,7 +229,7 @@ pub(crate) struct Passivation {
     pub watchdog_tripped: bool,
     /// Consecutive steps without a fresh command.
     silent_cycles: u32,
-    /// The switch opened for the step just integrated on a test request.
+    /// The switch answered a test request of the step just integrated (its read-back).
     pub test_opened: bool,
 }
 
@@ -261,7 +261,10 @@ impl Passivation {
         if self.silent_cycles >= watchdog_cycles && !faults.watchdog_dead {
             self.watchdog_tripped = true;
         }
-        !(self.switch_open || self.watchdog_tripped || self.test_opened)
+        // The test pulses the switch's gate drive for far less than the winding's L/R and
+        // reads back that it opened: the phase current does not notice it, so a periodic test
+        // does not disturb the steering.
+        !(self.switch_open || self.watchdog_tripped)
     }
 
     /// Latched passivation: the channel has lost its winding for good.

@@ -315,7 +315,7 @@ fn open_own_latches_the_own_switch() {
 }
 
 #[test]
-fn switch_test_opens_for_one_step_and_a_stuck_switch_fails_it() {
+fn switch_test_reads_back_without_disturbing_and_a_stuck_switch_fails_it() {
     for stuck in [false, true] {
         let faults = if stuck {
             vec![slot(
@@ -349,12 +349,10 @@ fn switch_test_opens_for_one_step_and_a_stuck_switch_fails_it() {
                 opened,
                 "cycle {k}"
             );
-            assert_eq!(o.windings[0].connected, !opened, "cycle {k}");
+            // The test pulse is far shorter than L/R: the winding keeps conducting.
+            assert!(o.windings[0].connected, "cycle {k}");
             assert!(!o.windings[0].switch_open, "a test does not latch");
-            if opened {
-                assert_eq!(o.windings[0].current_a, 0.0);
-                assert_eq!(o.windings[0].voltage_v, 0.0);
-            }
+            assert!(o.windings[0].current_a.abs() > 0.0, "cycle {k}");
         });
     }
 }

@@ -588,6 +588,21 @@ fn cmd_shell(role: Role, a: ShellArgs) -> i32 {
     let mode = a.mode.unwrap_or(sc.timing.mode);
     let opts = ShellOptions::resolve(&sc, p, mode, prefix, a.parent);
     let r = match role {
+        Role::Plant if sc.is_redundant() => match sc.plant() {
+            Ok(m) => crate::participant::redundant_roles::run_redundant_plant(&opts, m, stop),
+            Err(e) => Err(e.into()),
+        },
+        Role::Ecu if sc.is_redundant() => {
+            let id = if name == "ecu_b" {
+                ecu::redundancy::ChannelId::B
+            } else {
+                ecu::redundancy::ChannelId::A
+            };
+            match sc.ecu_channel(id) {
+                Ok(m) => crate::participant::redundant_roles::run_channel(&opts, m, stop),
+                Err(e) => Err(e.into()),
+            }
+        }
         Role::Plant => match sc.plant() {
             Ok(m) => roles::run_plant(&opts, m, stop),
             Err(e) => Err(e.into()),

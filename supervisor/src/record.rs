@@ -4,7 +4,8 @@
 //! [`MAX_PARTICIPANTS`], of which the run's topology uses the first `len()`.
 
 use bus_types::{
-    ActuatorSample, DriverSample, SensorSample, TickSample, TimingRecord, TruthSample,
+    ActuatorSample, CrossLinkSample, DriverSample, SensorSample, TickSample, TimingRecord,
+    TruthSample,
 };
 
 pub use crate::topology::{MAX_PARTICIPANTS, MAX_SHADOWS};
@@ -66,4 +67,23 @@ pub struct CycleRecord {
     /// Wake latency of the host-baseline probe for this cycle \[ns\] (the newest probe sample
     /// when the cycle was recorded); 0 when no probe runs (lockstep, in-process).
     pub host_wake_latency_ns: u64,
+    /// The redundant system's channels (default in a single-channel run).
+    pub redundancy: RedundancyRecord,
+}
+
+/// What a redundant run records beyond the single-channel samples. `CycleRecord::sensors`
+/// and `actuators` hold channel A's frame and the arbitrated command (the channel in
+/// command's, see `participant::redundant::arbitrated`). Each winding's state is what the
+/// power stage reports in its channel's frame (`actuator_status`, the winding current), so
+/// every mode records it from the same samples.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RedundancyRecord {
+    /// Channel B's sensor frame as its ECU received it.
+    pub sensors_b: Received<SensorSample>,
+    /// Each channel's command as sent (A first).
+    pub commands: [Received<ActuatorSample>; 2],
+    /// Each channel's cross-link sample as sent.
+    pub cross_links: [Received<CrossLinkSample>; 2],
+    /// The channel whose command is in `CycleRecord::actuators` (0 = A, 1 = B).
+    pub in_command: u8,
 }

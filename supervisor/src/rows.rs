@@ -286,15 +286,80 @@ pub const SHADOW_SIGNAL_COLUMNS: [(&str, &str, &str); 8] = [
     ("actuators_cycle", "1", "cycle stamp of its command"),
 ];
 
+/// The per-channel columns of a redundant run (after the shadow columns): (name with `{c}`
+/// for the channel letter, unit, meaning). The contract columns (`v_w`, `ecu_state`, ...) hold
+/// the arbitrated command, the one actually applied.
+pub const CHANNEL_SIGNAL_COLUMNS: [(&str, &str, &str); 13] = [
+    (
+        "ecu_{c}_role",
+        "code",
+        "ChannelRole code (0 init, 1 master, 2 follower, 3 sole, 4 passive)",
+    ),
+    ("ecu_{c}_state", "code", "EcuState code"),
+    ("v_s_{c}", "V", "steering-wheel motor voltage it commands"),
+    (
+        "v_w_{c}",
+        "V",
+        "front-wheel voltage it applies to its winding",
+    ),
+    (
+        "v_w_computed_{c}",
+        "V",
+        "front-wheel voltage its own control law computed",
+    ),
+    (
+        "road_wheel_angle_ref_{c}",
+        "rad",
+        "its road-wheel angle command",
+    ),
+    ("channel_status_{c}", "bits", "its channel_status word"),
+    ("suspect_mask_{c}", "bits", "own sensors it judged wrong"),
+    (
+        "partner_findings_{c}",
+        "bits",
+        "its findings about the other channel",
+    ),
+    ("winding_{c}_connected", "0/1", "its winding connected"),
+    (
+        "winding_{c}_current",
+        "A",
+        "its winding current, as its channel measures it",
+    ),
+    (
+        "steer_wheel_angle_meas_{c}",
+        "rad",
+        "its steering-wheel angle reading",
+    ),
+    ("yaw_rate_meas_{c}", "rad/s", "its yaw-rate reading"),
+];
+
+/// Columns of a redundant run after the per-channel ones.
+pub const REDUNDANT_SIGNAL_COLUMNS: [(&str, &str, &str); 2] = [
+    (
+        "channel_in_command",
+        "0/1",
+        "0 = A, 1 = B: whose command is applied",
+    ),
+    (
+        "driver_warning",
+        "0/1",
+        "degraded operation: the driver is warned",
+    ),
+];
+
 /// Most columns of a signals.csv row.
-pub const SIGNAL_MAX_COLUMNS: usize =
-    SignalRow::N + SHADOW_SIGNAL_COLUMNS.len() * crate::record::MAX_SHADOWS;
+pub const SIGNAL_MAX_COLUMNS: usize = SignalRow::N
+    + SHADOW_SIGNAL_COLUMNS.len() * crate::record::MAX_SHADOWS
+    + 2 * CHANNEL_SIGNAL_COLUMNS.len()
+    + REDUNDANT_SIGNAL_COLUMNS.len();
 
 /// The columns of a run's signals.csv: the built-in ones, then those of its shadow ECUs.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SignalLayout {
     /// Names of the shadow ECUs, in the order of `CycleRecord::shadows`.
     pub shadows: Vec<String>,
+    /// A redundant run: the channel columns follow.
+    pub redundant: bool,
 }
 
 impl SignalLayout {
@@ -306,6 +371,7 @@ impl SignalLayout {
                 .iter()
                 .map(|(i, _)| topology.participants()[*i].name.clone())
                 .collect(),
+            redundant: topology.is_redundant(),
         }
     }
 
@@ -315,6 +381,20 @@ impl SignalLayout {
         for n in &self.shadows {
             for (suffix, unit, what) in SHADOW_SIGNAL_COLUMNS {
                 c.push((format!("{n}_{suffix}"), unit, format!("{n}: {what}")));
+            }
+        }
+        if self.redundant {
+            for ch in ["a", "b"] {
+                for (name, unit, what) in CHANNEL_SIGNAL_COLUMNS {
+                    c.push((
+                        name.replace("{c}", ch),
+                        unit,
+                        format!("channel {}: {what}", ch.to_uppercase()),
+                    ));
+                }
+            }
+            for (name, unit, what) in REDUNDANT_SIGNAL_COLUMNS {
+                c.push((name.to_string(), unit, what.to_string()));
             }
         }
         c
@@ -352,8 +432,44 @@ impl SignalLayout {
             v[i..i + cols.len()].copy_from_slice(&cols);
             i += cols.len();
         }
+        if self.redundant {
+            i = channel_values(r, &mut v, i);
+        }
         (v, i)
     }
+}
+
+/// Writes the redundant columns of `r` from `v[i..]`; returns the end.
+fn channel_values(r: &CycleRecord, v: &mut [f64; SIGNAL_MAX_COLUMNS], mut i: usize) -> usize {
+    use bus_types::channel_status::{DEGRADED, ROLE_MASK};
+    let red = &r.redundancy;
+    let frames = [&r.sensors.sample.payload, &red.sensors_b.sample.payload];
+    for (c, frame) in frames.iter().enumerate() {
+        let a = &red.commands[c].sample.payload;
+        let x = &red.cross_links[c].sample.payload;
+        let connected = frame.actuator_status & bus_types::actuator_status::WINDING_CONNECTED;
+        let cols = [
+            (a.channel_status & ROLE_MASK) as f64,
+            a.ecu_state as f64,
+            a.sw_motor_voltage_v,
+            a.fw_motor_voltage_v,
+            x.fw_voltage_computed_v,
+            a.road_wheel_angle_ref_rad,
+            a.channel_status as f64,
+            x.suspect_mask as f64,
+            x.partner_findings as f64,
+            f64::from(u8::from(connected != 0)),
+            frame.fw_motor_current_a,
+            frame.steer_wheel_angle_rad,
+            frame.yaw_rate_rad_s,
+        ];
+        v[i..i + cols.len()].copy_from_slice(&cols);
+        i += cols.len();
+    }
+    let cmd = &r.actuators.sample.payload;
+    v[i] = f64::from(red.in_command);
+    v[i + 1] = f64::from(u8::from(cmd.channel_status & DEGRADED != 0));
+    i + 2
 }
 
 /// The per-participant columns of timing.csv: (suffix, unit, meaning); each participant

@@ -440,16 +440,27 @@ impl Scenario {
                 .unwrap_or_else(|| "scenario".into());
         }
         let mut errors = Vec::new();
-        match crate::topology::Topology::from_tables(&sc.participants) {
-            Ok(t) => {
-                let dir = sc
-                    .scenario_dir
-                    .clone()
-                    .unwrap_or_else(|| path.parent().unwrap_or(Path::new(".")).to_path_buf());
-                errors.extend(crate::topology::check_commands(&t, &dir));
-                sc.topology = t;
+        if sc.vehicle.redundancy.is_some() {
+            if sc.participants.is_empty() {
+                sc.topology = crate::topology::Topology::redundant();
+            } else {
+                errors.push(KeyError::new(
+                    "participants",
+                    "a redundant scenario ([vehicle.redundancy]) has fixed participants (driver, plant, ecu_a, ecu_b); remove the [participants] table",
+                ));
             }
-            Err(es) => errors.extend(es),
+        } else {
+            match crate::topology::Topology::from_tables(&sc.participants) {
+                Ok(t) => {
+                    let dir = sc
+                        .scenario_dir
+                        .clone()
+                        .unwrap_or_else(|| path.parent().unwrap_or(Path::new(".")).to_path_buf());
+                    errors.extend(crate::topology::check_commands(&t, &dir));
+                    sc.topology = t;
+                }
+                Err(es) => errors.extend(es),
+            }
         }
         errors.extend(sc.validate());
         if errors.is_empty() {
@@ -457,6 +468,11 @@ impl Scenario {
         } else {
             Err(err(errors))
         }
+    }
+
+    /// True for the fail-operational system (`[vehicle.redundancy]`).
+    pub fn is_redundant(&self) -> bool {
+        self.topology.is_redundant()
     }
 
     /// Every problem of an already deserialised scenario (each crate's own validation).
@@ -484,8 +500,10 @@ impl Scenario {
             out.push(KeyError::new(e.key, e.reason));
         }
         if self.timing.period_us > 0 {
-            if let Err(es) = FaultSchedule::new(&self.faults, self.seed, self.timing.period_ns()) {
-                out.extend(es.into_iter().map(|e| KeyError::new(e.key, e.reason)));
+            match FaultSchedule::new(&self.faults, self.seed, self.timing.period_ns()) {
+                Err(es) => out.extend(es.into_iter().map(|e| KeyError::new(e.key, e.reason))),
+                Ok(s) if !self.topology.is_redundant() => out.extend(single_channel_faults(&s)),
+                Ok(_) => {}
             }
         }
         out
@@ -529,6 +547,15 @@ impl Scenario {
         ecu::Ecu::new(&self.ecu).map_err(|e| KeyError::new(prefixed("ecu", &e.key), e.reason))
     }
 
+    /// ECU channel `id` of this redundant scenario (`[ecu]`, `[ecu.redundancy]`).
+    pub fn ecu_channel(
+        &self,
+        id: ecu::redundancy::ChannelId,
+    ) -> Result<ecu::redundancy::EcuChannel, KeyError> {
+        ecu::redundancy::EcuChannel::new(&self.ecu, id)
+            .map_err(|e| KeyError::new(prefixed("ecu", &e.key), e.reason))
+    }
+
     /// The built-in driver of this scenario (`[driver]`, the initial speed, the seed).
     pub fn driver(&self) -> Result<driver::Driver, KeyError> {
         driver::Driver::new(&self.driver, self.speed_m_s(), self.seed)
@@ -565,6 +592,28 @@ fn prefixed(section: &str, key: &str) -> String {
     } else {
         format!("{section}.{key}")
     }
+}
+
+/// The faults a single-channel scenario cannot have: channel B's sensors and links, the
+/// windings, the ECU channels and their cross-link exist only in a redundant one.
+fn single_channel_faults(s: &FaultSchedule) -> Vec<KeyError> {
+    s.faults()
+        .iter()
+        .filter(|f| {
+            f.channel != 0
+                || crate::faults::needs_redundancy(f.kind, f.target)
+                || (f.kind.is_process() && f.target == crate::faults::REDUNDANT_CHANNELS[1].1)
+        })
+        .map(|f| {
+            KeyError::new(
+                format!("faults[{}].target", f.index),
+                format!(
+                    "{} of {} needs the redundant system ([vehicle.redundancy])",
+                    f.kind_name, f.target_name
+                ),
+            )
+        })
+        .collect()
 }
 
 #[cfg(test)]

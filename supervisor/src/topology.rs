@@ -168,6 +168,9 @@ pub struct ParticipantTable {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Topology {
     participants: Vec<Participant>,
+    /// The fail-operational system: a plant with two sensor channels and two windings, ECU
+    /// channels `ecu_a` and `ecu_b` (see [`Topology::redundant`]).
+    redundant: bool,
 }
 
 /// The built-in participants in record order, with their codes.
@@ -184,6 +187,7 @@ impl Default for Topology {
                 .iter()
                 .map(|(name, role, id)| default_participant(name, *role, id.code()))
                 .collect(),
+            redundant: false,
         }
     }
 }
@@ -221,6 +225,61 @@ fn valid_name(name: &str) -> bool {
 }
 
 impl Topology {
+    /// The redundant system's participants: the driver, the plant (channel A's sensors on
+    /// `sensors`, B's on `b/sensors`, one command topic per winding) and the ECU channels
+    /// `ecu_a` (code 3, the ECU's) and `ecu_b` (code 4), each reading its own sensors and the
+    /// other's cross-link.
+    pub fn redundant() -> Topology {
+        let channel_b_sensors = Topic::under("b", Service::Sensors);
+        let mut plant = default_participant("plant", Role::Plant, ParticipantId::Plant.code());
+        plant.publishes = vec![
+            Topic::from(Service::Sensors),
+            channel_b_sensors.clone(),
+            Topic::from(Service::Truth),
+        ];
+        plant.subscribes = vec![
+            Topic::from(Service::Driver),
+            Topic::under("ecu_a", Service::Actuators),
+            Topic::under("ecu_b", Service::Actuators),
+        ];
+        let channel = |name: &str, code: u32, sensors: Topic, partner: &str| Participant {
+            publishes: vec![
+                Topic::under(name, Service::Actuators),
+                Topic::under(name, Service::CrossLink),
+            ],
+            subscribes: vec![
+                sensors,
+                Topic::from(Service::Truth),
+                Topic::under(partner, Service::CrossLink),
+            ],
+            ..default_participant(name, Role::Ecu, code)
+        };
+        Topology {
+            participants: vec![
+                default_participant("driver", Role::Driver, ParticipantId::Driver.code()),
+                plant,
+                channel(
+                    "ecu_a",
+                    ParticipantId::Ecu.code(),
+                    Topic::from(Service::Sensors),
+                    "ecu_b",
+                ),
+                channel(
+                    "ecu_b",
+                    ParticipantId::Ecu.code() + 1,
+                    channel_b_sensors,
+                    "ecu_a",
+                ),
+            ],
+            redundant: true,
+        }
+    }
+
+    /// True for the redundant system ([`Topology::redundant`]).
+    pub fn is_redundant(&self) -> bool {
+        self.redundant
+    }
+
     /// The participants, in record order.
     pub fn participants(&self) -> &[Participant] {
         &self.participants
@@ -277,11 +336,20 @@ impl Topology {
 
     /// Actuator topics nobody applies (shadow ECUs), with their publishers, in record order.
     pub fn shadows(&self) -> Vec<(usize, &Topic)> {
-        let applied = self.commanding().map(|(_, t)| t.clone());
+        let applied: Vec<&Topic> = self
+            .index_of_role(Role::Plant)
+            .map(|i| {
+                let p = &self.participants[i];
+                p.subscribes
+                    .iter()
+                    .filter(|t| t.kind() == Service::Actuators)
+                    .collect()
+            })
+            .unwrap_or_default();
         let mut out = Vec::new();
         for (i, p) in self.participants.iter().enumerate() {
             for t in &p.publishes {
-                if t.kind() == Service::Actuators && Some(t) != applied.as_ref() {
+                if t.kind() == Service::Actuators && !applied.contains(&t) {
                     out.push((i, t));
                 }
             }
@@ -473,7 +541,10 @@ impl Topology {
             };
             participants.push(p);
         }
-        let topology = Topology { participants };
+        let topology = Topology {
+            participants,
+            redundant: false,
+        };
         if errors.is_empty() {
             topology.check_graph(&mut errors);
         }

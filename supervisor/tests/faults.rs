@@ -957,6 +957,7 @@ fn ecu_crash_in_realtime_under_both_policies_leaves_nothing_behind() {
                     "abort reason should name the ECU: {why}"
                 );
             }
+            FailurePolicy::Continue => unreachable!("only abort and restart are run here"),
         }
         let leftovers: Vec<_> = ["/dev/shm", "/tmp/iceoryx2"]
             .iter()

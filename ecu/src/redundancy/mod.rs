@@ -481,7 +481,9 @@ impl EcuChannel {
     /// True when this channel must wait for the partner's cross-link of cycle k before
     /// `finish` (B as Follower).
     pub fn needs_partner_now(&self) -> bool {
-        self.id == ChannelId::B && self.role == ChannelRole::Follower
+        // In Init too: B follows a master from the very first cycle, so the fault-free pair
+        // drives the car exactly as one ECU with channel A's sensors does.
+        self.id == ChannelId::B && matches!(self.role, ChannelRole::Follower | ChannelRole::Init)
     }
 
     /// Phase 2: the partner's cross-link of cycle k (only read when `needs_partner_now`;
@@ -497,8 +499,22 @@ impl EcuChannel {
             let v = self.alive.check(partner_now.sample, k);
             self.babble.record(partner_now.arrivals, v.garbage());
             alive_now = v == LinkVerdict::Fresh;
+            let master = partner_now
+                .sample
+                .filter(|_| v.usable())
+                .is_some_and(|s| s.payload.role == ChannelRole::Master.code());
+            if master
+                && self.role == ChannelRole::Init
+                && self.ecu_usable()
+                && !self.partner_faulty()
+            {
+                self.role = ChannelRole::Follower;
+            }
             match partner_now.sample.filter(|_| v.usable()).map(|s| s.payload) {
-                Some(m) if m.role == ChannelRole::Master.code() => {
+                Some(m)
+                    if m.role == ChannelRole::Master.code()
+                        && self.role == ChannelRole::Follower =>
+                {
                     if self.command.compare(m.fw_voltage_applied_v, own_v) {
                         self.findings |= findings::PARTNER_COMMAND;
                     } else {
@@ -560,6 +576,9 @@ impl EcuChannel {
         }
         cmd.channel_status = status;
         self.applied_prev_v = cmd.fw_motor_voltage_v;
+        // Alone, the channel drives one winding (2 R): its front-wheel law uses that motor
+        // from the next cycle on.
+        self.ecu.set_single_winding(self.role == ChannelRole::Sole);
 
         let f = &self.own_frame;
         let link = CrossLink {

@@ -51,6 +51,9 @@ pub struct Criteria {
     pub min_distance_m: Option<f64>,
     /// Every injected fault detected within this time of its onset [s] (undetected = fail).
     pub max_fault_detection_s: Option<f64>,
+    /// Largest lateral deviation from the fault-free run of the same scenario after any
+    /// fault's onset [m] (the corridor of a fail-operational system); needs the reference run.
+    pub max_fault_deviation_m: Option<f64>,
 }
 
 /// A bad `[criteria]` entry.
@@ -217,6 +220,7 @@ impl Criteria {
         );
         push("min_distance_m", self.min_distance_m, "min");
         push("max_fault_detection_s", self.max_fault_detection_s, "max");
+        push("max_fault_deviation_m", self.max_fault_deviation_m, "max");
         v
     }
 
@@ -267,6 +271,7 @@ impl Criteria {
                     "max_abs_road_wheel_angle_error_rad" => m.max_abs_road_wheel_angle_error_rad,
                     "min_distance_m" => m.distance_m,
                     "max_fault_detection_s" => worst_detection_delay(ctx.faults),
+                    "max_fault_deviation_m" => worst_fault_deviation(ctx.faults),
                     _ => f64::NAN,
                 };
                 // Only the e2e latency can be legitimately absent (no wall clock in the mode).
@@ -290,6 +295,19 @@ impl Criteria {
             })
             .collect()
     }
+}
+
+/// Largest peak deviation from the fault-free run over the faults [m]; NaN (a failed
+/// criterion) when a fault has no reference figure, 0 when there are no faults.
+fn worst_fault_deviation(faults: &[FaultReport]) -> f64 {
+    let mut worst = 0.0f64;
+    for f in faults {
+        match f.peak_lateral_deviation_m {
+            Some(d) => worst = worst.max(d),
+            None => return f64::NAN,
+        }
+    }
+    worst
 }
 
 /// Longest detection delay over the faults [s]; infinite if one was never detected; 0

@@ -123,6 +123,7 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel + Clone, D: DriverModel>(
             shadows,
             timing,
             host_wake_latency_ns: 0,
+            redundancy: Default::default(),
         };
         if let Some(reason) = sink.push(&rec) {
             abort = Some(super::Abort::of(

@@ -13,6 +13,7 @@
 mod inprocess;
 pub mod launch;
 mod multi;
+mod redundant;
 mod sink;
 #[cfg(test)]
 mod tests;
@@ -144,6 +145,9 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome>
                     p.name
                 )
                 .context(InputError));
+            }
+            if scenario.is_redundant() {
+                return redundant::run(scenario, opts);
             }
             if scenario.fault_schedule().needs_processes() {
                 return Err(anyhow::anyhow!(

@@ -37,7 +37,7 @@ use crate::clock::{now_ns, Ticker};
 use crate::faults::{FailurePolicy, ProcessFaultInjector, ProcessRequest};
 use crate::participant::shell::{lockstep_window, ShellOptions, READY_CYCLE};
 use crate::participant::Sealer;
-use crate::record::{CycleRecord, Received, MAX_PARTICIPANTS, MAX_SHADOWS};
+use crate::record::{CycleRecord, Received, RedundancyRecord, MAX_PARTICIPANTS, MAX_SHADOWS};
 use crate::rt::RtRequest;
 use crate::scenario::{Mode, Scenario};
 use crate::timing::HostProbe;
@@ -92,21 +92,18 @@ pub(crate) fn run_with(
 fn excluded_by_faults(
     tick: &Tick,
     topology: &Topology,
-    policy: impl Fn(ParticipantId) -> FailurePolicy,
+    policy: impl Fn(u32) -> FailurePolicy,
 ) -> Flags {
     let mut ex = [false; MAX_PARTICIPANTS];
     for f in tick.faults() {
-        let Ok(p) = ParticipantId::try_from(f.target) else {
-            continue;
-        };
-        let Some(i) = topology.index_of_code(p.code()) else {
+        let Some(i) = topology.index_of_code(f.target) else {
             continue;
         };
         // A lost driver is never waited for; a frozen or crashed process only under the
-        // restart policy.
-        let restart = policy(p) == FailurePolicy::Restart;
+        // restart and continue policies.
+        let expected = policy(f.target) != FailurePolicy::Abort;
         if let Ok(k) = FaultKind::try_from(f.kind) {
-            if k.stops_process() && (k == FaultKind::DriverLoss || restart) {
+            if k.stops_process() && (k == FaultKind::DriverLoss || expected) {
                 ex[i] = true;
             }
         }
@@ -130,6 +127,77 @@ struct Ports {
     /// The shadow ECUs' commands, in `Topology::shadows` order.
     shadow_subs: Vec<Subscriber<ActuatorCommand>>,
     truth_sub: Subscriber<PlantTruth>,
+    /// The redundant system's channels (None in a single-channel run).
+    channels: Option<ChannelPorts>,
+}
+
+/// What the supervisor records of a redundant run beyond the single-channel samples.
+struct ChannelPorts {
+    sensors_b: Subscriber<SensorFrame>,
+    sensors_b_mark: u64,
+    commands: [Subscriber<ActuatorCommand>; 2],
+    cross_links: [Subscriber<bus_types::CrossLink>; 2],
+}
+
+impl ChannelPorts {
+    fn open(bus: &Bus, t: &Topology) -> anyhow::Result<Option<Self>> {
+        if !t.is_redundant() {
+            return Ok(None);
+        }
+        let topic = |name: &str, k: Service| bus_types::services::Topic::under(name, k);
+        Ok(Some(Self {
+            sensors_b: bus.subscriber(topic("b", Service::Sensors))?,
+            sensors_b_mark: 0,
+            commands: [
+                bus.subscriber(topic("ecu_a", Service::Actuators))?,
+                bus.subscriber(topic("ecu_b", Service::Actuators))?,
+            ],
+            cross_links: [
+                bus.subscriber(topic("ecu_a", Service::CrossLink))?,
+                bus.subscriber(topic("ecu_b", Service::CrossLink))?,
+            ],
+        }))
+    }
+
+    fn warm_up(&self) {
+        self.sensors_b.warm_up();
+        self.commands.iter().for_each(Subscriber::warm_up);
+        self.cross_links.iter().for_each(Subscriber::warm_up);
+    }
+
+    /// Cycle k of both channels, as the in-process mode records it: channel B's frame as
+    /// received (nothing new = an empty sample), each channel's newest command and cross-link
+    /// sample of k (the last one it sent), and the channel in command.
+    fn record(
+        &mut self,
+        k: u64,
+        sensors_a: &Received<bus_types::SensorSample>,
+    ) -> RedundancyRecord {
+        self.sensors_b.poll();
+        self.commands.iter_mut().for_each(|s| {
+            s.poll();
+        });
+        self.cross_links.iter_mut().for_each(|s| {
+            s.poll();
+        });
+        let sensors_b = recv(self.sensors_b.newest_since(self.sensors_b_mark));
+        self.sensors_b_mark = self.sensors_b.arrivals();
+        let commands = [0, 1].map(|c| recv(self.commands[c].find_cycle(k)));
+        let cross_links = [0, 1].map(|c| recv(self.cross_links[c].find_cycle(k)));
+        let connected = [sensors_a, &sensors_b].map(|s| {
+            s.sample.payload.actuator_status & bus_types::actuator_status::WINDING_CONNECTED != 0
+        });
+        let in_command = crate::participant::redundant::arbitrated(
+            [&commands[0].sample.payload, &commands[1].sample.payload],
+            connected,
+        );
+        RedundancyRecord {
+            sensors_b,
+            commands,
+            cross_links,
+            in_command: in_command as u8,
+        }
+    }
 }
 
 impl Ports {
@@ -162,6 +230,7 @@ impl Ports {
                 .map(|(_, topic)| bus.subscriber((*topic).clone()))
                 .collect::<Result<_, _>>()?,
             truth_sub: bus.subscriber(own(plant, Service::Truth))?,
+            channels: ChannelPorts::open(bus, t)?,
         };
         Ok(p)
     }
@@ -175,6 +244,9 @@ impl Ports {
         self.timing_sub.warm_up();
         for s in &self.shadow_subs {
             s.warm_up();
+        }
+        if let Some(c) = &self.channels {
+            c.warm_up();
         }
         self.tick_pub.warm_up();
     }
@@ -544,7 +616,7 @@ impl<'a> Run<'a> {
             k,
             |p| {
                 topology
-                    .index_of_code(p.code())
+                    .index_of_code(p)
                     .and_then(|i| procs[i].as_ref().and_then(|r| r.pid()))
             },
             |pid, sig| {
@@ -561,7 +633,7 @@ impl<'a> Run<'a> {
             let ProcessRequest::Restart(p) = a.request else {
                 continue;
             };
-            let Some(i) = topology.index_of_code(p.code()) else {
+            let Some(i) = topology.index_of_code(p) else {
                 continue;
             };
             if let Some(mut old) = self.procs[i].take() {
@@ -570,7 +642,7 @@ impl<'a> Run<'a> {
             self.bus.cleanup_dead_nodes();
             let restarted = self.launch(i).and_then(|proc| {
                 self.procs[i] = Some(proc);
-                self.wait_ready(p.code()).map_err(|e| anyhow::anyhow!(e))
+                self.wait_ready(p).map_err(|e| anyhow::anyhow!(e))
             });
             // Nobody had a tick to answer while this thread restarted the process.
             self.last_heard_ns = [now_ns(); MAX_PARTICIPANTS];
@@ -707,10 +779,10 @@ impl<'a> Run<'a> {
         let slots = std::mem::take(&mut self.records[slot_of(k)]);
         for i in 0..n {
             if excluded[i] && slots[i].is_none() {
-                if let Ok(p) = ParticipantId::try_from(topology.participants()[i].code) {
-                    if self.injector.policy_for(p, k) == FailurePolicy::Restart {
-                        self.sink.output_missing(p, k);
-                    }
+                let code = topology.participants()[i].code;
+                let policy = self.injector.policy_for(code, k);
+                if policy != FailurePolicy::Abort {
+                    self.sink.output_missing(code, policy, k);
                 }
             }
         }
@@ -861,6 +933,16 @@ impl<'a> Run<'a> {
                 t.flags |= bus_types::TimingFlag::DeadlineMiss.code();
             }
         }
+        let sensors = recv(sensors);
+        let mut actuators = latest(&p.act_sub);
+        let redundancy = match &mut p.channels {
+            Some(c) => {
+                let r = c.record(k, &sensors);
+                actuators = r.commands[usize::from(r.in_command)];
+                r
+            }
+            None => RedundancyRecord::default(),
+        };
         let rec = CycleRecord {
             tick,
             driver: recv(
@@ -868,8 +950,8 @@ impl<'a> Run<'a> {
                     .find_cycle(k)
                     .or_else(|| p.driver_sub.newest_up_to(k)),
             ),
-            sensors: recv(sensors),
-            actuators: latest(&p.act_sub),
+            sensors,
+            actuators,
             truth: recv(
                 p.truth_sub
                     .find_cycle(k)
@@ -878,6 +960,7 @@ impl<'a> Run<'a> {
             shadows,
             timing,
             host_wake_latency_ns: self.probe.as_ref().map_or(0, |p: &HostProbe| p.latest_ns()),
+            redundancy,
         };
         p.sensor_mark = p.sensors_sub.arrivals();
         rec

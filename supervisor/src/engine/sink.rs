@@ -15,6 +15,8 @@ use bus_types::PlantStatus;
 pub(crate) struct Sink {
     recorder: Option<Recorder>,
     records: Option<Vec<CycleRecord>>,
+    /// A redundant run: the channels' reaction is analysed too.
+    redundant: bool,
     pub acc: TimingAccumulator,
     schedule: FaultSchedule,
     /// Measures each fault's detection and reaction from the recorded cycles (faults work).
@@ -86,7 +88,14 @@ impl Sink {
             records: opts.keep_records.then(|| Vec::with_capacity(n)),
             acc: TimingAccumulator::new(&sc.topology),
             schedule: sc.fault_schedule(),
-            analyser: crate::faults::FaultAnalyser::new(sc.fault_schedule(), reference),
+            analyser: {
+                let mut a = crate::faults::FaultAnalyser::new(sc.fault_schedule(), reference);
+                if sc.is_redundant() {
+                    a.set_redundant();
+                }
+                a
+            },
+            redundant: sc.is_redundant(),
             cycles: 0,
             input_missing: 0,
             mode,
@@ -125,9 +134,8 @@ impl Sink {
     /// A participant under a process fault with the restart policy sent nothing for `cycle`:
     /// the supervisor's completeness check is the fault's detection. (The ECU's and the
     /// plant's missing outputs also show in the recorded stamps; the driver's do not.)
-    pub fn output_missing(&mut self, who: bus_types::ParticipantId, cycle: u64) {
-        self.analyser
-            .note_supervisor_detection(who, cycle, crate::faults::FailurePolicy::Restart);
+    pub fn output_missing(&mut self, who: u32, policy: crate::faults::FailurePolicy, cycle: u64) {
+        self.analyser.note_supervisor_detection(who, cycle, policy);
     }
 
     /// Takes one completed cycle; returns an abort reason when the plant state went bad.
@@ -144,6 +152,10 @@ impl Sink {
         let truth = rec.truth.sample.payload;
         let k = rec.tick.payload.cycle;
         if !self.analyser.is_empty() {
+            if self.redundant {
+                self.analyser
+                    .observe_channels(&crate::faults::channels::ChannelObservation::of(rec));
+            }
             self.analyser
                 .observe(&crate::rows::SignalRow::from_record(rec));
         }

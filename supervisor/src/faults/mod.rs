@@ -59,6 +59,7 @@
 //!    `faults` array of summary.json, and [`reaction_events`] its `detected`, `reaction` and
 //!    `recovered` events.
 
+pub mod channels;
 mod process;
 mod reaction;
 mod schedule;
@@ -77,6 +78,7 @@ pub use spec::{
     kebab, kind_names, param_names, parse_kind, target_name, targets_of, FailurePolicy,
     FaultConfigError, FaultSpec, ParamName, ProbabilityPer, MAX_BABBLE_COPIES, MAX_DELAY_CYCLES,
 };
+pub use spec::{needs_redundancy, split_channel, takes_channel, REDUNDANT_CHANNELS};
 
 #[cfg(test)]
 mod test_support {

@@ -15,10 +15,12 @@ use super::spec::FailurePolicy;
 pub enum ProcessRequest {
     /// Nothing to do.
     None,
-    /// Start the participant again and resynchronise it to the current cycle (restart policy).
-    Restart(ParticipantId),
-    /// The participant was resumed (SIGCONT); the engine should wait for it to catch up.
-    Resumed(ParticipantId),
+    /// Start the participant (its code) again and resynchronise it to the current cycle
+    /// (restart policy).
+    Restart(u32),
+    /// The participant (its code) was resumed (SIGCONT); the engine should wait for it to
+    /// catch up.
+    Resumed(u32),
 }
 
 /// What happened to a process fault in one cycle (for the recording and the abort reason).
@@ -26,8 +28,8 @@ pub enum ProcessRequest {
 pub struct ProcessAction {
     /// Index of the fault in the scenario.
     pub index: u32,
-    /// Participant acted on.
-    pub participant: ParticipantId,
+    /// Code of the participant acted on.
+    pub participant: u32,
     /// Signal sent (libc::SIGSTOP, SIGCONT, SIGKILL), 0 if none.
     pub signal: i32,
     /// Follow-up the engine must carry out.
@@ -94,10 +96,10 @@ impl ProcessFaultInjector {
 
     /// The failure policy that applies to `participant` at `cycle`: the policy of the process
     /// fault acting on it that started last at or before `cycle`; abort when none did.
-    pub fn policy_for(&self, participant: ParticipantId, cycle: u64) -> FailurePolicy {
+    pub fn policy_for(&self, participant: u32, cycle: u64) -> FailurePolicy {
         self.faults
             .iter()
-            .filter(|f| f.target == participant.code() && f.start_cycle <= cycle)
+            .filter(|f| f.target == participant && f.start_cycle <= cycle)
             .max_by_key(|f| f.start_cycle)
             .map(|f| f.policy)
             .unwrap_or_default()
@@ -108,14 +110,12 @@ impl ProcessFaultInjector {
     pub fn on_cycle(
         &self,
         cycle: u64,
-        mut pid_of: impl FnMut(ParticipantId) -> Option<i32>,
+        mut pid_of: impl FnMut(u32) -> Option<i32>,
         mut kill: impl FnMut(i32, i32) -> bool,
     ) -> ProcessActions {
         let mut out = ProcessActions::new();
         for f in &self.faults {
-            let Ok(p) = ParticipantId::try_from(f.target) else {
-                continue;
-            };
+            let p = f.target;
             let mut signal_to = |sig: i32, request: ProcessRequest, out: &mut ProcessActions| {
                 let sent = pid_of(p).is_some_and(|pid| kill(pid, sig));
                 out.push(ProcessAction {
@@ -207,7 +207,7 @@ mod tests {
         let sched = FaultSchedule::new(&specs, 0, MS).unwrap();
         assert!(sched.needs_processes());
         let inj = ProcessFaultInjector::new(&sched);
-        let pid_of = |p: ParticipantId| Some(100 + p.code() as i32);
+        let pid_of = |p: u32| Some(100 + p as i32);
         let mut sent = Vec::new();
         let mut requests = Vec::new();
         for k in 0..600 {
@@ -237,17 +237,17 @@ mod tests {
         assert_eq!(
             requests,
             vec![
-                (150, ProcessRequest::Resumed(ParticipantId::Ecu)),
-                (210, ProcessRequest::Restart(ParticipantId::Plant)),
-                (301, ProcessRequest::Restart(ParticipantId::Driver)),
+                (150, ProcessRequest::Resumed(ParticipantId::Ecu.code())),
+                (210, ProcessRequest::Restart(ParticipantId::Plant.code())),
+                (301, ProcessRequest::Restart(ParticipantId::Driver.code())),
             ]
         );
         assert_eq!(
-            inj.policy_for(ParticipantId::Ecu, 450),
+            inj.policy_for(ParticipantId::Ecu.code(), 450),
             FailurePolicy::Abort
         );
         assert_eq!(
-            inj.policy_for(ParticipantId::Plant, 250),
+            inj.policy_for(ParticipantId::Plant.code(), 250),
             FailurePolicy::Restart
         );
         // No pid (participant not running): nothing is signalled.

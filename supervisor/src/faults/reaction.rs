@@ -54,6 +54,21 @@ pub struct FaultReport {
     pub peak_steer_wheel_angle_error_rad: Option<f64>,
     /// Peak |road-wheel angle - reference| after onset \[rad\].
     pub peak_road_wheel_angle_error_rad: Option<f64>,
+    /// Redundant system: onset to the first cycle the healthy channel was in sole command
+    /// \[s\] (absent when the fault needs no switch-over or the run is single-channel).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub switch_over_s: Option<f64>,
+    /// The same in cycles.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub switch_over_cycles: Option<u64>,
+    /// Redundant system: integral of the lateral distance from the reference run's path after
+    /// onset [m s].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub integral_lateral_deviation_m_s: Option<f64>,
+    /// Redundant system: the peak lateral deviation stayed within the corridor
+    /// (`faults::channels::CORRIDOR_M`, 0.3 m) of the fault-free run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub within_corridor: Option<bool>,
 }
 
 /// Per-fault state of the analysis.
@@ -68,6 +83,10 @@ struct Track {
     /// yaw rate, lateral deviation, steering-wheel angle, road-wheel angle.
     peaks: [f64; 4],
     have_reference: bool,
+    /// Integral of the lateral deviation after onset [m s].
+    deviation_integral: f64,
+    /// The redundant channels' view of this fault.
+    channels: super::channels::ChannelTrack,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -99,6 +118,9 @@ pub struct FaultAnalyser {
     tracks: Vec<Track>,
     prev_state: u32,
     policies_taken: Vec<Option<FailurePolicy>>,
+    /// A redundant run: detection comes from the channels ([`FaultAnalyser::observe_channels`]).
+    redundant: bool,
+    prev_channels: Option<super::channels::ChannelObservation>,
 }
 
 /// The `reaction` of a fault the supervisor handled with `policy`.
@@ -106,6 +128,7 @@ fn policy_reaction(policy: FailurePolicy) -> String {
     match policy {
         FailurePolicy::Abort => "abort".into(),
         FailurePolicy::Restart => "restart".into(),
+        FailurePolicy::Continue => "continue".into(),
     }
 }
 
@@ -167,7 +190,24 @@ impl FaultAnalyser {
             ],
             prev_state: EcuState::Init.code(),
             policies_taken: vec![None; n],
+            redundant: false,
+            prev_channels: None,
         }
+    }
+
+    /// Analyses a run of the redundant system: a fault is detected when one of the ECU
+    /// channels shows it ([`FaultAnalyser::observe_channels`] every cycle, before
+    /// [`FaultAnalyser::observe`]), not by the supervisor's view of missing outputs.
+    pub fn set_redundant(&mut self) {
+        self.redundant = true;
+    }
+
+    /// Takes the channels' observation of one cycle (redundant runs).
+    pub fn observe_channels(&mut self, obs: &super::channels::ChannelObservation) {
+        for (f, t) in self.schedule.faults().iter().zip(self.tracks.iter_mut()) {
+            t.channels.observe(f, obs, self.prev_channels.as_ref());
+        }
+        self.prev_channels = Some(*obs);
     }
 
     /// Takes the row of one cycle.
@@ -217,6 +257,7 @@ impl FaultAnalyser {
             // A process fault shows as the participant's output of the cycle missing from the
             // record: the supervisor's per-cycle completeness check is what finds it.
             let output_missing = f.kind.is_process()
+                && !self.redundant
                 && cycle > 0
                 && match ParticipantId::try_from(f.target) {
                     Ok(ParticipantId::Ecu) => row.actuators_cycle != row.cycle,
@@ -240,6 +281,9 @@ impl FaultAnalyser {
             }
             if let Some(e) = errors {
                 t.have_reference = true;
+                if e[1].is_finite() {
+                    t.deviation_integral += e[1] * self.schedule.time_s(1);
+                }
                 for (p, v) in t.peaks.iter_mut().zip(e) {
                     // NaN-safe: a non-finite error is kept as the peak (the run went bad).
                     if v.is_nan() || v > *p {
@@ -255,15 +299,12 @@ impl FaultAnalyser {
     /// the process faults on that participant that are under way as detected.
     pub fn note_supervisor_detection(
         &mut self,
-        participant: ParticipantId,
+        participant: u32,
         cycle: u64,
         policy: FailurePolicy,
     ) {
         for (i, f) in self.schedule.faults().iter().enumerate() {
-            if f.kind.is_process()
-                && f.target == participant.code()
-                && f.occurs
-                && cycle >= f.start_cycle
+            if f.kind.is_process() && f.target == participant && f.occurs && cycle >= f.start_cycle
             {
                 let t = &mut self.tracks[i];
                 if t.detected.is_none() {
@@ -336,6 +377,15 @@ impl FaultAnalyser {
                     (None, None) => "none".into(),
                 };
                 let peak = |j: usize| t.have_reference.then_some(t.peaks[j]);
+                let detected = if self.redundant {
+                    t.channels
+                        .detected
+                        .map(|(c, _, _)| (c, t.channels.detected_by().unwrap_or_default()))
+                } else {
+                    t.detected.map(|(c, d)| (c, d.name().to_string()))
+                };
+                let switch = t.channels.switch_over.filter(|_| self.redundant);
+                let red = |v: Option<f64>| v.filter(|_| self.redundant);
                 FaultReport {
                     index: f.index,
                     kind: f.kind_name.clone(),
@@ -345,9 +395,9 @@ impl FaultAnalyser {
                     // A fault whose onset cycle aborted the run has no recorded row.
                     occurred: f.occurs && (t.active_cycles > 0 || t.detected.is_some()),
                     active_cycles: t.active_cycles,
-                    detected_s: t.detected.map(|(c, _)| secs(c)),
-                    detection_latency_cycles: t.detected.map(|(c, _)| c - f.start_cycle),
-                    detected_by: t.detected.map(|(_, d)| d.name().to_string()),
+                    detected_s: detected.as_ref().map(|(c, _)| secs(*c)),
+                    detection_latency_cycles: detected.as_ref().map(|(c, _)| c - f.start_cycle),
+                    detected_by: detected.map(|(_, d)| d),
                     reaction,
                     time_to_safe_s: t
                         .reaction_state
@@ -361,6 +411,12 @@ impl FaultAnalyser {
                     peak_lateral_deviation_m: peak(1),
                     peak_steer_wheel_angle_error_rad: peak(2),
                     peak_road_wheel_angle_error_rad: peak(3),
+                    switch_over_s: switch.map(|c| secs(c - f.start_cycle)),
+                    switch_over_cycles: switch.map(|c| c - f.start_cycle),
+                    integral_lateral_deviation_m_s: red(t
+                        .have_reference
+                        .then_some(t.deviation_integral)),
+                    within_corridor: red(peak(1)).map(|d| d <= super::channels::CORRIDOR_M),
                 }
             })
             .collect()

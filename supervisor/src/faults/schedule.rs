@@ -55,6 +55,8 @@ pub struct ScheduledFault {
     pub kind: FaultKind,
     /// Target code.
     pub target: u32,
+    /// Redundant channel (0 = A or the single-channel system, 1 = B).
+    pub channel: u32,
     /// Kebab-case kind name.
     pub kind_name: String,
     /// Kebab-case target name.
@@ -77,6 +79,14 @@ pub struct ScheduledFault {
     pub policy: FailurePolicy,
 }
 
+/// The target's name with the channel suffix the scenario wrote (`fw-motor.b`), if any.
+fn with_channel_suffix(name: String, written: &str) -> String {
+    match written.rsplit_once('.') {
+        Some((_, s @ ("a" | "b"))) => format!("{name}.{s}"),
+        _ => name,
+    }
+}
+
 impl ScheduledFault {
     /// The fault of spec `index` of a scenario, once [`FaultSpec::resolve`] has checked it and
     /// found its `kind`, target code and parameters: onset and end rounded to whole cycles of
@@ -85,12 +95,16 @@ impl ScheduledFault {
     pub(super) fn from_checked(
         spec: &FaultSpec,
         index: usize,
-        kind: FaultKind,
-        target_code: u32,
-        params: [f64; 2],
+        checked: &super::spec::CheckedFault,
         scenario_seed: u64,
         period_ns: u64,
     ) -> Self {
+        let super::spec::CheckedFault {
+            kind,
+            target_code,
+            channel,
+            params,
+        } = *checked;
         let period_s = period_ns as f64 * 1e-9;
         let start_cycle = (spec.start_s / period_s).round() as u64;
         let end_cycle = spec
@@ -108,8 +122,16 @@ impl ScheduledFault {
             index: index as u32,
             kind,
             target: target_code,
+            channel,
             kind_name: spec.kind.clone(),
-            target_name: target_name(kind, target_code),
+            target_name: if super::spec::REDUNDANT_CHANNELS
+                .iter()
+                .any(|(n, _)| *n == spec.target)
+            {
+                spec.target.clone()
+            } else {
+                with_channel_suffix(target_name(kind, target_code), &spec.target)
+            },
             start_cycle,
             end_cycle,
             param0: params[0],
@@ -121,7 +143,17 @@ impl ScheduledFault {
                 1.0
             },
             occurs,
-            policy: spec.policy.unwrap_or_default(),
+            // A redundant ECU channel's loss is survived: the other takes over.
+            policy: spec.policy.unwrap_or(
+                if super::spec::REDUNDANT_CHANNELS
+                    .iter()
+                    .any(|(n, _)| *n == spec.target)
+                {
+                    FailurePolicy::Continue
+                } else {
+                    FailurePolicy::Abort
+                },
+            ),
         }
     }
 
@@ -146,7 +178,7 @@ impl ScheduledFault {
             kind: self.kind.code(),
             target: self.target,
             schedule_index: self.index,
-            channel: 0,
+            channel: self.channel,
             start_cycle: self.start_cycle,
             param0: self.param0,
             param1: self.param1,
@@ -417,9 +449,7 @@ impl FaultSpec {
         Ok(ScheduledFault::from_checked(
             self,
             i,
-            c.kind,
-            c.target_code,
-            c.params,
+            &c,
             scenario_seed,
             period_ns,
         ))

@@ -170,6 +170,14 @@ pub fn targets_of(kind: FaultKind) -> Vec<(String, u32)> {
             .collect()
     } else if kind == FaultKind::DriverLoss {
         vec![("driver".into(), ParticipantId::Driver.code())]
+    } else if matches!(
+        kind,
+        FaultKind::ChannelBabbling | FaultKind::ChannelWrongOutput
+    ) {
+        REDUNDANT_CHANNELS
+            .iter()
+            .map(|(n, c)| (n.to_string(), *c))
+            .collect()
     } else {
         [
             ParticipantId::Driver,
@@ -178,8 +186,45 @@ pub fn targets_of(kind: FaultKind) -> Vec<(String, u32)> {
         ]
         .iter()
         .map(|p| (kebab(p.name()), p.code()))
+        .chain(REDUNDANT_CHANNELS.iter().map(|(n, c)| (n.to_string(), *c)))
         .collect()
     }
+}
+
+/// The two ECU channels of a redundant scenario as process targets, with their participant
+/// codes (A takes the ECU's code, B the next one).
+pub const REDUNDANT_CHANNELS: [(&str, u32); 2] = [("ecu_a", 3), ("ecu_b", 4)];
+
+/// True for kinds whose target may carry a redundant channel suffix (`.a`, `.b`): sensors,
+/// actuators and communication links exist once per channel in a redundant scenario.
+pub fn takes_channel(kind: FaultKind) -> bool {
+    kind.is_sensor() || kind.is_actuator() || kind.is_communication()
+}
+
+/// Splits `steer-wheel-angle.b` into the target name and the channel (0 = A or none, 1 = B);
+/// None for a suffix other than `.a` / `.b`.
+pub fn split_channel(target: &str) -> Option<(&str, u32)> {
+    match target.rsplit_once('.') {
+        Some((base, "a")) => Some((base, 0)),
+        Some((base, "b")) => Some((base, 1)),
+        Some(_) => None,
+        None => Some((target, 0)),
+    }
+}
+
+/// True for kinds that exist only in a redundant system (channel faults, winding faults,
+/// the cross-link).
+pub fn needs_redundancy(kind: FaultKind, target_code: u32) -> bool {
+    use FaultKind as K;
+    matches!(
+        kind,
+        K::WindingOpen
+            | K::WindingStuck
+            | K::DisableStuckClosed
+            | K::WatchdogDead
+            | K::ChannelBabbling
+            | K::ChannelWrongOutput
+    ) || (kind.is_communication() && target_code == Topic::CrossLink.code())
 }
 
 /// Kebab-case name of the target code of a slot of `kind`.
@@ -229,6 +274,8 @@ pub fn param_names(kind: FaultKind) -> [Option<ParamName>; 2] {
         K::Babbling => [Some(opt("copies", 1.0)), None],
         K::VoltageSaturation | K::TorqueLimit => [Some(req("limit")), None],
         K::DeadlineOverrun => [Some(req("burn_ms")), None],
+        K::WindingStuck | K::ChannelWrongOutput => [Some(req("value")), None],
+        K::ChannelBabbling => [Some(opt("copies", 1.0)), None],
         _ => [None, None],
     }
 }
@@ -293,13 +340,29 @@ impl FaultSpec {
         }
         let kind = kind.unwrap_or(FaultKind::None);
         let mut target_code = 0;
+        let mut channel = 0;
         if kind != FaultKind::None {
             let targets = targets_of(kind);
-            let wanted = if self.target.is_empty() && kind == FaultKind::DriverLoss {
+            let mut wanted = if self.target.is_empty() && kind == FaultKind::DriverLoss {
                 "driver"
             } else {
                 &self.target
             };
+            if takes_channel(kind) {
+                match split_channel(wanted) {
+                    Some((base, ch)) => {
+                        wanted = base;
+                        channel = ch;
+                    }
+                    None => err(
+                        "target",
+                        format!(
+                            "\"{}\": a channel suffix is .a or .b (redundant scenarios)",
+                            self.target
+                        ),
+                    ),
+                }
+            }
             match targets.iter().find(|(n, _)| n == wanted) {
                 Some((_, c)) => target_code = *c,
                 None => {
@@ -453,6 +516,7 @@ impl FaultSpec {
         Ok(CheckedFault {
             kind,
             target_code,
+            channel,
             params,
         })
     }
@@ -465,6 +529,8 @@ pub(super) struct CheckedFault {
     pub kind: FaultKind,
     /// Target code (meaning depends on the kind).
     pub target_code: u32,
+    /// Redundant channel (0 = A or the single-channel system, 1 = B).
+    pub channel: u32,
     /// param0, param1 with defaults applied.
     pub params: [f64; 2],
 }
@@ -479,6 +545,9 @@ pub enum FailurePolicy {
     /// Restart the participant (or, after a freeze, resume it) and resynchronise it to the
     /// current cycle; the run goes on.
     Restart,
+    /// Go on without it (a redundant ECU channel: the other takes over); its loss is a
+    /// fault event, a frozen one resumes at the end of the freeze.
+    Continue,
 }
 
 #[cfg(test)]

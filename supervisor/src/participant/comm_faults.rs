@@ -99,6 +99,18 @@ impl<T: Payload> CommFaultLayer<T> {
     /// Turns the sample `sent` in this cycle (None = the producer sent nothing) into what the
     /// consumer receives, given the faults of `tick` that target `topic`.
     pub fn apply(&mut self, tick: &Tick, topic: Topic, sent: Option<&Sample<T>>) -> Delivery<T> {
+        self.apply_channel(tick, topic, 0, sent)
+    }
+
+    /// [`Self::apply`] for the link of redundant channel `channel` (0 = A or the only one,
+    /// 1 = B): only the faults whose slot names that channel act on it.
+    pub fn apply_channel(
+        &mut self,
+        tick: &Tick,
+        topic: Topic,
+        channel: u32,
+        sent: Option<&Sample<T>>,
+    ) -> Delivery<T> {
         let k = tick.cycle;
         self.ring[(k % MAX_DELAY_CYCLES as u64) as usize] = (k, sent.copied());
 
@@ -106,6 +118,7 @@ impl<T: Payload> CommFaultLayer<T> {
         let mut n = 0;
         for s in tick.faults() {
             if s.target == topic.code()
+                && s.channel == channel
                 && FaultKind::try_from(s.kind).is_ok_and(FaultKind::is_communication)
             {
                 mine[n] = *s;

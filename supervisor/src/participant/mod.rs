@@ -16,6 +16,8 @@
 //! - driver: `cycle(tick_k, PlantTruth_{k-1})` -> DriverCommand k.
 
 pub mod comm_faults;
+pub mod redundant;
+pub mod redundant_roles;
 pub mod roles;
 pub mod shell;
 
