@@ -147,6 +147,11 @@ fn run(cfg: &EcuConfig, fault: Fault) -> Run {
         let truth = car.frame();
         let mut fa = noisy(&truth, &mut rng_a);
         let mut fb = noisy(&truth, &mut rng_b);
+        // The test car's motor is the pair driven with the mean voltage (one state): each of
+        // the two windings carries half its current, which is what each channel measures
+        // (and what its winding-current check expects).
+        fa.fw_motor_current_a *= 0.5;
+        fb.fw_motor_current_a *= 0.5;
         for (f, open, tested) in [
             (&mut fa, open_a, &mut tested_a),
             (&mut fb, open_b, &mut tested_b),

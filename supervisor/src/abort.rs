@@ -75,6 +75,8 @@ pub enum AbortCause {
     Interrupted,
     /// The plant reported a bad state (the sentence says which and when).
     PlantState(String),
+    /// Both ECU channels of the redundant system are lost (dead or stopped): nothing steers.
+    ChannelsLost,
 }
 
 /// A typed abort: the participants it names (record order), the cycle, the cause.
@@ -146,6 +148,10 @@ impl fmt::Display for Abort {
                 None => f.write_str("interrupted before the first cycle"),
             },
             AbortCause::PlantState(s) => f.write_str(s),
+            AbortCause::ChannelsLost => write!(
+                f,
+                "{who}: both ECU channels lost in cycle {k}; nothing steers the car"
+            ),
         }
     }
 }

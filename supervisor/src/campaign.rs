@@ -89,6 +89,49 @@ pub struct FaultFamily {
     /// Pass criterion: the ECU must detect the fault within this many cycles of its onset.
     #[serde(default)]
     pub detect_within_cycles: Option<u64>,
+    /// The outcome the variants of this family must have (default: the `[pass]` criteria).
+    #[serde(default)]
+    pub expect: Option<Expect>,
+}
+
+/// The outcome a variant is expected to have; `pass` means "as expected".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Expect {
+    /// The run completes and the car stays within the `[pass]` corridor
+    /// (`max_lateral_deviation_m`) of the fault-free run: the fault is tolerated.
+    Corridor,
+    /// The run completes but the car leaves the corridor: a fault the architecture does not
+    /// cover (stated, not hidden).
+    OutsideCorridor,
+    /// The supervisor stops the run (for example both ECU channels lost).
+    Aborted,
+}
+
+impl Expect {
+    /// Kebab-case name (results.csv).
+    pub fn name(self) -> &'static str {
+        match self {
+            Expect::Corridor => "corridor",
+            Expect::OutsideCorridor => "outside-corridor",
+            Expect::Aborted => "aborted",
+        }
+    }
+}
+
+/// A chosen combination of faults (`[[doubles]]`), with its expected outcome and why.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MultipleFault {
+    /// Label (the member run's name).
+    pub label: String,
+    /// Why this outcome is expected (for the reader of the file and the table).
+    #[serde(default)]
+    pub note: String,
+    /// The outcome.
+    pub expect: Expect,
+    /// The faults, as in a scenario's `[[faults]]`.
+    pub faults: Vec<FaultSpec>,
 }
 
 fn empty_target() -> OneOrMany<String> {
@@ -161,6 +204,9 @@ pub struct CampaignFile {
     /// Pass criteria.
     #[serde(default)]
     pub pass: PassCriteria,
+    /// Chosen multiple faults, each with its expected outcome.
+    #[serde(default)]
+    pub doubles: Vec<MultipleFault>,
 }
 
 /// One run of the campaign.
@@ -182,6 +228,10 @@ pub struct Variant {
     pub reference: Option<usize>,
     /// Detection limit \[cycles\] for the pass verdict.
     pub detect_within_cycles: Option<u64>,
+    /// Further faults injected with `fault` (a `[[doubles]]` entry).
+    pub extra_faults: Vec<FaultSpec>,
+    /// The outcome the variant must have (None: the `[pass]` criteria decide).
+    pub expect: Option<Expect>,
 }
 
 impl Variant {
@@ -287,14 +337,16 @@ pub fn expand(c: &CampaignFile) -> Result<Vec<Variant>, Vec<CampaignError>> {
                     family: None,
                     reference: None,
                     detect_within_cycles: None,
+                    extra_faults: Vec::new(),
+                    expect: None,
                 });
             }
         }
     }
-    if c.matrix.faults.is_empty() {
+    if c.matrix.faults.is_empty() && c.doubles.is_empty() {
         errs.push(cerr(
             "matrix.faults",
-            "a campaign needs at least one [[matrix.faults]] family",
+            "a campaign needs at least one [[matrix.faults]] family or [[doubles]] entry",
         ));
     }
     for (fi, fam) in c.matrix.faults.iter().enumerate() {
@@ -395,6 +447,8 @@ pub fn expand(c: &CampaignFile) -> Result<Vec<Variant>, Vec<CampaignError>> {
                                     family: Some(fi),
                                     reference: ref_id[ci][si],
                                     detect_within_cycles: detect,
+                                    extra_faults: Vec::new(),
+                                    expect: fam.expect,
                                 });
                             }
                         }
@@ -403,10 +457,76 @@ pub fn expand(c: &CampaignFile) -> Result<Vec<Variant>, Vec<CampaignError>> {
             }
         }
     }
+    expand_doubles(c, &combos, &seeds, &ref_id, &mut out, &mut errs);
     if errs.is_empty() {
         Ok(out)
     } else {
         Err(errs)
+    }
+}
+
+/// The `[[doubles]]` entries, once per overrides x seed combination like a family's points.
+fn expand_doubles(
+    c: &CampaignFile,
+    combos: &[Vec<(String, String)>],
+    seeds: &[Option<u64>],
+    ref_id: &[Vec<Option<usize>>],
+    out: &mut Vec<Variant>,
+    errs: &mut Vec<CampaignError>,
+) {
+    for (di, d) in c.doubles.iter().enumerate() {
+        let key = |k: &str| format!("doubles[{di}].{k}");
+        if d.faults.len() < 2 {
+            errs.push(cerr(
+                key("faults"),
+                "a multiple fault has two or more faults",
+            ));
+            continue;
+        }
+        let problems: Vec<_> = d
+            .faults
+            .iter()
+            .enumerate()
+            .flat_map(|(i, f)| {
+                f.validate(i)
+                    .into_iter()
+                    .map(move |p| cerr(format!("doubles[{di}].{}", p.key), p.reason))
+            })
+            .collect();
+        if !problems.is_empty() {
+            errs.extend(problems);
+            continue;
+        }
+        for (ci, combo) in combos.iter().enumerate() {
+            for (si, seed) in seeds.iter().enumerate() {
+                let mut parts: Vec<String> = combo.iter().map(|(_, v)| v.clone()).collect();
+                if let Some(s) = seed {
+                    parts.push(format!("seed{s}"));
+                }
+                let id = out.len();
+                out.push(Variant {
+                    id,
+                    label: if parts.is_empty() {
+                        d.label.clone()
+                    } else {
+                        format!("{}-{}", d.label, parts.join("-"))
+                    },
+                    set: c
+                        .set
+                        .iter()
+                        .cloned()
+                        .chain(combo.iter().map(|(k, v)| format!("{k}={v}")))
+                        .collect(),
+                    seed: *seed,
+                    fault: Some(d.faults[0].clone()),
+                    family: None,
+                    reference: ref_id[ci][si],
+                    detect_within_cycles: None,
+                    extra_faults: d.faults[1..].to_vec(),
+                    expect: Some(d.expect),
+                });
+            }
+        }
     }
 }
 
@@ -458,7 +578,7 @@ pub fn load(path: &Path) -> Result<CampaignFile, Vec<CampaignError>> {
 /// its `[[faults]]` list (overrides and seed are applied by `Scenario::from_text`).
 pub fn variant_scenario_text(base_text: &str, v: &Variant) -> Result<String, String> {
     let mut root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
-    if let Some(f) = &v.fault {
+    for f in v.fault.iter().chain(&v.extra_faults) {
         let ft = toml::Value::try_from(f).map_err(|e| e.to_string())?;
         match root
             .entry("faults")
@@ -560,6 +680,13 @@ pub struct ResultRow {
     pub duration_s: f64,
     /// Wall-clock time of the run \[s\].
     pub wall_s: f64,
+    /// Redundant system: onset to the healthy channel in sole command \[cycles\].
+    pub switch_over_cycles: Option<u64>,
+    /// The outcome the variant was to have (`corridor`, `outside-corridor`, `aborted`;
+    /// empty: the `[pass]` criteria).
+    pub expected: String,
+    /// The outcome it had, in the same words.
+    pub outcome: String,
 }
 
 /// What a finished campaign produced.
@@ -598,6 +725,8 @@ struct MemberResult {
     signals: Arc<[crate::rows::SignalRow]>,
     result: String,
     abort_reason: Option<String>,
+    /// The engine stopped the run early (not a failed criterion of the scenario).
+    stopped_early: bool,
     report: Option<crate::faults::FaultReport>,
     duration_s: f64,
     wall_s: f64,
@@ -642,7 +771,8 @@ fn prepare(
         };
         match Scenario::from_text(&text, base_path, &ov) {
             Ok(sc) => {
-                let mode = if sc.fault_schedule().needs_processes() {
+                // A redundant system's channel crash or freeze is emulated in process.
+                let mode = if sc.fault_schedule().needs_processes() && !sc.is_redundant() {
                     Mode::Lockstep
                 } else {
                     Mode::Inprocess
@@ -702,18 +832,30 @@ fn run_member(
             let report = m.variant.fault.as_ref().map(|_| {
                 let schedule = m.scenario.fault_schedule();
                 let mut a = crate::faults::FaultAnalyser::new(schedule, reference);
-                for r in signals.iter() {
+                let redundant = m.scenario.is_redundant();
+                if redundant {
+                    a.set_redundant();
+                }
+                for (rec, r) in o.records.iter().zip(signals.iter()) {
+                    if redundant {
+                        a.observe_channels(&crate::faults::channels::ChannelObservation::of(rec));
+                    }
                     a.observe(r);
                 }
                 if let Some(abort) = &o.abort {
                     a.note_abort(abort);
                 }
-                // The campaign's fault is the last in the list (after any of the base scenario).
-                a.reports().pop().unwrap_or_default()
+                // The campaign's faults are the last in the list (after any of the base
+                // scenario); of several, the one detected first, with the worst effect.
+                let n = 1 + m.variant.extra_faults.len();
+                let mut reports = a.reports();
+                let ours = reports.split_off(reports.len().saturating_sub(n));
+                combine_reports(ours)
             });
             MemberResult {
                 result,
                 abort_reason,
+                stopped_early: o.abort.is_some(),
                 report,
                 duration_s: o.cycles.saturating_sub(1) as f64
                     * m.scenario.timing.period_us as f64
@@ -726,6 +868,7 @@ fn run_member(
             signals: Arc::from(Vec::new()),
             result: "error".into(),
             abort_reason: Some(format!("{e:#}")),
+            stopped_early: true,
             report: None,
             duration_s: 0.0 * duration_s,
             wall_s: t0.elapsed().as_secs_f64(),
@@ -733,7 +876,78 @@ fn run_member(
     }
 }
 
+/// One report for a variant's faults: the first's identity and detection, the worst peaks.
+fn combine_reports(mut reports: Vec<crate::faults::FaultReport>) -> crate::faults::FaultReport {
+    let mut first = if reports.is_empty() {
+        return Default::default();
+    } else {
+        reports.remove(0)
+    };
+    let worst = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(x), Some(y)) if x.is_nan() || y.is_nan() => Some(f64::NAN),
+        (Some(x), Some(y)) => Some(x.max(y)),
+        (x, None) => x,
+        (None, y) => y,
+    };
+    for r in reports {
+        first.peak_lateral_deviation_m =
+            worst(first.peak_lateral_deviation_m, r.peak_lateral_deviation_m);
+        first.peak_yaw_rate_error_rad_s =
+            worst(first.peak_yaw_rate_error_rad_s, r.peak_yaw_rate_error_rad_s);
+        first.within_corridor = match (first.within_corridor, r.within_corridor) {
+            (Some(a), Some(b)) => Some(a && b),
+            (a, b) => a.or(b),
+        };
+    }
+    first
+}
+
+/// What happened in a run, in the words of [`Expect`]: aborted, or inside / outside the
+/// corridor of `[pass] max_lateral_deviation_m` around the fault-free run.
+fn outcome(c: &CampaignFile, r: &MemberResult) -> &'static str {
+    if r.stopped_early {
+        return Expect::Aborted.name();
+    }
+    let inside = match (
+        c.pass.max_lateral_deviation_m,
+        r.report
+            .as_ref()
+            .and_then(|rep| rep.peak_lateral_deviation_m),
+    ) {
+        (Some(lim), Some(x)) => x <= lim,
+        _ => true,
+    };
+    if inside {
+        Expect::Corridor.name()
+    } else {
+        Expect::OutsideCorridor.name()
+    }
+}
+
 fn verdict(c: &CampaignFile, v: &Variant, r: &MemberResult) -> (bool, String) {
+    if let Some(e) = v.expect {
+        if r.result == "error" {
+            return (
+                false,
+                format!("run failed: {}", r.abort_reason.clone().unwrap_or_default()),
+            );
+        }
+        let got = outcome(c, r);
+        return if got == e.name() {
+            (true, String::new())
+        } else {
+            let dev = r
+                .report
+                .as_ref()
+                .and_then(|rep| rep.peak_lateral_deviation_m)
+                .map_or(String::new(), |d| format!(", peak deviation {d:.3} m"));
+            let why = r
+                .abort_reason
+                .as_ref()
+                .map_or(String::new(), |a| format!(" ({a})"));
+            (false, format!("expected {}, got {got}{dev}{why}", e.name()))
+        };
+    }
     let mut why = Vec::new();
     if r.result == "error" {
         why.push(format!(
@@ -921,7 +1135,11 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
         let r = r.expect("every member ran");
         simulated_s += r.duration_s;
         let (pass, fail_reason) = verdict(&c, &m.variant, &r);
-        rows.push(result_row(m, &r, pass, fail_reason));
+        let mut row = result_row(m, &r, pass, fail_reason);
+        if !m.variant.is_reference() {
+            row.outcome = outcome(&c, &r).to_string();
+        }
+        rows.push(row);
     }
     let wall_s = t0.elapsed().as_secs_f64();
     let outcome = CampaignOutcome {
@@ -1023,6 +1241,9 @@ fn result_row(m: &Member, r: &MemberResult, pass: bool, fail_reason: String) -> 
         peak_road_wheel_angle_error_rad: rep.peak_road_wheel_angle_error_rad,
         duration_s: r.duration_s,
         wall_s: r.wall_s,
+        switch_over_cycles: rep.switch_over_cycles,
+        expected: v.expect.map_or(String::new(), |e| e.name().to_string()),
+        outcome: String::new(),
     }
 }
 
@@ -1184,6 +1405,8 @@ start_s = 1.0
             family: Some(0),
             reference: None,
             detect_within_cycles: None,
+            extra_faults: Vec::new(),
+            expect: None,
         };
         #[derive(Deserialize)]
         struct S {

@@ -30,6 +30,17 @@ pub struct RedundancyConfig {
     pub steer_wheel_angle_tolerance_rad: f64,
     /// Sensor cross-check tolerance, column torque [N m].
     pub column_torque_tolerance_nm: f64,
+    /// Column torque per ampere of the steering-wheel motor, the independent reference of the
+    /// column-torque cross-check: the torsion bar carries the feel motor's torque through the
+    /// gear, K_sb / G = 0.045 / 0.49 (paper T6) [N m/A]. Measured on the fault-free lane
+    /// change: column torque = 2.04 x motor torque with 0.14 N m rms left (inertia, damping).
+    pub column_torque_per_amp_nm_a: f64,
+    /// L / R of the front-wheel motor, the time constant of each winding's current: paper
+    /// T6, 0.52 mH / 0.21 ohm [s].
+    pub winding_time_constant_s: f64,
+    /// Own-winding current check: largest |measured - expected| current [A] (a winding
+    /// carries about 10 A in the lane change).
+    pub winding_current_tolerance_a: f64,
     /// Sensor cross-check tolerance, road-wheel angle \[rad\].
     pub road_wheel_angle_tolerance_rad: f64,
     /// Sensor cross-check tolerance, yaw rate [rad/s].
@@ -62,6 +73,9 @@ impl Default for RedundancyConfig {
             applied_tolerance_v: 0.05,
             steer_wheel_angle_tolerance_rad: 0.02,
             column_torque_tolerance_nm: 0.3,
+            column_torque_per_amp_nm_a: 0.045 / 0.49,
+            winding_time_constant_s: 0.52e-3 / 0.21,
+            winding_current_tolerance_a: 7.0,
             road_wheel_angle_tolerance_rad: 0.002,
             yaw_rate_tolerance_rad_s: 0.015,
             attribution_ratio: 0.5,
@@ -113,6 +127,15 @@ impl RedundancyConfig {
             (
                 "column_torque_tolerance_nm",
                 self.column_torque_tolerance_nm,
+            ),
+            (
+                "column_torque_per_amp_nm_a",
+                self.column_torque_per_amp_nm_a,
+            ),
+            ("winding_time_constant_s", self.winding_time_constant_s),
+            (
+                "winding_current_tolerance_a",
+                self.winding_current_tolerance_a,
             ),
             (
                 "road_wheel_angle_tolerance_rad",

@@ -67,6 +67,11 @@ pub struct SignalCheck {
     prev_rate: Option<f64>,
     state: Attribution,
     detected_after: u32,
+    /// Distances of own and partner reading from the reference, summed over the evaluations
+    /// of this disagreement: a reference with a transient error of its own (the column-torque
+    /// reference lags at a steering reversal) decides on the sums, not on one cycle.
+    sums: (f64, f64),
+    evaluations: u32,
 }
 
 impl SignalCheck {
@@ -84,6 +89,8 @@ impl SignalCheck {
             prev_rate: None,
             state: Attribution::Agree,
             detected_after: 0,
+            sums: (0.0, 0.0),
+            evaluations: 0,
         }
     }
 
@@ -125,6 +132,8 @@ impl SignalCheck {
         if diff.abs() <= self.tolerance {
             self.count = 0;
             self.waited = 0;
+            self.sums = (0.0, 0.0);
+            self.evaluations = 0;
             self.state = Attribution::Agree;
             return self.state;
         }
@@ -154,13 +163,21 @@ impl SignalCheck {
                     });
                     return self.state;
                 }
-            } else if d_own.min(d_partner) < self.ratio * d_own.max(d_partner) {
-                self.latch(if d_own > d_partner {
-                    Attribution::Own
-                } else {
-                    Attribution::Partner
-                });
-                return self.state;
+            } else {
+                self.sums.0 += d_own;
+                self.sums.1 += d_partner;
+                self.evaluations += 1;
+                let (s_own, s_partner) = self.sums;
+                if self.evaluations >= self.confirm
+                    && s_own.min(s_partner) < self.ratio * s_own.max(s_partner)
+                {
+                    self.latch(if s_own > s_partner {
+                        Attribution::Own
+                    } else {
+                        Attribution::Partner
+                    });
+                    return self.state;
+                }
             }
         }
         self.waited = self.waited.saturating_add(1);
@@ -173,12 +190,30 @@ impl SignalCheck {
     /// One cycle in which a comparison is impossible (a reading invalid or absent): the
     /// confirmation restarts and the angle reference loses its anchor.
     pub fn skip(&mut self) {
-        if !self.state.is_final() {
-            self.count = 0;
-            self.waited = 0;
-            self.anchor = None;
-            self.prev_rate = None;
-            self.state = Attribution::Agree;
+        self.skip_with(Reference::None, 0.0);
+    }
+
+    /// [`Self::skip`] for a cycle whose reference is still known: an angle reference keeps its
+    /// anchor and goes on integrating the rate, so a reading the input monitor rejects for a
+    /// cycle (the jump of a bias) does not lose the reference the attribution needs.
+    pub fn skip_with(&mut self, reference: Reference, dt: f64) {
+        if self.state.is_final() {
+            return;
+        }
+        self.count = 0;
+        self.waited = 0;
+        self.sums = (0.0, 0.0);
+        self.evaluations = 0;
+        self.state = Attribution::Agree;
+        match reference {
+            Reference::Rate(Some(r)) if self.anchor.is_some() => {
+                self.integral += 0.5 * (r + self.prev_rate.unwrap_or(r)) * dt;
+                self.prev_rate = Some(r);
+            }
+            _ => {
+                self.anchor = None;
+                self.prev_rate = None;
+            }
         }
     }
 
@@ -232,12 +267,13 @@ mod tests {
         let (a, k) = angle_run(true, 0.0, 400);
         assert_eq!(a, Attribution::Own);
         // expected: the first cycle the truth is more than 0.02 rad from the frozen value,
-        // plus 4 more cycles of confirmation
+        // plus 4 more cycles of confirmation and 4 more of attribution (the verdict rests on
+        // the distances summed over `confirm` = 5 evaluations)
         let truth = |k: usize| 0.5 * (std::f64::consts::PI * k as f64 * 1e-3).sin();
         let first = (400..)
             .find(|&j| (truth(j) - truth(400)).abs() > 0.02)
             .unwrap();
-        assert_eq!(k, first + 4);
+        assert_eq!(k, first + 8);
         let (a, _) = angle_run(false, 0.0, 400);
         assert_eq!(a, Attribution::Partner);
     }
@@ -246,7 +282,7 @@ mod tests {
     fn bias_is_attributed_to_the_biased_side() {
         assert_eq!(angle_run(true, 0.05, 700).0, Attribution::Own);
         let (a, k) = angle_run(false, -0.05, 700);
-        assert_eq!((a, k), (Attribution::Partner, 704));
+        assert_eq!((a, k), (Attribution::Partner, 708));
     }
 
     #[test]
@@ -272,7 +308,7 @@ mod tests {
             assert_eq!(a == Attribution::Unattributable, k >= 4 + 20);
         }
         let mut d = SignalCheck::new(0.01, 5, 20, 0.5);
-        for _ in 0..5 {
+        for _ in 0..9 {
             d.step(0.05, 0.0, Reference::Direct(Some((0.002, -0.004))), 1e-3);
         }
         assert_eq!(d.state(), Attribution::Own);

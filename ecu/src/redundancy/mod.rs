@@ -21,6 +21,7 @@ pub mod command;
 pub mod config;
 pub mod crosscheck;
 pub mod switch_test;
+pub mod winding;
 
 pub use config::RedundancyConfig;
 
@@ -81,6 +82,8 @@ pub mod findings {
     pub const OWN_INPUTS_LOST: u32 = 1 << 12;
     /// An own signal is substituted from the partner this cycle (not latched).
     pub const SUBSTITUTED: u32 = 1 << 13;
+    /// The own winding carries a current the applied voltage cannot explain (stuck inverter).
+    pub const OWN_WINDING_FAULT: u32 = 1 << 14;
 }
 
 /// Cross-checked signals, with the rate channel whose integral is their reference.
@@ -133,6 +136,8 @@ pub struct EcuChannel {
     yaw_model: YawCrossCheck,
     switch_test: SwitchTest,
     min_speed_m_s: f64,
+    /// Column torque per steering-wheel motor ampere (the column-torque reference) [N m/A].
+    column_torque_per_amp: f64,
     winding_lost: u32,
     findings: u32,
     unfit: bool,
@@ -148,6 +153,8 @@ pub struct EcuChannel {
     // previous cycle
     prev_frame: Option<(SensorFrame, u32)>,
     applied_prev_v: f64,
+    /// The own winding's current plausibility (mechanism 6).
+    winding: winding::WindingMonitor,
     role_prev: ChannelRole,
 }
 
@@ -184,6 +191,7 @@ impl EcuChannel {
             yaw_model: YawCrossCheck::new(&cfg.vehicle, &cfg.observer),
             switch_test: SwitchTest::new(r.switch_test_period_cycles, r.switch_test_window_cycles),
             min_speed_m_s: cfg.observer.min_speed_m_s.max(1.0),
+            column_torque_per_amp: r.column_torque_per_amp_nm_a,
             winding_lost: 0,
             findings: 0,
             unfit: false,
@@ -197,6 +205,13 @@ impl EcuChannel {
             partner_prev: None,
             prev_frame: None,
             applied_prev_v: 0.0,
+            winding: winding::WindingMonitor::new(
+                cfg.front_wheel.armature_resistance_ohm,
+                r.winding_time_constant_s,
+                cfg.front_wheel.motor_constant_nm_a * cfg.front_wheel.steer_ratio,
+                r.winding_current_tolerance_a,
+                r.confirm_cycles,
+            ),
             role_prev: ChannelRole::Init,
             cfg: r,
         })
@@ -241,6 +256,33 @@ impl EcuChannel {
         } else {
             0
         }
+    }
+
+    /// Whether to open the partner's winding on taking sole command. B always does. A does only
+    /// against a partner that is alive and wrong (babbling, wrong output): a silent B is
+    /// disconnected by its own watchdog, and a cross-link cut both ways (which both channels
+    /// see as a silent partner) must not make both open each other: B opens A, A finds its
+    /// winding gone and goes passive, B steers alone.
+    fn opens_partner(&self) -> bool {
+        self.id == ChannelId::B
+            || self.findings & (findings::PARTNER_BABBLING | findings::PARTNER_COMMAND) != 0
+    }
+
+    /// True when both channels' readings agree, or every disagreement is attributed and
+    /// substituted (both channels then compute from the same values).
+    fn inputs_agree(&self) -> bool {
+        self.checks.iter().all(|c| {
+            matches!(
+                c.state(),
+                Attribution::Agree | Attribution::Own | Attribution::Partner
+            )
+        })
+    }
+
+    /// The winding check needs this channel's current and road-wheel rate readings.
+    fn own_valid_for_winding(&self, f: &SensorFrame) -> bool {
+        let need = SensorChannel::FwMotorCurrent.bit() | SensorChannel::RoadWheelRate.bit();
+        f.valid_mask & need == need
     }
 
     fn partner_faulty(&self) -> bool {
@@ -361,6 +403,25 @@ impl EcuChannel {
             self.findings |= findings::OWN_WINDING_LOST;
             self.unfit = true;
         }
+        // Only while the partner can take over: a channel in sole command that passivated its
+        // own winding would leave nothing to steer (and the switch-over transient, with the
+        // rack compliance the model leaves out, is when the check is least exact).
+        let can_hand_over = matches!(self.role, ChannelRole::Master | ChannelRole::Follower);
+        match sensors {
+            Some(s) if connected && can_hand_over && self.own_valid_for_winding(&s.payload) => {
+                let f = &s.payload;
+                if self.winding.step(
+                    self.dt,
+                    self.applied_prev_v,
+                    f.road_wheel_rate_rad_s,
+                    f.fw_motor_current_a,
+                ) {
+                    self.findings |= findings::OWN_WINDING_FAULT;
+                    self.unfit = true;
+                }
+            }
+            _ => self.winding.reset(),
+        }
 
         // Own control law, with the degraded-mode limits.
         let degraded = self.degraded();
@@ -456,16 +517,24 @@ impl EcuChannel {
                 }
             }
         }
+        // Column torque: the torsion bar holds the feel motor's torque through the gear, so the
+        // own motor current sensor (not one of the two torque sensors) gives the reference.
+        let sw_current = (own_valid & SensorChannel::SwMotorCurrent.bit() != 0)
+            .then(|| channel_value(own, SensorChannel::SwMotorCurrent as usize));
+        let column_ref = sw_current.map(|i| {
+            let t = self.column_torque_per_amp * i;
+            (t, t)
+        });
         let refs = [
             Reference::Rate(mean(SensorChannel::SteerWheelRate)),
-            Reference::None,
+            Reference::Direct(column_ref),
             Reference::Rate(mean(SensorChannel::RoadWheelRate)),
             Reference::Direct(yaw_ref),
         ];
         for (j, ch) in CHECKED.iter().enumerate() {
             let i = *ch as usize;
             if both & ch.bit() == 0 {
-                self.checks[j].skip();
+                self.checks[j].skip_with(refs[j], dt);
                 continue;
             }
             let a = self.checks[j].step(channel_value(own, i), link_value(p, i), refs[j], dt);
@@ -515,7 +584,15 @@ impl EcuChannel {
                     if m.role == ChannelRole::Master.code()
                         && self.role == ChannelRole::Follower =>
                 {
-                    if self.command.compare(m.fw_voltage_applied_v, own_v) {
+                    // Only the same inputs must give the same output: while the two sensor
+                    // sets disagree, our own command differs for a reason of ours.
+                    let blamed = if self.inputs_agree() {
+                        self.command.compare(m.fw_voltage_applied_v, own_v)
+                    } else {
+                        self.command.skip();
+                        self.command.faulty()
+                    };
+                    if blamed {
                         self.findings |= findings::PARTNER_COMMAND;
                     } else {
                         cmd.fw_motor_voltage_v = m.fw_voltage_applied_v;
@@ -559,7 +636,7 @@ impl EcuChannel {
         }
         let mut status = self.role.code();
         match self.role {
-            ChannelRole::Sole => status |= channel_status::OPEN_PARTNER,
+            ChannelRole::Sole if self.opens_partner() => status |= channel_status::OPEN_PARTNER,
             ChannelRole::Passive => {
                 status |= channel_status::OPEN_OWN;
                 cmd.fw_motor_voltage_v = 0.0;

@@ -318,6 +318,9 @@ struct Run<'a> {
     /// `timing.hang_timeout_ms` \[ns\].
     hang_timeout_ns: u64,
     abort: Option<Abort>,
+    /// Redundant ECU channels the supervisor found dead without a scheduled fault (a user's
+    /// `kill -9`): treated from then on like a scheduled crash under the continue policy.
+    lost: Flags,
     /// The next cycle to collect.
     k: u64,
 }
@@ -402,6 +405,7 @@ impl<'a> Run<'a> {
             last_heard_ns: [0; MAX_PARTICIPANTS],
             hang_timeout_ns: (sc.timing.hang_timeout_ms * 1e6) as u64,
             abort: None,
+            lost: [false; MAX_PARTICIPANTS],
             k: 0,
         };
         for i in 0..topology.len() {
@@ -694,6 +698,7 @@ impl<'a> Run<'a> {
                 tick.release_time_ns = self.ticker.release_ns(k);
             }
             let edges = self.sink.schedule().fill_tick(&mut tick);
+            self.mark_lost(&mut tick);
             let mut s = self
                 .ports
                 .tick_seal
@@ -708,6 +713,49 @@ impl<'a> Run<'a> {
             self.published += 1;
         }
         Ok(())
+    }
+
+    /// Adds a crash slot to `tick` for each lost channel, so that nobody waits for it (the
+    /// same as a scheduled crash: its consumers take its silence as given).
+    fn mark_lost(&self, tick: &mut Tick) {
+        for (i, p) in self.topology.participants().iter().enumerate() {
+            let n = tick.active_faults as usize;
+            if self.lost[i] && n < bus_types::MAX_ACTIVE_FAULTS {
+                tick.faults[n] = bus_types::FaultSlot {
+                    kind: FaultKind::ProcessCrash.code(),
+                    target: p.code,
+                    schedule_index: u32::MAX,
+                    start_cycle: tick.cycle,
+                    ..Default::default()
+                };
+                tick.active_faults += 1;
+            }
+        }
+    }
+
+    /// A participant died without a scheduled fault: in a redundant run a channel whose
+    /// partner still runs is lost and the run goes on (true); anything else ends it.
+    fn survive_death(&mut self, i: usize, how: &str) -> bool {
+        let t = self.topology;
+        let is_channel = t.is_redundant() && t.participants()[i].role == Role::Ecu;
+        let partner_alive =
+            (0..t.len()).any(|j| j != i && t.participants()[j].role == Role::Ecu && !self.lost[j]);
+        if !(is_channel && partner_alive) {
+            return false;
+        }
+        self.lost[i] = true;
+        self.sink
+            .channel_lost(&t.participants()[i].name, self.k, how);
+        true
+    }
+
+    /// True when every ECU channel of a redundant run is lost or stopped in this cycle.
+    fn channels_lost(&self, excluded: &Flags) -> bool {
+        let t = self.topology;
+        t.is_redundant()
+            && (0..t.len())
+                .filter(|i| t.participants()[*i].role == Role::Ecu)
+                .all(|i| excluded[i] || self.lost[i])
     }
 
     /// Waits for cycle k's timing records, decides about deaths, hangs and misses, and hands
@@ -726,7 +774,22 @@ impl<'a> Run<'a> {
         let topology = self.topology;
         let n = topology.len();
         let injector = &self.injector;
-        let excluded = excluded_by_faults(&tick, topology, |p| injector.policy_for(p, k));
+        let mut excluded = excluded_by_faults(&tick, topology, |p| injector.policy_for(p, k));
+        for (e, l) in excluded.iter_mut().zip(self.lost) {
+            *e |= l;
+        }
+        if self.channels_lost(&excluded) {
+            let names = (0..n)
+                .filter(|i| topology.participants()[*i].role == Role::Ecu)
+                .map(|i| topology.participants()[i].name.clone())
+                .collect();
+            self.abort = Some(Abort {
+                participants: names,
+                cycle: Some(k),
+                cause: AbortCause::ChannelsLost,
+            });
+            return;
+        }
         let deadline = if self.realtime {
             self.ticker.deadline_ns(k)
         } else {
@@ -734,48 +797,56 @@ impl<'a> Run<'a> {
         };
         let stop = self.opts.stop.clone();
         let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
-        let mut died: Option<(usize, String)> = None;
         let check_deaths = !self.realtime || k.is_multiple_of(64);
         let published = self.published;
-        let out = wait_until(
-            &self.timing_waker,
-            self.sup_wait,
-            deadline,
-            || {
-                let sub = &mut self.ports.timing_sub;
-                sub.poll();
-                for a in sub.since(self.ports.timing_mark) {
-                    let r = a.sample.payload;
-                    // Heard at its publish time (the sender's clock read as it sent), not at
-                    // our receipt: a pause of this thread (a restart, a stall) is no silence.
-                    if a.sample.checksum_ok() {
-                        if let Some(i) = topology.index_of_code(r.participant) {
-                            let sent = a.sample.stamp.publish_time_ns;
-                            self.last_heard_ns[i] = self.last_heard_ns[i].max(sent);
+        let (out, died) = loop {
+            let mut died: Option<(usize, String)> = None;
+            let out = wait_until(
+                &self.timing_waker,
+                self.sup_wait,
+                deadline,
+                || {
+                    let sub = &mut self.ports.timing_sub;
+                    sub.poll();
+                    for a in sub.since(self.ports.timing_mark) {
+                        let r = a.sample.payload;
+                        // Heard at its publish time (the sender's clock read as it sent), not at
+                        // our receipt: a pause of this thread (a restart, a stall) is no silence.
+                        if a.sample.checksum_ok() {
+                            if let Some(i) = topology.index_of_code(r.participant) {
+                                let sent = a.sample.stamp.publish_time_ns;
+                                self.last_heard_ns[i] = self.last_heard_ns[i].max(sent);
+                            }
+                        }
+                        // Late records (of cycles already closed) are ignored: in realtime
+                        // they were deadline misses.
+                        if (k..published).contains(&r.cycle) && a.sample.checksum_ok() {
+                            if let Some(i) = topology.index_of_code(r.participant) {
+                                self.records[slot_of(r.cycle)][i] = Some((r, a.receive_time_ns));
+                            }
                         }
                     }
-                    // Late records (of cycles already closed) are ignored: in realtime
-                    // they were deadline misses.
-                    if (k..published).contains(&r.cycle) && a.sample.checksum_ok() {
-                        if let Some(i) = topology.index_of_code(r.participant) {
-                            self.records[slot_of(r.cycle)][i] = Some((r, a.receive_time_ns));
-                        }
+                    self.ports.timing_mark = sub.arrivals();
+                    let slots = &self.records[slot_of(k)];
+                    (0..n).all(|i| excluded[i] || slots[i].is_some())
+                },
+                || {
+                    if stopped() {
+                        return false;
                     }
-                }
-                self.ports.timing_mark = sub.arrivals();
-                let slots = &self.records[slot_of(k)];
-                (0..n).all(|i| excluded[i] || slots[i].is_some())
-            },
-            || {
-                if stopped() {
-                    return false;
-                }
-                if check_deaths {
-                    died = first_death(&mut self.procs, excluded);
-                }
-                died.is_none()
-            },
-        );
+                    if check_deaths {
+                        died = first_death(&mut self.procs, excluded);
+                    }
+                    died.is_none()
+                },
+            );
+            // A redundant channel that died unscheduled is lost, not the end of the run: wait on
+            // for the others.
+            match died.take() {
+                Some((i, how)) if self.survive_death(i, &how) => excluded[i] = true,
+                other => break (out, other),
+            }
+        };
         let slots = std::mem::take(&mut self.records[slot_of(k)]);
         for i in 0..n {
             if excluded[i] && slots[i].is_none() {
@@ -798,8 +869,10 @@ impl<'a> Run<'a> {
             }
             WaitOutcome::Deadline => {
                 if let Some((i, how)) = first_death(&mut self.procs, excluded) {
-                    self.abort = Some(Abort::of(&name(i), Some(k), AbortCause::Died { how }));
-                    return;
+                    if !self.survive_death(i, &how) {
+                        self.abort = Some(Abort::of(&name(i), Some(k), AbortCause::Died { how }));
+                        return;
+                    }
                 }
                 if !self.realtime {
                     let silent = self.hung_in_lockstep(&slots, &excluded);

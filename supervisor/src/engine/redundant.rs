@@ -83,6 +83,14 @@ pub(crate) fn run(sc: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome
                 .any(|f| f.target == *code && f.kind == FaultKind::ProcessCrash.code());
         }
         let live = [0, 1].map(|c| !crashed[c] && !stopped(&tick, CHANNEL_CODES[c]));
+        if live == [false, false] {
+            abort = Some(super::Abort {
+                participants: vec!["ecu_a".into(), "ecu_b".into()],
+                cycle: Some(k),
+                cause: super::AbortCause::ChannelsLost,
+            });
+            break;
+        }
         let sent = channel_cycle(&mut channels, &tick, &frames, live);
         for (c, o) in sent.iter().enumerate() {
             plant.receive_actuator(&tick, c, o.commands());

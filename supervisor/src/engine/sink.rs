@@ -17,6 +17,9 @@ pub(crate) struct Sink {
     records: Option<Vec<CycleRecord>>,
     /// A redundant run: the channels' reaction is analysed too.
     redundant: bool,
+    /// Redundant runs: the first cycle whose applied command carried the driver warning
+    /// (degraded operation).
+    degraded_from: Option<u64>,
     pub acc: TimingAccumulator,
     schedule: FaultSchedule,
     /// Measures each fault's detection and reaction from the recorded cycles (faults work).
@@ -96,6 +99,7 @@ impl Sink {
                 a
             },
             redundant: sc.is_redundant(),
+            degraded_from: None,
             cycles: 0,
             input_missing: 0,
             mode,
@@ -134,6 +138,25 @@ impl Sink {
     /// A participant under a process fault with the restart policy sent nothing for `cycle`:
     /// the supervisor's completeness check is the fault's detection. (The ECU's and the
     /// plant's missing outputs also show in the recorded stamps; the driver's do not.)
+    /// A redundant ECU channel died without a scheduled fault and the run goes on with its
+    /// partner: a fault event and a warning say so.
+    pub fn channel_lost(&mut self, name: &str, cycle: u64, how: &str) {
+        let time_s = self.schedule.time_s(cycle);
+        self.warnings.push(format!(
+            "{name} {how} in cycle {cycle} (not a scheduled fault); the run went on with its partner channel"
+        ));
+        if let Some(r) = &mut self.recorder {
+            r.record_event(crate::rows::FaultEvent {
+                cycle,
+                time_s,
+                event: "lost".into(),
+                kind: "unscheduled-death".into(),
+                target: name.into(),
+                detail: how.into(),
+            });
+        }
+    }
+
     pub fn output_missing(&mut self, who: u32, policy: crate::faults::FailurePolicy, cycle: u64) {
         self.analyser.note_supervisor_detection(who, cycle, policy);
     }
@@ -151,6 +174,13 @@ impl Sink {
         self.cycles += 1;
         let truth = rec.truth.sample.payload;
         let k = rec.tick.payload.cycle;
+        if self.redundant
+            && self.degraded_from.is_none()
+            && rec.actuators.sample.payload.channel_status & bus_types::channel_status::DEGRADED
+                != 0
+        {
+            self.degraded_from = Some(rec.tick.payload.cycle);
+        }
         if !self.analyser.is_empty() {
             if self.redundant {
                 self.analyser
@@ -214,6 +244,13 @@ impl Sink {
         );
         if !self.warnings.is_empty() {
             extra.insert("warnings".into(), self.warnings.clone().into());
+        }
+        if self.redundant {
+            extra.insert("degraded".into(), self.degraded_from.is_some().into());
+            extra.insert(
+                "degraded_from_s".into(),
+                self.degraded_from.map(|c| self.schedule.time_s(c)).into(),
+            );
         }
         if let Some(a) = &abort {
             self.analyser.note_abort(a);

@@ -320,7 +320,7 @@ impl FaultSchedule {
 
     /// Simulated time of the start of `cycle` \[s\]. Divides (not multiply by 1e-9): correctly
     /// rounded, so 1001 cycles of 1 ms are 1.001 s.
-    pub(super) fn time_s(&self, cycle: u64) -> f64 {
+    pub fn time_s(&self, cycle: u64) -> f64 {
         cycle as f64 * self.period_ns as f64 / 1e9
     }
 
