@@ -82,6 +82,24 @@ fn needs_switch_over(f: &ScheduledFault) -> bool {
         )
 }
 
+/// The monitor that raised the finding bits `new` (`ecu::redundancy::findings`): the partner
+/// monitor (alive, babbling, command, passive), the sensor vote, the own winding's checks, or
+/// the periodic switch test.
+fn mechanism(new: u32) -> &'static str {
+    use ecu::redundancy::findings as f;
+    if new & (f::PARTNER_LOST | f::PARTNER_BABBLING | f::PARTNER_COMMAND | f::PARTNER_PASSIVE) != 0
+    {
+        "partner-monitor"
+    } else if new & (f::OWN_WINDING_FAULT | f::OWN_WINDING_LOST) != 0 {
+        "winding-monitor"
+    } else if new & f::LATENT_SWITCH != 0 {
+        "switch-test"
+    } else {
+        // PARTNER_SENSOR, OWN_SENSOR, UNATTRIBUTABLE, SUBSTITUTED, OWN_INPUTS_LOST
+        "sensor-vote"
+    }
+}
+
 /// Per-fault state of the redundant reaction analysis.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ChannelTrack {
@@ -113,8 +131,9 @@ impl ChannelTrack {
         let ended = f.end_cycle.is_some_and(|e| obs.cycle >= e);
         if self.detected.is_none() && !ended {
             self.detected = (0..2).filter(|c| obs.published[*c]).find_map(|c| {
-                let what = if obs.findings[c] & !before.findings[c] != 0 {
-                    Some("partner-monitor")
+                let new = obs.findings[c] & !before.findings[c];
+                let what = if new != 0 {
+                    Some(mechanism(new))
                 } else if obs.suspects[c] & !before.suspects[c] != 0 {
                     Some("sensor-vote")
                 } else if obs.roles[c] != before.roles[c] {
