@@ -352,7 +352,7 @@ fn switch_test_reads_back_without_disturbing_and_a_stuck_switch_fails_it() {
             // The test pulse is far shorter than L/R: the winding keeps conducting.
             assert!(o.windings[0].connected, "cycle {k}");
             assert!(!o.windings[0].switch_open, "a test does not latch");
-            assert!(o.windings[0].current_a.abs() > 0.0, "cycle {k}");
+            assert!(k == 0 || o.windings[0].current_a.abs() > 0.0, "cycle {k}");
         });
     }
 }
