@@ -58,23 +58,7 @@ struct Allowed {
 
 /// Planned files named by docs/interface.md's "Planned" section. The issue that adds each file
 /// removes its entry; the test fails on an entry whose file exists, so none outlives its use.
-const ALLOWED: &[Allowed] = &[
-    Allowed {
-        file: "docs/interface.md",
-        reference: "scenarios/redundant-lane-change.toml",
-        reason: "planned scenario of issue 13 (fail-operational steer-by-wire)",
-    },
-    Allowed {
-        file: "docs/interface.md",
-        reference: "scenarios/redundant-ecu-crash.toml",
-        reason: "planned scenario of issue 13 (fail-operational steer-by-wire)",
-    },
-    Allowed {
-        file: "docs/interface.md",
-        reference: "campaigns/single-point-faults.toml",
-        reason: "planned campaign of issue 13 (fail-operational steer-by-wire)",
-    },
-];
+const ALLOWED: &[Allowed] = &[];
 
 /// One problem found.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]

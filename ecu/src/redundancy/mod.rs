@@ -189,7 +189,15 @@ impl EcuChannel {
                 check(r.yaw_rate_tolerance_rad_s),
             ],
             yaw_model: YawCrossCheck::new(&cfg.vehicle, &cfg.observer),
-            switch_test: SwitchTest::new(r.switch_test_period_cycles, r.switch_test_window_cycles),
+            switch_test: SwitchTest::with_offset(
+                r.switch_test_period_cycles,
+                r.switch_test_window_cycles,
+                if id == ChannelId::A {
+                    r.switch_test_period_cycles / 2
+                } else {
+                    0
+                },
+            ),
             min_speed_m_s: cfg.observer.min_speed_m_s.max(1.0),
             column_torque_per_amp: r.column_torque_per_amp_nm_a,
             winding_lost: 0,
@@ -644,7 +652,9 @@ impl EcuChannel {
             }
             _ => {}
         }
-        if self.role == ChannelRole::Follower && self.switch_test.request(k) {
+        if matches!(self.role, ChannelRole::Master | ChannelRole::Follower)
+            && self.switch_test.request(k)
+        {
             status |= channel_status::TEST_SWITCH;
             self.test_request = true;
         }

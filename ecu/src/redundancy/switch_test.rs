@@ -1,6 +1,8 @@
 //! Mechanism 5, latent-fault test of the own winding's disable switch: every `period` cycles
-//! the follower asks for TEST_SWITCH (the switch opens for one cycle) and expects
-//! SWITCH_TEST_OPENED in one of the next `window` frames' actuator status. Missing: the switch
+//! each healthy channel (master and follower, half a period apart) asks for TEST_SWITCH (the
+//! power stage pulses the switch's gate drive, far shorter than the winding's L/R, and reads
+//! back that it opened) and expects SWITCH_TEST_OPENED in one of the next `window` frames'
+//! actuator status. Missing: the switch
 //! is stuck closed, a latent fault that would make a later passivation ineffective. The
 //! finding is latched (reported, DEGRADED).
 
@@ -51,7 +53,16 @@ impl SwitchTest {
         true
     }
 
-    /// Called once per cycle `k` in which the test may run (follower); true = request
+    /// The same, with the first test `offset_cycles` earlier (channel A tests half a period
+    /// before B, so the two never test at once).
+    pub fn with_offset(period_cycles: u32, window_cycles: u32, offset_cycles: u32) -> Self {
+        Self {
+            counter: offset_cycles.min(period_cycles.saturating_sub(1)),
+            ..Self::new(period_cycles, window_cycles)
+        }
+    }
+
+    /// Called once per cycle `k` in which the test may run (master, follower); true = request
     /// TEST_SWITCH in this cycle's command.
     pub fn request(&mut self, k: u64) -> bool {
         self.counter += 1;

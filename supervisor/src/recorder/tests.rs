@@ -981,7 +981,7 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
         kind: 2,
         target: 5,
         schedule_index: 1,
-        channel: 0,
+        channel: 1,
         start_cycle: 4,
         param0: 0.125,
         param1: -3.5,
@@ -1052,17 +1052,25 @@ fn mcap_cdr_bodies_sit_at_cdr_aligned_offsets() {
     assert_eq!(u32_at(&b, 204), 11);
     assert_eq!(b.len(), 4 + 208);
     // The tick: ... command u32 at 80, active_faults at 84, sequence length at 88, then
-    // the slot: kind 92, target 96, schedule_index 100, start_cycle aligned to 104.
+    // the slot: kind 92, target 96, schedule_index 100, channel 104, start_cycle aligned to 112.
     let t = tick.unwrap();
     assert_eq!(u64_at(&t, 48), 7); // cycle
     assert_eq!(u32_at(&t, 84), 1);
     assert_eq!(u32_at(&t, 88), 1);
-    assert_eq!((u32_at(&t, 92), u32_at(&t, 96), u32_at(&t, 100)), (2, 5, 1));
-    assert_eq!(u64_at(&t, 104), 4);
-    assert_eq!(f64_at(&t, 112), 0.125);
-    assert_eq!(f64_at(&t, 120), -3.5);
-    assert_eq!(u64_at(&t, 128), 99);
-    assert_eq!(t.len(), 4 + 136);
+    assert_eq!(
+        (
+            u32_at(&t, 92),
+            u32_at(&t, 96),
+            u32_at(&t, 100),
+            u32_at(&t, 104)
+        ),
+        (2, 5, 1, 1)
+    );
+    assert_eq!(u64_at(&t, 112), 4);
+    assert_eq!(f64_at(&t, 120), 0.125);
+    assert_eq!(f64_at(&t, 128), -3.5);
+    assert_eq!(u64_at(&t, 136), 99);
+    assert_eq!(t.len(), 4 + 144);
     // And the generic decoder reads the same values by name.
     let v = mcap_rec::decode_cdr(&schema, &b).unwrap();
     assert_eq!(v["stamp"]["cycle"], c.truth.sample.stamp.cycle);
