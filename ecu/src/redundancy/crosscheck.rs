@@ -3,7 +3,8 @@
 //! `confirm` consecutive cycles is attributed with an independent reference that neither
 //! candidate feeds: the candidate farther from it is the faulty one (an error common to the
 //! reference shifts both distances alike and cancels in the comparison). The attribution must
-//! be clear (closer distance < `ratio` x farther); otherwise the check waits, and after
+//! be clear on the distances summed over at least `confirm` evaluations (closer < `ratio` x
+//! farther); otherwise the check waits, and after
 //! `timeout` more cycles declares the disagreement unattributable. Verdicts are latched: a
 //! sensor found wrong stays excluded.
 //!
@@ -15,7 +16,8 @@
 //! - yaw rate: lateral acceleration / speed (kinematic, steady-state exact) and the nominal
 //!   bicycle model driven by the road-wheel angle and speed (re-anchored to the agreed yaw
 //!   rate while both agree); the distance is the sum of the distances to both.
-//! - column torque: none (unattributable, see docs/ecu.md).
+//! - column torque: the own steering-wheel motor current times K_sb / G (the torsion bar holds
+//!   the feel motor's torque through its gear; see docs/ecu.md for its accuracy).
 
 /// Reference of one cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -13,7 +13,7 @@
 //!    to publish.
 //!
 //! Mechanisms, one file each: [`alive`] (1, timeout), [`babble`] (2), [`command`] (3),
-//! [`crosscheck`] (4), [`switch_test`] (5).
+//! [`crosscheck`] (4), [`switch_test`] (5), [`winding`] (6, own winding current).
 
 pub mod alive;
 pub mod babble;
