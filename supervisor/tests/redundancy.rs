@@ -299,3 +299,136 @@ fn a_single_channel_scenario_refuses_redundant_targets() {
         assert!(msg.contains("redundant"), "{msg}");
     }
 }
+
+/// recording.mcap of a redundant run has both channels' commands and cross-links and channel
+/// B's frames, one message per cycle each, read back with the `mcap` crate; the decoded roles
+/// are the ones the run recorded (B in sole command at the end of the crash scenario).
+#[test]
+fn the_recording_holds_both_channels() {
+    let sc = Scenario::load(
+        &root().join("scenarios/redundant-ecu-crash.toml"),
+        &Overrides::default(),
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("sbw_tredmcap{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let opts = RunOptions {
+        mode: Some(Mode::Inprocess),
+        run_dir: Some(dir.clone()),
+        recorder: Some(supervisor::recorder::RecorderOptions {
+            mcap: true,
+            ..supervisor::recorder::RecorderOptions::campaign()
+        }),
+        quiet: true,
+        ..Default::default()
+    };
+    let o = engine::run(&sc, &opts).unwrap();
+    let bytes = std::fs::read(dir.join("recording.mcap")).unwrap();
+    let mut count = std::collections::BTreeMap::<String, u64>::new();
+    let mut last_b_role = None;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        *count.entry(m.channel.topic.clone()).or_default() += 1;
+        if m.channel.topic == "/ecu_b/xlink" {
+            let schema = m.channel.schema.as_ref().unwrap();
+            let v = supervisor::recorder::mcap_rec::decode_cdr(
+                std::str::from_utf8(&schema.data).unwrap(),
+                &m.data,
+            )
+            .unwrap();
+            last_b_role = v["role"].as_u64();
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    for t in [
+        "/b/sensors",
+        "/ecu_a/actuators",
+        "/ecu_b/actuators",
+        "/ecu_a/xlink",
+        "/ecu_b/xlink",
+    ] {
+        assert_eq!(count.get(t), Some(&o.cycles), "{t}: {count:?}");
+    }
+    assert_eq!(
+        last_b_role,
+        Some(u64::from(bus_types::ChannelRole::Sole.code()))
+    );
+}
+
+/// The single-point-fault campaign: every single fault of every redundant element, at two
+/// instants, laden and unladen, stays within the corridor and no run stops; every chosen
+/// multiple fault behaves as its entry states; and the table is the same bits run to run
+/// (every column but the wall-clock one).
+#[test]
+fn the_single_point_campaign_passes_and_repeats_exactly() {
+    use supervisor::campaign::{run_campaign, CampaignOptions};
+    let path = root().join("campaigns/single-point-faults.toml");
+    let run = |tag: &str| {
+        let out = std::env::temp_dir().join(format!("sbw_tspf{}{tag}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let o = run_campaign(
+            &path,
+            &CampaignOptions {
+                out: Some(out.clone()),
+                quiet: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(out.join("results.csv").exists());
+        let _ = std::fs::remove_dir_all(&out);
+        o
+    };
+    let a = run("a");
+    let singles: Vec<_> = a
+        .rows
+        .iter()
+        .filter(|r| r.kind != "none" && r.expected == "corridor" && r.outcome != "")
+        .collect();
+    assert!(
+        singles.len() >= 200,
+        "{} single-point variants",
+        singles.len()
+    );
+    for r in &a.rows {
+        assert!(r.pass, "{}: {}", r.variant, r.fail_reason);
+    }
+    let b = run("b");
+    assert_eq!(a.rows.len(), b.rows.len());
+    for (x, y) in a.rows.iter().zip(&b.rows) {
+        let (mut x, mut y) = (x.clone(), y.clone());
+        x.wall_s = 0.0;
+        y.wall_s = 0.0;
+        assert_eq!(x, y);
+    }
+}
+
+/// The same SIGKILL of ECU-A in realtime, at the real 1 kHz: B is in sole command within 10
+/// cycles and the run completes. The path's deviation is not asserted here: in realtime it
+/// also carries the host's deadline misses (measured on the 2-vCPU VM, 16 Dec: 0.018-0.16 m
+/// with 24-134 late cycles of 5001); the lockstep test holds the corridor exactly. A VM stall
+/// can make a single run miss the mark, so up to three runs are made. A debug build cannot
+/// keep 1 kHz (every cycle is late and the channels never settle into their roles), so this
+/// one runs on a release build: `cargo test --release -p supervisor --test redundancy --
+/// --ignored`.
+#[test]
+#[ignore = "realtime at 1 kHz needs a release build (see the doc comment)"]
+fn ecu_a_killed_in_realtime_b_takes_over_within_ten_cycles() {
+    let sc = Scenario::load(
+        &root().join("scenarios/redundant-ecu-crash.toml"),
+        &Overrides::default(),
+    )
+    .unwrap();
+    let mut last = String::new();
+    for attempt in 0..3 {
+        let (o, s) = run(&sc, Mode::Realtime, &format!("rtkill{attempt}"));
+        let f = fault(&s);
+        let switch = f["switch_over_cycles"].as_u64();
+        if o.abort.is_none() && switch.is_some_and(|c| c <= 10) {
+            assert_eq!(f["detected_by"], "ecu_b-partner-monitor");
+            return;
+        }
+        last = format!("abort {:?}, fault {f}", o.abort_reason);
+    }
+    panic!("no realtime run took over within 10 cycles: {last}");
+}

@@ -17,8 +17,8 @@ pub(crate) struct Sink {
     records: Option<Vec<CycleRecord>>,
     /// A redundant run: the channels' reaction is analysed too.
     redundant: bool,
-    /// Redundant runs: the first cycle whose applied command carried the driver warning
-    /// (degraded operation).
+    /// Redundant runs: the first cycle of degraded operation (a channel lost or passive, or a
+    /// latched finding; see `ChannelObservation::degraded`).
     degraded_from: Option<u64>,
     pub acc: TimingAccumulator,
     schedule: FaultSchedule,
@@ -176,8 +176,7 @@ impl Sink {
         let k = rec.tick.payload.cycle;
         if self.redundant
             && self.degraded_from.is_none()
-            && rec.actuators.sample.payload.channel_status & bus_types::channel_status::DEGRADED
-                != 0
+            && crate::faults::channels::ChannelObservation::of(rec).degraded()
         {
             self.degraded_from = Some(rec.tick.payload.cycle);
         }

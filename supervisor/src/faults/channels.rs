@@ -56,6 +56,21 @@ impl ChannelObservation {
         }
     }
 
+    /// Degraded operation for good: a channel in sole command or passive, or a latched finding
+    /// of a channel that published this cycle. A one-cycle substitution (a frame late in
+    /// realtime, replaced by the partner's reading) is not: the driver warning flickers then,
+    /// the system has lost nothing.
+    pub fn degraded(&self) -> bool {
+        let lost = self
+            .roles
+            .iter()
+            .any(|r| *r == ChannelRole::Sole.code() || *r == ChannelRole::Passive.code());
+        let latched = (0..2).any(|c| {
+            self.published[c] && self.findings[c] & !ecu::redundancy::findings::SUBSTITUTED != 0
+        });
+        lost || latched
+    }
+
     fn sole(&self, channel: usize) -> bool {
         self.roles[channel] == ChannelRole::Sole.code() && usize::from(self.in_command) == channel
     }

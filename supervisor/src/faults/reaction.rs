@@ -371,7 +371,11 @@ impl FaultAnalyser {
                         .unwrap_or_else(|_| format!("state-{s}")),
                     (None, Some(p)) => policy_reaction(p),
                     // Detected by the supervisor and the run went on: the fault's policy acted.
-                    (None, None) if f.kind.is_process() && t.detected.is_some() => {
+                    (None, None)
+                        if f.kind.is_process()
+                            && (t.detected.is_some()
+                                || (self.redundant && t.channels.detected.is_some())) =>
+                    {
                         policy_reaction(f.policy)
                     }
                     (None, None) => "none".into(),

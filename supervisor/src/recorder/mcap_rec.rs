@@ -41,8 +41,8 @@ use std::fs::File;
 use std::path::Path;
 
 /// The channels every run has first, in channel order; then come `/timing/<participant>` in
-/// record order, `/<shadow>/actuators` for each shadow ECU, and `/faults` last
-/// ([`topics`]).
+/// record order, `/<shadow>/actuators` for each shadow ECU, the redundant system's channels
+/// ([`REDUNDANT_TOPICS`]) in a redundant run, and `/faults` last ([`topics`]).
 pub const SAMPLE_TOPICS: [&str; 5] = ["/tick", "/driver", "/sensors", "/actuators", "/truth"];
 const TICK: usize = 0;
 const DRIVER_CH: usize = 1;
@@ -50,6 +50,16 @@ const SENSORS_CH: usize = 2;
 const ACTUATORS_CH: usize = 3;
 const TRUTH_CH: usize = 4;
 const TIMING_CH0: usize = 5;
+/// A redundant run's channels beside the single-channel ones: channel B's frames, each
+/// channel's command and cross-link (`/sensors` holds channel A's frame and `/actuators` the
+/// arbitrated command).
+pub const REDUNDANT_TOPICS: [&str; 5] = [
+    "/b/sensors",
+    "/ecu_a/actuators",
+    "/ecu_b/actuators",
+    "/ecu_a/xlink",
+    "/ecu_b/xlink",
+];
 
 /// Every channel of a run's recording, in channel order (for the built-in participants:
 /// `/tick`, `/driver`, `/sensors`, `/actuators`, `/truth`, `/timing/driver`,
@@ -68,6 +78,9 @@ pub fn topics(meta: &RunMeta) -> Vec<String> {
             .iter()
             .map(|n| format!("/{n}/actuators")),
     );
+    if meta.signal_layout.redundant {
+        t.extend(REDUNDANT_TOPICS.iter().map(|s| s.to_string()));
+    }
     t.push("/faults".into());
     t
 }
@@ -174,6 +187,26 @@ cdr_fields!(SensorFrame {
     fw_motor_current_a: f,
     valid_mask: u32,
     actuator_status: u32,
+});
+cdr_fields!(bus_types::CrossLink {
+    steer_wheel_angle_rad: f,
+    steer_wheel_rate_rad_s: f,
+    column_torque_nm: f,
+    road_wheel_angle_rad: f,
+    road_wheel_rate_rad_s: f,
+    yaw_rate_rad_s: f,
+    lateral_accel_m_s2: f,
+    speed_m_s: f,
+    fw_voltage_computed_v: f,
+    fw_voltage_applied_v: f,
+    sw_voltage_computed_v: f,
+    road_wheel_angle_ref_rad: f,
+    steer_wheel_angle_ref_rad: f,
+    reserved_f: f,
+    valid_mask: u32,
+    suspect_mask: u32,
+    role: u32,
+    partner_findings: u32,
 });
 cdr_fields!(ActuatorCommand {
     sw_motor_voltage_v: f,
@@ -317,6 +350,8 @@ pub struct McapRecorder {
     faults_ch: usize,
     n_timing: usize,
     n_shadows: usize,
+    /// First of the [`REDUNDANT_TOPICS`] channels, in a redundant run.
+    redundant_ch0: Option<usize>,
     /// log_time minus simulated time of the newest tick, to place fault events on the
     /// same time axis as the samples.
     clock_offset_ns: i128,
@@ -378,6 +413,27 @@ impl McapRecorder {
                 sample_schema(ActuatorCommand::FIELDS, true),
             )
         }));
+        let redundant = meta.signal_layout.redundant;
+        if redundant {
+            let act = || {
+                (
+                    schema_name(ActuatorCommand::TYPE_NAME),
+                    sample_schema(ActuatorCommand::FIELDS, true),
+                )
+            };
+            let link = || {
+                (
+                    schema_name(bus_types::CrossLink::TYPE_NAME),
+                    sample_schema(bus_types::CrossLink::FIELDS, true),
+                )
+            };
+            schemas.push((
+                schema_name(SensorFrame::TYPE_NAME),
+                sample_schema(SensorFrame::FIELDS, true),
+            ));
+            schemas.extend([act(), act(), link(), link()]);
+        }
+        let n_redundant = if redundant { REDUNDANT_TOPICS.len() } else { 0 };
         schemas.push(("sbw/FaultEvent".into(), sample_schema(EVENT_FIELDS, false)));
         let mut channels = vec![0u16; topics.len()];
         // One schema per distinct type (the timing channels share theirs).
@@ -412,9 +468,10 @@ impl McapRecorder {
             last_log: vec![0; channels.len()],
             timing_ch0: TIMING_CH0,
             shadow_ch0: TIMING_CH0 + n_timing,
-            faults_ch: TIMING_CH0 + n_timing + n_shadows,
+            faults_ch: TIMING_CH0 + n_timing + n_shadows + n_redundant,
             n_timing,
             n_shadows,
+            redundant_ch0: redundant.then_some(TIMING_CH0 + n_timing + n_shadows),
             channels,
             clock_offset_ns: 0,
             since_flush: 0,
@@ -509,6 +566,14 @@ impl McapRecorder {
         self.write_sample(TRUTH_CH, &r.truth, t, sim_ns)?;
         for i in 0..self.n_shadows {
             self.write_sample(self.shadow_ch0 + i, &r.shadows[i], t, sim_ns)?;
+        }
+        if let Some(ch) = self.redundant_ch0 {
+            let red = &r.redundancy;
+            self.write_sample(ch, &red.sensors_b, t, sim_ns)?;
+            self.write_sample(ch + 1, &red.commands[0], t, sim_ns)?;
+            self.write_sample(ch + 2, &red.commands[1], t, sim_ns)?;
+            self.write_sample(ch + 3, &red.cross_links[0], t, sim_ns)?;
+            self.write_sample(ch + 4, &red.cross_links[1], t, sim_ns)?;
         }
         for i in 0..self.n_timing {
             let rec = &r.timing[i];

@@ -278,18 +278,41 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     h.push_str("<h2>Faults</h2>\n");
     match s["faults"].as_array() {
         Some(f) if !f.is_empty() => {
-            h.push_str("<table id=\"faults\"><tr><th>kind</th><th>target</th><th>start [s]</th><th>end [s]</th><th>detected [s]</th><th>reaction</th></tr>\n");
+            // The redundant system's reaction figures, when the run has them.
+            let redundant = f.iter().any(|x| x.get("within_corridor").is_some());
+            h.push_str("<table id=\"faults\"><tr><th>kind</th><th>target</th><th>start [s]</th><th>end [s]</th><th>detected [s]</th><th>detected by</th><th>reaction</th>");
+            if redundant {
+                h.push_str("<th>switch-over [cycles]</th><th>peak deviation from the fault-free run [m]</th><th>integral deviation [m s]</th><th>peak yaw-rate error [rad/s]</th><th>in the 0.3 m corridor</th>");
+            }
+            h.push_str("</tr>\n");
             for x in f {
-                let _ = writeln!(
+                let _ = write!(
                     h,
-                    "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
                     escape(x["kind"].as_str().unwrap_or("")),
                     escape(x["target"].as_str().unwrap_or("")),
                     num(&x["start_s"]),
                     num(&x["end_s"]),
                     num(&x["detected_s"]),
+                    escape(x["detected_by"].as_str().unwrap_or("")),
                     escape(x["reaction"].as_str().unwrap_or(""))
                 );
+                if redundant {
+                    let corridor = match x["within_corridor"].as_bool() {
+                        Some(true) => "yes",
+                        Some(false) => "no",
+                        None => "",
+                    };
+                    let _ = write!(
+                        h,
+                        "<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{corridor}</td>",
+                        num(&x["switch_over_cycles"]),
+                        num(&x["peak_lateral_deviation_m"]),
+                        num(&x["integral_lateral_deviation_m_s"]),
+                        num(&x["peak_yaw_rate_error_rad_s"]),
+                    );
+                }
+                h.push_str("</tr>\n");
             }
             h.push_str("</table>\n");
         }
