@@ -383,7 +383,7 @@ fn the_single_point_campaign_passes_and_repeats_exactly() {
     let singles: Vec<_> = a
         .rows
         .iter()
-        .filter(|r| r.kind != "none" && r.expected == "corridor" && r.outcome != "")
+        .filter(|r| r.kind != "none" && r.expected == "corridor" && !r.outcome.is_empty())
         .collect();
     assert!(
         singles.len() >= 200,
