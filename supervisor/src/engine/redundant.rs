@@ -163,7 +163,16 @@ fn record(
         };
     }
     let checked = |s: Option<bus_types::SensorSample>| Received::checked(s.unwrap_or_default(), 0);
-    let sent_here = |o: &ChannelOutput| Received::checked(last(o), 0);
+    // Sealed here by the channel nodes (valid by construction, no CRC to compute again), or
+    // nothing sent (a stopped channel: an empty, invalid sample).
+    let sent_here = |o: &ChannelOutput| match o.commands().last() {
+        Some(s) => Received::sealed_here(*s),
+        None => Received::default(),
+    };
+    let link_here = |o: &ChannelOutput| match o.cross_links().last() {
+        Some(s) => Received::sealed_here(*s),
+        None => Received::default(),
+    };
     CycleRecord {
         tick: *tick,
         driver: Received::sealed_here(driver),
@@ -176,8 +185,7 @@ fn record(
         redundancy: RedundancyRecord {
             sensors_b: checked(frames[1]),
             commands: [sent_here(&sent[0]), sent_here(&sent[1])],
-            cross_links: sent
-                .map(|o| Received::checked(o.cross_links().last().copied().unwrap_or_default(), 0)),
+            cross_links: [link_here(&sent[0]), link_here(&sent[1])],
             in_command: in_command as u8,
         },
     }
