@@ -171,6 +171,7 @@ impl ChannelPorts {
     fn record(
         &mut self,
         k: u64,
+        window: u64,
         sensors_a: &Received<bus_types::SensorSample>,
     ) -> RedundancyRecord {
         self.sensors_b.poll();
@@ -180,7 +181,13 @@ impl ChannelPorts {
         self.cross_links.iter_mut().for_each(|s| {
             s.poll();
         });
-        let sensors_b = recv(self.sensors_b.newest_since(self.sensors_b_mark));
+        // As channel A's frame: with ticks released ahead the plant may already have sent
+        // later frames (a window is only used without communication faults).
+        let sensors_b = recv(if window > 1 {
+            self.sensors_b.find_cycle(k)
+        } else {
+            self.sensors_b.newest_since(self.sensors_b_mark)
+        });
         self.sensors_b_mark = self.sensors_b.arrivals();
         let commands = [0, 1].map(|c| recv(self.commands[c].find_cycle(k)));
         let cross_links = [0, 1].map(|c| recv(self.cross_links[c].find_cycle(k)));
@@ -1010,7 +1017,7 @@ impl<'a> Run<'a> {
         let mut actuators = latest(&p.act_sub);
         let redundancy = match &mut p.channels {
             Some(c) => {
-                let r = c.record(k, &sensors);
+                let r = c.record(k, self.window, &sensors);
                 actuators = r.commands[usize::from(r.in_command)];
                 r
             }

@@ -48,8 +48,7 @@ pub fn lockstep_window(sc: &Scenario, mode: Mode) -> u64 {
         .faults()
         .iter()
         .any(|f| f.kind.is_communication() || f.kind.is_process());
-    // The redundant channels wait for each other's cross-link within a cycle: one at a time.
-    if mode == Mode::Realtime || faults_need_one || sc.topology.has_foreign() || sc.is_redundant() {
+    if mode == Mode::Realtime || faults_need_one || sc.topology.has_foreign() {
         return 1;
     }
     let fits = (transport::RING / sc.topology.len().max(1)).max(1) as u64;
