@@ -10,9 +10,7 @@
 #[derive(Debug, Clone, Copy)]
 pub struct CommandCheck {
     tolerance_v: f64,
-    confirm: u32,
-    count: u32,
-    faulty: bool,
+    confirm: super::debounce::Debounce,
     worst_v: f64,
 }
 
@@ -21,9 +19,7 @@ impl CommandCheck {
     pub fn new(tolerance_v: f64, confirm_cycles: u32) -> Self {
         Self {
             tolerance_v,
-            confirm: confirm_cycles,
-            count: 0,
-            faulty: false,
+            confirm: super::debounce::Debounce::new(confirm_cycles),
             worst_v: 0.0,
         }
     }
@@ -35,25 +31,17 @@ impl CommandCheck {
             self.worst_v = self.worst_v.max(d);
         }
         // A NaN difference is a mismatch (a non-finite voltage is never plausible).
-        if d.is_nan() || d > self.tolerance_v {
-            self.count = self.count.saturating_add(1);
-        } else {
-            self.count = 0;
-        }
-        if self.count >= self.confirm {
-            self.faulty = true;
-        }
-        self.faulty
+        self.confirm.step(d.is_nan() || d > self.tolerance_v)
     }
 
     /// No comparison possible this cycle: the count restarts.
     pub fn skip(&mut self) {
-        self.count = 0;
+        self.confirm.restart();
     }
 
     /// True once judged faulty.
     pub fn faulty(&self) -> bool {
-        self.faulty
+        self.confirm.latched()
     }
 
     /// Largest finite |difference| seen so far \[V\] (for calibrating the tolerance).

@@ -20,6 +20,7 @@ pub mod babble;
 pub mod command;
 pub mod config;
 pub mod crosscheck;
+pub mod debounce;
 pub mod switch_test;
 pub mod winding;
 

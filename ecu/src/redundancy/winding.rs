@@ -18,10 +18,8 @@ pub struct WindingMonitor {
     /// Back-EMF per road-wheel rate, K r_s [V s/rad].
     emf_per_rate: f64,
     tolerance_a: f64,
-    confirm: u32,
-    count: u32,
+    confirm: super::debounce::Debounce,
     expected_a: f64,
-    faulty: bool,
 }
 
 impl WindingMonitor {
@@ -40,10 +38,8 @@ impl WindingMonitor {
             resistance_ohm: 2.0 * resistance_ohm,
             emf_per_rate,
             tolerance_a,
-            confirm: confirm_cycles,
-            count: 0,
+            confirm: super::debounce::Debounce::new(confirm_cycles),
             expected_a: 0.0,
-            faulty: false,
         }
     }
 
@@ -59,24 +55,16 @@ impl WindingMonitor {
         let steady = (applied_v - self.emf_per_rate * rate_rad_s) / self.resistance_ohm;
         self.expected_a = self.decay * self.expected_a + (1.0 - self.decay) * steady;
         let off = (measured_a - self.expected_a).abs();
-        if off.is_nan() || off > self.tolerance_a {
-            self.count = self.count.saturating_add(1);
-        } else {
-            self.count = 0;
-        }
         // No re-anchoring on the measurement: the model is a stable first-order filter of the
         // applied voltage (its own errors decay within L/R), while a stuck inverter's current
         // builds up over the same L/R and would be followed by an anchored model.
-        if self.count >= self.confirm {
-            self.faulty = true;
-        }
-        self.faulty
+        self.confirm.step(off.is_nan() || off > self.tolerance_a)
     }
 
     /// The winding did not conduct (or no frame came): the model restarts at 0 A.
     pub fn reset(&mut self) {
         self.expected_a = 0.0;
-        self.count = 0;
+        self.confirm.restart();
     }
 
     /// The current the model expects now \[A\].

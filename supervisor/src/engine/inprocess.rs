@@ -13,8 +13,7 @@ use crate::participant::{
 use crate::record::{CycleRecord, Received, MAX_PARTICIPANTS};
 use crate::scenario::{Mode, Scenario};
 use crate::topology::Role;
-use bus_types::{ParticipantId, Tick, TimingRecord};
-use std::sync::atomic::Ordering;
+use bus_types::{ParticipantId, TimingRecord};
 
 /// The record-order codes of a topology, and where its plant, driver and ECUs sit.
 struct Roles {
@@ -76,21 +75,14 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel + Clone, D: DriverModel>(
     let mut abort = None;
     sink.start_clock();
     for k in 0..n {
-        if opts
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
+        if super::stop_requested(opts) {
             abort = Some(super::Abort::anonymous(
                 Some(k),
                 super::AbortCause::Interrupted,
             ));
             break;
         }
-        let mut tick = Tick::step(k, period_ns);
-        let edges = sink.schedule().fill_tick(&mut tick);
-        sink.fault_edges(k, edges);
-        let tick_sample = tick_seal.seal(ParticipantId::Supervisor, k, tick);
+        let (tick, tick_sample) = sink.release_in_process(k, period_ns, &mut tick_seal);
 
         let out = plant.step(&tick);
         let delivered = out.sensors.newest().copied();

@@ -128,6 +128,13 @@ impl RunOutcome {
     }
 }
 
+/// True once the run's stop flag (Ctrl-C, a test) is set.
+fn stop_requested(opts: &RunOptions) -> bool {
+    opts.stop
+        .as_ref()
+        .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+}
+
 /// Runs `scenario` with the real plant, ECU and driver.
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
     let mode = opts.mode.unwrap_or(scenario.timing.mode);

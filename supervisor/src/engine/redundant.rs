@@ -18,7 +18,6 @@ use crate::scenario::{Mode, Scenario};
 use bus_types::faults::FaultKind;
 use bus_types::{ParticipantId, Tick, TimingRecord};
 use ecu::redundancy::ChannelId;
-use std::sync::atomic::Ordering;
 
 /// Participant codes of the redundant topology, in record order.
 const CODES: [u32; 4] = [
@@ -58,21 +57,14 @@ pub(crate) fn run(sc: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome
     let mut abort = None;
     sink.start_clock();
     for k in 0..sc.cycles() {
-        if opts
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(Ordering::Relaxed))
-        {
+        if super::stop_requested(opts) {
             abort = Some(super::Abort::anonymous(
                 Some(k),
                 super::AbortCause::Interrupted,
             ));
             break;
         }
-        let mut tick = Tick::step(k, period_ns);
-        let edges = sink.schedule().fill_tick(&mut tick);
-        sink.fault_edges(k, edges);
-        let tick_sample = tick_seal.seal(ParticipantId::Supervisor, k, tick);
+        let (tick, tick_sample) = sink.release_in_process(k, period_ns, &mut tick_seal);
 
         let out = plant.step(&tick);
         let frames = out.sensors.map(|d| d.newest().copied());

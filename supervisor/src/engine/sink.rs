@@ -119,6 +119,21 @@ impl Sink {
         self.started = std::time::Instant::now();
     }
 
+    /// The tick of cycle `k` of an in-process run: the cycle's faults filled in, their onset
+    /// and clear events recorded, sealed by the supervisor.
+    pub fn release_in_process(
+        &mut self,
+        k: u64,
+        period_ns: u64,
+        seal: &mut crate::participant::Sealer,
+    ) -> (bus_types::Tick, bus_types::TickSample) {
+        let mut tick = bus_types::Tick::step(k, period_ns);
+        let edges = self.schedule.fill_tick(&mut tick);
+        self.fault_edges(k, edges);
+        let sample = seal.seal(bus_types::ParticipantId::Supervisor, k, tick);
+        (tick, sample)
+    }
+
     pub fn schedule(&self) -> &FaultSchedule {
         &self.schedule
     }
