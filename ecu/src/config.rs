@@ -47,7 +47,7 @@ pub struct EcuConfig {
     pub state: StateConfig,
     /// Two-channel redundancy (`[ecu.redundancy]`, used by `redundancy::EcuChannel` only).
     #[serde(default)]
-    pub redundancy: crate::redundancy::RedundancyConfig,
+    pub redundancy: crate::redundancy::config::RedundancyConfig,
 }
 
 fn default_mode() -> String {
@@ -67,7 +67,7 @@ impl Default for EcuConfig {
             open_loop: OpenLoopConfig::default(),
             monitor: MonitorConfig::default(),
             state: StateConfig::default(),
-            redundancy: crate::redundancy::RedundancyConfig::default(),
+            redundancy: crate::redundancy::config::RedundancyConfig::default(),
         }
     }
 }
