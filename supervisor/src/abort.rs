@@ -11,15 +11,18 @@ pub enum RunResult {
     /// Every cycle completed (and, once judged, every criterion passed).
     #[default]
     Ok,
-    /// Stopped early, or (today's contract) a criterion failed; see the reason.
+    /// Completed, but a criterion of the scenario failed; the reason names them.
+    Failed,
+    /// Stopped early (a participant died or hung, non-finite state, Ctrl-C); see the reason.
     Aborted,
 }
 
 impl RunResult {
-    /// The word: `ok` or `aborted`.
+    /// The word: `ok`, `failed` or `aborted`.
     pub fn name(self) -> &'static str {
         match self {
             RunResult::Ok => "ok",
+            RunResult::Failed => "failed",
             RunResult::Aborted => "aborted",
         }
     }

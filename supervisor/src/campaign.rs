@@ -827,7 +827,7 @@ fn run_member(
             let (result, abort_reason) = match (&o.data, o.result) {
                 (Some(d), _) => (d.result.name().to_string(), d.abort_reason.clone()),
                 (None, RunResult::Ok) => ("ok".to_string(), None),
-                (None, RunResult::Aborted) => ("aborted".to_string(), o.abort_reason.clone()),
+                (None, r) => (r.name().to_string(), o.abort_reason.clone()),
             };
             let report = m.variant.fault.as_ref().map(|_| {
                 let schedule = m.scenario.fault_schedule();
@@ -956,7 +956,8 @@ fn verdict(c: &CampaignFile, v: &Variant, r: &MemberResult) -> (bool, String) {
         ));
     } else if c.pass.require_run_ok && r.result != "ok" {
         why.push(format!(
-            "run aborted: {}",
+            "run {}: {}",
+            r.result,
             r.abort_reason.clone().unwrap_or_default()
         ));
     }

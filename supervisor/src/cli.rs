@@ -393,7 +393,12 @@ fn cmd_run(a: RunArgs) -> i32 {
             } else {
                 String::new()
             };
-            let verdict = if o.passed() { "ok" } else { "aborted" };
+            // The run's word: stopped early, completed with a failed criterion, or ok.
+            let verdict = match (&o.abort_reason, &o.data) {
+                (Some(_), _) => "aborted",
+                (None, Some(d)) => d.result.name(),
+                (None, None) => "ok",
+            };
             println!(
                 "{}: {verdict} in {mode} mode, {} cycles, {sim_s:.3} s simulated in {:.3} s ({speed:.0}x real time){misses}",
                 sc.name, o.cycles, o.wall_s

@@ -235,3 +235,36 @@ fn bad_keys_exit_2_naming_file_key_and_reason() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("perod_us"), "{e}");
 }
+
+/// A run that completes but fails a criterion says `failed` (not `aborted`: it did not stop
+/// early), names the criterion, and exits 1; the same run with the criterion met says `ok`.
+#[test]
+fn a_failed_criterion_is_failed_not_aborted() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = scenario(d.path(), "\n[criteria]\nmax_abs_ay_m_s2 = 1e-9\n");
+    let out = d.path().join("failed");
+    let o = run(&sc, "inprocess", &out, &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        stdout.contains(": failed in inprocess mode"),
+        "{}",
+        text(&o)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("failed: criterion max_abs_ay_m_s2"));
+    let s = summary(&out);
+    assert_eq!(s["result"], "failed");
+    assert!(s["abort_reason"]
+        .as_str()
+        .unwrap()
+        .contains("max_abs_ay_m_s2"));
+    let ok = d.path().join("ok");
+    let o = run(
+        &sc,
+        "inprocess",
+        &ok,
+        &["--set", "criteria.max_abs_ay_m_s2=100"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(summary(&ok)["result"], "ok");
+}

@@ -103,7 +103,9 @@ pub fn write(path: &Path, summary: &Value) -> anyhow::Result<()> {
     std::fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Combines the engine's result with the criteria: a failed criterion aborts an `ok` run.
+/// Combines the engine's result with the criteria: a completed run with a failed criterion
+/// has `failed`; a run the engine stopped stays `aborted` (its reason first, then any failed
+/// criteria).
 fn final_result(
     inputs: &SummaryInputs,
     criteria: &[CriterionResult],
@@ -127,7 +129,12 @@ fn final_result(
         );
     }
     reasons.extend(failed);
-    (RunResult::Aborted, Some(reasons.join("; ")))
+    let result = if engine_ok {
+        RunResult::Failed
+    } else {
+        RunResult::Aborted
+    };
+    (result, Some(reasons.join("; ")))
 }
 
 fn build_summary(

@@ -454,12 +454,12 @@ fn failed_criterion_aborts_the_run_and_names_the_criterion() {
         ..Default::default()
     };
     let data = run(dir.path(), 200, toml, opts);
-    assert_eq!(data.result, crate::abort::RunResult::Aborted);
+    assert_eq!(data.result, crate::abort::RunResult::Failed);
     let reason = data.abort_reason.clone().unwrap();
     assert!(reason.contains("max_abs_ay_m_s2"), "{reason}");
     assert!(!reason.contains("max_deadline_misses"), "{reason}");
     let s = &data.summary;
-    assert_eq!(s["result"], "aborted");
+    assert_eq!(s["result"], "failed");
     assert_eq!(s["criteria"]["max_abs_ay_m_s2"]["passed"], false);
     assert_eq!(
         s["criteria"]["max_abs_ay_m_s2"]["value"].as_f64().unwrap(),
@@ -486,7 +486,7 @@ fn failed_criterion_aborts_the_run_and_names_the_criterion() {
         "[criteria]\nmax_abs_ay_m_s2 = 7.0\nmax_deadline_misses = 0\n",
         opts,
     );
-    assert_eq!(data.result, crate::abort::RunResult::Aborted);
+    assert_eq!(data.result, crate::abort::RunResult::Failed);
     assert!(data.abort_reason.unwrap().contains("max_deadline_misses"));
 
     let dir3 = tempfile::tempdir().unwrap();
