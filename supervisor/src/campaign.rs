@@ -770,7 +770,9 @@ fn prepare(
             seed: v.seed,
         };
         match Scenario::from_text(&text, base_path, &ov) {
-            Ok(sc) => {
+            Ok(mut sc) => {
+                // The campaign's own reference runs are the fault-free comparison.
+                sc.compare_fault_free = false;
                 // A redundant system's channel crash or freeze is emulated in process.
                 let mode = if sc.fault_schedule().needs_processes() && !sc.is_redundant() {
                     Mode::Lockstep
@@ -815,40 +817,28 @@ fn run_member(
             .then(|| out_dir.join("runs").join(&m.variant.label)),
         recorder: Some(RecorderOptions::campaign()),
         participant_exe: opts.participant_exe.clone(),
-        keep_records: true,
+        // The engine measures each fault against the reference on line; of a run only its
+        // signal rows are kept, and only a reference run's (the others' are not needed).
+        keep_signals: m.variant.is_reference(),
+        reference,
         quiet: true,
         ..Default::default()
     };
     let duration_s = m.scenario.duration_s;
     let t0 = std::time::Instant::now();
     match crate::engine::run(&m.scenario, &ro) {
-        Ok(o) => {
-            let signals: Arc<[SignalRow]> = o.records.iter().map(SignalRow::from_record).collect();
+        Ok(mut o) => {
+            let signals: Arc<[SignalRow]> = Arc::from(std::mem::take(&mut o.signals));
             let (result, abort_reason) = match (&o.data, o.result) {
                 (Some(d), _) => (d.result.name().to_string(), d.abort_reason.clone()),
                 (None, RunResult::Ok) => ("ok".to_string(), None),
                 (None, r) => (r.name().to_string(), o.abort_reason.clone()),
             };
+            // The campaign's faults are the last in the list (after any of the base
+            // scenario's); of several, the one detected first, with the worst effect.
             let report = m.variant.fault.as_ref().map(|_| {
-                let schedule = m.scenario.fault_schedule();
-                let mut a = crate::faults::FaultAnalyser::new(schedule, reference);
-                let redundant = m.scenario.is_redundant();
-                if redundant {
-                    a.set_redundant();
-                }
-                for (rec, r) in o.records.iter().zip(signals.iter()) {
-                    if redundant {
-                        a.observe_channels(&crate::faults::channels::ChannelObservation::of(rec));
-                    }
-                    a.observe(r);
-                }
-                if let Some(abort) = &o.abort {
-                    a.note_abort(abort);
-                }
-                // The campaign's faults are the last in the list (after any of the base
-                // scenario); of several, the one detected first, with the worst effect.
                 let n = 1 + m.variant.extra_faults.len();
-                let mut reports = a.reports();
+                let mut reports = std::mem::take(&mut o.faults);
                 let ours = reports.split_off(reports.len().saturating_sub(n));
                 combine_reports(ours)
             });

@@ -71,6 +71,12 @@ pub struct RunOptions {
     pub participant_exe: Option<PathBuf>,
     /// Keep every [`CycleRecord`] in [`RunOutcome::records`].
     pub keep_records: bool,
+    /// Keep every cycle's signal row in [`RunOutcome::signals`] (a fraction of a record's
+    /// size: what a campaign keeps of its reference runs).
+    pub keep_signals: bool,
+    /// The fault-free run to measure each fault's effect against (a campaign's reference of
+    /// the same overrides and seed); None = the scenario's `compare_fault_free` decides.
+    pub reference: Option<Arc<[crate::rows::SignalRow]>>,
     /// No progress or warning lines on stderr.
     pub quiet: bool,
 }
@@ -98,6 +104,10 @@ pub struct RunOutcome {
     pub input_missing: u64,
     /// Every cycle, when `keep_records` was set.
     pub records: Vec<CycleRecord>,
+    /// Every cycle's signal row, when `keep_signals` was set.
+    pub signals: Vec<crate::rows::SignalRow>,
+    /// The reaction analysis of every fault of the scenario (summary.json's `faults`).
+    pub faults: Vec<crate::faults::FaultReport>,
     /// The recorder's result (run directory written), when a run directory was given.
     pub data: Option<RunData>,
     /// Wall-clock time of the cycle loop \[s\].

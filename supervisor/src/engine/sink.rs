@@ -15,6 +15,8 @@ use bus_types::PlantStatus;
 pub(crate) struct Sink {
     recorder: Option<Recorder>,
     records: Option<Vec<CycleRecord>>,
+    /// Every cycle's signal row (`RunOptions::keep_signals`).
+    signals: Option<Vec<crate::rows::SignalRow>>,
     /// A redundant run: the channels' reaction is analysed too.
     redundant: bool,
     /// Redundant runs: the first cycle of degraded operation (a channel lost or passive, or a
@@ -80,7 +82,9 @@ impl Sink {
         };
         // The fault-free reference run, made before this run starts so the realtime loop
         // only compares against rows already in memory.
-        let reference = if sc.compare_fault_free && !sc.faults.is_empty() {
+        let reference = if let Some(r) = &opts.reference {
+            Some(std::sync::Arc::clone(r))
+        } else if sc.compare_fault_free && !sc.faults.is_empty() {
             Some(super::fault_free_reference(sc).context("fault-free reference run")?)
         } else {
             None
@@ -89,6 +93,7 @@ impl Sink {
         Ok(Self {
             recorder,
             records: opts.keep_records.then(|| Vec::with_capacity(n)),
+            signals: opts.keep_signals.then(|| Vec::with_capacity(n)),
             acc: TimingAccumulator::new(&sc.topology),
             schedule: sc.fault_schedule(),
             analyser: {
@@ -195,13 +200,18 @@ impl Sink {
         {
             self.degraded_from = Some(rec.tick.payload.cycle);
         }
-        if !self.analyser.is_empty() {
-            if self.redundant {
-                self.analyser
-                    .observe_channels(&crate::faults::channels::ChannelObservation::of(rec));
+        if !self.analyser.is_empty() || self.signals.is_some() {
+            let row = crate::rows::SignalRow::from_record(rec);
+            if !self.analyser.is_empty() {
+                if self.redundant {
+                    self.analyser
+                        .observe_channels(&crate::faults::channels::ChannelObservation::of(rec));
+                }
+                self.analyser.observe(&row);
             }
-            self.analyser
-                .observe(&crate::rows::SignalRow::from_record(rec));
+            if let Some(v) = &mut self.signals {
+                v.push(row);
+            }
         }
         if let Some(v) = &mut self.records {
             v.push(*rec);
@@ -283,7 +293,7 @@ impl Sink {
                     abort_reason: abort_reason.clone(),
                     cycles: self.cycles,
                     timing: timing.clone(),
-                    faults,
+                    faults: faults.clone(),
                     timing_label: timing_label.clone(),
                     extra,
                     reference_path: None,
@@ -303,6 +313,8 @@ impl Sink {
             deadline_misses: self.acc.total_misses(),
             input_missing: self.input_missing,
             records: self.records.unwrap_or_default(),
+            signals: self.signals.unwrap_or_default(),
+            faults,
             data,
             wall_s,
             warnings: self.warnings,
