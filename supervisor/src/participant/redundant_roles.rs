@@ -8,7 +8,8 @@
 
 use super::redundant::{EcuChannelNode, RedundantPlantNode};
 use super::shell::{
-    input_topic, output_topic, run, Common, CycleEnd, ShellExit, ShellOptions, ShellRole,
+    input_topic, output_topic, run, wait_plant_done, Common, CycleEnd, ShellExit, ShellOptions,
+    ShellRole,
 };
 use bus_types::faults::FaultKind;
 use bus_types::services::{Service, Topic};
@@ -75,7 +76,7 @@ fn wait_cycle<T: bus_types::Payload, const N: usize>(
             sub.poll();
             sub.find_cycle(cycle).is_some()
         },
-        || c.alive(),
+        || c.alive() && !c.stop_seen(),
     );
     sub.poll();
     let mut got = [bus_types::Sample::<T>::default(); N];
@@ -310,21 +311,7 @@ impl ShellRole for ChannelShell {
         }
         // The own sensor frame of k: after the plant's truth of k says all of k is sent.
         let deadline = deadline_for(c, tick, ParticipantId::Plant.code());
-        let policy = c.policy();
-        let plant_done = &mut self.plant_done;
-        let out = wait_until(
-            &self.sensors_waker,
-            policy,
-            deadline,
-            || {
-                plant_done.poll();
-                plant_done
-                    .newest()
-                    .is_some_and(|a| a.sample.stamp.cycle >= k)
-            },
-            || c.alive(),
-        );
-        if out != WaitOutcome::Ready {
+        if !wait_plant_done(c, &self.sensors_waker, &mut self.plant_done, k, deadline) {
             flags |= TimingFlag::InputMissing.code();
         }
         self.sensors_in.poll();

@@ -10,8 +10,8 @@
 //! - driver: truth of k-1 in, driver command of k out.
 
 use super::shell::{
-    input_topic, output_topic, producer_faulted, run, wait_input, Common, CycleEnd, ShellExit,
-    ShellOptions, ShellRole,
+    input_topic, output_topic, producer_faulted, run, wait_input, wait_plant_done, Common,
+    CycleEnd, ShellExit, ShellOptions, ShellRole,
 };
 use super::{DriverModel, DriverNode, EcuModel, EcuNode, PlantModel, PlantNode};
 use crate::scenario::Mode;
@@ -20,7 +20,7 @@ use bus_types::{
     ActuatorCommand, DriverCommand, ParticipantId, PlantTruth, SensorFrame, Tick, TimingFlag,
 };
 use std::sync::atomic::AtomicBool;
-use transport::{wait_until, Publisher, Subscriber, WaitOutcome, Waker};
+use transport::{Publisher, Subscriber, Waker};
 
 /// The plant's shell.
 pub fn run_plant<P: PlantModel>(
@@ -237,23 +237,9 @@ impl<E: EcuModel> ShellRole for EcuRole<E> {
         } else {
             c.input_deadline(tick)
         };
-        let policy = c.policy();
         let k = tick.cycle;
-        let plant_done = &mut self.plant_done;
-        let out = wait_until(
-            &self.sensors_waker,
-            policy,
-            deadline,
-            || {
-                plant_done.poll();
-                plant_done
-                    .newest()
-                    .is_some_and(|a| a.sample.stamp.cycle >= k)
-            },
-            || c.alive() && !c.stop_seen(),
-        );
         let mut flags = 0;
-        if out != WaitOutcome::Ready {
+        if !wait_plant_done(c, &self.sensors_waker, &mut self.plant_done, k, deadline) {
             flags |= TimingFlag::InputMissing.code();
         }
         self.sensors_in.poll();

@@ -417,6 +417,32 @@ pub(super) fn wait_input<T: bus_types::Payload>(
     }
 }
 
+/// Waits until the plant's truth of cycle `k` (or a later one) is on the bus: the plant has
+/// then sent every sensor frame it will send in `k` (none under message loss, several when
+/// babbling). True if it came before `deadline`.
+pub(super) fn wait_plant_done(
+    c: &mut Common<'_>,
+    sensors_waker: &Waker,
+    plant_done: &mut Subscriber<bus_types::PlantTruth>,
+    k: u64,
+    deadline: u64,
+) -> bool {
+    let policy = c.policy();
+    let out = wait_until(
+        sensors_waker,
+        policy,
+        deadline,
+        || {
+            plant_done.poll();
+            plant_done
+                .newest()
+                .is_some_and(|a| a.sample.stamp.cycle >= k)
+        },
+        || c.alive() && !c.stop_seen(),
+    );
+    out == WaitOutcome::Ready
+}
+
 /// The topic of `kind` participant `p` subscribes (its role's default when not listed).
 pub(super) fn input_topic(p: &Participant, kind: Service) -> Topic {
     p.input(kind).cloned().unwrap_or_else(|| kind.into())
