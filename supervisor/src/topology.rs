@@ -27,6 +27,9 @@ use std::collections::BTreeMap;
 pub const MAX_PARTICIPANTS: usize = 8;
 /// Most shadow command topics recorded per run.
 pub const MAX_SHADOWS: usize = 3;
+/// The redundant system's ECU channels, A first: participant name and code (A takes the
+/// ECU's code 3, B the next one).
+pub const CHANNELS: [(&str, u32); 2] = [("ecu_a", 3), ("ecu_b", 4)];
 
 /// What a participant does in the cycle's data flow.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -230,6 +233,8 @@ impl Topology {
     /// `ecu_a` (code 3, the ECU's) and `ecu_b` (code 4), each reading its own sensors and the
     /// other's cross-link.
     pub fn redundant() -> Topology {
+        // A is the ECU of the single-channel system: its code, its sensor topic.
+        const _: () = assert!(CHANNELS[0].1 == ParticipantId::Ecu as u32);
         let channel_b_sensors = Topic::under("b", Service::Sensors);
         let mut plant = default_participant("plant", Role::Plant, ParticipantId::Plant.code());
         plant.publishes = vec![
@@ -239,8 +244,8 @@ impl Topology {
         ];
         plant.subscribes = vec![
             Topic::from(Service::Driver),
-            Topic::under("ecu_a", Service::Actuators),
-            Topic::under("ecu_b", Service::Actuators),
+            Topic::under(CHANNELS[0].0, Service::Actuators),
+            Topic::under(CHANNELS[1].0, Service::Actuators),
         ];
         let channel = |name: &str, code: u32, sensors: Topic, partner: &str| Participant {
             publishes: vec![
@@ -259,16 +264,16 @@ impl Topology {
                 default_participant("driver", Role::Driver, ParticipantId::Driver.code()),
                 plant,
                 channel(
-                    "ecu_a",
-                    ParticipantId::Ecu.code(),
+                    CHANNELS[0].0,
+                    CHANNELS[0].1,
                     Topic::from(Service::Sensors),
-                    "ecu_b",
+                    CHANNELS[1].0,
                 ),
                 channel(
-                    "ecu_b",
-                    ParticipantId::Ecu.code() + 1,
+                    CHANNELS[1].0,
+                    CHANNELS[1].1,
                     channel_b_sensors,
-                    "ecu_a",
+                    CHANNELS[0].0,
                 ),
             ],
             redundant: true,

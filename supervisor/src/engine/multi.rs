@@ -144,17 +144,18 @@ impl ChannelPorts {
         if !t.is_redundant() {
             return Ok(None);
         }
+        use crate::topology::CHANNELS;
         let topic = |name: &str, k: Service| bus_types::services::Topic::under(name, k);
         Ok(Some(Self {
             sensors_b: bus.subscriber(topic("b", Service::Sensors))?,
             sensors_b_mark: 0,
             commands: [
-                bus.subscriber(topic("ecu_a", Service::Actuators))?,
-                bus.subscriber(topic("ecu_b", Service::Actuators))?,
+                bus.subscriber(topic(CHANNELS[0].0, Service::Actuators))?,
+                bus.subscriber(topic(CHANNELS[1].0, Service::Actuators))?,
             ],
             cross_links: [
-                bus.subscriber(topic("ecu_a", Service::CrossLink))?,
-                bus.subscriber(topic("ecu_b", Service::CrossLink))?,
+                bus.subscriber(topic(CHANNELS[0].0, Service::CrossLink))?,
+                bus.subscriber(topic(CHANNELS[1].0, Service::CrossLink))?,
             ],
         }))
     }

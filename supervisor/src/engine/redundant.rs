@@ -27,18 +27,10 @@ const CODES: [u32; 4] = [
     ParticipantId::Ecu as u32 + 1,
 ];
 /// Codes of channel A and B.
-const CHANNEL_CODES: [u32; 2] = [CODES[2], CODES[3]];
-
-/// True when channel `code` is stopped (frozen or crashed) in the cycle of `tick`.
-fn stopped(tick: &Tick, code: u32) -> bool {
-    tick.faults().iter().any(|f| {
-        f.target == code
-            && matches!(
-                FaultKind::try_from(f.kind),
-                Ok(FaultKind::ProcessFreeze | FaultKind::ProcessCrash)
-            )
-    })
-}
+const CHANNEL_CODES: [u32; 2] = [
+    crate::topology::CHANNELS[0].1,
+    crate::topology::CHANNELS[1].1,
+];
 
 /// Runs a redundant scenario in process.
 pub(crate) fn run(sc: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
@@ -74,7 +66,9 @@ pub(crate) fn run(sc: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome
                 .iter()
                 .any(|f| f.target == *code && f.kind == FaultKind::ProcessCrash.code());
         }
-        let live = [0, 1].map(|c| !crashed[c] && !stopped(&tick, CHANNEL_CODES[c]));
+        let live = [0, 1].map(|c| {
+            !crashed[c] && !crate::participant::shell::producer_faulted(&tick, CHANNEL_CODES[c])
+        });
         if live == [false, false] {
             abort = Some(super::Abort {
                 participants: vec!["ecu_a".into(), "ecu_b".into()],

@@ -194,19 +194,18 @@ impl Sink {
         self.cycles += 1;
         let truth = rec.truth.sample.payload;
         let k = rec.tick.payload.cycle;
-        if self.redundant
-            && self.degraded_from.is_none()
-            && crate::faults::channels::ChannelObservation::of(rec).degraded()
-        {
-            self.degraded_from = Some(rec.tick.payload.cycle);
+        if self.redundant {
+            let obs = crate::faults::channels::ChannelObservation::of(rec);
+            if self.degraded_from.is_none() && obs.degraded() {
+                self.degraded_from = Some(rec.tick.payload.cycle);
+            }
+            if !self.analyser.is_empty() {
+                self.analyser.observe_channels(&obs);
+            }
         }
         if !self.analyser.is_empty() || self.signals.is_some() {
             let row = crate::rows::SignalRow::from_record(rec);
             if !self.analyser.is_empty() {
-                if self.redundant {
-                    self.analyser
-                        .observe_channels(&crate::faults::channels::ChannelObservation::of(rec));
-                }
                 self.analyser.observe(&row);
             }
             if let Some(v) = &mut self.signals {

@@ -192,8 +192,8 @@ pub fn targets_of(kind: FaultKind) -> Vec<(String, u32)> {
 }
 
 /// The two ECU channels of a redundant scenario as process targets, with their participant
-/// codes (A takes the ECU's code, B the next one).
-pub const REDUNDANT_CHANNELS: [(&str, u32); 2] = [("ecu_a", 3), ("ecu_b", 4)];
+/// codes (the topology's table).
+pub const REDUNDANT_CHANNELS: [(&str, u32); 2] = crate::topology::CHANNELS;
 
 /// True for kinds whose target may carry a redundant channel suffix (`.a`, `.b`): sensors,
 /// actuators and communication links exist once per channel in a redundant scenario.

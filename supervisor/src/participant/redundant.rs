@@ -83,23 +83,17 @@ impl RedundantPlantNode {
 
     /// The commands channel `channel` (0 = A) sent in the cycle of `tick` (more than one when
     /// it babbles), through the comm-fault layer of its link; the newest intact one with a
-    /// new sequence number is held and refreshes the winding's watchdog.
+    /// new sequence number is held and refreshes the winding's watchdog. The power stage acts
+    /// on the newest command of a cycle, so that is the one the link carries (once a cycle,
+    /// as the single-channel plant's).
     pub fn receive_actuator(&mut self, tick: &Tick, channel: usize, sent: &[ActuatorSample]) {
-        let layer = &mut self.actuator_faults[channel];
-        let mut newest = None;
-        let mut any = false;
-        for s in sent {
-            any = true;
-            let d = layer.apply_channel(tick, Topic::Actuators, channel as u32, Some(s));
-            if let Some(s) = d.as_slice().iter().rev().find(|s| s.checksum_ok()) {
-                newest = Some(*s);
-            }
-        }
-        if !any {
-            // Nothing sent: the layer still sees the cycle (delays, repeats).
-            let d = layer.apply_channel(tick, Topic::Actuators, channel as u32, None);
-            newest = d.as_slice().iter().rev().find(|s| s.checksum_ok()).copied();
-        }
+        let d = self.actuator_faults[channel].apply_channel(
+            tick,
+            Topic::Actuators,
+            channel as u32,
+            sent.last(),
+        );
+        let newest = d.as_slice().iter().rev().find(|s| s.checksum_ok()).copied();
         if let Some(s) = newest {
             if self.held_sequence[channel].is_none_or(|q| s.stamp.sequence > q) {
                 self.fresh[channel] = true;

@@ -8,10 +8,9 @@
 
 use super::redundant::{EcuChannelNode, RedundantPlantNode};
 use super::shell::{
-    input_topic, output_topic, run, wait_plant_done, Common, CycleEnd, ShellExit, ShellOptions,
-    ShellRole,
+    input_topic, output_topic, producer_faulted, run, wait_plant_done, Common, CycleEnd, ShellExit,
+    ShellOptions, ShellRole,
 };
-use bus_types::faults::FaultKind;
 use bus_types::services::{Service, Topic};
 use bus_types::{
     ActuatorCommand, ActuatorSample, CrossLink, CrossLinkSample, DriverCommand, ParticipantId,
@@ -21,7 +20,10 @@ use std::sync::atomic::AtomicBool;
 use transport::{wait_until, Publisher, Subscriber, WaitOutcome, Waker};
 
 /// Participant codes of channel A and B (the redundant topology's).
-const CHANNEL_CODES: [u32; 2] = [ParticipantId::Ecu as u32, ParticipantId::Ecu as u32 + 1];
+const CHANNEL_CODES: [u32; 2] = [
+    crate::topology::CHANNELS[0].1,
+    crate::topology::CHANNELS[1].1,
+];
 
 /// The redundant plant's shell.
 pub fn run_redundant_plant(
@@ -41,16 +43,9 @@ pub fn run_channel(
     run(opts, stop, |c| ChannelShell::open(c, opts, model))
 }
 
-/// True if a process fault stops participant `code` in this tick.
-fn stopped(tick: &Tick, code: u32) -> bool {
-    tick.faults().iter().any(|f| {
-        f.target == code && FaultKind::try_from(f.kind).is_ok_and(FaultKind::stops_process)
-    })
-}
-
 /// The deadline to wait for an output of `producer` in the cycle of `tick`.
 fn deadline_for(c: &Common<'_>, tick: &Tick, producer: u32) -> u64 {
-    if stopped(tick, producer) {
+    if producer_faulted(tick, producer) {
         0
     } else {
         c.input_deadline(tick)
@@ -158,7 +153,7 @@ impl ShellRole for RedundantPlantRole {
     fn cycle(&mut self, c: &mut Common<'_>, tick: &Tick, _first: bool) -> anyhow::Result<CycleEnd> {
         let mut flags = 0;
         if let Some(pt) = self.prev_tick {
-            let deadline = if stopped(tick, ParticipantId::Driver.code())
+            let deadline = if producer_faulted(tick, ParticipantId::Driver.code())
                 || c.faulted_before(tick, ParticipantId::Driver)
             {
                 0
@@ -202,7 +197,7 @@ impl ShellRole for RedundantPlantRole {
                     self.act_mark[ch],
                 );
             self.act_mark[ch] = mark;
-            if !exact && !stopped(tick, code) {
+            if !exact && !producer_faulted(tick, code) {
                 flags |= TimingFlag::InputMissing.code();
             }
             let got: &[ActuatorSample] = &got[..n];
@@ -305,7 +300,7 @@ impl ShellRole for ChannelShell {
                 cycle: k - 1,
                 ..*tick
             });
-            if !self.take_partner(c, &before) && !stopped(&before, self.partner_code) {
+            if !self.take_partner(c, &before) && !producer_faulted(&before, self.partner_code) {
                 flags |= TimingFlag::InputMissing.code();
             }
         }

@@ -383,11 +383,11 @@ impl<'a> Common<'a> {
 
 /// True if a process fault (freeze, crash, driver loss) acts on `producer` in this tick: its
 /// output is not waited for (whatever is there is used), the supervisor decides the rest.
-pub fn producer_faulted(tick: &Tick, producer: ParticipantId) -> bool {
+pub fn producer_faulted(tick: &Tick, producer: impl Into<u32>) -> bool {
     use bus_types::faults::FaultKind;
+    let producer = producer.into();
     tick.faults().iter().any(|f| {
-        f.target == producer.code()
-            && FaultKind::try_from(f.kind).is_ok_and(FaultKind::stops_process)
+        f.target == producer && FaultKind::try_from(f.kind).is_ok_and(FaultKind::stops_process)
     })
 }
 
