@@ -24,8 +24,8 @@
 #define SBW_BUS_LAYOUT_VERSION 1u
 /* Ready handshake (docs/participants.md): contract version and layout hash (FNV-1a 64 of the
  * canonical layout text, bus_types::contract::layout_text). */
-#define SBW_CONTRACT_VERSION 2u
-#define SBW_LAYOUT_HASH 0x116f7a310ce6b0b0ull
+#define SBW_CONTRACT_VERSION 3u
+#define SBW_LAYOUT_HASH 0x5e450af5e904465aull
 #define SBW_READY_CYCLE 0xffffffffffffffffull
 #define SBW_MAX_ACTIVE_FAULTS 8
 
@@ -138,8 +138,10 @@ typedef struct {
     uint64_t wake_latency_ns;
     uint64_t exec_ns;
     uint64_t e2e_latency_ns;
+    uint64_t input_wait_ns;     /* realtime: scheduled release to input available */
+    uint64_t start_latency_ns;  /* realtime: scheduled release to start of the step */
     uint32_t participant;
-    uint32_t flags;
+    uint32_t flags;             /* 1 deadline miss, 2 input missing, 4 timer wake */
 } sbw_timing_record_t;
 
 /* Redundant ECU channel -> the other channel, topic <channel>/xlink. */

@@ -16,7 +16,7 @@ use core::mem::{offset_of, size_of};
 /// Version of the participant protocol (handshake, cycle rules, services); bump on any change
 /// a foreign participant must follow. Independent of [`crate::BUS_LAYOUT_VERSION`], which the
 /// layout hash supersedes for checking.
-pub const CONTRACT_VERSION: u32 = 2;
+pub const CONTRACT_VERSION: u32 = 3;
 
 /// Cycle number of the ready record a participant sends once, when its ports are open.
 pub const READY_CYCLE: u64 = u64::MAX;
@@ -124,6 +124,8 @@ pub fn layout_text() -> String {
         wake_latency_ns: "u64",
         exec_ns: "u64",
         e2e_latency_ns: "u64",
+        input_wait_ns: "u64",
+        start_latency_ns: "u64",
         participant: "u32",
         flags: "u32",
     });
@@ -197,9 +199,8 @@ impl ReadyRecord {
             wake_time_ns: self.layout_hash,
             wake_latency_ns: u64::from(self.contract_version),
             exec_ns: u64::from(self.pid),
-            e2e_latency_ns: 0,
             participant: self.participant,
-            flags: 0,
+            ..TimingRecord::default()
         }
     }
 

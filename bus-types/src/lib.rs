@@ -628,10 +628,20 @@ bus_enum! {
         DeadlineMiss = 1,
         /// An input of the expected cycle was missing; the newest older one was used.
         InputMissing = 2,
+        /// The participant slept on its own timer to its scheduled release (the release was
+        /// still ahead when it went to sleep): `wake_latency_ns` is a timer wake-up latency,
+        /// comparable with the host probe's (cyclictest's). Without it the participant found
+        /// its release already past (it was busy or woken late) and did not sleep.
+        TimerWake = 4,
     }
 }
 
 /// Participant -> supervisor, once per cycle: "cycle k done", with its timing.
+///
+/// In realtime every participant has a scheduled release (the tick's `release_time_ns` plus
+/// its own offset) and its cycle has phases measured from it: the timer wake-up (only when it
+/// slept on its own timer, [`TimingFlag::TimerWake`]), the wait for its input, the start of
+/// its step, the step itself. In lockstep only `wake_time_ns` and `exec_ns` mean something.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("sbw::TimingRecord")]
@@ -640,19 +650,26 @@ pub struct TimingRecord {
     pub cycle: u64,
     /// When the participant woke for this cycle (CLOCK_MONOTONIC) \[ns\].
     pub wake_time_ns: u64,
-    /// Wake minus scheduled release \[ns\] (0 when the mode has no schedule).
+    /// Timer wake-up minus scheduled release \[ns\]; meaningful only with
+    /// [`TimingFlag::TimerWake`] (0 when the mode has no schedule).
     pub wake_latency_ns: u64,
-    /// Time from wake to output published \[ns\].
+    /// Start of the step (inputs in hand) to output published \[ns\].
     pub exec_ns: u64,
     /// For the plant: receipt of the ECU command for this cycle minus publish of the sensor
     /// frame it answers \[ns\] (end-to-end latency); 0 for others or when unknown.
     pub e2e_latency_ns: u64,
+    /// Realtime: scheduled release to the step's input being available (the input sample's
+    /// publish stamp; 0 when it was there before the release; the wait's end when it never
+    /// came) \[ns\].
+    pub input_wait_ns: u64,
+    /// Realtime: scheduled release to the start of the step \[ns\].
+    pub start_latency_ns: u64,
     /// [`ParticipantId`] code.
     pub participant: u32,
     /// Bit set of [`TimingFlag`] codes.
     pub flags: u32,
 }
-const _: () = assert!(core::mem::size_of::<TimingRecord>() == 48);
+const _: () = assert!(core::mem::size_of::<TimingRecord>() == 64);
 
 macro_rules! impl_payload {
     ($t:ident, $id:expr) => {

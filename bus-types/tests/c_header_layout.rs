@@ -128,6 +128,8 @@ fn rust_layout() -> Vec<(String, usize)> {
         wake_latency_ns,
         exec_ns,
         e2e_latency_ns,
+        input_wait_ns,
+        start_latency_ns,
         participant,
         flags
     );

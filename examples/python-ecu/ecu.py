@@ -290,6 +290,7 @@ class Shell:
         self.sensor_new = sb.SensorSample()
         self.truth_buf = sb.TruthSample()
         self.truth_cycle = None
+        self.truth_published_ns = 0
         self.act = sb.ActuatorSample()
         self.rec = sb.TimingSample()
         self.offset_ns = None if args.offset_us is None else args.offset_us * 1000
@@ -318,6 +319,7 @@ class Shell:
     def _drain_truth(self) -> None:
         while self.truth.receive_into(self.truth_buf):
             self.truth_cycle = self.truth_buf.stamp.cycle
+            self.truth_published_ns = self.truth_buf.stamp.publish_time_ns
 
     def _wait(self, ready, deadline_ns: int) -> bool:
         """Waits until ``ready()``; False on the deadline, a stop request or a Stop tick."""
@@ -371,17 +373,22 @@ class Shell:
             if self.realtime and tick.release_time_ns > 0:
                 offset = period_ns // 10 if self.offset_ns is None else self.offset_ns
                 at = tick.release_time_ns + offset
-                sb.sleep_until_ns(at, self.alive)
+                # A timer wake-up only when the release is still ahead (TimerWake flag).
+                timer = sb.monotonic_ns() < at
+                if timer:
+                    sb.sleep_until_ns(at, self.alive)
                 wake = sb.monotonic_ns()
                 latency = max(wake - at, 0)
                 # Inputs are waited for until 80 % into the cycle (the Rust shells: 90 %), so
                 # that this slower step and its two sends still end inside the cycle.
                 deadline = tick.release_time_ns + period_ns * 8 // 10
             else:
+                at = 0
+                timer = False
                 wake = sb.monotonic_ns()
                 latency = 0
                 deadline = wake + HANG_TIMEOUT_NS
-            flags = 0
+            flags = sb.TimingFlag.TimerWake if timer else 0
 
             # The truth of cycle k: the plant has sent every frame of k (none under a loss,
             # several when babbling).
@@ -394,6 +401,10 @@ class Shell:
                 if not self.alive() or self.stopping:
                     return
                 flags |= sb.TimingFlag.InputMissing
+                input_at = sb.monotonic_ns()
+            else:
+                input_at = self.truth_published_ns
+            start = sb.monotonic_ns()
             got = False
             while self.sensors.receive_into(self.sensor_buf):
                 got = True
@@ -403,6 +414,7 @@ class Shell:
             self.law.step(self.sensor_new if got else None, k, dt, self.act.payload)
             sb.seal(self.act, self.code, k, self.act_out.next_sequence())
             self.act_out.send(self.act)
+            sent = sb.monotonic_ns()
 
             end = sb.monotonic_ns()
             if tick.release_time_ns > 0 and end > tick.release_time_ns + period_ns:
@@ -411,8 +423,11 @@ class Shell:
             r.cycle = k
             r.wake_time_ns = wake
             r.wake_latency_ns = latency
-            r.exec_ns = end - wake
+            r.exec_ns = sent - start
             r.e2e_latency_ns = 0
+            # Phases from the scheduled release (realtime only).
+            r.input_wait_ns = max(input_at - at, 0) if at else 0
+            r.start_latency_ns = max(start - at, 0) if at else 0
             r.participant = self.code
             r.flags = int(flags)
             sb.seal(self.rec, self.code, k, self.timing_out.next_sequence())

@@ -23,7 +23,7 @@ import time
 # --- versions and fixed numbers ---------------------------------------------------------------
 
 #: Version of the participant protocol (handshake, cycle rules, services), `CONTRACT_VERSION`.
-CONTRACT_VERSION = 2
+CONTRACT_VERSION = 3
 #: Version of the sample layouts, `BUS_LAYOUT_VERSION` (the layout hash supersedes it).
 BUS_LAYOUT_VERSION = 1
 #: Cycle number of the ready record a participant sends once its ports are open.
@@ -86,6 +86,7 @@ class TimingFlag(enum.IntFlag):
 
     DeadlineMiss = 1
     InputMissing = 2
+    TimerWake = 4
 
 
 class SensorChannel(enum.IntEnum):
@@ -272,6 +273,8 @@ class TimingRecord(_Bus):
         ("wake_latency_ns", u64),
         ("exec_ns", u64),
         ("e2e_latency_ns", u64),
+        ("input_wait_ns", u64),
+        ("start_latency_ns", u64),
         ("participant", u32),
         ("flags", u32),
     ]

@@ -320,6 +320,7 @@ fn check_row(
         timing: [timing.map(|t| t.payload).unwrap_or_default();
             supervisor::record::MAX_PARTICIPANTS],
         host_wake_latency_ns: timing.map_or(0, |t| t.stamp.publish_time_ns),
+        host_cpu_wake_latency_ns: Default::default(),
         redundancy: Default::default(),
     };
     let header_cols = supervisor::rows::SignalRow::header()

@@ -72,6 +72,10 @@ enum Cmd {
         /// SCHED_FIFO priority to try.
         #[arg(long, default_value_t = 80)]
         priority: u8,
+        /// Seconds of a realtime self-run of the bundled lane change after the probe (0 =
+        /// none): the host's latency before and during the run, and each participant's.
+        #[arg(long, default_value_t = 3.0)]
+        self_run: f64,
     },
     /// Participants: check that one keeps the bus contract (docs/participants.md).
     #[command(subcommand)]
@@ -234,8 +238,22 @@ pub fn main() -> i32 {
                 EXIT_USAGE
             }
         },
-        Cmd::Doctor { seconds, priority } => {
-            let r = crate::doctor::diagnose(seconds.max(0.0), priority);
+        Cmd::Doctor {
+            seconds,
+            priority,
+            self_run,
+        } => {
+            for (flag, v) in [("--seconds", seconds), ("--self-run", self_run)] {
+                if !(v.is_finite() && (0.0..=3600.0).contains(&v)) {
+                    eprintln!("sbw doctor: {flag} must be 0..=3600 seconds, got {v}");
+                    return EXIT_USAGE;
+                }
+            }
+            if !(1..=99).contains(&priority) {
+                eprintln!("sbw doctor: --priority must be 1..=99, got {priority}");
+                return EXIT_USAGE;
+            }
+            let r = crate::doctor::diagnose_with_run(seconds, priority, self_run);
             print!("{}", r.render(seconds));
             0
         }

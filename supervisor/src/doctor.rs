@@ -22,11 +22,25 @@ pub struct Check {
     pub detail: String,
 }
 
+/// What a short realtime lane change measured on this machine: the host before and during
+/// the run, and each participant's timer wake latency against the probe of its CPU.
+#[derive(Debug, Clone)]
+pub struct SelfRun {
+    /// The summary's `timing` object.
+    pub timing: crate::timing::TimingReport,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles in which at least one participant missed its deadline.
+    pub late_cycles: u64,
+}
+
 /// Everything `sbw doctor` found.
 #[derive(Debug, Clone)]
 pub struct Report {
     /// The checks, in print order.
     pub checks: Vec<Check>,
+    /// The self-run, when asked for and it could run.
+    pub self_run: Option<Result<SelfRun, String>>,
     /// Timer latency at 1 kHz, when probed.
     pub probe: Option<Percentiles>,
     /// Wakes later than one period, when probed.
@@ -273,6 +287,42 @@ pub fn probe(seconds: f64, period_ns: u64, req: RtRequest) -> (LatencyHistogram,
     .unwrap_or_else(|_| (LatencyHistogram::new(), 0, RtStatus::default()))
 }
 
+/// The bundled lane change, run in realtime for `seconds` with its processes, recording
+/// nothing: what the co-simulation does to this host's timing.
+pub fn self_run(seconds: f64, priority: u8) -> Result<SelfRun, String> {
+    const LANE_CHANGE: &str = include_str!("../../scenarios/lane-change.toml");
+    let ov = crate::scenario::Overrides::default();
+    let mut sc = crate::scenario::Scenario::from_text(
+        LANE_CHANGE,
+        std::path::Path::new("lane-change.toml"),
+        &ov,
+    )
+    .map_err(|e| e.to_string())?;
+    sc.duration_s = seconds;
+    sc.timing.priority = priority;
+    let opts = crate::engine::RunOptions {
+        mode: Some(crate::scenario::Mode::Realtime),
+        quiet: true,
+        ..Default::default()
+    };
+    let out = crate::engine::run(&sc, &opts).map_err(|e| format!("{e:#}"))?;
+    Ok(SelfRun {
+        late_cycles: out.late_cycles,
+        cycles: out.cycles,
+        timing: out.timing,
+    })
+}
+
+/// Runs every check, unless `seconds` is 0 the probe, and unless `self_run_s` is 0 a
+/// realtime self-run of that length.
+pub fn diagnose_with_run(seconds: f64, priority: u8, self_run_s: f64) -> Report {
+    let mut r = diagnose(seconds, priority);
+    if self_run_s > 0.0 {
+        r.self_run = Some(self_run(self_run_s, priority));
+    }
+    r
+}
+
 /// Runs every check and, unless `seconds` is 0, the probe.
 pub fn diagnose(seconds: f64, priority: u8) -> Report {
     let checks = checks(priority);
@@ -291,6 +341,7 @@ pub fn diagnose(seconds: f64, priority: u8) -> Report {
     let (verdict, _) = verdict_of(&checks, probe.as_ref());
     Report {
         checks,
+        self_run: None,
         probe,
         probe_overruns: over,
         verdict,
@@ -317,6 +368,13 @@ impl Report {
                 p.p50, p.p99, p.p999, p.max, self.probe_overruns
             );
         }
+        match &self.self_run {
+            Some(Ok(r)) => render_self_run(&mut s, r),
+            Some(Err(e)) => {
+                let _ = writeln!(s, "self-run: could not run ({e})");
+            }
+            None => {}
+        }
         let (_, why) = verdict_of(&self.checks, self.probe.as_ref());
         if why.is_empty() {
             let _ = writeln!(
@@ -331,6 +389,64 @@ impl Report {
             );
         }
         s
+    }
+}
+
+/// `p50 / p99` of a measure, or `-`.
+fn pct(p: Option<&Percentiles>) -> String {
+    p.map_or("-".into(), |p| {
+        format!("p50 {:.0} us, p99 {:.0} us", p.p50, p.p99)
+    })
+}
+
+fn render_self_run(s: &mut String, r: &SelfRun) {
+    let t = &r.timing;
+    let _ = writeln!(
+        s,
+        "self-run: realtime lane change, {} cycles, {} late (with a deadline miss)",
+        r.cycles, r.late_cycles
+    );
+    for (label, b) in [
+        ("host before the run", &t.host_baseline_pre),
+        ("host during the run", &t.host_baseline),
+    ] {
+        if let Some(b) = b {
+            let per_cpu: Vec<String> = b
+                .cpus
+                .iter()
+                .map(|(c, f)| format!("{c} p99 {:.0} us", f.wake_latency_us.map_or(0.0, |p| p.p99)))
+                .collect();
+            let _ = writeln!(
+                s,
+                "  {label:<20} {}; {} of {} wake-ups later than 80 % of the period ({})",
+                pct(b.merged.wake_latency_us.as_ref()),
+                b.merged.late_wakeups,
+                b.merged.samples,
+                per_cpu.join(", ")
+            );
+        }
+    }
+    if let (Some(pre), Some(during)) = (&t.host_baseline_pre, &t.host_baseline) {
+        if let (Some(a), Some(b)) = (pre.merged.wake_latency_us, during.merged.wake_latency_us) {
+            if a.p99 > 0.0 {
+                let _ = writeln!(
+                    s,
+                    "  the run raised the host's p99 timer latency {:.2}x",
+                    b.p99 / a.p99
+                );
+            }
+        }
+    }
+    for (name, p) in &t.participants {
+        let ratio = p.vs_host.as_ref().map_or(String::new(), |r| {
+            format!(" = {:.2}x / {:.2}x the {} probe", r.p50, r.p99, r.probe)
+        });
+        let _ = writeln!(
+            s,
+            "  {name:<20} timer wake {}{ratio}; start latency {}",
+            pct(p.wake_latency_us.as_ref()),
+            pct(p.start_latency_us.as_ref())
+        );
     }
 }
 

@@ -67,6 +67,10 @@ pub struct CycleRecord {
     /// Wake latency of the host-baseline probe for this cycle \[ns\] (the newest probe sample
     /// when the cycle was recorded); 0 when no probe runs (lockstep, in-process).
     pub host_wake_latency_ns: u64,
+    /// Per host probe (one per CPU the run uses, in `TimingLayout::probe_cpus` order), its
+    /// newest wake latency when the cycle was recorded \[ns\]; `host_wake_latency_ns` is
+    /// the largest of them.
+    pub host_cpu_wake_latency_ns: [u64; crate::rows::MAX_HOST_PROBES],
     /// The redundant system's channels (default in a single-channel run).
     pub redundancy: RedundancyRecord,
 }

@@ -475,30 +475,63 @@ fn channel_values(r: &CycleRecord, v: &mut [f64; SIGNAL_MAX_COLUMNS], mut i: usi
 /// The per-participant columns of timing.csv: (suffix, unit, meaning); each participant
 /// `<name>` has `<name>_<suffix>`, in this order.
 pub const PARTICIPANT_TIMING_COLUMNS: [(&str, &str, &str); 4] = [
-    ("wake_latency_us", "us", "wake minus scheduled release"),
-    ("exec_us", "us", "wake to output published"),
+    (
+        "wake_latency_us",
+        "us",
+        "wake minus scheduled release (a timer wake-up where <name>_timer_wake is 1)",
+    ),
+    ("exec_us", "us", "start of the step to output published"),
     ("deadline_miss", "0/1", "finished after its deadline"),
     ("input_missing", "0/1", "used an older input"),
 ];
 
+/// The per-participant phase columns of timing.csv, after the host probe's column (added
+/// later than the first block, so that the columns before them keep their positions).
+pub const PARTICIPANT_PHASE_COLUMNS: [(&str, &str, &str); 3] = [
+    (
+        "input_wait_us",
+        "us",
+        "scheduled release to the step's input available (realtime)",
+    ),
+    (
+        "start_latency_us",
+        "us",
+        "scheduled release to the start of the step (realtime)",
+    ),
+    (
+        "timer_wake",
+        "0/1",
+        "woke on its own timer (the release was still ahead when it slept)",
+    ),
+];
+
+/// Most host probes of a run (one per CPU it uses).
+pub const MAX_HOST_PROBES: usize = 8;
+
 /// Most columns of a timing.csv row.
-pub const TIMING_MAX_COLUMNS: usize = 4 + 4 * MAX_PARTICIPANTS;
+pub const TIMING_MAX_COLUMNS: usize = 4 + 7 * MAX_PARTICIPANTS + MAX_HOST_PROBES;
 
 /// What one participant's timing record of a cycle says, in microseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ParticipantTimingRow {
     /// Wake minus scheduled release \[us\].
     pub wake_latency_us: f64,
-    /// Wake to output published \[us\].
+    /// Start of the step to output published \[us\].
     pub exec_us: f64,
     /// 1 when it finished after its deadline.
     pub deadline_miss: f64,
     /// 1 when it used an older input.
     pub input_missing: f64,
+    /// Scheduled release to the step's input available \[us\].
+    pub input_wait_us: f64,
+    /// Scheduled release to the start of the step \[us\].
+    pub start_latency_us: f64,
+    /// 1 when the wake was on its own timer.
+    pub timer_wake: f64,
 }
 
 /// One row of timing.csv: cycle, time, each participant's timing (in record order), the
-/// end-to-end latency and the host-baseline probe.
+/// end-to-end latency and the host-baseline probes.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct TimingRow {
     /// Cycle number k.
@@ -511,18 +544,29 @@ pub struct TimingRow {
     pub count: usize,
     /// Sensor frame publish to command receipt at the plant \[us\].
     pub e2e_latency_us: f64,
-    /// Host-baseline probe wake latency \[us\] (0 = no probe).
+    /// Host-baseline probe wake latency \[us\]: the largest of the probes' newest samples
+    /// (0 = no probe).
     pub host_wake_latency_us: f64,
+    /// Per probe (the layout's `probe_cpus` order), its newest wake latency \[us\].
+    pub host_cpu_wake_latency_us: [f64; MAX_HOST_PROBES],
+    /// Probes in the row.
+    pub probes: usize,
+    /// The row has the phase columns (false only for a timing.csv of an older sbw).
+    pub phases: bool,
 }
 
-/// The columns of a run's timing.csv: its participants' names in record order, and which
-/// one's records carry the end-to-end latency (the plant).
+/// The columns of a run's timing.csv: its participants' names in record order, which one's
+/// records carry the end-to-end latency (the plant), and the CPUs with a host probe.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TimingLayout {
     /// Participant names, in record order.
     pub names: Vec<String>,
     /// Record index of the plant.
     pub e2e_from: Option<usize>,
+    /// CPUs with a host probe, in column order (empty without probes).
+    pub probe_cpus: Vec<usize>,
+    /// The phase columns are there (false only when reading a timing.csv of an older sbw).
+    pub phases: bool,
 }
 
 impl Default for TimingLayout {
@@ -532,12 +576,20 @@ impl Default for TimingLayout {
 }
 
 impl TimingLayout {
-    /// The layout of a run of `topology`.
+    /// The layout of a run of `topology` without host probes.
     pub fn of(topology: &crate::topology::Topology) -> Self {
         Self {
             names: topology.names(),
             e2e_from: topology.index_of_role(crate::topology::Role::Plant),
+            probe_cpus: Vec::new(),
+            phases: true,
         }
+    }
+
+    /// This layout with a host probe on each of `cpus` (at most [`MAX_HOST_PROBES`]).
+    pub fn with_probes(mut self, cpus: &[usize]) -> Self {
+        self.probe_cpus = cpus.iter().copied().take(MAX_HOST_PROBES).collect();
+        self
     }
 
     /// (column, unit, meaning) in file order.
@@ -559,14 +611,29 @@ impl TimingLayout {
         c.push((
             "host_wake_latency_us".into(),
             "us",
-            "host-baseline probe wake latency (0 = no probe)".into(),
+            "host-baseline probes: the largest newest wake latency (0 = no probe)".into(),
         ));
+        if self.phases {
+            for n in &self.names {
+                for (suffix, unit, what) in PARTICIPANT_PHASE_COLUMNS {
+                    c.push((format!("{n}_{suffix}"), unit, format!("{n}: {what}")));
+                }
+            }
+        }
+        for cpu in &self.probe_cpus {
+            c.push((
+                format!("host_cpu{cpu}_wake_latency_us"),
+                "us",
+                format!("host-baseline probe on CPU {cpu}: newest wake latency"),
+            ));
+        }
         c
     }
 
     /// Number of columns.
     pub fn len(&self) -> usize {
-        4 + 4 * self.names.len()
+        let phases = if self.phases { 3 } else { 0 };
+        4 + (4 + phases) * self.names.len() + self.probe_cpus.len()
     }
 
     /// Never true (cycle, t, e2e and host are always there).
@@ -583,23 +650,35 @@ impl TimingLayout {
     }
 
     /// The layout a header line describes (participants from the `<name>_wake_latency_us`
-    /// columns); None if it is not a timing.csv header.
+    /// columns, probes from `host_cpu<N>_wake_latency_us`); None if it is not a timing.csv
+    /// header. A timing.csv of an older sbw (no phase columns) still reads.
     pub fn from_header(header: &str) -> Option<Self> {
         let cols: Vec<&str> = header.trim_end().split(',').collect();
+        let probe_cpu = |c: &str| {
+            c.strip_prefix("host_cpu")
+                .and_then(|r| r.strip_suffix("_wake_latency_us"))
+                .and_then(|n| n.parse::<usize>().ok())
+        };
         let names: Vec<String> = cols
             .iter()
+            .filter(|c| probe_cpu(c).is_none())
             .filter_map(|c| c.strip_suffix("_wake_latency_us"))
             .filter(|n| *n != "host")
             .map(str::to_string)
             .collect();
+        let probe_cpus: Vec<usize> = cols.iter().filter_map(|c| probe_cpu(c)).collect();
+        let phases = cols.iter().any(|c| c.ends_with("_start_latency_us"));
         let layout = Self {
             e2e_from: names.iter().position(|n| n == "plant"),
             names,
+            probe_cpus,
+            phases,
         };
         let expected = layout.columns();
         (cols.len() >= expected.len()
             && cols.iter().zip(&expected).all(|(a, b)| *a == b.0)
-            && layout.names.len() <= MAX_PARTICIPANTS)
+            && layout.names.len() <= MAX_PARTICIPANTS
+            && layout.probe_cpus.len() <= MAX_HOST_PROBES)
             .then_some(layout)
     }
 
@@ -623,7 +702,19 @@ impl TimingRow {
                 exec_us: us(t.exec_ns),
                 deadline_miss: flag(t, TimingFlag::DeadlineMiss),
                 input_missing: flag(t, TimingFlag::InputMissing),
+                input_wait_us: us(t.input_wait_ns),
+                start_latency_us: us(t.start_latency_ns),
+                timer_wake: flag(t, TimingFlag::TimerWake),
             };
+        }
+        let probes = layout.probe_cpus.len();
+        let mut host_cpu_wake_latency_us = [0.0; MAX_HOST_PROBES];
+        for (h, ns) in host_cpu_wake_latency_us
+            .iter_mut()
+            .zip(&r.host_cpu_wake_latency_ns)
+            .take(probes)
+        {
+            *h = us(*ns);
         }
         TimingRow {
             cycle: r.tick.payload.cycle as f64,
@@ -634,6 +725,9 @@ impl TimingRow {
                 .e2e_from
                 .map_or(0.0, |i| us(r.timing[i].e2e_latency_ns)),
             host_wake_latency_us: us(r.host_wake_latency_ns),
+            host_cpu_wake_latency_us,
+            probes,
+            phases: layout.phases,
         }
     }
 
@@ -654,15 +748,26 @@ impl TimingRow {
         }
         v[i] = self.e2e_latency_us;
         v[i + 1] = self.host_wake_latency_us;
-        (v, i + 2)
+        i += 2;
+        if self.phases {
+            for p in &self.participants[..self.count] {
+                v[i..i + 3].copy_from_slice(&[p.input_wait_us, p.start_latency_us, p.timer_wake]);
+                i += 3;
+            }
+        }
+        v[i..i + self.probes].copy_from_slice(&self.host_cpu_wake_latency_us[..self.probes]);
+        (v, i + self.probes)
     }
 
-    /// A row from values in column order for `count` participants.
-    pub fn from_slice(v: &[f64], count: usize) -> Option<Self> {
-        if v.len() != 4 + 4 * count || count > MAX_PARTICIPANTS {
+    /// A row from values in column order for the participants and probes of `layout`.
+    pub fn from_slice(v: &[f64], layout: &TimingLayout) -> Option<Self> {
+        let count = layout.names.len();
+        let probes = layout.probe_cpus.len();
+        if v.len() != layout.len() || count > MAX_PARTICIPANTS || probes > MAX_HOST_PROBES {
             return None;
         }
         let mut participants = [ParticipantTimingRow::default(); MAX_PARTICIPANTS];
+        let phase_at = 4 + 4 * count;
         for (i, p) in participants.iter_mut().take(count).enumerate() {
             let c = &v[2 + 4 * i..6 + 4 * i];
             *p = ParticipantTimingRow {
@@ -670,8 +775,18 @@ impl TimingRow {
                 exec_us: c[1],
                 deadline_miss: c[2],
                 input_missing: c[3],
+                ..Default::default()
             };
+            if layout.phases {
+                let f = &v[phase_at + 3 * i..phase_at + 3 * i + 3];
+                p.input_wait_us = f[0];
+                p.start_latency_us = f[1];
+                p.timer_wake = f[2];
+            }
         }
+        let probe_at = v.len() - probes;
+        let mut host_cpu_wake_latency_us = [0.0; MAX_HOST_PROBES];
+        host_cpu_wake_latency_us[..probes].copy_from_slice(&v[probe_at..]);
         Some(TimingRow {
             cycle: v[0],
             t: v[1],
@@ -679,12 +794,21 @@ impl TimingRow {
             count,
             e2e_latency_us: v[2 + 4 * count],
             host_wake_latency_us: v[3 + 4 * count],
+            host_cpu_wake_latency_us,
+            probes,
+            phases: layout.phases,
         })
     }
 
     /// Wake latency of participant `i` (record order) \[us\].
     pub fn wake_latency_us(&self, i: usize) -> f64 {
         self.participants[i].wake_latency_us
+    }
+
+    /// True when participant `i` woke on its own timer in this cycle (its wake latency is a
+    /// timer latency); rows of an older sbw count every wake.
+    pub fn timer_wake(&self, i: usize) -> bool {
+        !self.phases || self.participants[i].timer_wake > 0.0
     }
 
     /// Execution time of participant `i` \[us\].
@@ -1003,8 +1127,7 @@ pub fn read_timing_csv_every(path: &Path, stride: usize) -> anyhow::Result<Timin
         .with_context(|| format!("{}: not a timing.csv header", path.display()))?;
     let columns = layout.columns();
     let names: Vec<&str> = columns.iter().map(|c| c.0.as_str()).collect();
-    let count = layout.names.len();
-    let rows = read_rows(path, &names, |v| TimingRow::from_slice(v, count), stride)?;
+    let rows = read_rows(path, &names, |v| TimingRow::from_slice(v, &layout), stride)?;
     Ok(TimingTable { layout, rows })
 }
 

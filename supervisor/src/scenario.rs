@@ -31,6 +31,9 @@ fn d_cycle_timeout() -> f64 {
 fn d_hang_timeout() -> f64 {
     50.0
 }
+fn d_pre() -> f64 {
+    1.0
+}
 fn d_spin() -> u64 {
     200
 }
@@ -67,9 +70,30 @@ pub struct TimingConfig {
     /// ECU, driver, host probe (shorter lists pin only the first ones; empty = no pinning).
     #[serde(default)]
     pub cpus: Vec<usize>,
-    /// Run the host-baseline probe thread in real-time runs.
+    /// Run the host-baseline probes (one thread per CPU the run uses) during real-time runs.
     #[serde(default = "d_true")]
     pub host_probe: bool,
+    /// Realtime: run the host-baseline probes this long before the participants start \[s\]
+    /// (`timing.host_baseline_pre` of the summary); 0 = off. Every realtime run starts this
+    /// much later.
+    #[serde(default = "d_pre")]
+    pub host_baseline_pre_s: f64,
+    /// SCHED_FIFO priority of the host probes (absent: see [`TimingConfig::probe_priority`]).
+    #[serde(default)]
+    pub probe_priority: Option<u8>,
+    /// SCHED_FIFO priority of the supervisor's clock and collection thread in realtime
+    /// (absent: see [`TimingConfig::supervisor_fifo`]; 0 = SCHED_OTHER).
+    #[serde(default)]
+    pub supervisor_priority: Option<u8>,
+    /// Realtime: give the participants priorities in the order of the cycle's chain (plant
+    /// `priority`, ECU one below, driver two below) instead of all `priority`.
+    #[serde(default)]
+    pub chain_priorities: bool,
+    /// Realtime: when a cycle's records are not all in at 80 % of the period, release the next
+    /// cycle's tick then instead of at the deadline, so that one late participant does not
+    /// make the next cycle late for everyone.
+    #[serde(default = "d_true")]
+    pub release_ahead: bool,
     /// Longest wait for the participants to connect \[s\].
     #[serde(default = "d_connect")]
     pub connect_timeout_s: f64,
@@ -123,6 +147,11 @@ impl Default for TimingConfig {
             lock_memory: true,
             cpus: Vec::new(),
             host_probe: true,
+            host_baseline_pre_s: d_pre(),
+            probe_priority: None,
+            supervisor_priority: None,
+            chain_priorities: false,
+            release_ahead: true,
             connect_timeout_s: d_connect(),
             cycle_timeout_s: d_cycle_timeout(),
             hang_timeout_ms: d_hang_timeout(),
@@ -137,6 +166,21 @@ impl Default for TimingConfig {
 }
 
 impl TimingConfig {
+    /// SCHED_FIFO priority of the host probes: `probe_priority`, else the participants'.
+    pub fn probe_priority(&self) -> u8 {
+        self.probe_priority.unwrap_or(self.priority)
+    }
+
+    /// SCHED_FIFO priority of the supervisor's thread in realtime (None = SCHED_OTHER):
+    /// `supervisor_priority` (0 = SCHED_OTHER), else the participants'.
+    pub fn supervisor_fifo(&self) -> Option<u8> {
+        match self.supervisor_priority {
+            Some(0) => None,
+            Some(p) => Some(p),
+            None => Some(self.priority),
+        }
+    }
+
     /// Cycle period \[ns\].
     pub fn period_ns(&self) -> u64 {
         self.period_us * 1000
@@ -161,6 +205,30 @@ impl TimingConfig {
                 out.push(KeyError::new(
                     format!("timing.cpus[{i}]"),
                     format!("cpu {c} does not exist (this machine has {n})"),
+                ));
+            }
+        }
+        if !(self.host_baseline_pre_s.is_finite()
+            && (0.0..=60.0).contains(&self.host_baseline_pre_s))
+        {
+            out.push(KeyError::new(
+                "timing.host_baseline_pre_s",
+                format!("must be 0..=60 s, got {}", self.host_baseline_pre_s),
+            ));
+        }
+        if let Some(p) = self.probe_priority {
+            if !(1..=99).contains(&p) {
+                out.push(KeyError::new(
+                    "timing.probe_priority",
+                    format!("SCHED_FIFO priority must be 1..=99, got {p}"),
+                ));
+            }
+        }
+        if let Some(p) = self.supervisor_priority {
+            if p > 99 {
+                out.push(KeyError::new(
+                    "timing.supervisor_priority",
+                    format!("SCHED_FIFO priority must be 0 (SCHED_OTHER) or 1..=99, got {p}"),
                 ));
             }
         }

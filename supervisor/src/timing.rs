@@ -22,20 +22,74 @@ pub struct Percentiles {
 /// release to be late for.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct ParticipantTiming {
-    /// Wake latency (actual wake minus scheduled release); realtime only.
+    /// Timer wake latency: wake minus scheduled release, over the cycles in which the
+    /// participant slept on its own timer (`timer_wakes` of them); realtime only. This is the
+    /// figure to compare with the host probe and with cyclictest.
     pub wake_latency_us: Option<Percentiles>,
-    /// Execution time (wake to output published); lockstep and realtime.
+    /// Cycles whose wake was on the participant's own timer (realtime).
+    pub timer_wakes: u64,
+    /// Scheduled release to the step's input available (realtime).
+    pub input_wait_us: Option<Percentiles>,
+    /// Scheduled release to the start of the step (realtime): what the participant's
+    /// schedule cost it, wake-up and input wait together.
+    pub start_latency_us: Option<Percentiles>,
+    /// Execution time: start of the step to output published (lockstep and realtime).
     pub exec_us: Option<Percentiles>,
     /// Cycles whose output came after the deadline.
     pub deadline_misses: u64,
+    /// The CPU the participant was pinned to (`timing.cpus`, its topology entry), if any.
+    pub cpu: Option<usize>,
+    /// Its timer wake latency against the in-run host probe of its own CPU (the merged probe
+    /// when it is not pinned): p50 and p99 ratios.
+    pub vs_host: Option<HostRatio>,
+}
+
+/// A participant's timer wake latency over a host probe's.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct HostRatio {
+    /// Which probe: `cpu<N>`, or `merged` (all CPUs).
+    pub probe: String,
+    /// p50 over the probe's p50.
+    pub p50: f64,
+    /// p99 over the probe's p99.
+    pub p99: f64,
+}
+
+/// One host probe's figures (one CPU).
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct ProbeFigures {
+    /// Wake latency of the probe's own timer.
+    pub wake_latency_us: Option<Percentiles>,
+    /// Wake-ups measured.
+    pub samples: u64,
+    /// Wake-ups later than 80 % of the period (each one would have left a cycle almost no
+    /// time).
+    pub late_wakeups: u64,
+}
+
+/// `timing.host_baseline` and `timing.host_baseline_pre` of summary.json: the host's own
+/// timer latency, merged over the CPUs the run uses, and per CPU (`cpu<N>`).
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct HostBaseline {
+    /// Merged over every probe.
+    #[serde(flatten)]
+    pub merged: ProbeFigures,
+    /// How long the probes ran \[s\].
+    pub duration_s: f64,
+    /// Per CPU: `cpu<N>` -> figures.
+    #[serde(flatten)]
+    pub cpus: BTreeMap<String, ProbeFigures>,
 }
 
 /// The `timing` object of summary.json.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct TimingReport {
-    /// The host's own timer latency measured in the same run.
-    pub host_baseline: Option<ParticipantTiming>,
-    /// Per participant (`driver`, `plant`, `ecu`, `supervisor`).
+    /// The host's own timer latency before the participants started (realtime,
+    /// `timing.host_baseline_pre_s` > 0).
+    pub host_baseline_pre: Option<HostBaseline>,
+    /// The host's own timer latency during the run (realtime, `timing.host_probe`).
+    pub host_baseline: Option<HostBaseline>,
+    /// Per participant (`driver`, `plant`, `ecu`, ...).
     #[serde(flatten)]
     pub participants: BTreeMap<String, ParticipantTiming>,
     /// Sensor publish to command receipt at the plant.
@@ -102,6 +156,10 @@ impl LatencyHistogram {
     pub fn merge(&mut self, other: &LatencyHistogram) {
         let _ = self.h.add(&other.h);
     }
+    /// Number of values above `ns`.
+    pub fn count_above_ns(&self, ns: u64) -> u64 {
+        self.h.len() - self.h.count_between(0, ns)
+    }
 }
 
 /// The percentiles of `h`, or None when nothing was measured.
@@ -117,6 +175,9 @@ pub struct TimingAccumulator {
     /// Record index of the participant whose records carry the end-to-end latency (the plant).
     e2e_from: Option<usize>,
     wake: Vec<LatencyHistogram>,
+    timer_wakes: Vec<u64>,
+    input_wait: Vec<LatencyHistogram>,
+    start: Vec<LatencyHistogram>,
     exec: Vec<LatencyHistogram>,
     misses: Vec<u64>,
     input_missing: Vec<u64>,
@@ -141,6 +202,9 @@ impl TimingAccumulator {
             names: topology.names(),
             e2e_from: topology.index_of_role(crate::topology::Role::Plant),
             wake: vec![LatencyHistogram::new(); n],
+            timer_wakes: vec![0; n],
+            input_wait: vec![LatencyHistogram::new(); n],
+            start: vec![LatencyHistogram::new(); n],
             exec: vec![LatencyHistogram::new(); n],
             misses: vec![0; n],
             input_missing: vec![0; n],
@@ -163,9 +227,15 @@ impl TimingAccumulator {
                 self.input_missing[i] += 1;
             }
             if t.cycle == rec.tick.payload.cycle && t.wake_time_ns > 0 {
-                // A wake latency needs a scheduled release (realtime ticks carry one).
+                // The phases need a scheduled release (realtime ticks carry one); a wake
+                // latency is a timer's only when the participant slept on its own timer.
                 if rec.tick.payload.release_time_ns > 0 {
-                    self.wake[i].record_ns(t.wake_latency_ns);
+                    if t.flags & bus_types::TimingFlag::TimerWake.code() != 0 {
+                        self.wake[i].record_ns(t.wake_latency_ns);
+                        self.timer_wakes[i] += 1;
+                    }
+                    self.input_wait[i].record_ns(t.input_wait_ns);
+                    self.start[i].record_ns(t.start_latency_ns);
                 }
                 self.exec[i].record_ns(t.exec_ns);
             }
@@ -199,24 +269,35 @@ impl TimingAccumulator {
         &self.wake[i]
     }
 
-    /// The summary's `timing` object; `host` is the probe's histogram when one ran.
-    pub fn report(&self, host: Option<&LatencyHistogram>) -> TimingReport {
+    /// The summary's `timing` object. `host` and `host_pre` are the probes' samples during
+    /// and before the run when they ran; `cpus[i]` is the CPU participant `i` was pinned to.
+    pub fn report(
+        &self,
+        host: Option<&HostSamples>,
+        host_pre: Option<&HostSamples>,
+        cpus: &[Option<usize>],
+    ) -> TimingReport {
         let mut participants = BTreeMap::new();
         for (i, name) in self.names.iter().enumerate() {
+            let cpu = cpus.get(i).copied().flatten();
+            let wake = measured(&self.wake[i]);
             participants.insert(
                 name.clone(),
                 ParticipantTiming {
-                    wake_latency_us: measured(&self.wake[i]),
+                    wake_latency_us: wake,
+                    timer_wakes: self.timer_wakes[i],
+                    input_wait_us: measured(&self.input_wait[i]),
+                    start_latency_us: measured(&self.start[i]),
                     exec_us: measured(&self.exec[i]),
                     deadline_misses: self.misses[i],
+                    cpu,
+                    vs_host: wake.and_then(|w| host.and_then(|h| h.ratio(&w, cpu))),
                 },
             );
         }
         TimingReport {
-            host_baseline: host.filter(|h| !h.is_empty()).map(|h| ParticipantTiming {
-                wake_latency_us: Some(h.percentiles()),
-                ..Default::default()
-            }),
+            host_baseline_pre: host_pre.and_then(HostSamples::baseline),
+            host_baseline: host.and_then(HostSamples::baseline),
             participants,
             e2e_latency_us: (!self.e2e.is_empty()).then(|| self.e2e.percentiles()),
         }
@@ -224,72 +305,211 @@ impl TimingAccumulator {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Host baseline probe (cyclictest-like)
+// Host baseline probes (cyclictest-like, one per CPU)
 // ---------------------------------------------------------------------------------------------
 
-/// A thread that sleeps to absolute deadlines at the run's period and priority and records
-/// its own wake latency: the host's timer latency, measured in the same run.
-pub struct HostProbe {
-    stop: Arc<AtomicBool>,
-    latest_ns: Arc<AtomicU64>,
-    handle: Option<std::thread::JoinHandle<(LatencyHistogram, crate::rt::RtStatus)>>,
+/// What the host probes measured: one histogram per CPU, and for how long.
+#[derive(Debug, Clone, Default)]
+pub struct HostSamples {
+    /// (CPU, its probe's wake latencies).
+    pub per_cpu: Vec<(usize, LatencyHistogram)>,
+    /// How long the probes ran \[s\].
+    pub duration_s: f64,
+    /// The probes' period \[ns\] (what "late" is measured against).
+    pub period_ns: u64,
 }
 
-impl HostProbe {
-    /// Starts the probe with the same period and real-time request as the clock thread; its
-    /// first release is `t0_ns` (CLOCK_MONOTONIC).
-    pub fn start(t0_ns: u64, period_ns: u64, rt: crate::rt::RtRequest) -> std::io::Result<Self> {
-        let stop = Arc::new(AtomicBool::new(false));
-        let latest_ns = Arc::new(AtomicU64::new(0));
-        let (s, l) = (Arc::clone(&stop), Arc::clone(&latest_ns));
-        let handle = std::thread::Builder::new()
-            .name("sbw-host-probe".into())
-            .spawn(move || {
-                crate::rt::minimise_timer_slack();
-                let st = crate::rt::apply(&crate::rt::RtRequest {
-                    lock_memory: false,
-                    ..rt
-                });
-                let mut h = LatencyHistogram::new();
-                let ticker = crate::clock::Ticker { t0_ns, period_ns };
-                let mut k = 0;
-                while !s.load(Ordering::Relaxed) {
-                    let w = ticker.wait(k);
-                    h.record_ns(w.latency_ns);
-                    l.store(w.latency_ns, Ordering::Relaxed);
-                    // Like cyclictest: after a stall, resume at the next future release instead of
-                    // recording a burst of artificial back-to-back "latencies".
-                    k = ticker.cycle_at(crate::clock::now_ns()) + 1;
-                }
-                (h, st)
-            })?;
-        Ok(Self {
-            stop,
-            latest_ns,
-            handle: Some(handle),
+impl HostSamples {
+    /// Wake-ups of `h` later than 80 % of the period.
+    fn late(&self, h: &LatencyHistogram) -> u64 {
+        h.count_above_ns(self.period_ns * 8 / 10)
+    }
+
+    fn figures(&self, h: &LatencyHistogram) -> ProbeFigures {
+        ProbeFigures {
+            wake_latency_us: measured(h),
+            samples: h.len(),
+            late_wakeups: self.late(h),
+        }
+    }
+
+    /// Every probe's samples in one histogram.
+    pub fn merged(&self) -> LatencyHistogram {
+        let mut m = LatencyHistogram::new();
+        for (_, h) in &self.per_cpu {
+            m.merge(h);
+        }
+        m
+    }
+
+    /// The summary's object; None when no probe measured anything.
+    pub fn baseline(&self) -> Option<HostBaseline> {
+        let merged = self.merged();
+        (!merged.is_empty()).then(|| HostBaseline {
+            merged: self.figures(&merged),
+            duration_s: self.duration_s,
+            cpus: self
+                .per_cpu
+                .iter()
+                .map(|(c, h)| (format!("cpu{c}"), self.figures(h)))
+                .collect(),
         })
     }
 
-    /// The newest wake latency \[ns\].
-    pub fn latest_ns(&self) -> u64 {
-        self.latest_ns.load(Ordering::Relaxed)
-    }
-
-    /// Stops the probe and returns its histogram and the scheduling it got.
-    pub fn finish(mut self) -> (LatencyHistogram, crate::rt::RtStatus) {
-        self.stop.store(true, Ordering::Relaxed);
-        self.handle
-            .take()
-            .and_then(|h| h.join().ok())
-            .unwrap_or_default()
+    /// `wake` over the probe of `cpu` (the merged probe when None or not probed).
+    fn ratio(&self, wake: &Percentiles, cpu: Option<usize>) -> Option<HostRatio> {
+        let own = cpu.and_then(|c| self.per_cpu.iter().find(|(pc, _)| *pc == c));
+        let (probe, h) = match own {
+            Some((c, h)) => (format!("cpu{c}"), h.clone()),
+            None => ("merged".to_string(), self.merged()),
+        };
+        let p = measured(&h)?;
+        (p.p50 > 0.0 && p.p99 > 0.0).then(|| HostRatio {
+            probe,
+            p50: wake.p50 / p.p50,
+            p99: wake.p99 / p.p99,
+        })
     }
 }
 
-impl Drop for HostProbe {
+/// The CPUs a run's host probes measure: the distinct entries of `timing.cpus` when the run
+/// is pinned, else every CPU the supervisor may run on (at most
+/// [`MAX_HOST_PROBES`](crate::rows::MAX_HOST_PROBES), ascending).
+pub fn probe_cpus(pinned: &[usize]) -> Vec<usize> {
+    let mut cpus: Vec<usize> = if pinned.is_empty() {
+        crate::rt::allowed_cpus()
+    } else {
+        pinned.to_vec()
+    };
+    cpus.sort_unstable();
+    cpus.dedup();
+    cpus.truncate(crate::rows::MAX_HOST_PROBES);
+    cpus
+}
+
+/// A thread pinned to one CPU that sleeps to absolute deadlines at the run's period and
+/// records its own wake latency: the host's timer latency on that CPU.
+struct HostProbe {
+    cpu: usize,
+    latest_ns: Arc<AtomicU64>,
+    handle: Option<std::thread::JoinHandle<LatencyHistogram>>,
+}
+
+/// One probe per CPU the run uses, started together, stopped together.
+pub struct HostProbes {
+    stop: Arc<AtomicBool>,
+    probes: Vec<HostProbe>,
+    period_ns: u64,
+    started: std::time::Instant,
+}
+
+impl HostProbes {
+    /// Starts a probe on each of `cpus` with the period and SCHED_FIFO priority given; the
+    /// first release is `t0_ns` (CLOCK_MONOTONIC). A probe that cannot be pinned or get its
+    /// priority still runs (its figures are then indicative, as the run's label says).
+    pub fn start(
+        cpus: &[usize],
+        t0_ns: u64,
+        period_ns: u64,
+        fifo_priority: Option<u8>,
+    ) -> std::io::Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut probes = Vec::with_capacity(cpus.len());
+        for &cpu in cpus {
+            let latest_ns = Arc::new(AtomicU64::new(0));
+            let (s, l) = (Arc::clone(&stop), Arc::clone(&latest_ns));
+            let handle = std::thread::Builder::new()
+                .name(format!("sbw-probe-cpu{cpu}"))
+                .spawn(move || {
+                    crate::rt::minimise_timer_slack();
+                    let _ = crate::rt::apply(&crate::rt::RtRequest {
+                        fifo_priority,
+                        lock_memory: false,
+                        cpu: Some(cpu),
+                    });
+                    let mut h = LatencyHistogram::new();
+                    let ticker = crate::clock::Ticker { t0_ns, period_ns };
+                    let mut k = 0;
+                    while !s.load(Ordering::Relaxed) {
+                        let w = ticker.wait(k);
+                        h.record_ns(w.latency_ns);
+                        l.store(w.latency_ns, Ordering::Relaxed);
+                        // Like cyclictest: after a stall, resume at the next future release
+                        // instead of recording a burst of artificial back-to-back latencies.
+                        k = ticker.cycle_at(crate::clock::now_ns()) + 1;
+                    }
+                    h
+                })?;
+            probes.push(HostProbe {
+                cpu,
+                latest_ns,
+                handle: Some(handle),
+            });
+        }
+        Ok(Self {
+            stop,
+            probes,
+            period_ns,
+            started: std::time::Instant::now(),
+        })
+    }
+
+    /// Runs probes on `cpus` for `duration_s` and returns what they measured (the pre-run
+    /// baseline: nothing else of the run exists yet).
+    pub fn measure_for(
+        cpus: &[usize],
+        period_ns: u64,
+        fifo_priority: Option<u8>,
+        duration_s: f64,
+    ) -> std::io::Result<HostSamples> {
+        let t0 = crate::clock::now_ns() + period_ns;
+        let probes = Self::start(cpus, t0, period_ns, fifo_priority)?;
+        std::thread::sleep(std::time::Duration::from_secs_f64(duration_s.max(0.0)));
+        Ok(probes.finish())
+    }
+
+    /// The newest wake latency of each probe \[ns\], in the order of the CPUs given to
+    /// [`HostProbes::start`]; returns the largest.
+    pub fn latest_ns(&self, out: &mut [u64]) -> u64 {
+        let mut max = 0;
+        for (o, p) in out.iter_mut().zip(&self.probes) {
+            *o = p.latest_ns.load(Ordering::Relaxed);
+            max = max.max(*o);
+        }
+        max
+    }
+
+    /// Stops the probes and returns their histograms.
+    pub fn finish(mut self) -> HostSamples {
+        self.stop.store(true, Ordering::Relaxed);
+        let duration_s = self.started.elapsed().as_secs_f64();
+        let per_cpu = self
+            .probes
+            .iter_mut()
+            .map(|p| {
+                let h = p
+                    .handle
+                    .take()
+                    .and_then(|h| h.join().ok())
+                    .unwrap_or_default();
+                (p.cpu, h)
+            })
+            .collect();
+        HostSamples {
+            per_cpu,
+            duration_s,
+            period_ns: self.period_ns,
+        }
+    }
+}
+
+impl Drop for HostProbes {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
+        for p in &mut self.probes {
+            if let Some(h) = p.handle.take() {
+                let _ = h.join();
+            }
         }
     }
 }

@@ -401,9 +401,18 @@ fn ecu_py_keeps_the_realtime_schedule() {
         let input_deadline = release + PERIOD_NS * 8 / 10;
         if k == silent {
             assert!(missing, "cycle {k} had no truth: InputMissing expected");
+            // The step started when the wait gave up, and the input wait ends there too.
+            let scheduled = release + offset;
             assert!(
-                t.wake_time_ns + t.exec_ns >= input_deadline,
+                scheduled + t.start_latency_ns >= input_deadline,
                 "cycle {k}: gave up on the truth before the input deadline"
+            );
+            assert!(
+                t.input_wait_ns >= input_deadline - scheduled
+                    && t.input_wait_ns <= t.start_latency_ns,
+                "cycle {k}: input wait {} ns, start latency {} ns",
+                t.input_wait_ns,
+                t.start_latency_ns
             );
         } else {
             // A truth on the bus before the deadline is never reported missing (this harness

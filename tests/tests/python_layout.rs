@@ -150,6 +150,8 @@ fn rust_layout() -> Layout {
         wake_latency_ns,
         exec_ns,
         e2e_latency_ns,
+        input_wait_ns,
+        start_latency_ns,
         participant,
         flags,
     });

@@ -115,6 +115,7 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel + Clone, D: DriverModel>(
             shadows,
             timing,
             host_wake_latency_ns: 0,
+            host_cpu_wake_latency_ns: [0; crate::rows::MAX_HOST_PROBES],
             redundancy: Default::default(),
         };
         if let Some(reason) = sink.push(&rec) {
@@ -126,5 +127,5 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel + Clone, D: DriverModel>(
             break;
         }
     }
-    sink.finish(abort, None, None)
+    sink.finish(abort, None, None, &[], None)
 }

@@ -100,6 +100,8 @@ pub struct RunOutcome {
     pub timing_label: Option<String>,
     /// Deadline misses over all participants.
     pub deadline_misses: u64,
+    /// Cycles in which at least one participant missed its deadline.
+    pub late_cycles: u64,
     /// Cycles in which some participant used an older input than the data flow prescribes.
     pub input_missing: u64,
     /// Every cycle, when `keep_records` was set.

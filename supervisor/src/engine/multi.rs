@@ -40,7 +40,7 @@ use crate::participant::Sealer;
 use crate::record::{CycleRecord, Received, RedundancyRecord, MAX_PARTICIPANTS, MAX_SHADOWS};
 use crate::rt::RtRequest;
 use crate::scenario::{Mode, Scenario};
-use crate::timing::HostProbe;
+use crate::timing::{HostProbes, HostSamples};
 use crate::topology::{Role, Start, Topology};
 use bus_types::contract::ReadyRecord;
 use bus_types::faults::FaultKind;
@@ -311,7 +311,12 @@ struct Run<'a> {
     /// Process handles in record order; None for attached participants.
     procs: Vec<Option<Box<dyn Running>>>,
     ticker: Ticker,
-    probe: Option<HostProbe>,
+    /// The in-run host probes (realtime, `timing.host_probe`).
+    probes: Option<HostProbes>,
+    /// CPUs the probes measure (the timing.csv columns' order).
+    probe_cpus: Vec<usize>,
+    /// The pre-run baseline (realtime, `timing.host_baseline_pre_s` > 0).
+    host_pre: Option<HostSamples>,
     timing_label: Option<String>,
     injector: ProcessFaultInjector,
     released: [Option<Released>; W],
@@ -348,9 +353,22 @@ impl<'a> Run<'a> {
         prefix: &RunPrefix,
     ) -> anyhow::Result<Self> {
         let topology = &sc.topology;
-        let sink = Sink::new(sc, opts, mode)?;
         let period_ns = sc.timing.period_ns();
         let realtime = mode == Mode::Realtime;
+        let probe_cpus = crate::timing::probe_cpus(&sc.timing.cpus);
+        // Before anything of the run exists: the host as the run will find it.
+        let host_pre = if realtime && sc.timing.host_baseline_pre_s > 0.0 {
+            HostProbes::measure_for(
+                &probe_cpus,
+                period_ns,
+                Some(sc.timing.probe_priority()),
+                sc.timing.host_baseline_pre_s,
+            )
+            .ok()
+        } else {
+            None
+        };
+        let sink = Sink::new(sc, opts, mode)?;
         let mut bus = Bus::new(prefix, "supervisor")?;
         bus.set_conditional_notify(!realtime);
         bus.set_foreign_peers(topology.has_foreign());
@@ -404,7 +422,9 @@ impl<'a> Run<'a> {
             prefix: prefix.clone(),
             procs: Vec::new(),
             ticker: Ticker::starting_in(0, period_ns),
-            probe: None,
+            probes: None,
+            probe_cpus,
+            host_pre,
             timing_label: None,
             released: Default::default(),
             records: Default::default(),
@@ -556,13 +576,12 @@ impl<'a> Run<'a> {
                 self.sink.warnings.extend(st.warnings);
             }
         } else {
-            let rt = |slot: usize| RtRequest {
-                fifo_priority: Some(self.sc.timing.priority),
-                lock_memory: self.sc.timing.lock_memory,
-                cpu: self.cpus.get(slot).copied(),
-            };
             crate::rt::minimise_timer_slack();
-            let st = crate::rt::apply(&rt(0));
+            let st = crate::rt::apply(&RtRequest {
+                fifo_priority: self.sc.timing.supervisor_fifo(),
+                lock_memory: self.sc.timing.lock_memory,
+                cpu: self.cpus.first().copied(),
+            });
             for w in &st.warnings {
                 if !self.opts.quiet {
                     eprintln!("warning: {w}");
@@ -571,17 +590,14 @@ impl<'a> Run<'a> {
             }
             self.timing_label = Some(crate::doctor::run_label(&st));
             if self.sc.timing.host_probe {
-                // Half a period out of phase with the releases: the probe measures the host,
-                // not its competition with the participants for the two cores.
+                // Half a period out of phase with the releases: the probes measure the host,
+                // not its competition with the participants at the release instant.
                 let t0 = self.ticker.t0_ns + self.period_ns / 2;
-                self.probe = HostProbe::start(
+                self.probes = HostProbes::start(
+                    &self.probe_cpus,
                     t0,
                     self.period_ns,
-                    RtRequest {
-                        lock_memory: false,
-                        // The probe is the last entry of `timing.cpus`.
-                        ..rt(4)
-                    },
+                    Some(self.sc.timing.probe_priority()),
                 )
                 .ok();
             }
@@ -604,7 +620,7 @@ impl<'a> Run<'a> {
             for pid in resume_pids.iter().flatten() {
                 crate::faults::send_signal(*pid, libc::SIGCONT);
             }
-            self.collect();
+            self.collect()?;
             if self.abort.is_none() {
                 self.k += 1;
             }
@@ -768,7 +784,7 @@ impl<'a> Run<'a> {
 
     /// Waits for cycle k's timing records, decides about deaths, hangs and misses, and hands
     /// the cycle to the recorder.
-    fn collect(&mut self) {
+    fn collect(&mut self) -> anyhow::Result<()> {
         let k = self.k;
         let Some(Released {
             tick,
@@ -796,7 +812,7 @@ impl<'a> Run<'a> {
                 cycle: Some(k),
                 cause: AbortCause::ChannelsLost,
             });
-            return;
+            return Ok(());
         }
         let deadline = if self.realtime {
             self.ticker.deadline_ns(k)
@@ -806,13 +822,23 @@ impl<'a> Run<'a> {
         let stop = self.opts.stop.clone();
         let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
         let check_deaths = !self.realtime || k.is_multiple_of(64);
-        let published = self.published;
+        // Realtime: when cycle k's records are not all in by `ahead_at`, tick k+1 goes out
+        // then, so that a late participant does not make everyone late for k+1 (each sleeps
+        // to its own release; a tick that came at the release instant would wake them by
+        // data instead, late). Not with process faults, whose signals go out at the release.
+        let mut ahead_at = (self.realtime
+            && self.window == 1
+            && self.injector.is_empty()
+            && self.sc.timing.release_ahead)
+            .then(|| self.ticker.release_ns(k + 1) - self.period_ns / 5);
         let (out, died) = loop {
+            let published = self.published;
             let mut died: Option<(usize, String)> = None;
+            let wait_end = ahead_at.map_or(deadline, |a| a.min(deadline));
             let out = wait_until(
                 &self.timing_waker,
                 self.sup_wait,
-                deadline,
+                wait_end,
                 || {
                     let sub = &mut self.ports.timing_sub;
                     sub.poll();
@@ -848,6 +874,17 @@ impl<'a> Run<'a> {
                     died.is_none()
                 },
             );
+            if out == WaitOutcome::Deadline && wait_end < deadline {
+                ahead_at = None;
+                let n_cycles = self.sc.cycles();
+                if k + 1 < n_cycles {
+                    self.window = 2;
+                    let released = self.release(n_cycles);
+                    self.window = 1;
+                    released?;
+                }
+                continue;
+            }
             // A redundant channel that died unscheduled is lost, not the end of the run: wait on
             // for the others.
             match died.take() {
@@ -873,13 +910,13 @@ impl<'a> Run<'a> {
                     Some((i, how)) => Abort::of(&name(i), Some(k), AbortCause::Died { how }),
                     None => Abort::anonymous(Some(k), AbortCause::Interrupted),
                 });
-                return;
+                return Ok(());
             }
             WaitOutcome::Deadline => {
                 if let Some((i, how)) = first_death(&mut self.procs, excluded) {
                     if !self.survive_death(i, &how) {
                         self.abort = Some(Abort::of(&name(i), Some(k), AbortCause::Died { how }));
-                        return;
+                        return Ok(());
                     }
                 }
                 if !self.realtime {
@@ -891,7 +928,7 @@ impl<'a> Run<'a> {
                             timeout_s: self.sc.timing.cycle_timeout_s,
                         },
                     });
-                    return;
+                    return Ok(());
                 }
             }
         }
@@ -930,9 +967,10 @@ impl<'a> Run<'a> {
                 .index_of_role(Role::Plant)
                 .map_or("plant".to_string(), name);
             self.abort = Some(Abort::of(&plant, Some(k), AbortCause::PlantState(r)));
-            return;
+            return Ok(());
         }
         self.abort = hung;
+        Ok(())
     }
 
     /// Which participants hang in a lockstep cycle without all records: the silent ones,
@@ -1002,6 +1040,11 @@ impl<'a> Run<'a> {
         for (r, s) in shadows.iter_mut().zip(&p.shadow_subs) {
             *r = latest(s);
         }
+        let mut host_cpu_wake_latency_ns = [0; crate::rows::MAX_HOST_PROBES];
+        let host_wake_latency_ns = self
+            .probes
+            .as_ref()
+            .map_or(0, |p| p.latest_ns(&mut host_cpu_wake_latency_ns));
         let mut timing = [TimingRecord::default(); MAX_PARTICIPANTS];
         for (i, t) in timing.iter_mut().enumerate().take(self.topology.len()) {
             *t = slots[i].map(|s| s.0).unwrap_or(TimingRecord {
@@ -1040,7 +1083,8 @@ impl<'a> Run<'a> {
             ),
             shadows,
             timing,
-            host_wake_latency_ns: self.probe.as_ref().map_or(0, |p: &HostProbe| p.latest_ns()),
+            host_wake_latency_ns,
+            host_cpu_wake_latency_ns,
             redundancy,
         };
         p.sensor_mark = p.sensors_sub.arrivals();
@@ -1107,11 +1151,18 @@ impl<'a> Run<'a> {
             // This thread may run further work (campaign jobs, tests): undo its pin.
             crate::rt::allow_all_cpus();
         }
-        let host = self.probe.take().map(|p| p.finish().0);
+        let host = self.probes.take().map(HostProbes::finish);
         self.bus.cleanup_dead_nodes();
-        let mut out = self
-            .sink
-            .finish(self.abort, host.as_ref(), self.timing_label)?;
+        let cpus: Vec<Option<usize>> = (0..self.topology.len())
+            .map(|i| self.shell_options(i).rt.cpu)
+            .collect();
+        let mut out = self.sink.finish(
+            self.abort,
+            host.as_ref(),
+            self.host_pre.as_ref(),
+            &cpus,
+            self.timing_label,
+        )?;
         out.exits = exits;
         Ok(out)
     }

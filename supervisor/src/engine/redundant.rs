@@ -95,7 +95,7 @@ pub(crate) fn run(sc: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome
             break;
         }
     }
-    sink.finish(abort, None, None)
+    sink.finish(abort, None, None, &[], None)
 }
 
 /// One cycle of both channels: A computes and sends, B receives A's cross-link of this cycle
@@ -168,6 +168,7 @@ fn record(
         shadows: Default::default(),
         timing,
         host_wake_latency_ns: 0,
+        host_cpu_wake_latency_ns: [0; crate::rows::MAX_HOST_PROBES],
         redundancy: RedundancyRecord {
             sensors_b: checked(frames[1]),
             commands: [sent_here(&sent[0]), sent_here(&sent[1])],

@@ -8,7 +8,7 @@ use crate::record::CycleRecord;
 use crate::recorder::{Recorder, RecorderOptions};
 use crate::rows::RunMeta;
 use crate::scenario::{Mode, Scenario};
-use crate::timing::{LatencyHistogram, TimingAccumulator};
+use crate::timing::{HostSamples, TimingAccumulator};
 use anyhow::Context;
 use bus_types::PlantStatus;
 
@@ -56,6 +56,17 @@ pub(crate) fn participant_entry(
     })
 }
 
+/// timing.csv's columns for a run of `sc` in `mode`: realtime runs with the host probe have a
+/// column per probed CPU (the same CPUs the engine probes, [`crate::timing::probe_cpus`]).
+fn timing_layout(sc: &Scenario, mode: Mode) -> crate::rows::TimingLayout {
+    let layout = crate::rows::TimingLayout::of(&sc.topology);
+    if mode == Mode::Realtime && sc.timing.host_probe {
+        layout.with_probes(&crate::timing::probe_cpus(&sc.timing.cpus))
+    } else {
+        layout
+    }
+}
+
 impl Sink {
     pub fn new(sc: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<Self> {
         let recorder = match &opts.run_dir {
@@ -67,7 +78,7 @@ impl Sink {
                     seed: sc.seed,
                     period_us: sc.timing.period_us,
                     duration_s: sc.duration_s,
-                    timing_layout: crate::rows::TimingLayout::of(&sc.topology),
+                    timing_layout: timing_layout(sc, mode),
                     signal_layout: crate::rows::SignalLayout::of(&sc.topology),
                 };
                 let mut ro = opts
@@ -245,12 +256,14 @@ impl Sink {
     pub fn finish(
         mut self,
         abort: Option<crate::abort::Abort>,
-        host: Option<&LatencyHistogram>,
+        host: Option<&HostSamples>,
+        host_pre: Option<&HostSamples>,
+        cpus: &[Option<usize>],
         timing_label: Option<String>,
     ) -> anyhow::Result<RunOutcome> {
         let wall_s = self.started.elapsed().as_secs_f64();
         let abort_reason = abort.as_ref().map(ToString::to_string);
-        let timing = self.acc.report(host);
+        let timing = self.acc.report(host, host_pre, cpus);
         let result = if abort_reason.is_some() {
             RunResult::Aborted
         } else {
@@ -310,6 +323,7 @@ impl Sink {
             timing,
             timing_label,
             deadline_misses: self.acc.total_misses(),
+            late_cycles: self.acc.late_cycles,
             input_missing: self.input_missing,
             records: self.records.unwrap_or_default(),
             signals: self.signals.unwrap_or_default(),

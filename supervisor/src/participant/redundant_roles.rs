@@ -76,13 +76,17 @@ fn wait_cycle<T: bus_types::Payload, const N: usize>(
     sub.poll();
     let mut got = [bus_types::Sample::<T>::default(); N];
     let mut n = 0;
+    let mut at = 0;
     for a in sub.since(mark) {
         if a.sample.stamp.cycle == cycle && n < N {
             got[n] = a.sample;
             n += 1;
+            at = at.max(a.sample.stamp.publish_time_ns);
         }
     }
-    (got, n, sub.arrivals(), out == WaitOutcome::Ready)
+    let ready = out == WaitOutcome::Ready;
+    c.input_available(if ready { at } else { crate::clock::now_ns() });
+    (got, n, sub.arrivals(), ready)
 }
 
 struct RedundantPlantRole {
@@ -173,6 +177,7 @@ impl ShellRole for RedundantPlantRole {
             self.node
                 .receive_driver(&pt, got.as_ref().map(|a| &a.sample));
         }
+        c.step_starts();
         let out = self.node.step(tick);
         for (c_ix, d) in out.sensors.iter().enumerate() {
             for s in d.as_slice() {
@@ -184,6 +189,7 @@ impl ShellRole for RedundantPlantRole {
         self.truth_out.send(&mut truth)?;
         self.sensors_out.iter().for_each(Publisher::notify);
         self.truth_out.notify();
+        c.outputs_sent();
         // Each channel's command of this cycle (A's first: B's comes after A's).
         for (ch, code) in CHANNEL_CODES.into_iter().enumerate() {
             let deadline = deadline_for(c, tick, code);
@@ -312,6 +318,7 @@ impl ShellRole for ChannelShell {
         self.sensors_in.poll();
         let frame = self.sensors_in.newest_since(self.sensor_mark).copied();
         self.sensor_mark = self.sensors_in.arrivals();
+        c.step_starts();
         self.node.compute(tick, frame.as_ref().map(|a| &a.sample));
         if self.node.needs_partner_now() && !self.take_partner(c, tick) {
             flags |= TimingFlag::InputMissing.code();
@@ -327,6 +334,7 @@ impl ShellRole for ChannelShell {
         }
         self.act_out.notify();
         self.xlink_out.notify();
+        c.outputs_sent();
         Ok(CycleEnd { e2e_ns: 0, flags })
     }
 }

@@ -141,6 +141,7 @@ impl<P: PlantModel> ShellRole for PlantRole<P> {
             self.node
                 .receive_driver(&pt, got.as_ref().map(|a| &a.sample));
         }
+        c.step_starts();
         let out = self.node.step(tick);
         let mut sensor_publish_ns = 0;
         for s in out.sensors.as_slice() {
@@ -151,6 +152,7 @@ impl<P: PlantModel> ShellRole for PlantRole<P> {
         self.truth_out.send(&mut truth)?;
         self.sensors_out.notify();
         self.truth_out.notify();
+        c.outputs_sent();
         // The ECU's answer to this cycle's frame: end-to-end latency, then hold it.
         let (got, exact) = wait_input(
             c,
@@ -252,9 +254,11 @@ impl<E: EcuModel> ShellRole for EcuRole<E> {
             self.sensors_in.newest_since(self.mark).copied()
         };
         self.mark = self.sensors_in.arrivals();
+        c.step_starts();
         let mut act = self.node.cycle(tick, delivered.as_ref().map(|a| &a.sample));
         self.act_out.send(&mut act)?;
         self.act_out.notify();
+        c.outputs_sent();
         Ok(CycleEnd { e2e_ns: 0, flags })
     }
 }
@@ -319,9 +323,11 @@ impl<D: DriverModel> ShellRole for DriverRole<D> {
             }
             got
         };
+        c.step_starts();
         let mut cmd = self.node.cycle(tick, truth.as_ref().map(|a| &a.sample));
         self.cmd_out.send(&mut cmd)?;
         self.cmd_out.notify();
+        c.outputs_sent();
         Ok(CycleEnd { e2e_ns: 0, flags })
     }
 }

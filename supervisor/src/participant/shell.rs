@@ -100,12 +100,10 @@ impl ShellOptions {
         parent_pid: i32,
     ) -> Self {
         let realtime = mode == Mode::Realtime;
-        let cpu = p
-            .cpu
-            .or_else(|| cpu_slot(p.role).and_then(|i| sc.timing.cpus.get(i).copied()));
+        let cpu = pinned_cpu(sc, p);
         let rt = if realtime {
             crate::rt::RtRequest {
-                fifo_priority: Some(sc.timing.priority),
+                fifo_priority: Some(realtime_priority(sc, p)),
                 lock_memory: sc.timing.lock_memory,
                 cpu,
             }
@@ -132,6 +130,30 @@ impl ShellOptions {
             release_offset_ns: sc.timing.period_ns() * u64::from(offset_pct(sc, p)) / 100,
         }
     }
+}
+
+/// The CPU participant `p` is pinned to: its own `cpu`, else its role's entry of
+/// `timing.cpus`.
+pub fn pinned_cpu(sc: &Scenario, p: &Participant) -> Option<usize> {
+    p.cpu
+        .or_else(|| cpu_slot(p.role).and_then(|i| sc.timing.cpus.get(i).copied()))
+}
+
+/// Realtime SCHED_FIFO priority of `p`: `timing.priority`, or with `timing.chain_priorities`
+/// one step lower per link of the cycle's chain (plant, then the ECU channels, then the
+/// driver and added participants), so that on a shared CPU the participant the others wait
+/// for runs first.
+fn realtime_priority(sc: &Scenario, p: &Participant) -> u8 {
+    let base = sc.timing.priority;
+    if !sc.timing.chain_priorities {
+        return base;
+    }
+    let below = match p.role {
+        Role::Plant => 0,
+        Role::Ecu => 1,
+        Role::Driver | Role::Custom => 2,
+    };
+    base.saturating_sub(below).max(1)
 }
 
 /// Realtime wake offset of `p` [% of the period]: its own `offset_pct`, else the scenario's
@@ -173,6 +195,32 @@ pub(super) struct Common<'a> {
     /// Cycles released but never seen by this shell (it was busy): counted, never merged.
     skipped: u64,
     stopping: bool,
+    /// The phases of the cycle in progress (reset at every tick).
+    phases: Phases,
+}
+
+/// When, within one cycle, a shell's step had its inputs, started and published: the times
+/// its timing record reports relative to the scheduled release.
+#[derive(Debug, Clone, Copy, Default)]
+struct Phases {
+    /// Latest availability of an input the step waited for: the input sample's publish stamp,
+    /// or the end of the wait when it never came \[ns\] (0 = no input awaited).
+    input_ns: u64,
+    /// Start of the step (inputs in hand) \[ns\]; None = the wake.
+    step_start_ns: Option<u64>,
+    /// Outputs published \[ns\]; None = the end of the cycle.
+    output_ns: Option<u64>,
+}
+
+/// What the wake of one cycle observed.
+#[derive(Debug, Clone, Copy)]
+struct Wake {
+    /// When the shell woke \[ns\].
+    wake_ns: u64,
+    /// Its scheduled release: the tick's release plus its offset \[ns\] (0 = no schedule).
+    scheduled_ns: u64,
+    /// True when it slept on its own timer to `scheduled_ns` (the release was still ahead).
+    timer: bool,
 }
 
 impl<'a> Common<'a> {
@@ -205,7 +253,27 @@ impl<'a> Common<'a> {
             last_cycle: None,
             skipped: 0,
             stopping: false,
+            phases: Phases::default(),
         })
+    }
+
+    /// An input the step waits for became available at `at_ns` (its publish stamp, or the
+    /// end of a wait that timed out). Only inputs before the step count: the plant's wait for
+    /// the ECU's answer after its step is the end-to-end latency, not an input wait.
+    pub(super) fn input_available(&mut self, at_ns: u64) {
+        if self.phases.step_start_ns.is_none() {
+            self.phases.input_ns = self.phases.input_ns.max(at_ns);
+        }
+    }
+
+    /// The step starts now (its inputs are in hand).
+    pub(super) fn step_starts(&mut self) {
+        self.phases.step_start_ns = Some(now_ns());
+    }
+
+    /// The step's outputs are published now.
+    pub(super) fn outputs_sent(&mut self) {
+        self.phases.output_ns = Some(now_ns());
     }
 
     pub(super) fn alive(&self) -> bool {
@@ -317,15 +385,27 @@ impl<'a> Common<'a> {
                 .is_some_and(|t| producer_faulted(&t, producer))
     }
 
-    /// In realtime sleeps until the release; returns (wake time, wake latency).
-    fn wake(&self, tick: &Tick) -> (u64, u64) {
+    /// In realtime sleeps until the scheduled release (the tick's plus this shell's offset)
+    /// when it is still ahead; a release already past is no timer wake-up and is not slept for.
+    fn wake(&mut self, tick: &Tick) -> Wake {
+        self.phases = Phases::default();
         if self.opts.mode == Mode::Realtime && tick.release_time_ns > 0 {
             let at = tick.release_time_ns + self.opts.release_offset_ns;
-            sleep_until_ns(at);
-            let w = now_ns();
-            (w, w.saturating_sub(at))
+            let timer = now_ns() < at;
+            if timer {
+                sleep_until_ns(at);
+            }
+            Wake {
+                wake_ns: now_ns(),
+                scheduled_ns: at,
+                timer,
+            }
         } else {
-            (now_ns(), 0)
+            Wake {
+                wake_ns: now_ns(),
+                scheduled_ns: 0,
+                timer: false,
+            }
         }
     }
 
@@ -354,7 +434,7 @@ impl<'a> Common<'a> {
     fn finish(
         &mut self,
         tick: &Tick,
-        wake: (u64, u64),
+        wake: Wake,
         e2e_ns: u64,
         mut flags: u32,
     ) -> anyhow::Result<()> {
@@ -365,12 +445,27 @@ impl<'a> Common<'a> {
         if tick.release_time_ns > 0 && end > tick.release_time_ns + tick.period_ns {
             flags |= TimingFlag::DeadlineMiss.code();
         }
+        if wake.timer {
+            flags |= TimingFlag::TimerWake.code();
+        }
+        let start = self.phases.step_start_ns.unwrap_or(wake.wake_ns);
+        let output = self.phases.output_ns.unwrap_or(end);
+        // Measured from the scheduled release; without a schedule (lockstep) there is none.
+        let since_release = |t: u64| {
+            if wake.scheduled_ns > 0 {
+                t.saturating_sub(wake.scheduled_ns)
+            } else {
+                0
+            }
+        };
         let rec = TimingRecord {
             cycle: tick.cycle,
-            wake_time_ns: wake.0,
-            wake_latency_ns: wake.1,
-            exec_ns: end.saturating_sub(wake.0),
+            wake_time_ns: wake.wake_ns,
+            wake_latency_ns: since_release(wake.wake_ns),
+            exec_ns: output.saturating_sub(start),
             e2e_latency_ns: e2e_ns,
+            input_wait_ns: since_release(self.phases.input_ns),
+            start_latency_ns: since_release(start),
             participant: self.me,
             flags,
         };
@@ -412,8 +507,17 @@ pub(super) fn wait_input<T: bus_types::Payload>(
         || c.alive() && !c.stop_seen(),
     );
     match out {
-        WaitOutcome::Ready => (sub.find_cycle(cycle).copied(), true),
-        _ => (sub.newest_up_to(cycle).copied(), false),
+        WaitOutcome::Ready => {
+            let got = sub.find_cycle(cycle).copied();
+            if let Some(a) = &got {
+                c.input_available(a.sample.stamp.publish_time_ns);
+            }
+            (got, true)
+        }
+        _ => {
+            c.input_available(now_ns());
+            (sub.newest_up_to(cycle).copied(), false)
+        }
     }
 }
 
@@ -440,6 +544,11 @@ pub(super) fn wait_plant_done(
         },
         || c.alive() && !c.stop_seen(),
     );
+    let at = match plant_done.newest() {
+        Some(a) if out == WaitOutcome::Ready => a.sample.stamp.publish_time_ns,
+        _ => now_ns(),
+    };
+    c.input_available(at);
     out == WaitOutcome::Ready
 }
 

@@ -249,6 +249,8 @@ cdr_fields!(TimingRecord {
     wake_latency_ns: u64,
     exec_ns: u64,
     e2e_latency_ns: u64,
+    input_wait_ns: u64,
+    start_latency_ns: u64,
     participant: u32,
     flags: u32,
 });

@@ -100,12 +100,15 @@ fn synth(k: u64) -> CycleRecord {
             wake_latency_ns: 20_000 + (k % 17) * 1000 + i as u64 * 333,
             exec_ns: 5_000 + i as u64 * 1000,
             e2e_latency_ns: if Some(i) == index("plant") { 45_000 } else { 0 },
+            input_wait_ns: 1_000 * i as u64,
+            start_latency_ns: 21_000 + (k % 17) * 1000 + i as u64 * 333,
             participant: p.code,
-            flags: if k == 100 && Some(i) == index("ecu") {
-                TimingFlag::DeadlineMiss.code()
-            } else {
-                0
-            },
+            flags: TimingFlag::TimerWake.code()
+                | if k == 100 && Some(i) == index("ecu") {
+                    TimingFlag::DeadlineMiss.code()
+                } else {
+                    0
+                },
         };
     }
     c.host_wake_latency_ns = 18_000 + (k % 13) * 700;
@@ -125,15 +128,25 @@ fn timing_report(misses: u64) -> TimingReport {
             n.to_string(),
             ParticipantTiming {
                 wake_latency_us: Some(p),
+                timer_wakes: 1000,
+                input_wait_us: Some(p),
+                start_latency_us: Some(p),
                 exec_us: Some(p),
                 deadline_misses: if n == "ecu" { misses } else { 0 },
+                ..Default::default()
             },
         );
     }
     TimingReport {
-        host_baseline: Some(ParticipantTiming {
-            wake_latency_us: Some(p),
-            ..Default::default()
+        host_baseline_pre: None,
+        host_baseline: Some(crate::timing::HostBaseline {
+            merged: crate::timing::ProbeFigures {
+                wake_latency_us: Some(p),
+                samples: 1000,
+                late_wakeups: 0,
+            },
+            duration_s: 1.0,
+            cpus: BTreeMap::new(),
         }),
         participants,
         e2e_latency_us: Some(p),
@@ -384,7 +397,7 @@ fn mcap_has_every_sample_with_stamps_and_the_scenario() {
     assert_eq!(per["/actuators"][3].2["ecu_state"], 1);
     assert_eq!(
         per["/timing/ecu"][100].2["flags"],
-        TimingFlag::DeadlineMiss.code()
+        TimingFlag::DeadlineMiss.code() | TimingFlag::TimerWake.code()
     );
     // Metadata: the scenario as run, and the summary.
     let mut scenario = None;

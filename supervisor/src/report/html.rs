@@ -234,9 +234,13 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         for (who, v) in t {
             let rows: Vec<(&str, &Value)> = if who == "e2e_latency_us" {
                 vec![("end-to-end latency", v)]
+            } else if who.starts_with("host_baseline") {
+                vec![("timer wake latency", &v["wake_latency_us"])]
             } else {
                 vec![
-                    ("wake latency", &v["wake_latency_us"]),
+                    ("timer wake latency", &v["wake_latency_us"]),
+                    ("input wait", &v["input_wait_us"]),
+                    ("start latency", &v["start_latency_us"]),
                     ("execution", &v["exec_us"]),
                 ]
             };

@@ -609,30 +609,65 @@ fn timing_figures(table: &TimingTable) -> Vec<Figure> {
     if !measured {
         return Vec::new();
     }
-    let host: Vec<f64> = rows.iter().map(|r| r.host_wake_latency_us).collect();
-    let has_host = host.iter().any(|h| *h > 0.0);
+    // One host series per probed CPU (the vCPUs of a VM differ); a single merged one for
+    // an older timing.csv without per-CPU columns.
+    let mut hosts: Vec<(String, Vec<f64>)> = table
+        .layout
+        .probe_cpus
+        .iter()
+        .enumerate()
+        .map(|(j, cpu)| {
+            let v = rows.iter().map(|r| r.host_cpu_wake_latency_us[j]).collect();
+            (format!("host cpu{cpu}"), v)
+        })
+        .collect();
+    if hosts.is_empty() {
+        hosts.push((
+            "host baseline".into(),
+            rows.iter().map(|r| r.host_wake_latency_us).collect(),
+        ));
+    }
+    hosts.retain(|(_, v)| v.iter().any(|h| *h > 0.0));
     let mut wake = Vec::new();
     let mut exec = Vec::new();
+    let mut start = Vec::new();
     let mut tails = Vec::new();
     for (i, name) in names.iter().enumerate() {
-        let w: Vec<f64> = rows.iter().map(|r| r.wake_latency_us(i)).collect();
+        // Only timer wake-ups are wake latencies comparable with the host's.
+        let w: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.timer_wake(i))
+            .map(|r| r.wake_latency_us(i))
+            .collect();
         let e: Vec<f64> = rows.iter().map(|r| r.exec_us(i)).collect();
-        wake.push(hist_panel(name, &w, i));
+        if !w.is_empty() {
+            wake.push(hist_panel(name, &w, i));
+            tails.push(Series {
+                label: name.to_string(),
+                color: COLORS[i % COLORS.len()],
+                dashed: false,
+                points: ccdf(&w),
+            });
+        }
         exec.push(hist_panel(name, &e, i));
-        tails.push(Series {
-            label: name.to_string(),
-            color: COLORS[i % COLORS.len()],
-            dashed: false,
-            points: ccdf(&w),
-        });
+        if table.layout.phases {
+            let st: Vec<f64> = rows
+                .iter()
+                .map(|r| r.participants[i].start_latency_us)
+                .collect();
+            if st.iter().any(|x| *x > 0.0) {
+                start.push(hist_panel(name, &st, i));
+            }
+        }
     }
-    if has_host {
-        wake.push(hist_panel("host baseline", &host, 7));
+    for (j, (label, host)) in hosts.iter().enumerate() {
+        let c = (7 - j) % COLORS.len();
+        wake.push(hist_panel(label, host, c));
         tails.push(Series {
-            label: "host baseline".into(),
-            color: COLORS[7],
+            label: label.clone(),
+            color: COLORS[c],
             dashed: true,
-            points: ccdf(&host),
+            points: ccdf(host),
         });
     }
     let e2e: Vec<f64> = rows
@@ -643,32 +678,45 @@ fn timing_figures(table: &TimingTable) -> Vec<Figure> {
     if !e2e.is_empty() {
         exec.push(hist_panel("end-to-end", &e2e, 4));
     }
-    vec![
-        fig(
+    let mut figs = Vec::new();
+    if !wake.is_empty() {
+        figs.push(fig(
             "wake_latency_hist.png",
-            "Wake latency (wake minus scheduled release)",
+            "Timer wake latency (timer wake-ups only: wake minus scheduled release) and the host probes",
             2,
             wake,
-        ),
-        fig(
-            "exec_time_hist.png",
-            "Execution time (wake to output published); end-to-end: sensor publish to command at the plant",
+        ));
+    }
+    figs.push(fig(
+        "exec_time_hist.png",
+        "Execution time (start of the step to output published); end-to-end: sensor publish to command at the plant",
+        2,
+        exec,
+    ));
+    if !start.is_empty() {
+        figs.push(fig(
+            "start_latency_hist.png",
+            "Start latency (scheduled release to start of the step: wake-up and input wait together)",
             2,
-            exec,
-        ),
-        fig(
-            "latency_ccdf.png",
-            "Wake-latency tails: fraction of cycles with latency above x",
-            1,
-            vec![Panel {
-                title: "P[wake latency >= x] (log-log)".into(),
-                x_label: "wake latency x [us]".into(),
-                y_label: "fraction of cycles".into(),
-                content: Content::LogLines(tails),
-                state_axis: false,
-            }],
-        ),
-    ]
+            start,
+        ));
+    }
+    if tails.is_empty() {
+        return figs;
+    }
+    figs.push(fig(
+        "latency_ccdf.png",
+        "Wake-latency tails: fraction of cycles with latency above x",
+        1,
+        vec![Panel {
+            title: "P[wake latency >= x] (log-log)".into(),
+            x_label: "wake latency x [us]".into(),
+            y_label: "fraction of cycles".into(),
+            content: Content::LogLines(tails),
+            state_axis: false,
+        }],
+    ));
+    figs
 }
 
 /// Finite (min, max) of the points' coordinates, padded by 5 % (1 if degenerate).
