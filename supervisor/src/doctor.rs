@@ -364,7 +364,7 @@ impl Report {
         if let Some(p) = &self.probe {
             let _ = writeln!(
                 s,
-                "timer latency at 1 kHz over {seconds:.0} s: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; {} wakes later than one period",
+                "timer latency at 1 kHz over {seconds} s: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; {} wakes later than one period",
                 p.p50, p.p99, p.p999, p.max, self.probe_overruns
             );
         }

@@ -246,3 +246,24 @@ pub fn demote_to_normal_priority() {
         libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param);
     }
 }
+
+/// Holds a PM QoS request on `/dev/cpu_dma_latency` for as long as it lives (the kernel drops
+/// the request when the file is closed): CPUs then stay out of idle states whose exit takes
+/// longer than the value. `cyclictest` holds 0 us for its run; a realtime run does the same
+/// (`timing.cpu_dma_latency_us`) so that its figures and cyclictest's are measured alike.
+pub struct CpuDmaLatency {
+    _file: std::fs::File,
+}
+
+impl CpuDmaLatency {
+    /// Requests at most `us` of idle-exit latency.
+    pub fn hold(us: u32) -> std::io::Result<Self> {
+        use std::io::Write;
+        let mut file = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")?;
+        // The interface takes a binary s32 (a text value also works, but only in hex).
+        file.write_all(&(us.min(i32::MAX as u32) as i32).to_ne_bytes())?;
+        Ok(Self { _file: file })
+    }
+}

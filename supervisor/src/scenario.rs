@@ -94,6 +94,16 @@ pub struct TimingConfig {
     /// make the next cycle late for everyone.
     #[serde(default = "d_true")]
     pub release_ahead: bool,
+    /// Realtime without `cpus`: pin the plant and the ECUs to one CPU and the supervisor and
+    /// the driver to another (see docs/timing.md for the layouts measured). No effect with
+    /// fewer than two CPUs.
+    #[serde(default)]
+    pub realtime_pin: bool,
+    /// Realtime: hold this PM QoS limit on `/dev/cpu_dma_latency` for the run \[us\], as
+    /// cyclictest does (0 keeps every CPU out of idle states that are slow to leave); -1 =
+    /// leave the machine's setting.
+    #[serde(default)]
+    pub cpu_dma_latency_us: i64,
     /// Longest wait for the participants to connect \[s\].
     #[serde(default = "d_connect")]
     pub connect_timeout_s: f64,
@@ -120,6 +130,12 @@ pub struct TimingConfig {
     /// process faults always run with 1 (see engine/multi.rs).
     #[serde(default = "d_window")]
     pub lockstep_window: u8,
+    /// Realtime: how many ticks may be on the bus at once (1 = tick k+1 only after cycle k is
+    /// collected). With more, a participant already has the ticks of the next cycles while the
+    /// supervisor is stalled (a VM stall of a few ms), and keeps its schedule. Same exceptions
+    /// as `lockstep_window`.
+    #[serde(default = "d_window")]
+    pub realtime_window: u8,
     /// Lockstep without `cpus`: pin the supervisor and the ECU to the CPU the supervisor starts
     /// on and the plant and the driver to the next one, so that the plant -> ECU -> plant
     /// hand-offs always cross between the same two cores (measured on the 2-vCPU VM: 55-62x
@@ -152,6 +168,8 @@ impl Default for TimingConfig {
             supervisor_priority: None,
             chain_priorities: false,
             release_ahead: true,
+            realtime_pin: false,
+            cpu_dma_latency_us: 0,
             connect_timeout_s: d_connect(),
             cycle_timeout_s: d_cycle_timeout(),
             hang_timeout_ms: d_hang_timeout(),
@@ -160,6 +178,7 @@ impl Default for TimingConfig {
             driver_offset_pct: d_driver_offset(),
             lockstep_priority: None,
             lockstep_window: d_window(),
+            realtime_window: d_window(),
             lockstep_pin: true,
         }
     }
@@ -216,6 +235,15 @@ impl TimingConfig {
                 format!("must be 0..=60 s, got {}", self.host_baseline_pre_s),
             ));
         }
+        if !(-1..=1_000_000).contains(&self.cpu_dma_latency_us) {
+            out.push(KeyError::new(
+                "timing.cpu_dma_latency_us",
+                format!(
+                    "must be -1 (leave it) or 0..=1000000 us, got {}",
+                    self.cpu_dma_latency_us
+                ),
+            ));
+        }
         if let Some(p) = self.probe_priority {
             if !(1..=99).contains(&p) {
                 out.push(KeyError::new(
@@ -239,6 +267,15 @@ impl TimingConfig {
                     format!("SCHED_FIFO priority must be 1..=99, got {p}"),
                 ));
             }
+        }
+        if !(1..=MAX_LOCKSTEP_WINDOW).contains(&self.realtime_window) {
+            out.push(KeyError::new(
+                "timing.realtime_window",
+                format!(
+                    "must be 1..={}, got {}",
+                    MAX_LOCKSTEP_WINDOW, self.realtime_window
+                ),
+            ));
         }
         if !(1..=MAX_LOCKSTEP_WINDOW).contains(&self.lockstep_window) {
             out.push(KeyError::new(

@@ -65,6 +65,9 @@ pub struct ProbeFigures {
     /// Wake-ups later than 80 % of the period (each one would have left a cycle almost no
     /// time).
     pub late_wakeups: u64,
+    /// Periods those late wake-ups covered (a 6 ms stall is one late wake-up of the probe but
+    /// six cycles of a run): what the host alone would have cost a run in late cycles.
+    pub stalled_periods: u64,
 }
 
 /// `timing.host_baseline` and `timing.host_baseline_pre` of summary.json: the host's own
@@ -159,6 +162,18 @@ impl LatencyHistogram {
     /// Number of values above `ns`.
     pub fn count_above_ns(&self, ns: u64) -> u64 {
         self.h.len() - self.h.count_between(0, ns)
+    }
+    /// For the values above `ns`: the number of whole or partial `period_ns` each spans
+    /// (rounded up), summed.
+    pub fn periods_above_ns(&self, ns: u64, period_ns: u64) -> u64 {
+        self.h
+            .iter_recorded()
+            .filter(|v| v.value_iterated_to() > ns)
+            .map(|v| {
+                let at = self.h.lowest_equivalent(v.value_iterated_to());
+                v.count_at_value() * at.div_ceil(period_ns.max(1))
+            })
+            .sum()
     }
 }
 
@@ -330,6 +345,7 @@ impl HostSamples {
             wake_latency_us: measured(h),
             samples: h.len(),
             late_wakeups: self.late(h),
+            stalled_periods: h.periods_above_ns(self.period_ns * 8 / 10, self.period_ns),
         }
     }
 
@@ -530,6 +546,20 @@ mod tests {
         assert!((p.p99 - 9900.0).abs() / 9900.0 < 2e-3, "{p:?}");
         assert!((p.p999 - 9990.0).abs() / 9990.0 < 2e-3, "{p:?}");
         assert!((p.max - 10_000.0).abs() / 10_000.0 < 2e-3, "{p:?}");
+    }
+
+    /// Late wake-ups and the periods they span, against counts made by hand.
+    #[test]
+    fn stalls_count_the_periods_they_cover() {
+        let mut h = LatencyHistogram::new();
+        for _ in 0..100 {
+            h.record_ns(30_000); // ordinary wake-ups
+        }
+        h.record_ns(850_000); // late, inside one period
+        h.record_ns(6_000_000); // a 6 ms stall: six periods
+        h.record_ns(2_500_000); // three periods
+        assert_eq!(h.count_above_ns(800_000), 3);
+        assert_eq!(h.periods_above_ns(800_000, 1_000_000), 1 + 6 + 3);
     }
 
     #[test]

@@ -239,7 +239,7 @@ fn every_size_offset_and_the_layout_hash_match_rust() {
             checked += 1;
         }
     }
-    assert_eq!(checked, 92, "every field of the nine structures");
+    assert_eq!(checked, 94, "every field of the nine structures");
 
     // The wrappers under the names iceoryx2 compares (type name, size and alignment must be
     // identical for the services to open).

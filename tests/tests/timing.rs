@@ -231,3 +231,43 @@ fn pinned_runs_probe_their_cpus_and_lockstep_writes_null() {
         assert_eq!(t[p]["timer_wakes"], 0);
     }
 }
+
+/// `sbw doctor` reports a short self-run: the host before and during it and each
+/// participant's timer wake latency against its probe; bad numbers are refused.
+#[test]
+fn doctor_reports_a_self_run() {
+    let o = Command::new(SBW)
+        .args(["doctor", "--seconds", "0.2", "--self-run", "0.5"])
+        .output()
+        .expect("start sbw-test");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        text.contains("self-run: realtime lane change, 501 cycles"),
+        "{text}"
+    );
+    for line in [
+        "host before the run",
+        "host during the run",
+        "raised the host's p99",
+    ] {
+        assert!(text.contains(line), "no '{line}' in:\n{text}");
+    }
+    for p in ["driver", "plant", "ecu"] {
+        assert!(
+            text.lines()
+                .any(|l| l.trim_start().starts_with(p) && l.contains("timer wake p50")),
+            "no line for {p} in:\n{text}"
+        );
+    }
+    for bad in [["--self-run=-1"], ["--self-run=NaN"], ["--seconds=1e300"]] {
+        let o = Command::new(SBW).arg("doctor").args(bad).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.lines().count(), 1, "{bad:?}: {err}");
+    }
+}

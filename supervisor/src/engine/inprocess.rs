@@ -58,7 +58,7 @@ pub(crate) fn run_with<P: PlantModel, E: EcuModel + Clone, D: DriverModel>(
     ecu: E,
     driver: D,
 ) -> anyhow::Result<RunOutcome> {
-    let mut sink = Sink::new(sc, opts, Mode::Inprocess)?;
+    let mut sink = Sink::new(sc, opts, Mode::Inprocess, &[])?;
     let r = roles(sc)?;
     let mut plant = PlantNode::with_code(plant, r.plant_code);
     // Every ECU starts from the same initial state: the shadows are clones taken now.

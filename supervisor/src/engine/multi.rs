@@ -317,10 +317,12 @@ struct Run<'a> {
     probe_cpus: Vec<usize>,
     /// The pre-run baseline (realtime, `timing.host_baseline_pre_s` > 0).
     host_pre: Option<HostSamples>,
+    /// The PM QoS request of the run (realtime, `timing.cpu_dma_latency_us`).
+    _dma_latency: Option<crate::rt::CpuDmaLatency>,
     timing_label: Option<String>,
     injector: ProcessFaultInjector,
     released: [Option<Released>; W],
-    /// Timing records that arrived, by cycle slot and participant, with their receive time.
+    /// Timing records that arrived, by cycle slot and participant, with their publish time.
     records: [[Option<(TimingRecord, u64)>; MAX_PARTICIPANTS]; W],
     published: u64,
     /// Realtime: the first cycle of which a participant sent no record, since its last one.
@@ -355,7 +357,34 @@ impl<'a> Run<'a> {
         let topology = &sc.topology;
         let period_ns = sc.timing.period_ns();
         let realtime = mode == Mode::Realtime;
-        let probe_cpus = crate::timing::probe_cpus(&sc.timing.cpus);
+        let cpus = if !sc.timing.cpus.is_empty() {
+            sc.timing.cpus.clone()
+        } else if realtime && sc.timing.realtime_pin {
+            auto_realtime_cpus()
+        } else if !realtime && sc.timing.lockstep_pin {
+            auto_lockstep_cpus()
+        } else {
+            Vec::new()
+        };
+        let probe_cpus = if realtime && sc.timing.host_probe {
+            crate::timing::probe_cpus(&cpus)
+        } else {
+            Vec::new()
+        };
+        // Held from before the pre-run probe to the end of the run (dropped with `Run`).
+        let mut early_warnings = Vec::new();
+        let dma_latency = match u32::try_from(sc.timing.cpu_dma_latency_us) {
+            Ok(us) if realtime => match crate::rt::CpuDmaLatency::hold(us) {
+                Ok(h) => Some(h),
+                Err(e) => {
+                    early_warnings.push(format!(
+                        "cannot hold /dev/cpu_dma_latency at {us} us ({e}); idle exits may add latency"
+                    ));
+                    None
+                }
+            },
+            _ => None,
+        };
         // Before anything of the run exists: the host as the run will find it.
         let host_pre = if realtime && sc.timing.host_baseline_pre_s > 0.0 {
             HostProbes::measure_for(
@@ -368,17 +397,13 @@ impl<'a> Run<'a> {
         } else {
             None
         };
-        let sink = Sink::new(sc, opts, mode)?;
+        let mut sink = Sink::new(sc, opts, mode, &probe_cpus)?;
+        sink.warnings.extend(early_warnings);
         let mut bus = Bus::new(prefix, "supervisor")?;
         bus.set_conditional_notify(!realtime);
         bus.set_foreign_peers(topology.has_foreign());
         let ports = Ports::open(&bus, topology)?;
         let timing_waker = bus.waker(Service::Timing)?;
-        let cpus = if realtime || !sc.timing.cpus.is_empty() || !sc.timing.lockstep_pin {
-            sc.timing.cpus.clone()
-        } else {
-            auto_lockstep_cpus()
-        };
         let scenario_dir = sc
             .scenario_dir
             .clone()
@@ -425,6 +450,7 @@ impl<'a> Run<'a> {
             probes: None,
             probe_cpus,
             host_pre,
+            _dma_latency: dma_latency,
             timing_label: None,
             released: Default::default(),
             records: Default::default(),
@@ -564,7 +590,8 @@ impl<'a> Run<'a> {
     /// Scheduling of the supervisor thread, the host probe, the clock.
     fn set_up_timing(&mut self) {
         let lead_ns = (20 * self.period_ns).max(20_000_000);
-        self.ticker = Ticker::starting_in(lead_ns, self.period_ns);
+        // mlockall of this process (realtime) can take tens of ms: the schedule starts after
+        // it, or its first cycles would be late before they began.
         if !self.realtime {
             let cpu = self.cpus.first().copied();
             if self.sc.timing.lockstep_priority.is_some() || cpu.is_some() {
@@ -589,6 +616,7 @@ impl<'a> Run<'a> {
                 self.sink.warnings.push(w.clone());
             }
             self.timing_label = Some(crate::doctor::run_label(&st));
+            self.ticker = Ticker::starting_in(lead_ns, self.period_ns);
             if self.sc.timing.host_probe {
                 // Half a period out of phase with the releases: the probes measure the host,
                 // not its competition with the participants at the release instant.
@@ -601,6 +629,9 @@ impl<'a> Run<'a> {
                 )
                 .ok();
             }
+        }
+        if !self.realtime {
+            self.ticker = Ticker::starting_in(lead_ns, self.period_ns);
         }
         self.ports.warm_up();
         self.last_heard_ns = [now_ns(); MAX_PARTICIPANTS];
@@ -856,7 +887,11 @@ impl<'a> Run<'a> {
                         // they were deadline misses.
                         if (k..published).contains(&r.cycle) && a.sample.checksum_ok() {
                             if let Some(i) = topology.index_of_code(r.participant) {
-                                self.records[slot_of(r.cycle)][i] = Some((r, a.receive_time_ns));
+                                // Kept with its publish stamp: whether the participant made
+                                // its deadline does not depend on when this thread looked
+                                // (a stall of the supervisor is not a miss of the plant).
+                                let sent = a.sample.stamp.publish_time_ns;
+                                self.records[slot_of(r.cycle)][i] = Some((r, sent));
                             }
                         }
                     }
@@ -1190,6 +1225,19 @@ fn secs_to_ns(s: f64) -> u64 {
 /// and ECU on the CPU this thread runs on, plant and driver on the next CPU it may use.
 /// Nothing when this thread may use only one CPU (`taskset`, a cgroup): the user chose.
 /// Concurrent runs (campaign jobs) start on different CPUs and so spread over a larger machine.
+/// Realtime without `timing.cpus` (`timing.realtime_pin`): the plant and the ECUs on one
+/// CPU, the supervisor and the driver on another. The plant and the ECU never run at the same
+/// time (the ECU waits for the plant's frame, the plant for the ECU's command), so sharing a
+/// CPU costs them nothing, and the ECU then wakes on a CPU whose only other thread is blocked.
+fn auto_realtime_cpus() -> Vec<usize> {
+    let allowed = crate::rt::allowed_cpus();
+    if allowed.len() < 2 {
+        return Vec::new();
+    }
+    let (a, b) = (allowed[0], allowed[1]);
+    vec![b, a, a, b]
+}
+
 fn auto_lockstep_cpus() -> Vec<usize> {
     let allowed = crate::rt::allowed_cpus();
     if allowed.len() < 2 {

@@ -34,7 +34,7 @@ const CHANNEL_CODES: [u32; 2] = [
 
 /// Runs a redundant scenario in process.
 pub(crate) fn run(sc: &Scenario, opts: &RunOptions) -> anyhow::Result<RunOutcome> {
-    let mut sink = Sink::new(sc, opts, Mode::Inprocess)?;
+    let mut sink = Sink::new(sc, opts, Mode::Inprocess, &[])?;
     let mut plant = RedundantPlantNode::with_code(sc.plant()?, CODES[1]);
     let mut channels = [
         EcuChannelNode::with_code(sc.ecu_channel(ChannelId::A)?, CODES[2], CHANNEL_CODES),

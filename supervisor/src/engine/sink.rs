@@ -56,19 +56,15 @@ pub(crate) fn participant_entry(
     })
 }
 
-/// timing.csv's columns for a run of `sc` in `mode`: realtime runs with the host probe have a
-/// column per probed CPU (the same CPUs the engine probes, [`crate::timing::probe_cpus`]).
-fn timing_layout(sc: &Scenario, mode: Mode) -> crate::rows::TimingLayout {
-    let layout = crate::rows::TimingLayout::of(&sc.topology);
-    if mode == Mode::Realtime && sc.timing.host_probe {
-        layout.with_probes(&crate::timing::probe_cpus(&sc.timing.cpus))
-    } else {
-        layout
-    }
-}
-
 impl Sink {
-    pub fn new(sc: &Scenario, opts: &RunOptions, mode: Mode) -> anyhow::Result<Self> {
+    /// A sink for a run of `sc` in `mode`; `probe_cpus` are the CPUs with a host probe (a
+    /// timing.csv column each).
+    pub fn new(
+        sc: &Scenario,
+        opts: &RunOptions,
+        mode: Mode,
+        probe_cpus: &[usize],
+    ) -> anyhow::Result<Self> {
         let recorder = match &opts.run_dir {
             Some(dir) => {
                 let meta = RunMeta {
@@ -78,7 +74,8 @@ impl Sink {
                     seed: sc.seed,
                     period_us: sc.timing.period_us,
                     duration_s: sc.duration_s,
-                    timing_layout: timing_layout(sc, mode),
+                    timing_layout: crate::rows::TimingLayout::of(&sc.topology)
+                        .with_probes(probe_cpus),
                     signal_layout: crate::rows::SignalLayout::of(&sc.topology),
                 };
                 let mut ro = opts

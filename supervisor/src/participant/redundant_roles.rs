@@ -162,7 +162,7 @@ impl ShellRole for RedundantPlantRole {
             {
                 0
             } else {
-                c.input_deadline(tick)
+                c.previous_cycle_input_deadline(tick)
             };
             let (got, exact) = super::shell::wait_input(
                 c,

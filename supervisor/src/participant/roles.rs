@@ -105,7 +105,7 @@ impl<P: PlantModel> ShellRole for PlantRole<P> {
         {
             0
         } else {
-            deadline
+            c.previous_cycle_input_deadline(tick)
         };
         let ecu_deadline = if producer_faulted(tick, ParticipantId::Ecu) {
             0
@@ -305,7 +305,7 @@ impl<D: DriverModel> ShellRole for DriverRole<D> {
         {
             0
         } else {
-            c.input_deadline(tick)
+            c.previous_cycle_input_deadline(tick)
         };
         let mut flags = 0;
         let truth = if tick.cycle == 0 {

@@ -35,8 +35,10 @@ fn cpu_slot(role: Role) -> Option<usize> {
     }
 }
 
-/// Ticks a lockstep run keeps on the bus at once. Realtime: 1 (the clock releases cycles).
-/// Lockstep: `timing.lockstep_window`, except
+/// Ticks a run keeps on the bus at once: lockstep `timing.lockstep_window`, realtime
+/// `timing.realtime_window` (ticks released ahead of their release time, so that a stall of
+/// the supervisor does not stop the participants, which sleep to each tick's release
+/// themselves), except
 /// - with communication or process faults: a delayed, lost or babbled sample cannot be told
 ///   apart by its stamp from one of a later cycle, and a process fault must act at an exact
 ///   cycle boundary, so those runs keep one tick at a time;
@@ -48,16 +50,16 @@ pub fn lockstep_window(sc: &Scenario, mode: Mode) -> u64 {
         .faults()
         .iter()
         .any(|f| f.kind.is_communication() || f.kind.is_process());
-    if mode == Mode::Realtime || faults_need_one || sc.topology.has_foreign() {
+    if faults_need_one || sc.topology.has_foreign() {
         return 1;
     }
     let fits = (transport::RING / sc.topology.len().max(1)).max(1) as u64;
-    u64::from(
-        sc.timing
-            .lockstep_window
-            .clamp(1, crate::scenario::MAX_LOCKSTEP_WINDOW),
-    )
-    .min(fits)
+    let asked = if mode == Mode::Realtime {
+        sc.timing.realtime_window
+    } else {
+        sc.timing.lockstep_window
+    };
+    u64::from(asked.clamp(1, crate::scenario::MAX_LOCKSTEP_WINDOW)).min(fits)
 }
 
 /// How a shell runs.
@@ -336,7 +338,19 @@ impl<'a> Common<'a> {
             return None;
         }
         let newest = *self.ticks.newest()?;
-        let a = if in_order {
+        let a = if self.opts.mode == Mode::Realtime {
+            // Ticks may be released ahead: take the first unseen one whose cycle is not over
+            // yet (a shell that fell behind skips the closed cycles, counted, never merged).
+            let now = now_ns();
+            self.ticks
+                .since(last)
+                .find(|a| {
+                    let t = &a.sample.payload;
+                    t.release_time_ns == 0 || t.release_time_ns + t.period_ns > now
+                })
+                .copied()
+                .unwrap_or(newest)
+        } else if in_order {
             let oldest = *self.ticks.since(last).next()?;
             // The supervisor releases at most a window ahead of the cycle it collects, and it
             // collects a cycle only once this shell has done it, unless this shell was
@@ -416,6 +430,20 @@ impl<'a> Common<'a> {
             tick.release_time_ns + tick.period_ns * 9 / 10
         } else {
             now_ns().saturating_add(self.opts.hang_timeout_ns)
+        }
+    }
+
+    /// Deadline for an input its producer made in the previous cycle (the plant's driver
+    /// command, the driver's truth): realtime a tenth of a period after this shell's scheduled
+    /// release. Such an input is due by the release of this cycle; when it is not there soon
+    /// after, its producer has missed its deadline (the run is no longer bit-identical anyway),
+    /// and waiting most of the cycle for it would make this shell late too. Lockstep: the hang
+    /// timeout, as for every input.
+    pub(super) fn previous_cycle_input_deadline(&self, tick: &Tick) -> u64 {
+        if self.opts.mode == Mode::Realtime && tick.release_time_ns > 0 {
+            tick.release_time_ns + self.opts.release_offset_ns + tick.period_ns / 10
+        } else {
+            self.input_deadline(tick)
         }
     }
 

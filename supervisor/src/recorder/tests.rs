@@ -144,6 +144,7 @@ fn timing_report(misses: u64) -> TimingReport {
                 wake_latency_us: Some(p),
                 samples: 1000,
                 late_wakeups: 0,
+                stalled_periods: 0,
             },
             duration_s: 1.0,
             cpus: BTreeMap::new(),
