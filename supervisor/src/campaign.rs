@@ -563,8 +563,14 @@ fn build_spec(
 pub fn load(path: &Path) -> Result<CampaignFile, Vec<CampaignError>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| vec![cerr("file", format!("cannot read: {e}"))])?;
-    let mut c: CampaignFile = toml::from_str(&text)
-        .map_err(|e| vec![cerr("campaign", e.message().trim().replace('\n', " "))])?;
+    let syntax = |e: toml::de::Error| vec![cerr("campaign", e.message().trim().replace('\n', " "))];
+    // The same bound on every number as in a scenario file, before any of them is used.
+    let tree: toml::Table = toml::from_str(&text).map_err(syntax)?;
+    let bad = crate::scenario::out_of_range_numbers(&tree, "");
+    if !bad.is_empty() {
+        return Err(bad.into_iter().map(|e| cerr(e.key, e.reason)).collect());
+    }
+    let mut c: CampaignFile = toml::from_str(&text).map_err(syntax)?;
     if c.name.is_empty() {
         c.name = path
             .file_stem()

@@ -17,6 +17,10 @@ use std::sync::Arc;
 
 /// Exit status: bad usage or input.
 pub const EXIT_USAGE: i32 = 2;
+/// Most parallel runs of `sbw campaign --jobs` (far above any machine's CPU count).
+const MAX_JOBS: usize = 1024;
+/// Longest `sbw doctor --seconds` probe \[s\]: an hour.
+const MAX_DOCTOR_S: f64 = 3600.0;
 /// Exit status: run aborted.
 pub const EXIT_ABORTED: i32 = 1;
 
@@ -215,6 +219,10 @@ pub fn main() -> i32 {
         Cmd::Run(a) => cmd_run(a),
         Cmd::Check { scenario, set } => cmd_check(&scenario, set),
         Cmd::List => cmd_list(),
+        Cmd::Campaign { jobs: Some(j), .. } if !(1..=MAX_JOBS).contains(&j) => {
+            eprintln!("sbw campaign: --jobs: must be 1..={MAX_JOBS}, got {j}");
+            EXIT_USAGE
+        }
         Cmd::Campaign {
             campaign,
             jobs,
@@ -235,7 +243,17 @@ pub fn main() -> i32 {
             }
         },
         Cmd::Doctor { seconds, priority } => {
-            let r = crate::doctor::diagnose(seconds.max(0.0), priority);
+            if !(0.0..=MAX_DOCTOR_S).contains(&seconds) {
+                eprintln!("sbw doctor: --seconds: must be 0..={MAX_DOCTOR_S}, got {seconds:?}");
+                return EXIT_USAGE;
+            }
+            if !(1..=99).contains(&priority) {
+                eprintln!(
+                    "sbw doctor: --priority: SCHED_FIFO priority must be 1..=99, got {priority}"
+                );
+                return EXIT_USAGE;
+            }
+            let r = crate::doctor::diagnose(seconds, priority);
             print!("{}", r.render(seconds));
             0
         }
@@ -564,6 +582,14 @@ fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
 }
 
 fn cmd_shell(role: Role, a: ShellArgs) -> i32 {
+    if a.parent < 0 {
+        eprintln!(
+            "sbw {}: --parent: a process id is >= 0 (0 = none), got {}",
+            role.name(),
+            a.parent
+        );
+        return EXIT_USAGE;
+    }
     if a.parent > 0 {
         crate::rt::die_with_parent(a.parent);
     }

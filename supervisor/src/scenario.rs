@@ -44,6 +44,56 @@ fn d_driver_offset() -> u8 {
     5
 }
 
+/// Longest `timing.connect_timeout_s` and `timing.cycle_timeout_s` \[s\]: a day, so that
+/// `now + timeout` can neither overflow nor mean "never".
+pub const MAX_TIMEOUT_S: f64 = 86_400.0;
+
+/// Largest magnitude of any number in a scenario or campaign file. No key needs more in its
+/// own unit (the largest defaults are 1e6); the bound keeps infinities, NaN and values such
+/// as 1e300 out of every later product and conversion. Seeds are exempt (any u64 is a seed).
+pub const MAX_NUMBER: f64 = 1e9;
+
+/// Every number of a TOML tree outside [`MAX_NUMBER`] (and every NaN or infinity), named by
+/// its dotted key (`faults[1].start_s`) under `prefix`. Keys called `seed` or `seeds` are
+/// exempt.
+pub fn out_of_range_numbers(table: &toml::Table, prefix: &str) -> Vec<KeyError> {
+    fn walk(v: &toml::Value, key: &str, exempt: bool, out: &mut Vec<KeyError>) {
+        match v {
+            toml::Value::Float(f) if !f.is_finite() => out.push(KeyError::new(
+                key,
+                format!("must be a finite number, got {f}"),
+            )),
+            toml::Value::Float(f) if !exempt && f.abs() > MAX_NUMBER => out.push(KeyError::new(
+                key,
+                format!("must be within +-{MAX_NUMBER:e}, got {f:e}"),
+            )),
+            toml::Value::Integer(i) if !exempt && (*i as f64).abs() > MAX_NUMBER => out.push(
+                KeyError::new(key, format!("must be within +-{MAX_NUMBER:e}, got {i}")),
+            ),
+            toml::Value::Array(a) => {
+                for (i, e) in a.iter().enumerate() {
+                    walk(e, &format!("{key}[{i}]"), exempt, out);
+                }
+            }
+            toml::Value::Table(t) => {
+                for (k, e) in t {
+                    let exempt = exempt || k == "seed" || k == "seeds";
+                    let key = if key.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{key}.{k}")
+                    };
+                    walk(e, &key, exempt, out);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk(&toml::Value::Table(table.clone()), prefix, false, &mut out);
+    out
+}
+
 /// Largest `timing.lockstep_window`: ticks a lockstep run keeps on the bus at once.
 pub const MAX_LOCKSTEP_WINDOW: u8 = 4;
 
@@ -139,7 +189,8 @@ impl Default for TimingConfig {
 impl TimingConfig {
     /// Cycle period \[ns\].
     pub fn period_ns(&self) -> u64 {
-        self.period_us * 1000
+        // Saturating: the validation that rejects a huge period calls this before it reports.
+        self.period_us.saturating_mul(1000)
     }
 
     fn validate(&self, out: &mut Vec<KeyError>) {
@@ -193,8 +244,14 @@ impl TimingConfig {
                 format!("must be 0..=80, got {}", self.ecu_offset_pct),
             ));
         }
-        if !(self.connect_timeout_s > 0.0 && self.connect_timeout_s.is_finite()) {
-            out.push(KeyError::new("timing.connect_timeout_s", "must be > 0"));
+        if !(self.connect_timeout_s > 0.0 && self.connect_timeout_s <= MAX_TIMEOUT_S) {
+            out.push(KeyError::new(
+                "timing.connect_timeout_s",
+                format!(
+                    "must be > 0 and at most a day ({MAX_TIMEOUT_S} s), got {:?}",
+                    self.connect_timeout_s
+                ),
+            ));
         }
         if !(self.hang_timeout_ms > 0.0 && self.hang_timeout_ms <= 3_600_000.0) {
             out.push(KeyError::new(
@@ -205,8 +262,23 @@ impl TimingConfig {
                 ),
             ));
         }
-        if !(self.cycle_timeout_s > 0.0 && self.cycle_timeout_s.is_finite()) {
-            out.push(KeyError::new("timing.cycle_timeout_s", "must be > 0"));
+        if !(self.cycle_timeout_s > 0.0 && self.cycle_timeout_s <= MAX_TIMEOUT_S) {
+            out.push(KeyError::new(
+                "timing.cycle_timeout_s",
+                format!(
+                    "must be > 0 and at most a day ({MAX_TIMEOUT_S} s), got {:?}",
+                    self.cycle_timeout_s
+                ),
+            ));
+        }
+        if self.spin_us > self.period_us.max(1_000_000) {
+            out.push(KeyError::new(
+                "timing.spin_us",
+                format!(
+                    "must be at most the period or 1 s, whichever is longer, got {}",
+                    self.spin_us
+                ),
+            ));
         }
     }
 }
@@ -410,6 +482,7 @@ impl Scenario {
                 root.insert("seed".into(), toml::Value::Integer(s as i64));
             }
         }
+        errors.extend(out_of_range_numbers(&root, ""));
         if !errors.is_empty() {
             return Err(err(errors));
         }

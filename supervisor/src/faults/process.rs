@@ -176,8 +176,11 @@ pub fn burn_for_overrun(tick: &Tick, me: ParticipantId) -> u64 {
     if ms <= 0.0 {
         return 0;
     }
+    // Checked: a sum of slots can still be out of a Duration's range (or NaN) on a bad tick.
+    let Ok(want) = std::time::Duration::try_from_secs_f64(ms * 1e-3) else {
+        return 0;
+    };
     let t0 = std::time::Instant::now();
-    let want = std::time::Duration::from_secs_f64(ms * 1e-3);
     while t0.elapsed() < want {
         std::hint::spin_loop();
     }
