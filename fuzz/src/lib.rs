@@ -14,8 +14,10 @@
 //!   processes load again) loads again to the same text.
 //! - [`sample_bytes`]: any bytes read as any `Sample<T>` decode without undefined behaviour or
 //!   panic; enum fields decode with `TryFrom` to a variant carrying the same code or to an error;
-//!   the E2E monitor rejects what fails its CRC; every single-bit corruption of a sealed sample is
-//!   detected; the ECU, the driver and the plant step on garbage without panicking; the
+//!   the E2E monitor rejects what fails its CRC; a single-bit corruption of a sealed sample is
+//!   detected exactly when it lies in what the checksum covers (for a tick: the header and the
+//!   active fault slots, not the empty ones), and an undetected one changes nothing a consumer
+//!   reads; the ECU, the driver and the plant step on garbage without panicking; the
 //!   recorder formats a garbage cycle into one whole CSV row.
 
 use bus_types::e2e::{E2eMonitor, E2eStatus};
@@ -137,13 +139,25 @@ where
     }
 }
 
-/// The protected bit positions of a sample: stamp cycle, sequence and source, the checksum
-/// itself and every payload bit (the publish time is a measurement, deliberately unprotected).
-fn protected_bits<T: Payload>() -> usize {
-    (8 + 8 + 4 + 4 + core::mem::size_of::<T>()) * 8
+/// Bytes of the stamp that [`flip`] addresses: cycle, sequence, source and the checksum itself
+/// (the publish time is a measurement, deliberately unprotected, and never flipped here).
+const STAMP_BYTES: usize = 8 + 8 + 4 + 4;
+
+/// Every bit position [`flip`] can address in a `Sample<T>`: the stamp's fields above and all
+/// payload bits, covered by the checksum or not.
+pub fn flippable_bits<T: Payload>() -> usize {
+    (STAMP_BYTES + core::mem::size_of::<T>()) * 8
 }
 
-/// Flips protected bit `bit` (see [`protected_bits`]) of `s`.
+/// The bit positions (of [`flip`]'s numbering) that the checksum of `sealed` covers: the stamp
+/// and `Payload::protected_bytes` (for a [`Tick`], its header and only its *active* fault
+/// slots; the empty slots after them are read by nobody). This is the model of the checksum
+/// that the properties compare it with.
+pub fn covered_bits<T: Payload>(sealed: &Sample<T>) -> usize {
+    (STAMP_BYTES + sealed.payload.protected_bytes().len()) * 8
+}
+
+/// Flips bit `bit` (numbered as in [`flippable_bits`]) of `s`.
 fn flip<T: Payload>(s: &mut Sample<T>, bit: usize) {
     let (byte, mask) = (bit / 8, 1u8 << (bit % 8));
     match byte {
@@ -151,15 +165,185 @@ fn flip<T: Payload>(s: &mut Sample<T>, bit: usize) {
         8..=15 => s.stamp.sequence ^= u64::from(mask) << (8 * (byte - 8)),
         16..=19 => s.stamp.source ^= u32::from(mask) << (8 * (byte - 16)),
         20..=23 => s.stamp.checksum ^= u32::from(mask) << (8 * (byte - 20)),
-        b => s.payload.as_bytes_mut()[b - 24] ^= mask,
+        b => s.payload.as_bytes_mut()[b - STAMP_BYTES] ^= mask,
     }
 }
 
-/// Flips protected bit `bit` of a sealed sample: the checksum must catch it.
-pub fn corruption_detected<T: Payload>(sealed: &Sample<T>, bit: usize) -> bool {
+/// What one flipped bit of a sealed sample does: whether the model says the checksum covers
+/// it, and whether the checksum noticed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Corruption {
+    /// The bit, reduced to [`flippable_bits`].
+    pub bit: usize,
+    /// The bit lies in what [`covered_bits`] says is protected.
+    pub covered: bool,
+    /// `checksum_ok()` is false after the flip.
+    pub detected: bool,
+}
+
+/// Flips bit `bit` (modulo [`flippable_bits`]) of a copy of `sealed` and checks the property
+/// the checksum must have: a covered bit is detected (CRC-32 finds every single-bit error of a
+/// message of one length; a flip of `active_faults` also changes the covered length, where
+/// a miss has a chance of 2^-32), an uncovered one is not, and then what consumers read (the
+/// protected bytes: for a tick, the header and the active slots) is unchanged.
+///
+/// Panics (the fuzzer's finding) when the checksum and the model disagree.
+pub fn corruption_detected<T: Payload>(sealed: &Sample<T>, bit: usize) -> Corruption {
+    let bit = bit % flippable_bits::<T>();
     let mut c = *sealed;
-    flip(&mut c, bit % protected_bits::<T>());
-    !c.checksum_ok()
+    flip(&mut c, bit);
+    let got = Corruption {
+        bit,
+        covered: bit < covered_bits(sealed),
+        detected: !c.checksum_ok(),
+    };
+    assert_eq!(
+        got.detected,
+        got.covered,
+        "{}: bit {bit} of {} ({} covered): checksum {} a flip the model calls {}",
+        T::TYPE_NAME,
+        flippable_bits::<T>(),
+        covered_bits(sealed),
+        if got.detected { "caught" } else { "missed" },
+        if got.covered { "covered" } else { "uncovered" },
+    );
+    if !got.detected {
+        assert_eq!(
+            c.payload.protected_bytes(),
+            sealed.payload.protected_bytes(),
+            "{}: an undetected flip changed what consumers read",
+            T::TYPE_NAME
+        );
+    }
+    got
+}
+
+/// A realistic sealed tick as the supervisor publishes it: cycle `cycle` of a 1 ms period,
+/// sequence `cycle + 1`, `active` (0..=8) faults in their slots with real kind and target
+/// codes, the rest of the slots empty (zero).
+pub fn realistic_tick(cycle: u64, active: usize, command: TickCommand) -> Sample<Tick> {
+    let mut t = Tick::step(cycle, 1_000_000);
+    t.command = command.code();
+    let n = active.min(bus_types::MAX_ACTIVE_FAULTS);
+    t.active_faults = n as u32;
+    let kinds = [
+        (FaultKind::SensorBias, SensorChannel::ALL[0].code()),
+        (
+            FaultKind::SensorNoise,
+            SensorChannel::ALL[1 % SensorChannel::ALL.len()].code(),
+        ),
+        (FaultKind::MessageLoss, Topic::ALL[0].code()),
+        (
+            FaultKind::MessageDelay,
+            Topic::ALL[1 % Topic::ALL.len()].code(),
+        ),
+    ];
+    for (i, slot) in t.faults[..n].iter_mut().enumerate() {
+        let (kind, target) = kinds[i % kinds.len()];
+        slot.kind = kind.code();
+        slot.target = target;
+        slot.schedule_index = i as u32;
+        slot.channel = (i % 2) as u32;
+        slot.start_cycle = cycle.saturating_sub(10 * i as u64);
+        slot.param0 = 0.1 * (i + 1) as f64;
+        slot.param1 = (i * 3) as f64;
+        slot.seed = 0x5eed_0000 + i as u64;
+    }
+    let mut s = Sample::new(t);
+    s.seal(
+        ParticipantId::Supervisor,
+        cycle,
+        cycle + 1,
+        1_000_000 * cycle,
+    );
+    s
+}
+
+/// The bytes of a `sample_decode` input: `sample` followed by the tail that [`sample_bytes`]
+/// reads after a tick (the cycle the E2E monitor expects, then the bit to flip).
+pub fn sample_input<T: Payload>(sample: &Sample<T>, expected_cycle: u64, bit: u16) -> Vec<u8> {
+    let n = core::mem::size_of::<Sample<T>>();
+    // SAFETY: `Sample<T>` is plain data without padding (the `Payload` contract); the slice
+    // covers exactly the value and lives as long as the borrow.
+    let bytes =
+        unsafe { core::slice::from_raw_parts((sample as *const Sample<T>).cast::<u8>(), n) };
+    let mut v = bytes.to_vec();
+    // Every type decodes the front: pad to a whole tick so the tail is where it is read.
+    v.resize(v.len().max(core::mem::size_of::<Sample<Tick>>()), 0);
+    v.extend_from_slice(&expected_cycle.to_le_bytes());
+    v.extend_from_slice(&bit.to_le_bytes());
+    v
+}
+
+/// The seed corpus of the `sample_decode` target: realistic ticks with 0..=8 active faults
+/// (a flip in a covered and in an uncovered part), a Stop tick, and one sealed sample of each
+/// other type, as (file name, bytes).
+pub fn sample_seeds() -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    for active in 0..=bus_types::MAX_ACTIVE_FAULTS {
+        let t = realistic_tick(1234, active, TickCommand::Step);
+        let covered = covered_bits(&t) as u16;
+        out.push((
+            format!("seed-tick-{active}-faults-covered"),
+            sample_input(&t, 1234, covered - 1),
+        ));
+        if (covered as usize) < flippable_bits::<Tick>() {
+            out.push((
+                format!("seed-tick-{active}-faults-uncovered"),
+                sample_input(&t, 1234, covered),
+            ));
+        }
+    }
+    out.push((
+        "seed-tick-stop".into(),
+        sample_input(&realistic_tick(5000, 0, TickCommand::Stop), 5000, 100),
+    ));
+    fn sealed<T: Payload>(p: T, src: ParticipantId) -> Sample<T> {
+        let mut s = Sample::new(p);
+        s.seal(src, 1234, 1235, 0);
+        s
+    }
+    let d = DriverCommand {
+        driver_torque_nm: 1.5,
+        ..Default::default()
+    };
+    out.push((
+        "seed-driver".into(),
+        sample_input(&sealed(d, ParticipantId::Driver), 1234, 200),
+    ));
+    out.push((
+        "seed-sensors".into(),
+        sample_input(
+            &sealed(SensorFrame::default(), ParticipantId::Plant),
+            1234,
+            300,
+        ),
+    ));
+    out.push((
+        "seed-actuators".into(),
+        sample_input(
+            &sealed(ActuatorCommand::default(), ParticipantId::Ecu),
+            1234,
+            400,
+        ),
+    ));
+    out.push((
+        "seed-truth".into(),
+        sample_input(
+            &sealed(PlantTruth::default(), ParticipantId::Plant),
+            1234,
+            500,
+        ),
+    ));
+    out.push((
+        "seed-timing".into(),
+        sample_input(
+            &sealed(TimingRecord::default(), ParticipantId::Ecu),
+            1234,
+            600,
+        ),
+    ));
+    out
 }
 
 /// The generic part of every sample: CRC, E2E verdict, single-bit corruption.
@@ -189,11 +373,7 @@ fn check_sample<T: Payload>(s: &Sample<T>, tail: &[u8]) {
     let bit = tail
         .get(8..10)
         .map_or(0, |b| usize::from(b[0]) | usize::from(b[1]) << 8);
-    assert!(
-        corruption_detected(&sealed, bit),
-        "single-bit corruption {bit} of {} undetected",
-        T::TYPE_NAME
-    );
+    corruption_detected(&sealed, bit);
 }
 
 fn ecu_config() -> ecu::EcuConfig {

@@ -19,6 +19,7 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use supervisor::scenario::{Overrides, Scenario};
 
 /// A valid short scenario; cases below replace parts of it.
 const BASE: &str = r#"# bad-input base
@@ -430,6 +431,151 @@ fn sample_decoding_properties_hold_on_random_bytes() {
         }
         // The consumers (models built per input) on every 20th: they dominate the cost.
         fuzz_props::sample_bytes_with(&buf, i % 20 == 0);
+    }
+}
+
+/// The bytes of a sealed sample (plain data without padding, the `Payload` contract).
+fn sample_as_bytes<T: bus_types::Payload>(s: &bus_types::Sample<T>) -> Vec<u8> {
+    let n = std::mem::size_of::<bus_types::Sample<T>>();
+    // SAFETY: repr(C) plain data without padding; the slice covers exactly `*s`.
+    unsafe { std::slice::from_raw_parts((s as *const bus_types::Sample<T>).cast::<u8>(), n) }
+        .to_vec()
+}
+
+/// The tick checksum covers the header and the *active* fault slots only (issue 14, item 1):
+/// for a tick as the supervisor seals it with 0..=8 active faults, every bit that the
+/// sample-decoding property can flip is caught exactly when it is covered. The property used
+/// to claim that every bit of the 424-byte payload is caught, which is false for the empty
+/// slots, and its random inputs almost never had fewer than 8 active faults to show it.
+#[test]
+fn sample_decoding_property_holds_for_ticks_with_0_to_8_active_faults() {
+    use bus_types::{ParticipantId, Sample, Tick};
+    let stamp_and_tick = std::mem::size_of::<Sample<Tick>>();
+    for active in 0..=bus_types::MAX_ACTIVE_FAULTS {
+        let mut t = Tick::step(4321, 1_000_000);
+        t.active_faults = active as u32;
+        for (i, slot) in t.faults[..active].iter_mut().enumerate() {
+            slot.kind = 3; // sensor-bias
+            slot.target = 1;
+            slot.schedule_index = i as u32;
+            slot.start_cycle = 4000;
+            slot.param0 = 0.1;
+        }
+        let mut s = Sample::new(t);
+        s.seal(ParticipantId::Supervisor, 4321, 4322, 7);
+        let mut buf = sample_as_bytes(&s);
+        assert_eq!(buf.len(), stamp_and_tick);
+        buf.extend_from_slice(&4321u64.to_le_bytes());
+        buf.extend_from_slice(&[0, 0]);
+        // Every bit of the stamp's protected fields and of the payload (the property's
+        // numbering: cycle, sequence, source, checksum, then the payload).
+        for bit in 0..(24 + std::mem::size_of::<Tick>()) * 8 {
+            let b = bit as u16;
+            buf[stamp_and_tick + 8..].copy_from_slice(&b.to_le_bytes());
+            fuzz_props::sample_bytes_with(&buf, false);
+        }
+    }
+}
+
+/// The sample-decoding properties on realistic samples: ticks at real cycle and sequence
+/// values with 0..=8 active faults (each count reached), a bit anywhere, covered or not.
+#[test]
+fn sample_decoding_properties_hold_on_realistic_ticks() {
+    use bus_types::TickCommand;
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    let mut by_active = [(0usize, 0usize); bus_types::MAX_ACTIVE_FAULTS + 1];
+    for i in 0..5_000usize {
+        let cycle = rng.gen_range(0..3_600_000u64);
+        let active = rng.gen_range(0..=bus_types::MAX_ACTIVE_FAULTS);
+        let cmd = if i % 50 == 0 {
+            TickCommand::Stop
+        } else {
+            TickCommand::Step
+        };
+        let t = fuzz_props::realistic_tick(cycle, active, cmd);
+        let bit = rng.gen_range(0..fuzz_props::flippable_bits::<bus_types::Tick>());
+        let c = fuzz_props::corruption_detected(&t, bit);
+        by_active[active].0 += usize::from(c.covered);
+        by_active[active].1 += usize::from(!c.covered);
+        let expected = cycle.saturating_sub(rng.gen_range(0..2));
+        let buf = fuzz_props::sample_input(&t, expected, bit as u16);
+        fuzz_props::sample_bytes_with(&buf, i % 100 == 0);
+    }
+    // Both outcomes seen where both exist (8 active slots cover the whole payload).
+    for (n, (covered, uncovered)) in by_active.iter().enumerate() {
+        assert!(*covered > 0, "{n} active faults: no covered flip tried");
+        if n < bus_types::MAX_ACTIVE_FAULTS {
+            assert!(*uncovered > 0, "{n} active faults: no uncovered flip tried");
+        } else {
+            assert_eq!(
+                *uncovered, 0,
+                "8 active faults: the whole payload is covered"
+            );
+        }
+    }
+}
+
+/// The fuzz targets' seed corpora are current: `fuzz/corpus/scenario_parser` holds exactly
+/// the bundled scenarios (`seed-<name>.toml`, byte for byte, each loading as a valid
+/// scenario) and `fuzz/corpus/sample_decode` exactly `sample_seeds()`, each passing its
+/// property. `SBW_WRITE_FUZZ_CORPUS=1` rewrites both instead of comparing.
+#[test]
+fn fuzz_seed_corpora_are_current() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let write = std::env::var_os("SBW_WRITE_FUZZ_CORPUS").is_some_and(|v| v == "1");
+    let mut want: Vec<(PathBuf, Vec<u8>)> = Vec::new();
+    let sc_dir = root.join("fuzz/corpus/scenario_parser");
+    for e in std::fs::read_dir(root.join("scenarios")).unwrap().flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let name = format!("seed-{}", p.file_name().unwrap().to_string_lossy());
+            want.push((sc_dir.join(name), std::fs::read(&p).unwrap()));
+        }
+    }
+    let sd_dir = root.join("fuzz/corpus/sample_decode");
+    for (name, bytes) in fuzz_props::sample_seeds() {
+        want.push((sd_dir.join(name), bytes));
+    }
+    want.sort();
+    if write {
+        for dir in [&sc_dir, &sd_dir] {
+            let _ = std::fs::remove_dir_all(dir);
+            std::fs::create_dir_all(dir).unwrap();
+        }
+        for (p, b) in &want {
+            std::fs::write(p, b).unwrap();
+        }
+    }
+    let mut have: Vec<PathBuf> = [&sc_dir, &sd_dir]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).unwrap().flatten().map(|e| e.path()))
+        .collect();
+    have.sort();
+    let want_paths: Vec<PathBuf> = want.iter().map(|(p, _)| p.clone()).collect();
+    assert_eq!(
+        have, want_paths,
+        "the seed corpora do not match the bundled scenarios and sample_seeds(); \
+         rerun with SBW_WRITE_FUZZ_CORPUS=1"
+    );
+    for (p, b) in &want {
+        assert_eq!(
+            &std::fs::read(p).unwrap(),
+            b,
+            "{} is stale; rerun with SBW_WRITE_FUZZ_CORPUS=1",
+            p.display()
+        );
+        if p.starts_with(&sc_dir) {
+            fuzz_props::scenario_text(b);
+            let text = String::from_utf8(b.clone()).unwrap();
+            // As the bundled file it copies, so that its participants' paths resolve.
+            let name = p.file_name().unwrap().to_string_lossy();
+            let orig = root.join("scenarios").join(&name["seed-".len()..]);
+            if let Err(e) = Scenario::from_text(&text, &orig, &Overrides::default()) {
+                panic!("seed {} does not load as a scenario: {e}", p.display());
+            }
+        } else {
+            fuzz_props::sample_bytes(b);
+        }
     }
 }
 
