@@ -16,6 +16,10 @@
 //!   without the `docs/` in front, and any `shared/notes`, `../shared` or absolute path of the
 //!   development machine ([`MACHINE_ROOT`]). A reader of the repository does not have those.
 //!
+//! * (d) any other file name ending in `.md` (`model.md` in prose, `fuzz/NOTES.md`), resolved
+//!   beside the file that names it or at the workspace root; and (b) also covers the images
+//!   under `docs/` (`docs/img/<name>.png`).
+//!
 //! Also, every `docs/physics.md <item>` (a resolution ID such as `V11`, `S4`, `F2`, `G3`, or a
 //! section number such as `1.3` or `5.2`) must name an item that docs/physics.md defines, as a
 //! table row `| V11 | ...` or a heading `### 5.2 ...`.
@@ -233,8 +237,9 @@ fn markdown_links(line: &str) -> Vec<String> {
 /// (b): repository paths mentioned in one line, as written (token) and as resolved.
 fn repo_paths(line: &str) -> Vec<(String, String)> {
     // (needle, the ending a token through that needle must have to count as a file path)
-    const NEEDLES: [(&str, &str); 7] = [
+    const NEEDLES: [(&str, &str); 8] = [
         ("docs/", ".md"),
+        ("docs/", ".png"),
         ("scenarios/", ".toml"),
         ("campaigns/", ".toml"),
         ("plant/params/", ".toml"),
@@ -287,6 +292,36 @@ fn repo_paths(line: &str) -> Vec<(String, String)> {
         if let Some(n) = normalise("", rel) {
             out.push((token.to_string(), n));
         }
+    }
+    out
+}
+
+/// (d): any other `*.md` file named in one line (`model.md`, `fuzz/NOTES.md`): tokens that
+/// end in `.md` and that (b) and (c) do not already check. Each must exist beside the file that
+/// names it or at the workspace root.
+fn other_md_mentions(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for (at, _) in line.match_indices(".md") {
+        if line[at + 3..].starts_with(|c: char| c.is_ascii_alphanumeric() || c == '_') {
+            continue; // `.mdx`, `.md_file`
+        }
+        let (s, _) = token_around(line, at, 3);
+        let token = &line[s..at + 3];
+        let stem = token.trim_start_matches(['.', '/']);
+        if stem.len() <= 3
+            || token.starts_with(MACHINE_ROOT)
+            || (s > 0 && line[..s].ends_with(':'))
+            || (s > 0 && line[..s].ends_with(['*', '<', '>', '{', '}']))
+            || token.contains("docs/")
+            || token.ends_with("ARCHITECTURE.md")
+            || token.ends_with("README.md")
+            || NOTES
+                .iter()
+                .any(|n| token.to_ascii_lowercase().ends_with(n))
+        {
+            continue; // checked by (b) or (c), a URL, a pattern, or not a file name
+        }
+        out.push(token.to_string());
     }
     out
 }
@@ -494,6 +529,16 @@ fn check(root: &Path) -> Vec<Problem> {
                     push(token, "missing".into());
                 }
             }
+            for token in other_md_mentions(line) {
+                let beside = normalise(dir_of(file), &token);
+                let at_root = normalise("", &token);
+                if ![beside, at_root].iter().flatten().any(|r| tree.has(r)) {
+                    push(
+                        token,
+                        "missing (neither beside the file nor at the root)".into(),
+                    );
+                }
+            }
             for (token, why) in outside_refs(line, is_markdown) {
                 push(token, why);
             }
@@ -572,6 +617,16 @@ fn the_scanners_find_what_they_should() {
     );
     assert!(repo_paths("scenarios/<name>.toml, the scenarios/ folder, mydocs/x.md").is_empty());
     assert_eq!(repo_paths("fuzz/README.md")[0].1, "fuzz/README.md");
+    assert_eq!(
+        repo_paths("![yaw](docs/img/yaw.png)")[0].1,
+        "docs/img/yaw.png"
+    );
+    // (d)
+    assert_eq!(
+        other_md_mentions("see model.md, fuzz/NOTES.md and docs/ecu.md; *.md, x.mdx"),
+        vec!["model.md", "fuzz/NOTES.md"]
+    );
+    assert!(other_md_mentions("README.md and https://x.org/y.md").is_empty());
     // (c)
     let notes = concat!("phys", "ics.md");
     assert_eq!(outside_refs(&format!("see {notes} V11"), false).len(), 1);
