@@ -400,6 +400,25 @@ fn every_numeric_option_at_its_extremes_exits_2_in_one_sentence() {
             "--cycles",
         ),
     ];
+    // `--set` of `check` and `run`: the same bound as in the file.
+    for sub in ["check", "run"] {
+        for key in [
+            "timing.connect_timeout_s",
+            "timing.period_us",
+            "vehicle.speed_kmh",
+        ] {
+            for v in ["1e300", "nan", "-inf", "9223372036854775807"] {
+                let arg = format!("{key}={v}");
+                let mut a = vec![sub, sc];
+                if sub == "run" {
+                    a.extend(["--out", out]);
+                }
+                a.extend(["--set", &arg]);
+                let o = sbw(&a);
+                assert_one_sentence(&o, key, &format!("sbw {sub} --set {arg}"));
+            }
+        }
+    }
     for opt in ["--points", "--fz-n", "--mu", "--min", "--max"] {
         let vals = if matches!(opt, "--min" | "--max") {
             vec!["1e300", "-1e300", "NaN", "inf", "-inf"]
