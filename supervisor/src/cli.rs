@@ -45,17 +45,9 @@ enum Cmd {
     },
     /// The bundled scenarios, one line each.
     List,
-    /// Run a campaign (a sweep or Monte-Carlo batch of in-process runs).
-    Campaign {
-        /// Campaign file.
-        campaign: PathBuf,
-        /// Parallel runs (default: one per CPU).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Output directory (default runs/<campaign>-<UTC time>).
-        #[arg(long, value_name = "DIR")]
-        out: Option<PathBuf>,
-    },
+    /// Run a campaign (a sweep or Monte-Carlo batch of in-process runs), one shard of it, or
+    /// merge shards (`sbw campaign merge DIR... --out DIR`).
+    Campaign(CampaignArgs),
     /// Print a tyre characteristic (PAC2002 model of a parameter set) as CSV.
     TyreCurve(TyreArgs),
     /// Redraw the plots of finished runs (several: overlay).
@@ -85,6 +77,44 @@ enum Cmd {
     /// Participant shell: the driver.
     #[command(hide = true)]
     Driver(ShellArgs),
+}
+
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct CampaignArgs {
+    #[command(subcommand)]
+    cmd: Option<CampaignCmd>,
+    /// Campaign file.
+    #[arg(required = true)]
+    campaign: Option<PathBuf>,
+    /// Print the variants (of the shard) with their stable ids and the count; run nothing.
+    #[arg(long)]
+    list: bool,
+    /// Run only the K-th of N deterministic slices, balanced by simulated time (e.g. 2/3).
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Finish the interrupted campaign in --out DIR: run only the variants without a row.
+    #[arg(long)]
+    resume: bool,
+    /// Parallel runs (default: one per CPU).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Output directory (default runs/<campaign>-<UTC time>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+#[derive(Subcommand, Debug)]
+enum CampaignCmd {
+    /// Combine shard directories into the table and report of the whole campaign.
+    Merge {
+        /// Shard directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long, value_name = "DIR", required = true)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -215,17 +245,7 @@ pub fn main() -> i32 {
         Cmd::Run(a) => cmd_run(a),
         Cmd::Check { scenario, set } => cmd_check(&scenario, set),
         Cmd::List => cmd_list(),
-        Cmd::Campaign {
-            campaign,
-            jobs,
-            out,
-        } => match crate::campaign::run_command(&campaign, jobs, out.as_deref()) {
-            Ok(code) => code,
-            Err(e) => {
-                eprintln!("sbw campaign: {}", one_line(&e));
-                EXIT_USAGE
-            }
-        },
+        Cmd::Campaign(a) => cmd_campaign(a),
         Cmd::TyreCurve(a) => cmd_tyre_curve(&a),
         Cmd::Plot { runs } => match crate::report::plot_command(&runs) {
             Ok(()) => 0,
@@ -247,6 +267,43 @@ pub fn main() -> i32 {
         Cmd::Plant(a) => cmd_shell(Role::Plant, a),
         Cmd::Ecu(a) => cmd_shell(Role::Ecu, a),
         Cmd::Driver(a) => cmd_shell(Role::Driver, a),
+    }
+}
+
+fn cmd_campaign(a: CampaignArgs) -> i32 {
+    use crate::campaign::{self, CampaignOptions};
+    let result = match (a.cmd, a.campaign) {
+        (Some(CampaignCmd::Merge { dirs, out }), _) => campaign::merge_command(&dirs, &out),
+        (None, Some(file)) => {
+            let shard = match a.shard.as_deref().map(str::parse::<campaign::Shard>) {
+                None => None,
+                Some(Ok(s)) => Some(s),
+                Some(Err(e)) => {
+                    eprintln!("sbw campaign: {e}");
+                    return EXIT_USAGE;
+                }
+            };
+            if a.list {
+                campaign::list_command(&file, shard)
+            } else {
+                let opts = CampaignOptions {
+                    jobs: a.jobs,
+                    out: a.out,
+                    shard,
+                    resume: a.resume,
+                    ..Default::default()
+                };
+                campaign::run_command(&file, &opts)
+            }
+        }
+        (None, None) => Err(anyhow::anyhow!("name a campaign file")),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("sbw campaign: {}", one_line(&e));
+            EXIT_USAGE
+        }
     }
 }
 

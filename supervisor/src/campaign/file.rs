@@ -1,0 +1,244 @@
+//! The campaign file: its tables as types, and loading.
+
+use crate::faults::{FailurePolicy, FaultSpec};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A value or a list of values in the matrix.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum OneOrMany<T> {
+    /// Several values (one variant each). First, so that a list is never taken as one value.
+    Many(Vec<T>),
+    /// A single value.
+    One(T),
+}
+
+impl<T: Clone> OneOrMany<T> {
+    /// The values.
+    pub fn values(&self) -> Vec<T> {
+        match self {
+            OneOrMany::One(v) => vec![v.clone()],
+            OneOrMany::Many(v) => v.clone(),
+        }
+    }
+}
+
+/// One family of faults in the matrix.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultFamily {
+    /// Fault kind(s) (kebab-case, as in a scenario); several kinds share the other axes.
+    pub kind: OneOrMany<String>,
+    /// Target(s).
+    #[serde(default = "empty_target")]
+    pub target: OneOrMany<String>,
+    /// Onset time(s) \[s\].
+    pub start_s: OneOrMany<f64>,
+    /// Duration(s) \[s\]; absent = permanent.
+    #[serde(default)]
+    pub duration_s: Option<OneOrMany<f64>>,
+    /// Named fault parameters (`value`, `gain`, `sigma`, `cycles`, ...), each one or many values.
+    #[serde(default)]
+    pub params: BTreeMap<String, OneOrMany<f64>>,
+    /// Probability of the fault (see `FaultSpec::probability`).
+    #[serde(default)]
+    pub probability: Option<f64>,
+    /// Failure policy of process faults.
+    #[serde(default)]
+    pub policy: Option<FailurePolicy>,
+    /// Pass criterion: the ECU must detect the fault within this many cycles of its onset.
+    #[serde(default)]
+    pub detect_within_cycles: Option<u64>,
+    /// The outcome the variants of this family must have (default: the `[pass]` criteria).
+    #[serde(default)]
+    pub expect: Option<Expect>,
+}
+
+/// The outcome a variant is expected to have; `pass` means "as expected".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Expect {
+    /// The run completes and the car stays within the `[pass]` corridor
+    /// (`max_lateral_deviation_m`) of the fault-free run: the fault is tolerated.
+    Corridor,
+    /// The run completes but the car leaves the corridor: a fault the architecture does not
+    /// cover (stated, not hidden).
+    OutsideCorridor,
+    /// The supervisor stops the run (for example both ECU channels lost).
+    Aborted,
+}
+
+impl Expect {
+    /// Kebab-case name (results.csv).
+    pub fn name(self) -> &'static str {
+        match self {
+            Expect::Corridor => "corridor",
+            Expect::OutsideCorridor => "outside-corridor",
+            Expect::Aborted => "aborted",
+        }
+    }
+}
+
+/// A chosen combination of faults (`[[doubles]]`), with its expected outcome and why.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MultipleFault {
+    /// Label (the member run's name).
+    pub label: String,
+    /// Why this outcome is expected (for the reader of the file and the table).
+    #[serde(default)]
+    pub note: String,
+    /// The outcome.
+    pub expect: Expect,
+    /// The faults, as in a scenario's `[[faults]]`.
+    pub faults: Vec<FaultSpec>,
+}
+
+pub(super) fn empty_target() -> OneOrMany<String> {
+    OneOrMany::One(String::new())
+}
+
+/// The `[matrix]` table.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Matrix {
+    /// Seeds; each variant runs once per seed (default: the base scenario's seed).
+    #[serde(default)]
+    pub seeds: Vec<u64>,
+    /// Dotted scenario keys, each with the values to sweep (`--set KEY=VALUE` semantics).
+    #[serde(default)]
+    pub set: BTreeMap<String, OneOrMany<toml::Value>>,
+    /// Fault families.
+    #[serde(default)]
+    pub faults: Vec<FaultFamily>,
+    /// Rules that leave points of the cross product out.
+    #[serde(default)]
+    pub exclude: Vec<ExcludeRule>,
+}
+
+/// A `[[matrix.exclude]]` rule: a fault variant whose first fault and overrides match every
+/// key the rule gives (each one value or a list of values) is left out of the campaign.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExcludeRule {
+    /// Fault kind(s).
+    #[serde(default)]
+    pub kind: Option<OneOrMany<String>>,
+    /// Target(s).
+    #[serde(default)]
+    pub target: Option<OneOrMany<String>>,
+    /// Onset(s) \[s\].
+    #[serde(default)]
+    pub start_s: Option<OneOrMany<f64>>,
+    /// Fault duration(s) \[s\].
+    #[serde(default)]
+    pub duration_s: Option<OneOrMany<f64>>,
+    /// Values of `[matrix] set` keys.
+    #[serde(default)]
+    pub set: BTreeMap<String, OneOrMany<toml::Value>>,
+    /// Seed(s).
+    #[serde(default)]
+    pub seed: Option<OneOrMany<u64>>,
+}
+
+impl ExcludeRule {
+    /// True when the rule gives no key (it would leave out everything).
+    pub fn is_empty(&self) -> bool {
+        self.kind.is_none()
+            && self.target.is_none()
+            && self.start_s.is_none()
+            && self.duration_s.is_none()
+            && self.set.is_empty()
+            && self.seed.is_none()
+    }
+}
+
+/// The `[pass]` table: campaign-level pass criteria, measured against the reference run.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PassCriteria {
+    /// Largest allowed peak lateral deviation from the reference run \[m\].
+    #[serde(default)]
+    pub max_lateral_deviation_m: Option<f64>,
+    /// Largest allowed peak yaw-rate error vs the reference run [rad/s].
+    #[serde(default)]
+    pub max_yaw_rate_error_rad_s: Option<f64>,
+    /// Default detection limit for families that give none \[cycles\].
+    #[serde(default)]
+    pub detect_within_cycles: Option<u64>,
+    /// Whether a run the engine or the scenario's criteria aborted fails the variant
+    /// (default true; false for campaigns that expect aborts, e.g. crash with abort policy).
+    #[serde(default = "yes")]
+    pub require_run_ok: bool,
+}
+
+pub(super) fn yes() -> bool {
+    true
+}
+
+/// A campaign file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignFile {
+    /// Name (default: the file stem).
+    #[serde(default)]
+    pub name: String,
+    /// What the campaign rehearses.
+    #[serde(default)]
+    pub description: String,
+    /// Base scenario, relative to the campaign file.
+    pub base: PathBuf,
+    /// Overrides applied to every run (`KEY=VALUE`).
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// Whole tables of the base scenario replaced for every run, e.g. `[replace.driver]` to put
+    /// another driver model in the loop (`set` can only change keys the table allows).
+    #[serde(default)]
+    pub replace: toml::Table,
+    /// Make fault-free reference runs (default true).
+    #[serde(default = "yes")]
+    pub reference: bool,
+    /// The matrix.
+    #[serde(default)]
+    pub matrix: Matrix,
+    /// Pass criteria.
+    #[serde(default)]
+    pub pass: PassCriteria,
+    /// Chosen multiple faults, each with its expected outcome.
+    #[serde(default)]
+    pub doubles: Vec<MultipleFault>,
+}
+
+/// A campaign problem, with the key in the campaign file.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{key}: {reason}")]
+pub struct CampaignError {
+    /// Key, e.g. `matrix.faults[2].params.sigma`.
+    pub key: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+pub(super) fn cerr(key: impl Into<String>, reason: impl Into<String>) -> CampaignError {
+    CampaignError {
+        key: key.into(),
+        reason: reason.into(),
+    }
+}
+
+/// Reads and parses a campaign file.
+pub fn load(path: &Path) -> Result<CampaignFile, Vec<CampaignError>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| vec![cerr("file", format!("cannot read: {e}"))])?;
+    let mut c: CampaignFile = toml::from_str(&text)
+        .map_err(|e| vec![cerr("campaign", e.message().trim().replace('\n', " "))])?;
+    if c.name.is_empty() {
+        c.name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "campaign".into());
+    }
+    Ok(c)
+}

@@ -1,0 +1,323 @@
+//! One member run of a campaign: its scenario text, the run, and its results.csv row.
+
+use super::file::CampaignFile;
+use super::matrix::Variant;
+use super::results::ResultRow;
+use super::verdict::{outcome, verdict};
+use super::CampaignOptions;
+use std::path::Path;
+use std::sync::Arc;
+
+/// The scenario text of one variant: the base scenario with the variant's fault appended to
+/// its `[[faults]]` list (overrides and seed are applied by `Scenario::from_text`).
+pub fn variant_scenario_text(base_text: &str, v: &Variant) -> Result<String, String> {
+    let mut root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
+    for f in v.fault.iter().chain(&v.extra_faults) {
+        let ft = toml::Value::try_from(f).map_err(|e| e.to_string())?;
+        match root
+            .entry("faults")
+            .or_insert_with(|| toml::Value::Array(Vec::new()))
+        {
+            toml::Value::Array(a) => a.push(ft),
+            _ => return Err("base scenario: `faults` is not an array of tables".into()),
+        }
+    }
+    toml::to_string(&root).map_err(|e| e.to_string())
+}
+
+/// The base scenario with the top-level keys of `replace` substituted whole.
+pub fn replace_tables(base_text: &str, replace: &toml::Table) -> Result<String, String> {
+    if replace.is_empty() {
+        return Ok(base_text.to_string());
+    }
+    let mut root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
+    for (k, v) in replace {
+        root.insert(k.clone(), v.clone());
+    }
+    toml::to_string(&root).map_err(|e| e.to_string())
+}
+
+/// The base scenario without any faults: the reference run's scenario text.
+pub fn reference_scenario_text(base_text: &str) -> Result<String, String> {
+    let mut root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
+    root.remove("faults");
+    toml::to_string(&root).map_err(|e| e.to_string())
+}
+
+/// A prepared member run.
+pub(super) struct Member {
+    pub(super) variant: Variant,
+    pub(super) scenario: crate::scenario::Scenario,
+    pub(super) mode: crate::scenario::Mode,
+}
+
+/// Result of one member run, before the verdict.
+pub(super) struct MemberResult {
+    pub(super) signals: Arc<[crate::rows::SignalRow]>,
+    pub(super) result: String,
+    pub(super) abort_reason: Option<String>,
+    /// The engine stopped the run early (not a failed criterion of the scenario).
+    pub(super) stopped_early: bool,
+    pub(super) report: Option<crate::faults::FaultReport>,
+    pub(super) duration_s: f64,
+    pub(super) wall_s: f64,
+}
+
+/// Every variant as a scenario (the base with its fault appended, its overrides and seed)
+/// and the mode it runs in.
+pub(super) fn prepare(
+    c: &CampaignFile,
+    base_path: &Path,
+    variants: Vec<Variant>,
+) -> Result<Vec<Member>, Vec<String>> {
+    use crate::scenario::{Mode, Overrides, Scenario};
+    let base_text = std::fs::read_to_string(base_path).map_err(|e| {
+        vec![format!(
+            "{}: cannot read the base scenario: {e}",
+            base_path.display()
+        )]
+    })?;
+    let base_text = replace_tables(&base_text, &c.replace)
+        .map_err(|e| vec![format!("{}: {e}", base_path.display())])?;
+    let mut errs = Vec::new();
+    let mut out = Vec::with_capacity(variants.len());
+    for v in variants {
+        let text = if v.is_reference() {
+            reference_scenario_text(&base_text)
+        } else {
+            variant_scenario_text(&base_text, &v)
+        };
+        let text = match text {
+            Ok(t) => t,
+            Err(e) => {
+                errs.push(format!("{}: {e}", base_path.display()));
+                break;
+            }
+        };
+        let ov = Overrides {
+            set: v.set.clone(),
+            duration_s: None,
+            seed: v.seed,
+        };
+        match Scenario::from_text(&text, base_path, &ov) {
+            Ok(mut sc) => {
+                // The campaign's own reference runs are the fault-free comparison.
+                sc.compare_fault_free = false;
+                // A redundant system's channel crash or freeze is emulated in process.
+                let mode = if sc.fault_schedule().needs_processes() && !sc.is_redundant() {
+                    Mode::Lockstep
+                } else {
+                    Mode::Inprocess
+                };
+                out.push(Member {
+                    variant: v,
+                    scenario: sc,
+                    mode,
+                });
+            }
+            Err(e) => {
+                // One message per distinct problem is enough (a bad family fails every point).
+                let msg = format!("variant {}: {e}", v.label);
+                if errs.len() < 5 {
+                    errs.push(msg);
+                }
+            }
+        }
+    }
+    if errs.is_empty() {
+        Ok(out)
+    } else {
+        Err(errs)
+    }
+}
+
+/// Runs one member and measures its faults against `reference`.
+pub(super) fn run_member(
+    m: &Member,
+    reference: Option<Arc<[crate::rows::SignalRow]>>,
+    opts: &CampaignOptions,
+    out_dir: &Path,
+) -> MemberResult {
+    use crate::engine::{RunOptions, RunResult};
+    use crate::recorder::RecorderOptions;
+    use crate::rows::SignalRow;
+    let ro = RunOptions {
+        mode: Some(m.mode),
+        run_dir: opts
+            .write_runs
+            .then(|| out_dir.join("runs").join(&m.variant.label)),
+        recorder: Some(RecorderOptions::campaign()),
+        participant_exe: opts.participant_exe.clone(),
+        // The engine measures each fault against the reference on line; of a run only its
+        // signal rows are kept, and only a reference run's (the others' are not needed).
+        keep_signals: m.variant.is_reference(),
+        reference,
+        quiet: true,
+        ..Default::default()
+    };
+    let duration_s = m.scenario.duration_s;
+    let t0 = std::time::Instant::now();
+    match crate::engine::run(&m.scenario, &ro) {
+        Ok(mut o) => {
+            let signals: Arc<[SignalRow]> = Arc::from(std::mem::take(&mut o.signals));
+            let (result, abort_reason) = match (&o.data, o.result) {
+                (Some(d), _) => (d.result.name().to_string(), d.abort_reason.clone()),
+                (None, RunResult::Ok) => ("ok".to_string(), None),
+                (None, r) => (r.name().to_string(), o.abort_reason.clone()),
+            };
+            // The campaign's faults are the last in the list (after any of the base
+            // scenario's); of several, the one detected first, with the worst effect.
+            let report = m.variant.fault.as_ref().map(|_| {
+                let n = 1 + m.variant.extra_faults.len();
+                let mut reports = std::mem::take(&mut o.faults);
+                let ours = reports.split_off(reports.len().saturating_sub(n));
+                combine_reports(ours)
+            });
+            MemberResult {
+                result,
+                abort_reason,
+                stopped_early: o.abort.is_some(),
+                report,
+                duration_s: o.cycles.saturating_sub(1) as f64
+                    * m.scenario.timing.period_us as f64
+                    * 1e-6,
+                wall_s: t0.elapsed().as_secs_f64(),
+                signals,
+            }
+        }
+        Err(e) => MemberResult {
+            signals: Arc::from(Vec::new()),
+            result: "error".into(),
+            abort_reason: Some(format!("{e:#}")),
+            stopped_early: true,
+            report: None,
+            duration_s: 0.0 * duration_s,
+            wall_s: t0.elapsed().as_secs_f64(),
+        },
+    }
+}
+
+/// One report for a variant's faults: the first's identity and detection, the worst peaks.
+fn combine_reports(mut reports: Vec<crate::faults::FaultReport>) -> crate::faults::FaultReport {
+    let mut first = if reports.is_empty() {
+        return Default::default();
+    } else {
+        reports.remove(0)
+    };
+    let worst = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(x), Some(y)) if x.is_nan() || y.is_nan() => Some(f64::NAN),
+        (Some(x), Some(y)) => Some(x.max(y)),
+        (x, None) => x,
+        (None, y) => y,
+    };
+    for r in reports {
+        first.peak_lateral_deviation_m =
+            worst(first.peak_lateral_deviation_m, r.peak_lateral_deviation_m);
+        first.peak_yaw_rate_error_rad_s =
+            worst(first.peak_yaw_rate_error_rad_s, r.peak_yaw_rate_error_rad_s);
+        first.within_corridor = match (first.within_corridor, r.within_corridor) {
+            (Some(a), Some(b)) => Some(a && b),
+            (a, b) => a.or(b),
+        };
+    }
+    first
+}
+
+/// The results.csv row of a finished member, with its verdict.
+pub(super) fn result_row(c: &CampaignFile, m: &Member, r: &MemberResult) -> ResultRow {
+    let (pass, fail_reason) = verdict(c, &m.variant, r);
+    let v = &m.variant;
+    let f = v.fault.as_ref();
+    let rep = r.report.clone().unwrap_or_default();
+    let params = f
+        .map(|f| {
+            let t = toml::Value::try_from(f).ok();
+            let mut parts = Vec::new();
+            if let Some(toml::Value::Table(t)) = t {
+                for (k, val) in t {
+                    if !matches!(
+                        k.as_str(),
+                        "kind" | "target" | "start_s" | "duration_s" | "probability_per"
+                    ) {
+                        parts.push(format!("{k}={val}"));
+                    }
+                }
+            }
+            parts.join(";")
+        })
+        .unwrap_or_default();
+    let mut row = ResultRow {
+        id: v.id,
+        variant_id: v.variant_id.clone(),
+        variant: v.label.clone(),
+        kind: f.map_or("none".into(), |f| f.kind.clone()),
+        target: f.map_or(String::new(), |f| f.target.clone()),
+        start_s: f.map(|f| f.start_s),
+        fault_duration_s: f.and_then(|f| f.duration_s),
+        params,
+        set: v.set.join(";"),
+        seed: v.seed,
+        mode: m.mode.name().into(),
+        result: r.result.clone(),
+        pass,
+        fail_reason,
+        detected_s: rep.detected_s,
+        detection_latency_cycles: rep.detection_latency_cycles,
+        reaction: if f.is_some() {
+            rep.reaction
+        } else {
+            String::new()
+        },
+        time_to_safe_s: rep.time_to_safe_s,
+        recovery_s: rep.recovery_s,
+        peak_yaw_rate_error_rad_s: rep.peak_yaw_rate_error_rad_s,
+        peak_lateral_deviation_m: rep.peak_lateral_deviation_m,
+        peak_steer_wheel_angle_error_rad: rep.peak_steer_wheel_angle_error_rad,
+        peak_road_wheel_angle_error_rad: rep.peak_road_wheel_angle_error_rad,
+        duration_s: r.duration_s,
+        wall_s: r.wall_s,
+        switch_over_cycles: rep.switch_over_cycles,
+        expected: v.expect.map_or(String::new(), |e| e.name().to_string()),
+        outcome: String::new(),
+    };
+    if !v.is_reference() {
+        row.outcome = outcome(c, r).to_string();
+    }
+    row
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::faults::FaultSpec;
+    use serde::Deserialize;
+
+    #[test]
+    fn variant_text_appends_the_fault_to_the_base_list() {
+        let base =
+            "duration_s = 1\n[[faults]]\nkind = \"sensor-bias\"\ntarget = \"speed\"\nvalue = 1.0\n";
+        let v = Variant {
+            id: 0,
+            variant_id: String::new(),
+            label: "x".into(),
+            set: vec![],
+            seed: None,
+            fault: Some(FaultSpec {
+                duration_s: Some(0.1),
+                ..FaultSpec::new("message-loss", "sensors", 0.5)
+            }),
+            family: Some(0),
+            reference: None,
+            detect_within_cycles: None,
+            extra_faults: Vec::new(),
+            expect: None,
+        };
+        #[derive(Deserialize)]
+        struct S {
+            faults: Vec<FaultSpec>,
+        }
+        let s: S = toml::from_str(&variant_scenario_text(base, &v).unwrap()).unwrap();
+        assert_eq!(s.faults.len(), 2);
+        assert_eq!(s.faults[1], *v.fault.as_ref().unwrap());
+    }
+}
