@@ -54,10 +54,11 @@ use std::sync::Arc;
 /// Largest latency a histogram tracks \[ns\] (10 s; larger values saturate into the top bucket).
 const HIST_MAX_NS: u64 = 10_000_000_000;
 
-/// A latency histogram in ns with 3 significant digits (fixed buckets, allocated once).
+/// A latency histogram in ns with 3 significant digits (fixed buckets, allocated once:
+/// when made, or, [`LatencyHistogram::lazy`], at the first value).
 #[derive(Debug, Clone)]
 pub struct LatencyHistogram {
-    h: Histogram<u64>,
+    h: Option<Histogram<u64>>,
 }
 
 impl Default for LatencyHistogram {
@@ -70,37 +71,49 @@ impl LatencyHistogram {
     /// An empty histogram (1 ns .. 10 s).
     pub fn new() -> Self {
         Self {
-            h: Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("static bounds are valid"),
+            h: Some(Self::buckets()),
         }
+    }
+    /// An empty histogram whose buckets (about 400 kB) are allocated only when a value comes:
+    /// an in-process run records no latencies, and a campaign makes thousands of runs.
+    pub fn lazy() -> Self {
+        Self { h: None }
+    }
+    fn buckets() -> Histogram<u64> {
+        Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("static bounds are valid")
     }
     /// Records one value \[ns\].
     pub fn record_ns(&mut self, v: u64) {
-        self.h.saturating_record(v);
+        self.h
+            .get_or_insert_with(Self::buckets)
+            .saturating_record(v);
     }
     /// Number of values.
     pub fn len(&self) -> u64 {
-        self.h.len()
+        self.h.as_ref().map_or(0, |h| h.len())
     }
     /// True if empty.
     pub fn is_empty(&self) -> bool {
-        self.h.is_empty()
+        self.h.as_ref().is_none_or(|h| h.is_empty())
     }
     /// p50, p99, p99.9 and max \[us\].
     pub fn percentiles(&self) -> Percentiles {
-        if self.h.is_empty() {
+        let Some(h) = self.h.as_ref().filter(|h| !h.is_empty()) else {
             return Percentiles::default();
-        }
+        };
         let us = |ns: u64| ns as f64 / 1000.0;
         Percentiles {
-            p50: us(self.h.value_at_quantile(0.5)),
-            p99: us(self.h.value_at_quantile(0.99)),
-            p999: us(self.h.value_at_quantile(0.999)),
-            max: us(self.h.max()),
+            p50: us(h.value_at_quantile(0.5)),
+            p99: us(h.value_at_quantile(0.99)),
+            p999: us(h.value_at_quantile(0.999)),
+            max: us(h.max()),
         }
     }
     /// Adds another histogram's values.
     pub fn merge(&mut self, other: &LatencyHistogram) {
-        let _ = self.h.add(&other.h);
+        if let Some(o) = &other.h {
+            let _ = self.h.get_or_insert_with(Self::buckets).add(o);
+        }
     }
 }
 
@@ -135,16 +148,28 @@ impl Default for TimingAccumulator {
 impl TimingAccumulator {
     /// An accumulator for the participants of `topology` (allocates its histograms now).
     pub fn new(topology: &crate::topology::Topology) -> Self {
+        Self::with_histograms(topology, LatencyHistogram::new)
+    }
+
+    /// An in-process run's accumulator: its histograms are allocated only if a latency comes.
+    pub fn lazy(topology: &crate::topology::Topology) -> Self {
+        Self::with_histograms(topology, LatencyHistogram::lazy)
+    }
+
+    fn with_histograms(
+        topology: &crate::topology::Topology,
+        make: fn() -> LatencyHistogram,
+    ) -> Self {
         // A validated topology has at most MAX_PARTICIPANTS (the record's arrays).
         let n = topology.len();
         Self {
             names: topology.names(),
             e2e_from: topology.index_of_role(crate::topology::Role::Plant),
-            wake: vec![LatencyHistogram::new(); n],
-            exec: vec![LatencyHistogram::new(); n],
+            wake: (0..n).map(|_| make()).collect(),
+            exec: (0..n).map(|_| make()).collect(),
             misses: vec![0; n],
             input_missing: vec![0; n],
-            e2e: LatencyHistogram::new(),
+            e2e: make(),
             late_cycles: 0,
         }
     }

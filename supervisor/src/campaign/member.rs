@@ -11,7 +11,13 @@ use std::sync::Arc;
 /// The scenario text of one variant: the base scenario with the variant's fault appended to
 /// its `[[faults]]` list (overrides and seed are applied by `Scenario::from_text`).
 pub fn variant_scenario_text(base_text: &str, v: &Variant) -> Result<String, String> {
-    let mut root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
+    let root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
+    variant_text(&root, v)
+}
+
+/// [`variant_scenario_text`] of an already parsed base.
+fn variant_text(base: &toml::Table, v: &Variant) -> Result<String, String> {
+    let mut root = base.clone();
     for f in v.fault.iter().chain(&v.extra_faults) {
         let ft = toml::Value::try_from(f).map_err(|e| e.to_string())?;
         match root
@@ -39,7 +45,13 @@ pub fn replace_tables(base_text: &str, replace: &toml::Table) -> Result<String, 
 
 /// The base scenario without any faults: the reference run's scenario text.
 pub fn reference_scenario_text(base_text: &str) -> Result<String, String> {
-    let mut root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
+    let root: toml::Table = toml::from_str(base_text).map_err(|e| e.message().to_string())?;
+    reference_text(&root)
+}
+
+/// [`reference_scenario_text`] of an already parsed base.
+fn reference_text(base: &toml::Table) -> Result<String, String> {
+    let mut root = base.clone();
     root.remove("faults");
     toml::to_string(&root).map_err(|e| e.to_string())
 }
@@ -47,8 +59,41 @@ pub fn reference_scenario_text(base_text: &str) -> Result<String, String> {
 /// A prepared member run.
 pub(super) struct Member {
     pub(super) variant: Variant,
-    pub(super) scenario: crate::scenario::Scenario,
     pub(super) mode: crate::scenario::Mode,
+    /// Simulated duration \[s\] (shard balance, ETA).
+    pub(super) duration_s: f64,
+}
+
+/// The base scenario every member's scenario is made from. A member's scenario is made again
+/// just before it runs and dropped after, so memory stays flat however many variants there are
+/// (parsing costs about 2 % of a 5 s variant).
+pub(super) struct Base {
+    /// The base scenario's tables (after `[replace]`), parsed once.
+    root: toml::Table,
+    path: std::path::PathBuf,
+}
+
+impl Base {
+    /// The scenario of variant `v`: the base with its faults, overrides and seed.
+    pub(super) fn scenario(&self, v: &Variant) -> Result<crate::scenario::Scenario, Prepared> {
+        use crate::scenario::{Overrides, Scenario};
+        let text = if v.is_reference() {
+            reference_text(&self.root)
+        } else {
+            variant_text(&self.root, v)
+        }
+        .map_err(Prepared::Text)?;
+        let ov = Overrides {
+            set: v.set.clone(),
+            duration_s: None,
+            seed: v.seed,
+        };
+        let mut sc = Scenario::from_text(&text, &self.path, &ov)
+            .map_err(|e| Prepared::Scenario(format!("variant {}: {e}", v.label)))?;
+        // The campaign's own reference runs are the fault-free comparison.
+        sc.compare_fault_free = false;
+        Ok(sc)
+    }
 }
 
 /// Result of one member run, before the verdict.
@@ -69,55 +114,51 @@ pub(super) fn prepare(
     c: &CampaignFile,
     base_path: &Path,
     variants: Vec<Variant>,
-) -> Result<Vec<Member>, Vec<String>> {
-    use crate::scenario::{Mode, Overrides, Scenario};
+) -> Result<(Base, Vec<Member>), Vec<String>> {
     let base_text = std::fs::read_to_string(base_path).map_err(|e| {
         vec![format!(
             "{}: cannot read the base scenario: {e}",
             base_path.display()
         )]
     })?;
-    let base_text = replace_tables(&base_text, &c.replace)
-        .map_err(|e| vec![format!("{}: {e}", base_path.display())])?;
+    let in_base = |e: String| vec![format!("{}: {e}", base_path.display())];
+    let text = replace_tables(&base_text, &c.replace).map_err(in_base)?;
+    let base = Base {
+        root: toml::from_str(&text)
+            .map_err(|e: toml::de::Error| in_base(e.message().to_string()))?,
+        path: base_path.to_path_buf(),
+    };
+    // Parsing a thousand scenarios is a serial start-up cost of the campaign: on every core.
+    let jobs = crate::rt::online_cpus().max(1);
+    let chunk = variants.len().div_ceil(jobs).max(1);
+    let mut prepared: Vec<Result<Member, Prepared>> = Vec::with_capacity(variants.len());
+    std::thread::scope(|s| {
+        let handles: Vec<_> = variants
+            .chunks(chunk)
+            .map(|part| {
+                let base = &base;
+                s.spawn(move || {
+                    part.iter()
+                        .map(|v| prepare_one(base, v))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for h in handles {
+            prepared.extend(h.join().expect("a prepare thread does not panic"));
+        }
+    });
     let mut errs = Vec::new();
-    let mut out = Vec::with_capacity(variants.len());
-    for v in variants {
-        let text = if v.is_reference() {
-            reference_scenario_text(&base_text)
-        } else {
-            variant_scenario_text(&base_text, &v)
-        };
-        let text = match text {
-            Ok(t) => t,
-            Err(e) => {
+    let mut out = Vec::with_capacity(prepared.len());
+    for p in prepared {
+        match p {
+            Ok(m) => out.push(m),
+            Err(Prepared::Text(e)) => {
                 errs.push(format!("{}: {e}", base_path.display()));
                 break;
             }
-        };
-        let ov = Overrides {
-            set: v.set.clone(),
-            duration_s: None,
-            seed: v.seed,
-        };
-        match Scenario::from_text(&text, base_path, &ov) {
-            Ok(mut sc) => {
-                // The campaign's own reference runs are the fault-free comparison.
-                sc.compare_fault_free = false;
-                // A redundant system's channel crash or freeze is emulated in process.
-                let mode = if sc.fault_schedule().needs_processes() && !sc.is_redundant() {
-                    Mode::Lockstep
-                } else {
-                    Mode::Inprocess
-                };
-                out.push(Member {
-                    variant: v,
-                    scenario: sc,
-                    mode,
-                });
-            }
-            Err(e) => {
-                // One message per distinct problem is enough (a bad family fails every point).
-                let msg = format!("variant {}: {e}", v.label);
+            // One message per distinct problem is enough (a bad family fails every point).
+            Err(Prepared::Scenario(msg)) => {
                 if errs.len() < 5 {
                     errs.push(msg);
                 }
@@ -125,15 +166,41 @@ pub(super) fn prepare(
         }
     }
     if errs.is_empty() {
-        Ok(out)
+        Ok((base, out))
     } else {
         Err(errs)
     }
 }
 
+/// Why a variant could not be prepared.
+pub(super) enum Prepared {
+    /// The base scenario's text (the same for every variant: the first message ends it).
+    Text(String),
+    /// The variant's scenario.
+    Scenario(String),
+}
+
+/// Checks a variant's scenario and notes its mode and duration (the scenario is dropped).
+fn prepare_one(base: &Base, v: &Variant) -> Result<Member, Prepared> {
+    use crate::scenario::Mode;
+    let sc = base.scenario(v)?;
+    // A redundant system's channel crash or freeze is emulated in process.
+    let mode = if sc.fault_schedule().needs_processes() && !sc.is_redundant() {
+        Mode::Lockstep
+    } else {
+        Mode::Inprocess
+    };
+    Ok(Member {
+        variant: v.clone(),
+        mode,
+        duration_s: sc.duration_s,
+    })
+}
+
 /// Runs one member and measures its faults against `reference`.
 pub(super) fn run_member(
     m: &Member,
+    base: &Base,
     reference: Option<Arc<[crate::rows::SignalRow]>>,
     opts: &CampaignOptions,
     out_dir: &Path,
@@ -155,9 +222,13 @@ pub(super) fn run_member(
         quiet: true,
         ..Default::default()
     };
-    let duration_s = m.scenario.duration_s;
     let t0 = std::time::Instant::now();
-    match crate::engine::run(&m.scenario, &ro) {
+    let scenario = match base.scenario(&m.variant) {
+        Ok(sc) => sc,
+        // Checked before the campaign started; only a base file changed since could do this.
+        Err(Prepared::Text(e) | Prepared::Scenario(e)) => return MemberResult::error(e, t0),
+    };
+    match crate::engine::run(&scenario, &ro) {
         Ok(mut o) => {
             let signals: Arc<[SignalRow]> = Arc::from(std::mem::take(&mut o.signals));
             let (result, abort_reason) = match (&o.data, o.result) {
@@ -179,21 +250,28 @@ pub(super) fn run_member(
                 stopped_early: o.abort.is_some(),
                 report,
                 duration_s: o.cycles.saturating_sub(1) as f64
-                    * m.scenario.timing.period_us as f64
+                    * scenario.timing.period_us as f64
                     * 1e-6,
                 wall_s: t0.elapsed().as_secs_f64(),
                 signals,
             }
         }
-        Err(e) => MemberResult {
+        Err(e) => MemberResult::error(format!("{e:#}"), t0),
+    }
+}
+
+impl MemberResult {
+    /// A run that could not be made (row `result = error`).
+    fn error(reason: String, t0: std::time::Instant) -> MemberResult {
+        MemberResult {
             signals: Arc::from(Vec::new()),
             result: "error".into(),
-            abort_reason: Some(format!("{e:#}")),
+            abort_reason: Some(reason),
             stopped_early: true,
             report: None,
-            duration_s: 0.0 * duration_s,
+            duration_s: 0.0,
             wall_s: t0.elapsed().as_secs_f64(),
-        },
+        }
     }
 }
 

@@ -13,7 +13,7 @@
 
 use super::file::{CampaignError, CampaignFile};
 use super::matrix::Variant;
-use super::member::{prepare, result_row, run_member, Member, MemberResult};
+use super::member::{prepare, result_row, run_member, Base, Member, MemberResult};
 use super::plan::{fingerprint, Manifest, PlanError, PlanRow, MANIFEST};
 use super::progress::{progress_loop, Counters, Plan};
 use super::results::ResultRow;
@@ -143,6 +143,8 @@ pub struct Loaded {
     pub c: CampaignFile,
     /// Every variant's member run, by `id`.
     pub(super) members: Vec<Member>,
+    /// The base scenario the members' scenarios are made from.
+    pub(super) base: Base,
     /// The plan: every variant with its stable id and shard.
     pub plan: Vec<PlanRow>,
     /// Hash of the campaign file and the base scenario.
@@ -167,10 +169,10 @@ pub fn load_campaign(path: &Path, shards: usize) -> Result<Loaded, RunError> {
     let base_path = path.parent().unwrap_or(Path::new(".")).join(&c.base);
     let file_bytes = std::fs::read(path).unwrap_or_default();
     let base_bytes = std::fs::read(&base_path).unwrap_or_default();
-    let members = prepare(&c, &base_path, variants).map_err(RunError::Variants)?;
+    let (base, members) = prepare(&c, &base_path, variants).map_err(RunError::Variants)?;
     let keyed: Vec<(&str, f64)> = members
         .iter()
-        .map(|m| (m.variant.variant_id.as_str(), m.scenario.duration_s))
+        .map(|m| (m.variant.variant_id.as_str(), m.duration_s))
         .collect();
     let shard_of = assign(&keyed, shards);
     let plan = members
@@ -181,7 +183,7 @@ pub fn load_campaign(path: &Path, shards: usize) -> Result<Loaded, RunError> {
             variant_id: m.variant.variant_id.clone(),
             variant: m.variant.label.clone(),
             shard,
-            duration_s: m.scenario.duration_s,
+            duration_s: m.duration_s,
             kinds: m
                 .variant
                 .faults()
@@ -193,6 +195,7 @@ pub fn load_campaign(path: &Path, shards: usize) -> Result<Loaded, RunError> {
     Ok(Loaded {
         c,
         members,
+        base,
         plan,
         fingerprint: fingerprint(&[&file_bytes, &base_bytes]),
     })
@@ -269,6 +272,7 @@ fn open_dir(
 /// Shared state of the workers.
 struct Shared<'a> {
     c: &'a CampaignFile,
+    base: &'a Base,
     dir: &'a Path,
     opts: &'a CampaignOptions,
     /// Variant ids whose rows this process writes.
@@ -324,7 +328,7 @@ impl Shared<'_> {
                     let reference = m.variant.reference.and_then(|id| {
                         self.references.lock().unwrap_or_else(|e| e.into_inner())[id].clone()
                     });
-                    let r = run_member(m, reference, self.opts, self.dir);
+                    let r = run_member(m, self.base, reference, self.opts, self.dir);
                     self.counters
                         .sim_ms
                         .fetch_add((r.duration_s * 1e3) as usize, Ordering::Relaxed);
@@ -401,6 +405,7 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
 
     let shared = Shared {
         c: &l.c,
+        base: &l.base,
         dir: &dir,
         opts,
         owned: &owned,
@@ -426,7 +431,7 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
             .iter()
             .chain(&inproc)
             .chain(&lockstep)
-            .map(|m| m.scenario.duration_s)
+            .map(|m| m.duration_s)
             .sum(),
         what: &what,
     };
@@ -456,7 +461,7 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
     let ran = todo.len();
     let mut rows = shared.rows.into_inner().unwrap_or_else(|e| e.into_inner());
     let simulated_s = rows.iter().map(|r| r.duration_s).sum::<f64>()
-        + auxiliary.iter().map(|m| m.scenario.duration_s).sum::<f64>();
+        + auxiliary.iter().map(|m| m.duration_s).sum::<f64>();
     let resumed_n = resumed.len();
     rows.extend(resumed);
     rows.sort_by_key(|r| r.id);

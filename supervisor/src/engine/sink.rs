@@ -94,7 +94,13 @@ impl Sink {
             recorder,
             records: opts.keep_records.then(|| Vec::with_capacity(n)),
             signals: opts.keep_signals.then(|| Vec::with_capacity(n)),
-            acc: TimingAccumulator::new(&sc.topology),
+            // Real processes' latencies go into histograms made now (not on the cycle path); an
+            // in-process run has none, and a campaign makes thousands of them.
+            acc: if mode == Mode::Inprocess {
+                TimingAccumulator::lazy(&sc.topology)
+            } else {
+                TimingAccumulator::new(&sc.topology)
+            },
             schedule: sc.fault_schedule(),
             analyser: {
                 let mut a = crate::faults::FaultAnalyser::new(sc.fault_schedule(), reference);

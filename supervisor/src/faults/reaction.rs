@@ -121,6 +121,8 @@ pub struct FaultAnalyser {
     /// A redundant run: detection comes from the channels ([`FaultAnalyser::observe_channels`]).
     redundant: bool,
     prev_channels: Option<super::channels::ChannelObservation>,
+    /// Index into the reference near the car's x (None: the reference's x is not sorted).
+    x_cursor: Option<usize>,
 }
 
 /// The `reaction` of a fault the supervisor handled with `policy`.
@@ -160,10 +162,20 @@ fn reference_row(reference: &[SignalRow], cycle: u64) -> Option<&SignalRow> {
 /// Lateral distance of (x, y) from the reference path: the reference y interpolated at x
 /// when the reference x increases monotonically (a drive along +x, as in the lane change),
 /// else the y difference at the same time.
-fn lateral_deviation(reference: &[SignalRow], same_time: &SignalRow, row: &SignalRow) -> f64 {
+/// `cursor`: given when the reference's x never decreases, the walk from the previous cycle's
+/// index that replaces the binary search (same index; the car moves a row or so a cycle).
+fn lateral_deviation(
+    reference: &[SignalRow],
+    same_time: &SignalRow,
+    row: &SignalRow,
+    cursor: Option<&mut usize>,
+) -> f64 {
     let monotonic = reference.len() > 1 && reference[0].x < reference[reference.len() - 1].x;
     if monotonic && row.x >= reference[0].x && row.x <= reference[reference.len() - 1].x {
-        let j = reference.partition_point(|r| r.x < row.x);
+        let j = match cursor {
+            Some(c) => first_at_or_after(reference, row.x, c),
+            None => reference.partition_point(|r| r.x < row.x),
+        };
         if j > 0 && j < reference.len() && reference[j].x > reference[j - 1].x {
             let (a, b) = (&reference[j - 1], &reference[j]);
             let w = (row.x - a.x) / (b.x - a.x);
@@ -173,14 +185,34 @@ fn lateral_deviation(reference: &[SignalRow], same_time: &SignalRow, row: &Signa
     (row.y - same_time.y).abs()
 }
 
+/// `reference.partition_point(|r| r.x < x)` for a reference whose x never decreases, by
+/// walking from `*cursor` (left at the answer for the next call).
+fn first_at_or_after(reference: &[SignalRow], x: f64, cursor: &mut usize) -> usize {
+    let mut j = (*cursor).min(reference.len());
+    while j < reference.len() && reference[j].x < x {
+        j += 1;
+    }
+    while j > 0 && reference[j - 1].x >= x {
+        j -= 1;
+    }
+    *cursor = j;
+    j
+}
+
 impl FaultAnalyser {
     /// An analyser for `schedule`; `reference` is the fault-free run's signals (one row per
     /// cycle), shared because a campaign compares many runs with one reference.
     pub fn new(schedule: FaultSchedule, reference: Option<Arc<[SignalRow]>>) -> Self {
         let n = schedule.faults().len();
+        // Checked once here, so each cycle can walk instead of search (NaN fails the check).
+        let x_cursor = reference
+            .as_deref()
+            .filter(|r| r.windows(2).all(|w| w[0].x <= w[1].x))
+            .map(|_| 0);
         Self {
             schedule,
             reference,
+            x_cursor,
             tracks: vec![
                 Track {
                     baseline_state: EcuState::Normal.code(),
@@ -228,10 +260,11 @@ impl FaultAnalyser {
         // Only findings the fault-free run does not have in the same cycle count (a noisy
         // sensor tripping a plausibility check is not this fault's detection).
         let flags = flag_bits(row) & !reference.map_or(0, |(_, same)| flag_bits(same));
+        let cursor = self.x_cursor.as_mut();
         let errors = reference.map(|(r, same)| {
             [
                 (row.yaw_rate - same.yaw_rate).abs(),
-                lateral_deviation(r, same, row),
+                lateral_deviation(r, same, row, cursor),
                 (row.steer_wheel_angle - same.steer_wheel_angle).abs(),
                 (row.road_wheel_angle - same.road_wheel_angle).abs(),
             ]
