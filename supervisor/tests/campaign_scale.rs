@@ -267,6 +267,13 @@ fn a_killed_campaign_resumed_gives_the_uninterrupted_table_and_runs_nothing_twic
     assert!(err.contains("--resume"), "{err}");
     assert_eq!(rows_in(&journal), before);
 
+    // nor finished by another campaign file
+    let other = small_campaign(tmp.path(), "other");
+    let (code, _, err) = sbw(&["campaign", s(&other), "--resume", "--out", s(&dir)]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("not other"), "{err}");
+    assert_eq!(rows_in(&journal), before);
+
     let (code, out, err) = sbw(&["campaign", s(&file), "--resume", "--out", s(&dir)]);
     assert_eq!(code, 1, "some variants fail: {out}{err}");
     assert_eq!(

@@ -628,4 +628,50 @@ start_s = 1.0
             ]
         );
     }
+    #[test]
+    fn exclude_rules_filter_the_product_and_drop_unused_references() {
+        let c = campaign(
+            r#"
+base = "x.toml"
+[matrix]
+set = { "vehicle.params" = ["laden", "unladen"], "vehicle.mu" = [0.9, 0.5] }
+[[matrix.exclude]]
+kind = "sensor-stuck"
+set = { "vehicle.mu" = 0.5 }
+[[matrix.exclude]]
+set = { "vehicle.params" = "unladen", "vehicle.mu" = 0.5 }
+[[matrix.faults]]
+kind = ["sensor-dropout", "sensor-stuck"]
+target = "yaw-rate"
+start_s = [1.0, 2.0]
+"#,
+        );
+        let v = expand(&c).unwrap();
+        let has = |x: &Variant, kv: &str| x.set.iter().any(|s| s == kv);
+        // unladen on mu 0.5 is gone altogether, its reference with it
+        assert!(!v
+            .iter()
+            .any(|x| has(x, "vehicle.params=unladen") && has(x, "vehicle.mu=0.5")));
+        assert_eq!(v.iter().filter(|x| x.is_reference()).count(), 3);
+        // stuck only on mu 0.9 (2 loads x 2 onsets), dropout on the three combinations left
+        let kind = |k: &str| {
+            v.iter()
+                .filter(|x| x.fault.as_ref().is_some_and(|f| f.kind == k))
+                .count()
+        };
+        assert_eq!((kind("sensor-stuck"), kind("sensor-dropout")), (4, 6));
+        // renumbered: ids are row numbers, references point at the right rows
+        for (i, x) in v.iter().enumerate() {
+            assert_eq!(x.id, i);
+            if let Some(r) = x.reference {
+                assert!(v[r].is_reference());
+                assert_eq!(v[r].set, x.set);
+            }
+        }
+        // a rule without keys would leave out everything: refused
+        let mut bad = c.clone();
+        bad.matrix.exclude.push(ExcludeRule::default());
+        let e = expand(&bad).unwrap_err();
+        assert_eq!(e[0].key, "matrix.exclude[2]");
+    }
 }
