@@ -346,6 +346,62 @@ impl Shared<'_> {
     }
 }
 
+/// What is left to run in a campaign directory.
+struct Work<'a> {
+    /// The variants of this shard without a row.
+    todo: Vec<&'a Member>,
+    /// The reference runs to make first: `todo`'s and the auxiliary ones.
+    refs: Vec<&'a Member>,
+    /// `todo`'s in-process fault variants.
+    inproc: Vec<&'a Member>,
+    /// `todo`'s lockstep fault variants.
+    lockstep: Vec<&'a Member>,
+    /// References run only for their signals (another shard owns their rows).
+    auxiliary: Vec<&'a Member>,
+    /// Reference signals read back from the directory, by variant `id`.
+    references: Vec<Option<Arc<[SignalRow]>>>,
+}
+
+/// The variants of the shard (`owned`) that have no row yet (`done`: stable ids), and the
+/// references they are measured against: stored ones are read back, the others run (as rows
+/// when this shard owns them, else only for their signals).
+fn work<'a>(l: &'a Loaded, dir: &Path, owned: &BTreeSet<usize>, done: &BTreeSet<&str>) -> Work<'a> {
+    let todo: Vec<&Member> = l
+        .members
+        .iter()
+        .filter(|m| owned.contains(&m.variant.id) && !done.contains(m.variant.variant_id.as_str()))
+        .collect();
+    let mut references: Vec<Option<Arc<[SignalRow]>>> = vec![None; l.members.len()];
+    let mut auxiliary: Vec<&Member> = Vec::new();
+    let needed: BTreeSet<usize> = todo.iter().filter_map(|m| m.variant.reference).collect();
+    for id in needed {
+        let m = &l.members[id];
+        if let Some(s) = load_reference(dir, &m.variant.variant_id) {
+            references[id] = Some(s);
+        } else if !owned.contains(&id) || done.contains(m.variant.variant_id.as_str()) {
+            auxiliary.push(m);
+        }
+    }
+    let refs: Vec<&Member> = auxiliary
+        .iter()
+        .copied()
+        .chain(todo.iter().copied().filter(|m| m.variant.is_reference()))
+        .collect();
+    let (lockstep, inproc): (Vec<&Member>, Vec<&Member>) = todo
+        .iter()
+        .copied()
+        .filter(|m| !m.variant.is_reference())
+        .partition(|m| m.mode == crate::scenario::Mode::Lockstep);
+    Work {
+        todo,
+        refs,
+        inproc,
+        lockstep,
+        auxiliary,
+        references,
+    }
+}
+
 /// Runs a campaign file (or its `opts.shard`). Member runs that fail are rows in
 /// results.csv, not errors; errors are bad input (file, matrix, base scenario, directory) and
 /// output problems.
@@ -374,34 +430,14 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
         .map(|p| p.id)
         .collect();
     let done: BTreeSet<&str> = resumed.iter().map(|r| r.variant_id.as_str()).collect();
-    let todo: Vec<&Member> = l
-        .members
-        .iter()
-        .filter(|m| owned.contains(&m.variant.id) && !done.contains(m.variant.variant_id.as_str()))
-        .collect();
-    // The references the remaining variants are measured against: stored ones are read
-    // back, the others run (as rows when this shard owns them, else only for their signals).
-    let mut references: Vec<Option<Arc<[SignalRow]>>> = vec![None; l.members.len()];
-    let mut auxiliary: Vec<&Member> = Vec::new();
-    let needed: BTreeSet<usize> = todo.iter().filter_map(|m| m.variant.reference).collect();
-    for id in needed {
-        let m = &l.members[id];
-        if let Some(s) = load_reference(&dir, &m.variant.variant_id) {
-            references[id] = Some(s);
-        } else if !owned.contains(&id) || done.contains(m.variant.variant_id.as_str()) {
-            auxiliary.push(m);
-        }
-    }
-    let refs: Vec<&Member> = auxiliary
-        .iter()
-        .copied()
-        .chain(todo.iter().copied().filter(|m| m.variant.is_reference()))
-        .collect();
-    let (lockstep, inproc): (Vec<&Member>, Vec<&Member>) = todo
-        .iter()
-        .copied()
-        .filter(|m| !m.variant.is_reference())
-        .partition(|m| m.mode == crate::scenario::Mode::Lockstep);
+    let Work {
+        todo,
+        refs,
+        inproc,
+        lockstep,
+        auxiliary,
+        references,
+    } = work(&l, &dir, &owned, &done);
 
     let shared = Shared {
         c: &l.c,
@@ -465,29 +501,34 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
     let resumed_n = resumed.len();
     rows.extend(resumed);
     rows.sort_by_key(|r| r.id);
-    let wall_s = t0.elapsed().as_secs_f64();
-    let mut manifest = start_manifest(&l, shard, jobs);
-    manifest.state = "complete".into();
-    manifest.wall_s = wall_s;
-    manifest.resumed_rows = resumed_n;
-    manifest.auxiliary_reference_runs = auxiliary.len();
-    manifest.real_time_factor = simulated_s / wall_s.max(1e-9);
-    let kinds: HashMap<&str, &str> = l
-        .plan
-        .iter()
-        .map(|p| (p.variant_id.as_str(), p.kinds.as_str()))
-        .collect();
-    super::report::write_outputs(&dir, &mut manifest, &rows, |id| {
-        kinds.get(id).copied().unwrap_or("")
-    })?;
-    Ok(CampaignOutcome {
+    let outcome = CampaignOutcome {
         out_dir: dir,
         rows,
-        wall_s,
+        wall_s: t0.elapsed().as_secs_f64(),
         simulated_s,
         ran,
         resumed: resumed_n,
         auxiliary: auxiliary.len(),
         shard,
+    };
+    write_complete(&l, jobs, &outcome)?;
+    Ok(outcome)
+}
+
+/// The finished directory's table, report and manifest (`complete`).
+fn write_complete(l: &Loaded, jobs: usize, o: &CampaignOutcome) -> anyhow::Result<()> {
+    let mut manifest = start_manifest(l, o.shard, jobs);
+    manifest.state = "complete".into();
+    manifest.wall_s = o.wall_s;
+    manifest.resumed_rows = o.resumed;
+    manifest.auxiliary_reference_runs = o.auxiliary;
+    manifest.real_time_factor = o.real_time_factor();
+    let kinds: HashMap<&str, &str> = l
+        .plan
+        .iter()
+        .map(|p| (p.variant_id.as_str(), p.kinds.as_str()))
+        .collect();
+    super::report::write_outputs(&o.out_dir, &mut manifest, &o.rows, |id| {
+        kinds.get(id).copied().unwrap_or("")
     })
 }
