@@ -23,8 +23,9 @@ pub const JOURNAL: &str = "journal.csv";
 pub const REFERENCES: &str = "references";
 
 /// How often the journal is flushed to the disk (a reboot may lose the rows of this last
-/// interval, which a resume then runs again; a SIGKILL loses nothing).
-const SYNC_INTERVAL: Duration = Duration::from_secs(1);
+/// interval, which a resume then runs again; a SIGKILL loses nothing: the kernel has them).
+/// Not more often: a flush blocks the worker holding the journal for milliseconds.
+const SYNC_INTERVAL: Duration = Duration::from_secs(10);
 
 /// A journal problem.
 #[derive(Debug, thiserror::Error)]
@@ -119,11 +120,6 @@ impl Journal {
             self.last_sync = Instant::now();
         }
         Ok(())
-    }
-
-    /// Flushes the journal to the disk.
-    pub fn sync(&mut self) -> Result<(), JournalError> {
-        self.file.sync_data().map_err(io(&self.path))
     }
 }
 

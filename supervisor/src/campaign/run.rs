@@ -489,11 +489,6 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
     {
         return Err(e.into());
     }
-    shared
-        .journal
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .sync()?;
     let ran = todo.len();
     let mut rows = shared.rows.into_inner().unwrap_or_else(|e| e.into_inner());
     let simulated_s = rows.iter().map(|r| r.duration_s).sum::<f64>()
