@@ -31,6 +31,9 @@ fn d_cycle_timeout() -> f64 {
 fn d_hang_timeout() -> f64 {
     50.0
 }
+fn d_dma_latency() -> i64 {
+    -1
+}
 fn d_pre() -> f64 {
     1.0
 }
@@ -145,14 +148,16 @@ pub struct TimingConfig {
     #[serde(default = "d_true")]
     pub release_ahead: bool,
     /// Realtime without `cpus`: pin the plant and the ECUs to one CPU and the supervisor and
-    /// the driver to another (see docs/timing.md for the layouts measured). No effect with
-    /// fewer than two CPUs.
-    #[serde(default)]
+    /// the driver to another (see docs/timing.md for the layouts measured: each participant's
+    /// wake latency then stays within about 1.1x of its own CPU's probe, against up to 2.6x
+    /// unpinned). No effect with fewer than two CPUs.
+    #[serde(default = "d_true")]
     pub realtime_pin: bool,
     /// Realtime: hold this PM QoS limit on `/dev/cpu_dma_latency` for the run \[us\], as
-    /// cyclictest does (0 keeps every CPU out of idle states that are slow to leave); -1 =
-    /// leave the machine's setting.
-    #[serde(default)]
+    /// cyclictest does with 0 (every CPU kept out of idle states that are slow to leave); -1 =
+    /// leave the machine's setting (the default: on the 2-vCPU VM, 0 made the hypervisor stall
+    /// the busy-polling vCPUs two to three times as often, docs/timing.md).
+    #[serde(default = "d_dma_latency")]
     pub cpu_dma_latency_us: i64,
     /// Longest wait for the participants to connect \[s\].
     #[serde(default = "d_connect")]
@@ -218,8 +223,8 @@ impl Default for TimingConfig {
             supervisor_priority: None,
             chain_priorities: false,
             release_ahead: true,
-            realtime_pin: false,
-            cpu_dma_latency_us: 0,
+            realtime_pin: true,
+            cpu_dma_latency_us: d_dma_latency(),
             connect_timeout_s: d_connect(),
             cycle_timeout_s: d_cycle_timeout(),
             hang_timeout_ms: d_hang_timeout(),

@@ -42,6 +42,11 @@ start_s = 0.05
 }
 
 fn run(sc: &Path, mode: &str, out: &Path) -> serde_json::Value {
+    run_with_line(sc, mode, out).0
+}
+
+/// The summary and the one-line result printed on stdout.
+fn run_with_line(sc: &Path, mode: &str, out: &Path) -> (serde_json::Value, String) {
     let o = Command::new(SBW)
         .args([
             "run",
@@ -60,7 +65,13 @@ fn run(sc: &Path, mode: &str, out: &Path) -> serde_json::Value {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    let line = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    let s = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap());
+    (s.unwrap(), line)
 }
 
 /// The CPUs this process may run on (what an unpinned run probes).
@@ -99,10 +110,25 @@ fn probe_cpus(baseline: &serde_json::Value) -> Vec<String> {
 fn realtime_measures_are_filled_in_and_add_up() {
     let dir = tempfile::tempdir().unwrap();
     let pre_s = 0.5;
-    let sc = scenario(dir.path(), 1.0, &format!("host_baseline_pre_s = {pre_s}"));
+    // Unpinned: the probes cover every CPU the run may use (the pinned test is below).
+    let sc = scenario(
+        dir.path(),
+        1.0,
+        &format!("host_baseline_pre_s = {pre_s}\nrealtime_pin = false"),
+    );
     let out = dir.path().join("rt");
-    let s = run(&sc, "realtime", &out);
+    let (s, line) = run_with_line(&sc, "realtime", &out);
     let t = &s["timing"];
+    // The one-line result counts late cycles as the summary does.
+    let late = s["late_cycles"].as_u64().unwrap();
+    if late == 0 {
+        assert!(line.ends_with(", no late cycle"), "{line}");
+    } else {
+        assert!(
+            line.contains(&format!(", {late} late cycles (deadline misses: ")),
+            "{line}"
+        );
+    }
 
     // Host baselines before and during the run, one probe per CPU in use.
     let expected = allowed_cpus();
