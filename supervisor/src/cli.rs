@@ -279,7 +279,10 @@ pub fn main() -> i32 {
                 );
                 return EXIT_USAGE;
             }
-            let r = crate::doctor::diagnose_with_run(seconds, priority, self_run);
+            let mut r = crate::doctor::diagnose(seconds, priority);
+            if self_run > 0.0 {
+                r.self_run = Some(doctor_self_run(self_run, priority));
+            }
             print!("{}", r.render(seconds));
             0
         }
@@ -333,6 +336,31 @@ fn cmd_campaign(a: CampaignArgs) -> i32 {
             EXIT_USAGE
         }
     }
+}
+
+/// `sbw doctor`'s self-run: the bundled lane change in realtime for `seconds` with its
+/// processes, recording nothing: what the co-simulation does to this host's timing.
+fn doctor_self_run(seconds: f64, priority: u8) -> Result<crate::doctor::SelfRun, String> {
+    const LANE_CHANGE: &str = include_str!("../../scenarios/lane-change.toml");
+    let mut sc = Scenario::from_text(
+        LANE_CHANGE,
+        Path::new("lane-change.toml"),
+        &Overrides::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    sc.duration_s = seconds;
+    sc.timing.priority = priority;
+    let opts = RunOptions {
+        mode: Some(Mode::Realtime),
+        quiet: true,
+        ..Default::default()
+    };
+    let out = engine::run(&sc, &opts).map_err(|e| format!("{e:#}"))?;
+    Ok(crate::doctor::SelfRun {
+        late_cycles: out.late_cycles,
+        cycles: out.cycles,
+        timing: out.timing,
+    })
 }
 
 fn load(path: &Path, ov: &Overrides) -> Result<Scenario, i32> {

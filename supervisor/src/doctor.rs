@@ -287,42 +287,6 @@ pub fn probe(seconds: f64, period_ns: u64, req: RtRequest) -> (LatencyHistogram,
     .unwrap_or_else(|_| (LatencyHistogram::new(), 0, RtStatus::default()))
 }
 
-/// The bundled lane change, run in realtime for `seconds` with its processes, recording
-/// nothing: what the co-simulation does to this host's timing.
-pub fn self_run(seconds: f64, priority: u8) -> Result<SelfRun, String> {
-    const LANE_CHANGE: &str = include_str!("../../scenarios/lane-change.toml");
-    let ov = crate::scenario::Overrides::default();
-    let mut sc = crate::scenario::Scenario::from_text(
-        LANE_CHANGE,
-        std::path::Path::new("lane-change.toml"),
-        &ov,
-    )
-    .map_err(|e| e.to_string())?;
-    sc.duration_s = seconds;
-    sc.timing.priority = priority;
-    let opts = crate::engine::RunOptions {
-        mode: Some(crate::scenario::Mode::Realtime),
-        quiet: true,
-        ..Default::default()
-    };
-    let out = crate::engine::run(&sc, &opts).map_err(|e| format!("{e:#}"))?;
-    Ok(SelfRun {
-        late_cycles: out.late_cycles,
-        cycles: out.cycles,
-        timing: out.timing,
-    })
-}
-
-/// Runs every check, unless `seconds` is 0 the probe, and unless `self_run_s` is 0 a
-/// realtime self-run of that length.
-pub fn diagnose_with_run(seconds: f64, priority: u8, self_run_s: f64) -> Report {
-    let mut r = diagnose(seconds, priority);
-    if self_run_s > 0.0 {
-        r.self_run = Some(self_run(self_run_s, priority));
-    }
-    r
-}
-
 /// Runs every check and, unless `seconds` is 0, the probe.
 pub fn diagnose(seconds: f64, priority: u8) -> Report {
     let checks = checks(priority);

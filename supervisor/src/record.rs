@@ -44,6 +44,9 @@ impl<P: bus_types::Payload> Received<bus_types::Sample<P>> {
     }
 }
 
+/// Most host probes of a run (one per CPU it uses, at most this many).
+pub const MAX_HOST_PROBES: usize = 8;
+
 /// Everything that happened in one cycle.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CycleRecord {
@@ -70,7 +73,7 @@ pub struct CycleRecord {
     /// Per host probe (one per CPU the run uses, in `TimingLayout::probe_cpus` order), its
     /// newest wake latency when the cycle was recorded \[ns\]; `host_wake_latency_ns` is
     /// the largest of them.
-    pub host_cpu_wake_latency_ns: [u64; crate::rows::MAX_HOST_PROBES],
+    pub host_cpu_wake_latency_ns: [u64; MAX_HOST_PROBES],
     /// The redundant system's channels (default in a single-channel run).
     pub redundancy: RedundancyRecord,
 }

@@ -506,7 +506,7 @@ pub const PARTICIPANT_PHASE_COLUMNS: [(&str, &str, &str); 3] = [
 ];
 
 /// Most host probes of a run (one per CPU it uses).
-pub const MAX_HOST_PROBES: usize = 8;
+pub use crate::record::MAX_HOST_PROBES;
 
 /// Most columns of a timing.csv row.
 pub const TIMING_MAX_COLUMNS: usize = 4 + 7 * MAX_PARTICIPANTS + MAX_HOST_PROBES;

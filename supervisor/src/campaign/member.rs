@@ -2,8 +2,6 @@
 
 use super::file::CampaignFile;
 use super::matrix::Variant;
-use super::results::ResultRow;
-use super::verdict::{outcome, verdict};
 use super::CampaignOptions;
 use std::path::Path;
 use std::sync::Arc;
@@ -299,69 +297,6 @@ fn combine_reports(mut reports: Vec<crate::faults::FaultReport>) -> crate::fault
         };
     }
     first
-}
-
-/// The results.csv row of a finished member, with its verdict.
-pub(super) fn result_row(c: &CampaignFile, m: &Member, r: &MemberResult) -> ResultRow {
-    let (pass, fail_reason) = verdict(c, &m.variant, r);
-    let v = &m.variant;
-    let f = v.fault.as_ref();
-    let rep = r.report.clone().unwrap_or_default();
-    let params = f
-        .map(|f| {
-            let t = toml::Value::try_from(f).ok();
-            let mut parts = Vec::new();
-            if let Some(toml::Value::Table(t)) = t {
-                for (k, val) in t {
-                    if !matches!(
-                        k.as_str(),
-                        "kind" | "target" | "start_s" | "duration_s" | "probability_per"
-                    ) {
-                        parts.push(format!("{k}={val}"));
-                    }
-                }
-            }
-            parts.join(";")
-        })
-        .unwrap_or_default();
-    let mut row = ResultRow {
-        id: v.id,
-        variant_id: v.variant_id.clone(),
-        variant: v.label.clone(),
-        kind: f.map_or("none".into(), |f| f.kind.clone()),
-        target: f.map_or(String::new(), |f| f.target.clone()),
-        start_s: f.map(|f| f.start_s),
-        fault_duration_s: f.and_then(|f| f.duration_s),
-        params,
-        set: v.set.join(";"),
-        seed: v.seed,
-        mode: m.mode.name().into(),
-        result: r.result.clone(),
-        pass,
-        fail_reason,
-        detected_s: rep.detected_s,
-        detection_latency_cycles: rep.detection_latency_cycles,
-        reaction: if f.is_some() {
-            rep.reaction
-        } else {
-            String::new()
-        },
-        time_to_safe_s: rep.time_to_safe_s,
-        recovery_s: rep.recovery_s,
-        peak_yaw_rate_error_rad_s: rep.peak_yaw_rate_error_rad_s,
-        peak_lateral_deviation_m: rep.peak_lateral_deviation_m,
-        peak_steer_wheel_angle_error_rad: rep.peak_steer_wheel_angle_error_rad,
-        peak_road_wheel_angle_error_rad: rep.peak_road_wheel_angle_error_rad,
-        duration_s: r.duration_s,
-        wall_s: r.wall_s,
-        switch_over_cycles: rep.switch_over_cycles,
-        expected: v.expect.map_or(String::new(), |e| e.name().to_string()),
-        outcome: String::new(),
-    };
-    if !v.is_reference() {
-        row.outcome = outcome(c, r).to_string();
-    }
-    row
 }
 
 #[cfg(test)]

@@ -13,12 +13,13 @@
 
 use super::file::{CampaignError, CampaignFile};
 use super::matrix::Variant;
-use super::member::{prepare, result_row, run_member, Base, Member, MemberResult};
+use super::member::{prepare, run_member, Base, Member, MemberResult};
 use super::plan::{fingerprint, Manifest, PlanError, PlanRow, MANIFEST};
 use super::progress::{progress_loop, Counters, Plan};
 use super::results::ResultRow;
 use super::resume::{load_reference, store_reference, Journal, JournalError, JOURNAL};
 use super::shard::{assign, Shard};
+use super::verdict::result_row;
 use crate::rows::SignalRow;
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
