@@ -178,6 +178,32 @@ pub struct ReadyRecord {
     pub layout_hash: u64,
     /// The sender's process id (0 = not given).
     pub pid: u32,
+    /// The scheduling the sender's cycle thread obtained, when it says (a participant that
+    /// leaves the fields 0 says nothing).
+    pub scheduling: Option<Scheduling>,
+}
+
+/// The real-time scheduling a participant's cycle thread obtained (what it asked for and the
+/// kernel granted: SCHED_FIFO and mlockall may be refused without privileges).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Scheduling {
+    /// SCHED_FIFO priority in effect; None = SCHED_OTHER.
+    pub fifo_priority: Option<u8>,
+    /// mlockall succeeded.
+    pub memory_locked: bool,
+    /// CPU the thread is pinned to.
+    pub cpu: Option<u32>,
+}
+
+/// Bits of a ready record's `flags`: the scheduling fields are filled in, SCHED_FIFO in effect
+/// (priority in `e2e_latency_ns`), memory locked; the pinned CPU + 1 is in `start_latency_ns`.
+pub mod ready_flags {
+    /// The record reports its scheduling.
+    pub const SCHEDULING: u32 = 1 << 0;
+    /// SCHED_FIFO in effect.
+    pub const FIFO: u32 = 1 << 1;
+    /// mlockall succeeded.
+    pub const MEMORY_LOCKED: u32 = 1 << 2;
 }
 
 impl ReadyRecord {
@@ -188,29 +214,54 @@ impl ReadyRecord {
             contract_version: CONTRACT_VERSION,
             layout_hash: layout_hash(),
             pid: std::process::id(),
+            scheduling: None,
         }
     }
 
     /// As a [`TimingRecord`] on the `timing` topic: cycle [`READY_CYCLE`], the layout hash in
-    /// `wake_time_ns`, the contract version in `wake_latency_ns`, the pid in `exec_ns`.
+    /// `wake_time_ns`, the contract version in `wake_latency_ns`, the pid in `exec_ns`, the
+    /// scheduling in `flags` ([`ready_flags`]), `e2e_latency_ns` (priority) and
+    /// `start_latency_ns` (pinned CPU + 1).
     pub fn to_timing(self) -> TimingRecord {
-        TimingRecord {
+        let mut r = TimingRecord {
             cycle: READY_CYCLE,
             wake_time_ns: self.layout_hash,
             wake_latency_ns: u64::from(self.contract_version),
             exec_ns: u64::from(self.pid),
             participant: self.participant,
             ..TimingRecord::default()
+        };
+        if let Some(s) = self.scheduling {
+            r.flags = ready_flags::SCHEDULING;
+            if let Some(p) = s.fifo_priority {
+                r.flags |= ready_flags::FIFO;
+                r.e2e_latency_ns = u64::from(p);
+            }
+            if s.memory_locked {
+                r.flags |= ready_flags::MEMORY_LOCKED;
+            }
+            r.start_latency_ns = s.cpu.map_or(0, |c| u64::from(c) + 1);
         }
+        r
     }
 
     /// The ready record carried by `r`, if `r` is one.
     pub fn of(r: &TimingRecord) -> Option<Self> {
+        let scheduling = (r.flags & ready_flags::SCHEDULING != 0).then(|| Scheduling {
+            fifo_priority: (r.flags & ready_flags::FIFO != 0)
+                .then(|| u8::try_from(r.e2e_latency_ns).unwrap_or(u8::MAX)),
+            memory_locked: r.flags & ready_flags::MEMORY_LOCKED != 0,
+            cpu: r
+                .start_latency_ns
+                .checked_sub(1)
+                .and_then(|c| u32::try_from(c).ok()),
+        });
         (r.cycle == READY_CYCLE).then(|| Self {
             participant: r.participant,
             contract_version: u32::try_from(r.wake_latency_ns).unwrap_or(u32::MAX),
             layout_hash: r.wake_time_ns,
             pid: u32::try_from(r.exec_ns).unwrap_or(0),
+            scheduling,
         })
     }
 
@@ -282,6 +333,25 @@ mod tests {
         let r = ReadyRecord::this_build(7);
         assert_eq!(ReadyRecord::of(&r.to_timing()), Some(r));
         assert_eq!(r.mismatch(), None);
+        for scheduling in [
+            Scheduling::default(),
+            Scheduling {
+                fifo_priority: Some(80),
+                memory_locked: true,
+                cpu: Some(0),
+            },
+            Scheduling {
+                fifo_priority: Some(1),
+                memory_locked: false,
+                cpu: Some(63),
+            },
+        ] {
+            let with = ReadyRecord {
+                scheduling: Some(scheduling),
+                ..r
+            };
+            assert_eq!(ReadyRecord::of(&with.to_timing()), Some(with));
+        }
         let old = ReadyRecord {
             contract_version: 0,
             ..r

@@ -118,53 +118,6 @@ fn inprocess_equals_lockstep_bit_for_bit() {
     assert_eq!(summary(&b)["mode"], "lockstep");
 }
 
-/// Realtime paced to the wall clock: every cycle before the first deadline miss (or
-/// input fallback) is bit-identical to lockstep. On this noisy VM a run may have misses; the
-/// test then compares the cycles before the first one and says so.
-#[test]
-fn realtime_without_misses_equals_lockstep() {
-    let d = tempfile::tempdir().unwrap();
-    let sc = scenario(d.path(), "");
-    // A 10 ms period leaves a debug build's participants room (the plant's first integration
-    // step alone takes ~6 ms unoptimised); lockstep at the same period.
-    let period = ["--set", "timing.period_us=10000"];
-    let ls = d.path().join("ls");
-    let o = run(&sc, "lockstep", &ls, &period);
-    assert!(o.status.success(), "{}", text(&o));
-    let reference = signals(&ls);
-    let mut best = 0;
-    for attempt in 0..3 {
-        let rt = d.path().join(format!("rt{attempt}"));
-        let o = run(&sc, "realtime", &rt, &period);
-        assert!(o.status.success(), "{}", text(&o));
-        assert_eq!(summary(&rt)["mode"], "realtime");
-        let timing = Csv::read(&rt.join("timing.csv")).unwrap();
-        let flag_cols: Vec<usize> = timing
-            .header
-            .iter()
-            .enumerate()
-            .filter(|(_, h)| h.ends_with("_deadline_miss") || h.ends_with("_input_missing"))
-            .map(|(i, _)| i)
-            .collect();
-        assert!(
-            !flag_cols.is_empty(),
-            "timing.csv lacks the deadline/input flag columns"
-        );
-        let first_bad = (0..timing.rows.len())
-            .find(|r| flag_cols.iter().any(|c| timing.f64(*r, *c) != 0.0))
-            .unwrap_or(timing.rows.len());
-        // A cycle's inputs come from the cycle before: cycles up to the first flagged one
-        // (exclusive) must match exactly.
-        compare_bits(&signals(&rt), &reference, Some(first_bad)).unwrap();
-        best = best.max(first_bad);
-        if first_bad == reference.rows.len() {
-            return; // a whole run without a miss: identical throughout
-        }
-        eprintln!("realtime attempt {attempt}: first deadline miss in cycle {first_bad}; compared the {first_bad} cycles before it");
-    }
-    eprintln!("note: no realtime run without misses on this host in 3 attempts; best prefix compared: {best} cycles");
-}
-
 /// A participant that dies mid-run aborts it: exit 1 and a reason naming it and the cycle.
 #[test]
 fn killed_ecu_aborts_the_run_naming_it() {

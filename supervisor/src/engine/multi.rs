@@ -540,6 +540,7 @@ impl<'a> Run<'a> {
         let stop = self.opts.stop.clone();
         let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
         let topology = self.topology;
+        let mut scheduling = [None; MAX_PARTICIPANTS];
         let out = wait_until(
             &self.timing_waker,
             self.wait,
@@ -548,7 +549,10 @@ impl<'a> Run<'a> {
                 for r in self.ports.ready_records() {
                     if let Some(i) = topology.index_of_code(r.participant) {
                         match r.mismatch() {
-                            None => ready[i] = true,
+                            None => {
+                                ready[i] = true;
+                                scheduling[i] = r.scheduling;
+                            }
                             Some(why) => refused = Some((i, why)),
                         }
                     }
@@ -563,6 +567,21 @@ impl<'a> Run<'a> {
                 died.is_none()
             },
         );
+        // What each participant's own thread obtained (summary.json `participants`).
+        for (entry, s) in self.sink.participants.iter_mut().zip(scheduling) {
+            if let Some(obj) = entry.as_object_mut() {
+                obj.insert(
+                    "scheduling".into(),
+                    s.map_or(serde_json::Value::Null, |s| {
+                        serde_json::json!({
+                            "fifo_priority": s.fifo_priority,
+                            "memory_locked": s.memory_locked,
+                            "cpu": s.cpu,
+                        })
+                    }),
+                );
+            }
+        }
         let name = |i: usize| topology.participants()[i].name.clone();
         self.abort = if let Some((i, why)) = refused {
             Some(Abort::of(&name(i), None, AbortCause::Refused { why }))

@@ -297,8 +297,17 @@ impl<'a> Common<'a> {
         self.stopping
     }
 
-    fn ready(&mut self) -> anyhow::Result<()> {
-        let rec = bus_types::contract::ReadyRecord::this_build(self.me).to_timing();
+    /// The ready record, with the scheduling this shell's thread obtained.
+    fn ready(&mut self, st: &crate::rt::RtStatus) -> anyhow::Result<()> {
+        let ready = bus_types::contract::ReadyRecord {
+            scheduling: Some(bus_types::contract::Scheduling {
+                fifo_priority: st.fifo_priority,
+                memory_locked: st.memory_locked,
+                cpu: st.cpu.and_then(|c| u32::try_from(c).ok()),
+            }),
+            ..bus_types::contract::ReadyRecord::this_build(self.me)
+        };
+        let rec = ready.to_timing();
         let mut s = self.timing_seal.seal(self.me, READY_CYCLE, rec);
         self.timing.send(&mut s)?;
         self.timing.notify();
@@ -598,7 +607,8 @@ fn exit_of(c: &Common<'_>) -> ShellExit {
     }
 }
 
-fn setup_rt(opts: &ShellOptions) {
+/// Applies the shell's real-time request; returns what it obtained (the ready record says).
+fn setup_rt(opts: &ShellOptions) -> crate::rt::RtStatus {
     // Realtime always; lockstep only when the scenario asks for a priority (`timing.
     // lockstep_priority`, which keeps a lockstep run fast on a machine busy with other work)
     // or for CPUs (`timing.cpus`).
@@ -608,6 +618,9 @@ fn setup_rt(opts: &ShellOptions) {
         for w in &st.warnings {
             eprintln!("warning: {w}");
         }
+        st
+    } else {
+        crate::rt::RtStatus::default()
     }
 }
 
@@ -651,8 +664,8 @@ pub(super) fn run<R: ShellRole>(
 ) -> anyhow::Result<ShellExit> {
     let mut c = Common::new(opts, stop, R::wakes_on_tick(opts))?;
     let mut role = open(&mut c)?;
-    setup_rt(opts);
-    c.ready()?;
+    let st = setup_rt(opts);
+    c.ready(&st)?;
     let mut first = true;
     while let Some(tick) = c.next_tick(role.tick_source()) {
         if first {
