@@ -118,8 +118,8 @@ fn realtime_equals_lockstep_at_1khz_up_to_the_first_missing_input() {
         // all came in time.
         let mut compared = 0;
         let mut late_rows = 0;
-        for k in 0..first_missing {
-            if f[k].0 {
+        for (k, (late, _)) in f.iter().enumerate().take(first_missing) {
+            if *late {
                 late_rows += 1;
                 continue;
             }
