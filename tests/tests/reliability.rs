@@ -308,6 +308,11 @@ fn sigstop_of_driver_in_realtime_is_a_deadline_failure_that_aborts_naming_it() {
     stop_participant("driver", "realtime");
 }
 
+#[test]
+fn sigstop_of_ecu_in_realtime_is_a_deadline_failure_that_aborts_naming_it() {
+    stop_participant("ecu", "realtime");
+}
+
 /// Two lockstep runs at once, each with its own prefix, write the same signals as one run
 /// alone (bit for bit), and the iceoryx2 files of a run are not writable by other users.
 #[test]
