@@ -4,6 +4,7 @@
 //! Exit status: 0 the run completed, 1 it was aborted (or a criterion failed), 2 bad usage or
 //! bad input. Failures print one sentence naming file, key and reason, never a backtrace.
 
+use crate::bundled;
 use crate::engine::{self, RunOptions};
 use crate::participant::roles;
 use crate::participant::shell::{ShellExit, ShellOptions};
@@ -41,13 +42,13 @@ enum Cmd {
     Run(RunArgs),
     /// Validate a scenario: prints every problem with its key and reason.
     Check {
-        /// Scenario file.
+        /// Scenario file, or the name of a bundled scenario (`sbw list`).
         scenario: PathBuf,
         /// Override a key (dotted path), e.g. --set vehicle.speed_kmh=60.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// The bundled scenarios, one line each.
+    /// The bundled scenarios and campaigns: where they are, one line each.
     List,
     /// Run a campaign (a sweep or Monte-Carlo batch of in-process runs), one shard of it, or
     /// merge shards (`sbw campaign merge DIR... --out DIR`).
@@ -92,7 +93,7 @@ enum Cmd {
 struct CampaignArgs {
     #[command(subcommand)]
     cmd: Option<CampaignCmd>,
-    /// Campaign file.
+    /// Campaign file, or the name of a bundled campaign (`sbw list`).
     #[arg(required = true)]
     campaign: Option<PathBuf>,
     /// Print the variants (of the shard) with their stable ids and the count; run nothing.
@@ -143,7 +144,7 @@ enum ParticipantCmd {
 
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// Scenario file.
+    /// Scenario file, or the name of a bundled scenario (`sbw list`).
     scenario: PathBuf,
     /// Run mode (default: the scenario's `timing.mode`).
     #[arg(long, value_enum)]
@@ -306,6 +307,13 @@ fn cmd_campaign(a: CampaignArgs) -> i32 {
     let result = match (a.cmd, a.campaign) {
         (Some(CampaignCmd::Merge { dirs, out }), _) => campaign::merge_command(&dirs, &out),
         (None, Some(file)) => {
+            let file = match bundled::resolve(&file, bundled::Kind::Campaign) {
+                Ok(f) => f,
+                Err(e) => {
+                    eprintln!("sbw campaign: {e}");
+                    return EXIT_USAGE;
+                }
+            };
             let shard = match a.shard.as_deref().map(str::parse::<campaign::Shard>) {
                 None => None,
                 Some(Ok(s)) => Some(s),
@@ -370,11 +378,23 @@ fn load(path: &Path, ov: &Overrides) -> Result<Scenario, i32> {
     })
 }
 
+/// The scenario file a user named: a path, or a bundled scenario's name from any directory.
+fn resolve_scenario(arg: &Path) -> Result<PathBuf, i32> {
+    bundled::resolve(arg, bundled::Kind::Scenario).map_err(|e| {
+        eprintln!("{e}");
+        EXIT_USAGE
+    })
+}
+
 fn cmd_participant_check(path: &Path, name: &str, cycles: u64) -> i32 {
     if !(2..=100_000).contains(&cycles) {
         eprintln!("sbw participant check: --cycles: must be 2..=100000, got {cycles}");
         return EXIT_USAGE;
     }
+    let path = &match resolve_scenario(path) {
+        Ok(p) => p,
+        Err(c) => return c,
+    };
     let sc = match load(path, &Overrides::default()) {
         Ok(s) => s,
         Err(c) => return c,
@@ -421,6 +441,10 @@ fn cmd_participant_check(path: &Path, name: &str, cycles: u64) -> i32 {
 }
 
 fn cmd_check(path: &Path, set: Vec<String>) -> i32 {
+    let path = &match resolve_scenario(path) {
+        Ok(p) => p,
+        Err(c) => return c,
+    };
     match load(
         path,
         &Overrides {
@@ -451,7 +475,11 @@ fn cmd_run(a: RunArgs) -> i32 {
         duration_s: a.duration,
         seed: a.seed,
     };
-    let sc = match load(&a.scenario, &ov) {
+    let path = match resolve_scenario(&a.scenario) {
+        Ok(p) => p,
+        Err(c) => return c,
+    };
+    let sc = match load(&path, &ov) {
         Ok(s) => s,
         Err(c) => return c,
     };
@@ -565,52 +593,47 @@ fn one_line(e: &anyhow::Error) -> String {
         .join(": ")
 }
 
-/// The bundled scenarios directory: next to the workspace of this binary.
-pub fn scenarios_dir() -> Option<PathBuf> {
-    let mut cands = Vec::new();
-    if let Ok(exe) = std::env::current_exe() {
-        // target/<profile>/sbw -> <workspace>/scenarios
-        for anc in exe.ancestors().skip(1).take(4) {
-            cands.push(anc.join("scenarios"));
-        }
-    }
-    cands.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios"));
-    cands.push(PathBuf::from("scenarios"));
-    cands.into_iter().find(|p| p.is_dir())
+/// The first line a bundled file says about itself: its `description`, else its first comment.
+fn first_line(text: &str) -> String {
+    let description = toml::from_str::<toml::Table>(text).ok().and_then(|t| {
+        t.get("description")
+            .and_then(|d| d.as_str().map(str::to_string))
+    });
+    description.unwrap_or_else(|| {
+        text.lines()
+            .map(str::trim)
+            .find(|l| l.starts_with('#'))
+            .map(|l| l.trim_start_matches('#').trim().to_string())
+            .unwrap_or_default()
+    })
 }
 
 fn cmd_list() -> i32 {
-    let Some(dir) = scenarios_dir() else {
-        eprintln!("sbw list: no scenarios directory found next to the workspace");
+    let mut any = false;
+    for (kind, title, run) in [
+        (bundled::Kind::Scenario, "Scenarios", "sbw run NAME"),
+        (bundled::Kind::Campaign, "Campaigns", "sbw campaign NAME"),
+    ] {
+        let Some(dir) = bundled::dir(kind) else {
+            continue;
+        };
+        if any {
+            println!();
+        }
+        any = true;
+        println!("{title} in {} (`{run}` from any directory):", dir.display());
+        for f in bundled::files(kind) {
+            let text = std::fs::read_to_string(&f).unwrap_or_default();
+            let name = f
+                .file_stem()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            println!("  {name:<32} {}", first_line(&text));
+        }
+    }
+    if !any {
+        eprintln!("sbw list: no scenarios directory found next to this binary's workspace");
         return EXIT_USAGE;
-    };
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map(|rd| {
-            rd.flatten()
-                .map(|e| e.path())
-                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-                .collect()
-        })
-        .unwrap_or_default();
-    files.sort();
-    for f in files {
-        let text = std::fs::read_to_string(&f).unwrap_or_default();
-        let description = toml::from_str::<toml::Table>(&text).ok().and_then(|t| {
-            t.get("description")
-                .and_then(|d| d.as_str().map(str::to_string))
-        });
-        let first = description.unwrap_or_else(|| {
-            text.lines()
-                .map(str::trim)
-                .find(|l| l.starts_with('#'))
-                .map(|l| l.trim_start_matches('#').trim().to_string())
-                .unwrap_or_default()
-        });
-        let name = f
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        println!("{name:<34} {first}");
     }
     0
 }

@@ -13,6 +13,7 @@
 //! [`Recorder`]: recorder::Recorder
 pub mod abort;
 pub mod analysis;
+pub mod bundled;
 pub mod campaign;
 pub mod cli;
 pub mod clock;

@@ -204,7 +204,7 @@ fn missing_and_garbage_files_exit_2_naming_the_file() {
     );
     // Missing scenario and a directory given as the scenario.
     for (path, key) in [
-        ("/nonexistent/nothing.toml", "cannot read"),
+        ("/nonexistent/nothing.toml", "no such scenario file"),
         ("/tmp", "cannot read"),
     ] {
         for cmd in ["check", "run"] {

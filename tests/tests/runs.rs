@@ -194,10 +194,91 @@ fn missing_scenario_file_exits_2_with_one_sentence() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert_eq!(e.trim().lines().count(), 1, "{e}");
     assert!(
-        e.contains("/nonexistent/nothing.toml") && e.contains("cannot read"),
+        e.contains("/nonexistent/nothing.toml") && e.contains("no such scenario file"),
         "{e}"
     );
+    // ... and names what can be run by name instead.
+    assert!(e.contains("lane-change") && e.contains("step-steer"), "{e}");
     assert!(!e.contains("panicked") && !e.contains("backtrace"), "{e}");
+    // A bare name that is no bundled scenario: the same sentence; the same for campaigns.
+    for (args, word) in [
+        (["run", "lane-chnage"], "no such scenario file"),
+        (["campaign", "no-campaign"], "no such campaign file"),
+    ] {
+        let o = sbw(&args);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+        assert!(e.contains(args[1]) && e.contains(word), "{e}");
+    }
+}
+
+/// The bundled scenarios and campaigns run by the names `sbw list` shows, from any directory:
+/// `lane-change` and `lane-change.toml` from a temporary working directory give the bits of
+/// the file given by its path.
+#[test]
+fn bundled_scenario_runs_by_name_from_another_directory() {
+    let cwd = tempfile::tempdir().unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let in_cwd = |args: &[&str]| {
+        Command::new(SBW)
+            .args(args)
+            .current_dir(cwd.path())
+            .output()
+            .expect("start sbw-test")
+    };
+    let by_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/lane-change.toml");
+    let mut dirs = Vec::new();
+    for (i, arg) in ["lane-change", "lane-change.toml", by_path.to_str().unwrap()]
+        .into_iter()
+        .enumerate()
+    {
+        let d = out.path().join(format!("r{i}"));
+        let o = in_cwd(&[
+            "run",
+            arg,
+            "--mode",
+            "inprocess",
+            "--out",
+            d.to_str().unwrap(),
+            "-q",
+            "--no-plots",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "run {arg}: {}", text(&o));
+        dirs.push(d);
+    }
+    for d in &dirs[..2] {
+        assert_eq!(
+            std::fs::read(d.join("signals.csv")).unwrap(),
+            std::fs::read(dirs[2].join("signals.csv")).unwrap(),
+            "{} differs from the run of the file by path",
+            d.display()
+        );
+    }
+    let o = in_cwd(&["check", "step-steer"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let o = in_cwd(&["campaign", "lane-change-faults", "--list"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(text(&o).contains("variants"), "{}", text(&o));
+    // `sbw list`: where the files are, the campaigns too, by the names that run.
+    let o = in_cwd(&["list"]);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{t}");
+    let scen_dir = std::fs::canonicalize(by_path.parent().unwrap()).unwrap();
+    assert!(
+        t.lines().any(|l| l.starts_with("Scenarios in ")
+            && std::fs::canonicalize(l["Scenarios in ".len()..].split(" (").next().unwrap_or(""))
+                .ok()
+                == Some(scen_dir.clone())),
+        "{t}"
+    );
+    assert!(t.contains("Campaigns in "), "{t}");
+    for name in ["lane-change", "lane-change-faults"] {
+        assert!(
+            t.lines().any(|l| l.split_whitespace().next() == Some(name)),
+            "{name} not listed: {t}"
+        );
+    }
 }
 
 /// Bad usage (unknown flag, missing argument, bad mode): exit 2, one line.
