@@ -697,11 +697,11 @@ impl Scenario {
     /// options from it as the supervisor did (`ShellOptions::resolve`).
     pub fn as_run_by_participants(&self, mode: Mode, cpus: &[usize], dir: &Path) -> String {
         let mut root: toml::Table = toml::from_str(&self.source_toml).unwrap_or_default();
+        Self::set_mode(&mut root, mode);
         let timing = root
             .entry("timing")
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         if let toml::Value::Table(t) = timing {
-            t.insert("mode".into(), toml::Value::String(mode.name().into()));
             t.insert(
                 "cpus".into(),
                 toml::Value::Array(
@@ -716,6 +716,41 @@ impl Scenario {
             toml::Value::String(dir.display().to_string()),
         );
         toml::to_string(&root).unwrap_or_else(|_| self.source_toml.clone())
+    }
+
+    /// `scenario.toml` of a run directory: the scenario exactly as run in `mode`, so that
+    /// `sbw run` of that file alone repeats the run. The overrides (`--set`, `--duration`,
+    /// `--seed`) are in [`Scenario::source_toml`] already; added here are the mode (`--mode`,
+    /// else the file's), the name (the run directory's, else the copy's file stem would be
+    /// used) and, for participants of their own, the directory `{scenario_dir}` stood for.
+    pub fn as_run(&self, mode: Mode) -> String {
+        let mut root: toml::Table = match toml::from_str(&self.source_toml) {
+            Ok(r) => r,
+            Err(_) => return self.source_toml.clone(),
+        };
+        Self::set_mode(&mut root, mode);
+        root.insert("name".into(), toml::Value::String(self.name.clone()));
+        if !self.participants.is_empty() && self.scenario_dir.is_none() {
+            let dir = match self.path.parent() {
+                Some(d) if !d.as_os_str().is_empty() => d,
+                _ => Path::new("."),
+            };
+            let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+            root.insert(
+                "scenario_dir".into(),
+                toml::Value::String(dir.display().to_string()),
+            );
+        }
+        toml::to_string(&root).unwrap_or_else(|_| self.source_toml.clone())
+    }
+
+    fn set_mode(root: &mut toml::Table, mode: Mode) {
+        let timing = root
+            .entry("timing")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(t) = timing {
+            t.insert("mode".into(), toml::Value::String(mode.name().into()));
+        }
     }
 
     /// The built-in plant of this scenario (`[vehicle]`, the seed); the error's key is the

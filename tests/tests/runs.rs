@@ -213,6 +213,60 @@ fn missing_scenario_file_exits_2_with_one_sentence() {
     }
 }
 
+/// `scenario.toml` of a run directory is the scenario exactly as run: every override that
+/// changed the run (`--mode`, `--set`, `--duration`, `--seed`) is in it, so that running the
+/// saved file alone repeats the run, in the same mode and with a byte-identical `signals.csv`.
+#[test]
+fn saved_scenario_reruns_identically() {
+    let d = tempfile::tempdir().unwrap();
+    // The file says lockstep; the run is in-process, at another speed, shorter, reseeded.
+    let f = scenario(d.path(), "");
+    let first = d.path().join("first");
+    let o = run(
+        &f,
+        "inprocess",
+        &first,
+        &[
+            "--set",
+            "vehicle.speed_kmh=80",
+            "--duration",
+            "0.4",
+            "--seed",
+            "3",
+        ],
+    );
+    let code = o.status.code();
+    assert!(matches!(code, Some(0 | 1)), "{}", text(&o));
+    let saved = first.join("scenario.toml");
+    let t: toml::Table = toml::from_str(&std::fs::read_to_string(&saved).unwrap()).unwrap();
+    assert_eq!(t["timing"]["mode"].as_str(), Some("inprocess"), "{t}");
+    assert_eq!(t["vehicle"]["speed_kmh"].as_integer(), Some(80), "{t}");
+    assert_eq!(t["duration_s"].as_float(), Some(0.4), "{t}");
+    assert_eq!(t["seed"].as_integer(), Some(3), "{t}");
+    // The rerun: no flags but where to write.
+    let again = d.path().join("again");
+    let o2 = sbw(&[
+        "run",
+        saved.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+        "-q",
+        "--no-plots",
+    ]);
+    assert_eq!(o2.status.code(), code, "{}", text(&o2));
+    assert!(text(&o2).contains("in inprocess mode"), "{}", text(&o2));
+    assert!(text(&o2).starts_with("t-lane-change:"), "{}", text(&o2));
+    let a = std::fs::read(first.join("signals.csv")).unwrap();
+    assert_eq!(a, std::fs::read(again.join("signals.csv")).unwrap());
+    // 0.4 s of 1 ms cycles, the prime cycle included, under a header.
+    assert_eq!(a.iter().filter(|&&b| b == b'\n').count(), 402);
+    // The saved file of the rerun is the same scenario again.
+    assert_eq!(
+        std::fs::read_to_string(&saved).unwrap(),
+        std::fs::read_to_string(again.join("scenario.toml")).unwrap()
+    );
+}
+
 /// The bundled scenarios and campaigns run by the names `sbw list` shows, from any directory:
 /// `lane-change` and `lane-change.toml` from a temporary working directory give the bits of
 /// the file given by its path.

@@ -69,7 +69,7 @@ impl Sink {
             Some(dir) => {
                 let meta = RunMeta {
                     scenario_name: sc.name.clone(),
-                    scenario_toml: sc.source_toml.clone(),
+                    scenario_toml: sc.as_run(mode),
                     mode,
                     seed: sc.seed,
                     period_us: sc.timing.period_us,

@@ -35,7 +35,7 @@ pub struct ReportInput<'a> {
 
 /// The files of a run directory and what they hold.
 pub const RUN_FILES: [(&str, &str); 9] = [
-    ("scenario.toml", "the scenario exactly as run (overrides and seed applied); run it again with <code>sbw run</code>"),
+    ("scenario.toml", "the scenario exactly as run (mode, overrides and seed applied); run it again with <code>sbw run</code>"),
     ("signals.csv", "one row per cycle, SI units, header row; columns below"),
     ("timing.csv", "one row per cycle: wake latency, execution time and deadline flag per participant, end-to-end latency, host baseline [us]"),
     ("summary.json", "result, timing percentiles, faults, metrics and criteria"),
