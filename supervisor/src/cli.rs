@@ -676,7 +676,7 @@ fn tyre_curve_bounds(a: &TyreArgs) -> Result<(), String> {
 }
 
 fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
-    use plant::tyre::{curve, Axle, Side, SlipKind, Tyre};
+    use plant::tyre::{Axle, Side, SlipKind, Tyre};
     let params = match plant::params::Params::load(&a.params) {
         Ok(p) => p,
         Err(e) => {
@@ -700,16 +700,27 @@ fn cmd_tyre_curve(a: &TyreArgs) -> i32 {
         (SlipKind::Lateral, std::f64::consts::PI / 180.0, "alpha_deg")
     };
     println!("{unit},fx_n,fy_n,mz_nm");
-    for r in curve(
-        &tyre,
-        a.fz_n,
-        kind,
-        a.min * scale,
-        a.max * scale,
-        a.points,
-        0.0,
-    ) {
-        println!("{},{},{},{}", r.slip / scale, r.fx_n, r.fy_n, r.mz_nm);
+    use crate::report::numbers::round_sig;
+    let loaded = tyre.at_load(a.fz_n, 0.0);
+    let n = a.points;
+    for i in 0..n {
+        // The point in the user's unit, rounded to the decimal meant (-15 + i * 0.5, not
+        // -14.999999999999998), and the curve at exactly that point.
+        let x = round_sig(a.min + (a.max - a.min) * i as f64 / (n - 1) as f64, 12);
+        let slip = x * scale;
+        let (kappa, alpha) = match kind {
+            SlipKind::Longitudinal => (slip, 0.0),
+            SlipKind::Lateral => (0.0, slip),
+        };
+        let (fx_n, fy_n) = loaded.fx_fy(kappa, alpha);
+        let mz_nm = loaded.mz(alpha, fy_n);
+        // Forces to 6 significant digits: a characteristic read or plotted by people.
+        println!(
+            "{x},{},{},{}",
+            round_sig(fx_n, 6),
+            round_sig(fy_n, 6),
+            round_sig(mz_nm, 6)
+        );
     }
     0
 }

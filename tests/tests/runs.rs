@@ -403,3 +403,58 @@ fn a_failed_criterion_is_failed_not_aborted() {
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(summary(&ok)["result"], "ok");
 }
+
+/// `sbw tyre-curve` prints for people: the sweep points are the decimals meant (`-15`,
+/// `-14.5`, ..., not `-14.999999999999998`), no `-0`, forces to 6 significant digits, and the
+/// forces are the model's at those points (plant::tyre evaluated here, to that precision).
+#[test]
+fn tyre_curve_prints_the_sweep_points_meant() {
+    use plant::tyre::{Axle, Side, Tyre};
+    let o = sbw(&["tyre-curve"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let mut lines = out.lines();
+    assert_eq!(lines.next(), Some("alpha_deg,fx_n,fy_n,mz_nm"));
+    let params = plant::params::Params::load("unladen").unwrap();
+    let tyre = Tyre::of_vehicle(&params, Axle::Front, Side::Left, 0.9).at_load(4000.0, 0.0);
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 61);
+    for (i, row) in rows.iter().enumerate() {
+        let cells: Vec<&str> = row.split(',').collect();
+        // Halves are exact in binary, so this is the text of the decimal meant.
+        let meant = -15.0 + 0.5 * i as f64;
+        assert_eq!(cells[0], meant.to_string(), "row {i}: {row}");
+        let alpha = meant.to_radians();
+        let (fx, fy) = tyre.fx_fy(0.0, alpha);
+        let mz = tyre.mz(alpha, fy);
+        for (cell, model) in cells[1..].iter().zip([fx, fy, mz]) {
+            let v: f64 = cell.parse().unwrap();
+            assert!(!(v == 0.0 && cell.starts_with('-')), "row {i}: {row}");
+            let digits = cell.trim_start_matches('-').replace('.', "");
+            let significant = digits.trim_start_matches('0').trim_end_matches('0').len();
+            assert!(significant <= 6, "row {i}: {cell} has {significant} digits");
+            assert!(
+                (v - model).abs() <= 5e-6 * model.abs(),
+                "row {i}: {cell} against the model's {model}"
+            );
+        }
+    }
+    // A sweep of tenths (not exact in binary) comes out as tenths too.
+    let o = sbw(&[
+        "tyre-curve",
+        "--kind",
+        "longitudinal",
+        "--min",
+        "-0.3",
+        "--max",
+        "0.3",
+        "--points",
+        "7",
+    ]);
+    let first: Vec<String> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap_or("").to_string())
+        .collect();
+    assert_eq!(first, ["-0.3", "-0.2", "-0.1", "0", "0.1", "0.2", "0.3"]);
+}

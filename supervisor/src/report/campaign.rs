@@ -101,6 +101,7 @@ pub fn draw_campaign_summary(path: &Path, faults: &[FaultRun]) -> anyhow::Result
         .map_err(|e| err(&e))?;
     ch.configure_mesh()
         .x_desc("variant")
+        .y_label_formatter(&|v| super::numbers::tick_label(*v, 0.0, dev_max))
         .draw()
         .map_err(|e| err(&e))?;
     ch.draw_series(

@@ -14,6 +14,7 @@
 
 pub mod campaign;
 pub mod html;
+pub mod numbers;
 pub mod plot_command;
 pub mod plots;
 

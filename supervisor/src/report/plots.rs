@@ -821,12 +821,18 @@ fn draw_lines(area: &Area<'_>, p: &Panel, series: &[Series], log_y: bool) -> any
             _ => String::new(),
         }
     };
+    let x_tick = |v: &f64| super::numbers::tick_label(*v, x0, x1);
+    let y_tick = |v: &f64| super::numbers::tick_label(*v, y0, y1);
     let mut ch = cb.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
     let mut mesh = ch.configure_mesh();
-    mesh.x_desc(p.x_label.as_str()).y_desc(p.y_label.as_str());
+    mesh.x_desc(p.x_label.as_str())
+        .y_desc(p.y_label.as_str())
+        .x_label_formatter(&x_tick);
     if p.state_axis {
         mesh.y_labels(bus_types::EcuState::ALL.len() + 1)
             .y_label_formatter(&state_name);
+    } else {
+        mesh.y_label_formatter(&y_tick);
     }
     mesh.draw().map_err(err)?;
     for s in series {
