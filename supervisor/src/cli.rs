@@ -55,11 +55,16 @@ enum Cmd {
     Campaign(CampaignArgs),
     /// Print a tyre characteristic (PAC2002 model of a parameter set) as CSV.
     TyreCurve(TyreArgs),
-    /// Redraw the plots of finished runs (several: overlay).
+    /// Redraw the plots of a finished run, or compare several (overlays and metrics.csv in a
+    /// directory of their own).
     Plot {
         /// Run directories.
         #[arg(required = true)]
         runs: Vec<PathBuf>,
+        /// Several runs: the new or empty directory of the comparison (default: a new
+        /// `compare-A-vs-B` beside the first run). One run: where to redraw (default its plots/).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// Check this machine's real-time fitness and probe its timer latency.
     Doctor {
@@ -256,7 +261,7 @@ pub fn main() -> i32 {
         Cmd::List => cmd_list(),
         Cmd::Campaign(a) => cmd_campaign(a),
         Cmd::TyreCurve(a) => cmd_tyre_curve(&a),
-        Cmd::Plot { runs } => match crate::report::plot_command(&runs) {
+        Cmd::Plot { runs, out } => match crate::report::plot_command(&runs, out.as_deref()) {
             Ok(()) => 0,
             Err(e) => {
                 eprintln!("sbw plot: {e:#}");

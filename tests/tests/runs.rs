@@ -458,3 +458,50 @@ fn tyre_curve_prints_the_sweep_points_meant() {
         .collect();
     assert_eq!(first, ["-0.3", "-0.2", "-0.1", "0", "0.1", "0.2", "0.3"]);
 }
+
+/// `sbw plot A B` writes its comparison into a directory of its own, named after the runs and
+/// beside the first, a new one each time, and refuses an `--out` that has files (exit 2, one
+/// sentence) instead of overwriting them; the runs' own directories are left as they were.
+#[test]
+fn plot_of_two_runs_writes_a_directory_of_its_own() {
+    let d = tempfile::tempdir().unwrap();
+    let f = scenario(d.path(), "");
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    for (dir, speed) in [(&a, "vehicle.speed_kmh=100"), (&b, "vehicle.speed_kmh=80")] {
+        let o = run(&f, "inprocess", dir, &["--set", speed]);
+        assert!(matches!(o.status.code(), Some(0 | 1)), "{}", text(&o));
+    }
+    let listing = |p: &Path| {
+        let mut v: Vec<_> = std::fs::read_dir(p)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        v.sort();
+        v
+    };
+    let a_before = listing(&a);
+    let args = ["plot", a.to_str().unwrap(), b.to_str().unwrap()];
+    let o = sbw(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let first = d.path().join("compare-a-vs-b");
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout).trim(),
+        first.display().to_string()
+    );
+    assert!(first.join("metrics.csv").is_file() && first.join("yaw_rate.png").is_file());
+    assert_eq!(listing(&a), a_before, "the first run's directory changed");
+    let o = sbw(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let second = d.path().join("compare-a-vs-b-2");
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout).trim(),
+        second.display().to_string()
+    );
+    let before = std::fs::read(first.join("metrics.csv")).unwrap();
+    let o = sbw(&[args[0], args[1], args[2], "--out", first.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    assert!(e.contains("not empty"), "{e}");
+    assert_eq!(std::fs::read(first.join("metrics.csv")).unwrap(), before);
+}

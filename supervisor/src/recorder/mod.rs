@@ -13,7 +13,6 @@
 //! | `plots/*.png` | [`Recorder::finish`] and `sbw plot` ([`crate::report::plots`]) |
 //! | `report.html` | [`Recorder::finish`]: one self-contained page ([`crate::report::html`]) |
 //! | `reference_path.csv` | [`Recorder::finish`], when [`SummaryInputs::reference_path`] is given |
-//! | `plots/compare/` | `sbw plot` with several runs ([`crate::report::plot_command`](mod@crate::report::plot_command)) |
 //!
 //! The files written while the run goes on are the output formats of `artifact.rs`: each one
 //! implements its trait `Artifact`, and adding a format is one implementation and one line in

@@ -686,7 +686,7 @@ fn full_run_writes_plots_and_a_self_contained_report() {
     assert!(html.contains("max_abs_ay_m_s2"));
     chromium_shows_figures(&dir.path().join("report.html"), plots.len());
 
-    // `sbw plot RUN_DIR` redraws; several runs overlay into plots/compare/.
+    // `sbw plot RUN_DIR` redraws; several runs overlay into a directory of their own.
     std::fs::remove_dir_all(dir.path().join("plots")).unwrap();
     plot_command_to(&[dir.path().to_path_buf()], None).unwrap();
     assert!(dir.path().join("plots/yaw_rate.png").is_file());
@@ -708,7 +708,34 @@ fn full_run_writes_plots_and_a_self_contained_report() {
         None,
     )
     .unwrap();
-    assert_eq!(out, dir.path().join("plots/compare"));
+    // A directory of its own beside the first run, named after the runs; a second
+    // comparison goes into another new one, and an occupied --out is refused.
+    let name = |d: &tempfile::TempDir| d.path().file_name().unwrap().to_string_lossy().into_owned();
+    let parent = dir.path().parent().unwrap();
+    let expected = parent.join(format!("compare-{}-vs-{}", name(&dir), name(&other)));
+    let cleanup = RemoveOnDrop(vec![
+        expected.clone(),
+        expected.with_file_name(format!(
+            "{}-2",
+            expected.file_name().unwrap().to_string_lossy()
+        )),
+    ]);
+    assert_eq!(out, expected);
+    let again = plot_command_to(
+        &[dir.path().to_path_buf(), other.path().to_path_buf()],
+        None,
+    )
+    .unwrap();
+    assert_eq!(again, cleanup.0[1]);
+    let before = std::fs::read(out.join("metrics.csv")).unwrap();
+    let e = plot_command_to(
+        &[other.path().to_path_buf(), dir.path().to_path_buf()],
+        Some(&out),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("exists and is not empty"), "{e}");
+    assert_eq!(std::fs::read(out.join("metrics.csv")).unwrap(), before);
     assert!(out.join("yaw_rate.png").is_file());
     assert!(!out.join("wake_latency_hist.png").exists());
     let table = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
@@ -1278,4 +1305,15 @@ fn a_recorder_refuses_to_start_on_bad_criteria() {
         &meta("x", "inprocess", "[criteria]\nmax_ay = 1\n"),
     );
     assert!(r.is_err());
+}
+
+/// Removes the directories when dropped (outputs a test writes beside its temporary ones).
+struct RemoveOnDrop(Vec<std::path::PathBuf>);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        for d in &self.0 {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
 }

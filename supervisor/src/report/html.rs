@@ -34,7 +34,7 @@ pub struct ReportInput<'a> {
 }
 
 /// The files of a run directory and what they hold.
-pub const RUN_FILES: [(&str, &str); 9] = [
+pub const RUN_FILES: [(&str, &str); 8] = [
     ("scenario.toml", "the scenario exactly as run (mode, overrides and seed applied); run it again with <code>sbw run</code>"),
     ("signals.csv", "one row per cycle, SI units, header row; columns below"),
     ("timing.csv", "one row per cycle: wake latency, execution time and deadline flag per participant, end-to-end latency, host baseline [us]"),
@@ -43,7 +43,6 @@ pub const RUN_FILES: [(&str, &str); 9] = [
     ("plots/", "the figures on this page as PNG files; <code>sbw plot RUN_DIR</code> redraws them"),
     ("reference_path.csv", "the driver's desired path (x, y) [m], when the driver follows one"),
     ("report.html", "this page"),
-    ("plots/compare/", "overlays written by <code>sbw plot RUN_A RUN_B ...</code>"),
 ];
 
 /// HTML-escapes text.

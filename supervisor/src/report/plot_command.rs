@@ -1,5 +1,5 @@
 //! `sbw plot`: the figures of a run directory drawn again from its files, and overlays of
-//! several runs with their metrics side by side (`plots/compare/metrics.csv`); also the
+//! several runs with their metrics side by side (`compare-A-vs-B/metrics.csv`); also the
 //! driver's desired path (`reference_path.csv`) that the recorder writes beside the signals
 //! so that `sbw plot` can draw it again.
 
@@ -67,11 +67,59 @@ fn open_run(dir: &Path) -> anyhow::Result<Vec<SignalRow>> {
     Ok(rows)
 }
 
-/// `sbw plot RUN_DIR...`: one run redraws its `plots/`; several write overlays into
-/// `RUN_A/plots/compare/`. Prints the directory written.
-pub fn plot_command(runs: &[PathBuf]) -> anyhow::Result<()> {
-    let dir = plot_command_to(runs, None)?;
+/// `sbw plot RUN_DIR... [--out DIR]`: one run redraws its `plots/`; several write their
+/// comparison into a directory of its own (`--out`, else a new one named after the runs next
+/// to the first). Prints the directory written.
+pub fn plot_command(runs: &[PathBuf], out: Option<&Path>) -> anyhow::Result<()> {
+    let dir = plot_command_to(runs, out)?;
     println!("{}", dir.display());
+    Ok(())
+}
+
+/// The most run names a default comparison directory's name spells out.
+const NAMED_RUNS: usize = 3;
+
+/// Where the comparison of `runs` goes by default: `compare-A-vs-B` beside the first run, with
+/// `-2`, `-3`, ... appended when that exists, so an earlier comparison is never overwritten.
+pub fn default_compare_dir(runs: &[PathBuf]) -> PathBuf {
+    let parent = runs
+        .first()
+        .and_then(|r| r.parent())
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let mut name = String::from("compare-");
+    name.push_str(
+        &runs
+            .iter()
+            .take(NAMED_RUNS)
+            .map(|r| run_label(r))
+            .collect::<Vec<_>>()
+            .join("-vs-"),
+    );
+    if runs.len() > NAMED_RUNS {
+        name.push_str(&format!("-and-{}-more", runs.len() - NAMED_RUNS));
+    }
+    let first = parent.join(&name);
+    if !first.exists() {
+        return first;
+    }
+    (2..)
+        .map(|i| parent.join(format!("{name}-{i}")))
+        .find(|p| !p.exists())
+        .unwrap_or(first)
+}
+
+/// A comparison is written only into a directory that is new or empty: never over files.
+fn check_fresh(dir: &Path) -> anyhow::Result<()> {
+    if dir.exists() {
+        let empty = dir.is_dir() && std::fs::read_dir(dir).is_ok_and(|mut r| r.next().is_none());
+        if !empty {
+            bail!(
+                "{}: exists and is not empty; a comparison is written into a new directory (give another --out, or leave it out for a new one)",
+                dir.display()
+            );
+        }
+    }
     Ok(())
 }
 
@@ -126,12 +174,13 @@ pub fn plot_command_to(runs: &[PathBuf], out: Option<&Path>) -> anyhow::Result<P
                     d.0 = n.clone().unwrap_or_default();
                 }
             }
+            let dir = out.map_or_else(|| default_compare_dir(many), Path::to_path_buf);
+            check_fresh(&dir)?;
             let refp = read_reference_path(&many[0])?;
             let runs: Vec<(String, &[SignalRow])> = data
                 .iter()
                 .map(|(n, r)| (n.clone(), r.as_slice()))
                 .collect();
-            let dir = out.map_or_else(|| many[0].join("plots").join("compare"), Path::to_path_buf);
             let (_, warnings) = draw_overlay(&dir, &runs, refp.as_deref())?;
             for w in warnings {
                 eprintln!("warning: {w}");

@@ -24,8 +24,9 @@
 //! The timing figures are drawn only when the run measured wall-clock timing (not in the
 //! in-process mode). Several runs (`sbw plot RUN_A RUN_B ...`) give the vehicle figures with
 //! one line per run (legend: scenario and mode, or the directory name when those repeat),
-//! and `metrics.csv` with the runs' metrics side by side, written to `RUN_A/plots/compare/`
-//! unless another directory is given ([`plot_command_to`](super::plot_command_to)).
+//! and `metrics.csv` with the runs' metrics side by side, written to a new directory
+//! `compare-A-vs-B` beside the first run unless another (new or empty) directory is given
+//! ([`plot_command_to`](super::plot_command_to)).
 //!
 //! Drawing is slow in unoptimised builds (about 1 s per figure): the workspace should build
 //! plotters and the PNG encoder with `opt-level = 3` even in the dev profile.
