@@ -24,8 +24,9 @@
 //! The timing figures are drawn only when the run measured wall-clock timing (not in the
 //! in-process mode). Several runs (`sbw plot RUN_A RUN_B ...`) give the vehicle figures with
 //! one line per run (legend: scenario and mode, or the directory name when those repeat),
-//! and `metrics.csv` with the runs' metrics side by side, written to `RUN_A/plots/compare/`
-//! unless another directory is given ([`plot_command_to`](super::plot_command_to)).
+//! and `metrics.csv` with the runs' metrics side by side, written to a new directory
+//! `compare-A-vs-B` beside the first run unless another (new or empty) directory is given
+//! ([`plot_command_to`](super::plot_command_to)).
 //!
 //! Drawing is slow in unoptimised builds (about 1 s per figure): the workspace should build
 //! plotters and the PNG encoder with `opt-level = 3` even in the dev profile.
@@ -821,12 +822,18 @@ fn draw_lines(area: &Area<'_>, p: &Panel, series: &[Series], log_y: bool) -> any
             _ => String::new(),
         }
     };
+    let x_tick = |v: &f64| super::numbers::tick_label(*v, x0, x1);
+    let y_tick = |v: &f64| super::numbers::tick_label(*v, y0, y1);
     let mut ch = cb.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
     let mut mesh = ch.configure_mesh();
-    mesh.x_desc(p.x_label.as_str()).y_desc(p.y_label.as_str());
+    mesh.x_desc(p.x_label.as_str())
+        .y_desc(p.y_label.as_str())
+        .x_label_formatter(&x_tick);
     if p.state_axis {
         mesh.y_labels(bus_types::EcuState::ALL.len() + 1)
             .y_label_formatter(&state_name);
+    } else {
+        mesh.y_label_formatter(&y_tick);
     }
     mesh.draw().map_err(err)?;
     for s in series {
