@@ -81,3 +81,73 @@ pub fn compare_bits(a: &Csv, b: &Csv, rows: Option<usize>) -> Result<(), String>
     }
     Ok(())
 }
+
+/// The bundled lane change's physics (laden car, 100 km/h, SBW with AFS, a torque lane change)
+/// as a scenario file `dir/scenario.toml` of `duration_s`, with `timing` lines added to its
+/// `[timing]` table (period 1 ms). The realtime timing tests share it.
+pub fn lane_change_scenario(
+    dir: &Path,
+    name: &str,
+    duration_s: f64,
+    seed: u64,
+    timing: &str,
+) -> std::path::PathBuf {
+    let text = format!(
+        r#"name = "{name}"
+duration_s = {duration_s}
+seed = {seed}
+
+[timing]
+period_us = 1000
+{timing}
+
+[vehicle]
+params = "laden"
+speed_kmh = 100.0
+
+[ecu]
+mode = "sbw-afs"
+
+[driver]
+kind = "torque-lane-change"
+amplitude_nm = 3.0
+period_s = 0.5
+start_s = 0.05
+"#
+    );
+    let p = dir.join("scenario.toml");
+    std::fs::write(&p, text).expect("write the scenario");
+    p
+}
+
+/// Runs `sbw run SCENARIO [--mode MODE] -q --no-plots --out OUT` with the binary `sbw` and
+/// returns summary.json and the one-line result; panics unless the run completed (exit 0, or 1
+/// for a failed criterion) and wrote its summary.
+pub fn run_summary(
+    sbw: &str,
+    scenario: &Path,
+    mode: Option<&str>,
+    out: &Path,
+) -> (serde_json::Value, String) {
+    let mut c = std::process::Command::new(sbw);
+    c.args(["run", &scenario.to_string_lossy(), "-q", "--no-plots"]);
+    if let Some(m) = mode {
+        c.args(["--mode", m]);
+    }
+    let o = c.arg("--out").arg(out).output().expect("start sbw");
+    assert!(
+        o.status.code().is_some_and(|c| c <= 1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let line = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    (
+        serde_json::from_str(&text).expect("summary.json parses"),
+        line,
+    )
+}

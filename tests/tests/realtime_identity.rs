@@ -9,7 +9,6 @@
 //! test shares the two CPUs with it.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use tests::{compare_bits, Csv};
 
 const SBW: &str = env!("CARGO_BIN_EXE_sbw-test");
@@ -22,52 +21,11 @@ const MIN_COMPARED: usize = 100;
 const ATTEMPTS: usize = 3;
 
 fn scenario(dir: &Path) -> PathBuf {
-    let text = r#"name = "t-rt-identity"
-duration_s = 2.0
-seed = 11
-
-[timing]
-period_us = 1000
-host_baseline_pre_s = 0.0
-
-[vehicle]
-params = "laden"
-speed_kmh = 100.0
-
-[ecu]
-mode = "sbw-afs"
-
-[driver]
-kind = "torque-lane-change"
-amplitude_nm = 3.0
-period_s = 0.5
-start_s = 0.05
-"#;
-    let p = dir.join("scenario.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    tests::lane_change_scenario(dir, "t-rt-identity", 2.0, 11, "host_baseline_pre_s = 0.0")
 }
 
 fn run(sc: &Path, mode: &str, out: &Path) {
-    let o = Command::new(SBW)
-        .args([
-            "run",
-            sc.to_str().unwrap(),
-            "--mode",
-            mode,
-            "-q",
-            "--no-plots",
-        ])
-        .arg("--out")
-        .arg(out)
-        .output()
-        .expect("start sbw-test");
-    // Exit 1 is a failed criterion or late cycles' consequences; the bits are what is compared.
-    assert!(
-        o.status.code().is_some_and(|c| c <= 1) && out.join("signals.csv").exists(),
-        "{mode}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let _ = tests::run_summary(SBW, sc, Some(mode), out);
 }
 
 /// Per cycle of timing.csv: (some participant missed its deadline, some used an older input

@@ -3,7 +3,6 @@
 //! scheduling it obtained (SCHED_FIFO, mlockall, its CPU) into summary.json.
 
 use std::path::Path;
-use std::process::Command;
 
 const SBW: &str = env!("CARGO_BIN_EXE_sbw-test");
 
@@ -19,47 +18,14 @@ fn fifo_permitted() -> bool {
 }
 
 fn run(dir: &Path, duration_s: f64) -> serde_json::Value {
-    let sc = dir.join("scenario.toml");
-    std::fs::write(
-        &sc,
-        format!(
-            r#"name = "t-pacing"
-duration_s = {duration_s}
-seed = 5
-
-[timing]
-mode = "realtime"
-period_us = 1000
-host_baseline_pre_s = 0.2
-
-[vehicle]
-params = "laden"
-speed_kmh = 100.0
-
-[ecu]
-mode = "sbw-afs"
-
-[driver]
-kind = "torque-lane-change"
-amplitude_nm = 3.0
-period_s = 0.5
-start_s = 0.05
-"#
-        ),
-    )
-    .unwrap();
-    let out = dir.join("run");
-    let o = Command::new(SBW)
-        .args(["run", sc.to_str().unwrap(), "-q", "--no-plots", "--out"])
-        .arg(&out)
-        .output()
-        .expect("start sbw-test");
-    assert!(
-        o.status.code().is_some_and(|c| c <= 1),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
+    let sc = tests::lane_change_scenario(
+        dir,
+        "t-pacing",
+        duration_s,
+        5,
+        "mode = \"realtime\"\nhost_baseline_pre_s = 0.2",
     );
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    tests::run_summary(SBW, &sc, None, &dir.join("run")).0
 }
 
 #[test]

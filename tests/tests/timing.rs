@@ -12,33 +12,13 @@ const PERIOD_US: f64 = 1000.0;
 
 /// A realtime lane change of `duration_s` with extra `[timing]` lines.
 fn scenario(dir: &Path, duration_s: f64, timing: &str) -> PathBuf {
-    let text = format!(
-        r#"name = "t-timing"
-duration_s = {duration_s}
-seed = 3
-
-[timing]
-mode = "realtime"
-period_us = 1000
-{timing}
-
-[vehicle]
-params = "laden"
-speed_kmh = 100.0
-
-[ecu]
-mode = "sbw-afs"
-
-[driver]
-kind = "torque-lane-change"
-amplitude_nm = 3.0
-period_s = 0.5
-start_s = 0.05
-"#
-    );
-    let p = dir.join("scenario.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    tests::lane_change_scenario(
+        dir,
+        "t-timing",
+        duration_s,
+        3,
+        &format!("mode = \"realtime\"\n{timing}"),
+    )
 }
 
 fn run(sc: &Path, mode: &str, out: &Path) -> serde_json::Value {
@@ -47,31 +27,7 @@ fn run(sc: &Path, mode: &str, out: &Path) -> serde_json::Value {
 
 /// The summary and the one-line result printed on stdout.
 fn run_with_line(sc: &Path, mode: &str, out: &Path) -> (serde_json::Value, String) {
-    let o = Command::new(SBW)
-        .args([
-            "run",
-            sc.to_str().unwrap(),
-            "--mode",
-            mode,
-            "-q",
-            "--no-plots",
-        ])
-        .arg("--out")
-        .arg(out)
-        .output()
-        .expect("start sbw-test");
-    assert!(
-        o.status.code().is_some_and(|c| c <= 1),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let line = String::from_utf8_lossy(&o.stdout)
-        .lines()
-        .next()
-        .unwrap_or_default()
-        .to_string();
-    let s = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap());
-    (s.unwrap(), line)
+    tests::run_summary(SBW, sc, Some(mode), out)
 }
 
 /// The CPUs this process may run on (what an unpinned run probes).
