@@ -148,9 +148,9 @@ pub struct TimingConfig {
     #[serde(default = "d_true")]
     pub release_ahead: bool,
     /// Realtime without `cpus`: pin the plant and the ECUs to one CPU and the supervisor and
-    /// the driver to another (see docs/timing.md for the layouts measured: each participant's
-    /// wake latency then stays within about 1.1x of its own CPU's probe, against up to 2.6x
-    /// unpinned). No effect with fewer than two CPUs.
+    /// the driver to another (see docs/timing.md for the layouts measured: the
+    /// ECU's and driver's timer wake p50 were 0.85-1.45x their own CPU's probe, against
+    /// 1.07-2.6x the merged probe unpinned). No effect with fewer than two CPUs.
     #[serde(default = "d_true")]
     pub realtime_pin: bool,
     /// Realtime: hold this PM QoS limit on `/dev/cpu_dma_latency` for the run \[us\], as

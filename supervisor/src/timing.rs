@@ -404,11 +404,10 @@ impl HostSamples {
     /// `wake` over the probe of `cpu` (the merged probe when None or not probed).
     fn ratio(&self, wake: &Percentiles, cpu: Option<usize>) -> Option<HostRatio> {
         let own = cpu.and_then(|c| self.per_cpu.iter().find(|(pc, _)| *pc == c));
-        let (probe, h) = match own {
-            Some((c, h)) => (format!("cpu{c}"), h.clone()),
-            None => ("merged".to_string(), self.merged()),
+        let (probe, p) = match own {
+            Some((c, h)) => (format!("cpu{c}"), measured(h)?),
+            None => ("merged".to_string(), measured(&self.merged())?),
         };
-        let p = measured(&h)?;
         (p.p50 > 0.0 && p.p99 > 0.0).then(|| HostRatio {
             probe,
             p50: wake.p50 / p.p50,
