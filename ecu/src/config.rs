@@ -322,7 +322,8 @@ pub struct FrontWheelConfig {
     pub inertia_kg_m2: f64,
     /// Effective viscous damping B_w [N m s/rad]. F7: B_tr + B_r G_r^2 + B_wm r_s^2 = 41.7.
     pub damping_nm_s_rad: f64,
-    /// Motor efficiency kappa [-]. F7: 0.9 if unknown.
+    /// Motor efficiency kappa [-]. 1.0: the plant's motor delivers K_wb i without loss (F7
+    /// suggests 0.9 if unknown; a design model with 0.9 steers the wheel 5 % past its command).
     pub motor_efficiency: f64,
     /// Motor torque / back-EMF constant K_wb [N m/A]. Table 6: 0.65.
     pub motor_constant_nm_a: f64,
@@ -368,7 +369,7 @@ impl Default for FrontWheelConfig {
             steer_ratio: 17.4,
             inertia_kg_m2: 2.44,
             damping_nm_s_rad: 41.7,
-            motor_efficiency: 0.9,
+            motor_efficiency: 1.0,
             motor_constant_nm_a: 0.65,
             armature_resistance_ohm: 0.21,
             friction_torque_nm: 0.0,

@@ -122,7 +122,8 @@ impl LateralVelocityObserver {
 /// measured road-wheel angle and speed. Range and rate checks cannot see a stuck, drifting or
 /// biased gyro; this one flags the yaw rate when |gamma_m - gamma_model| exceeds a threshold for
 /// a number of consecutive cycles. The threshold must cover the laden/nominal yaw-gain
-/// difference (14 % at 100 km/h, docs/physics.md section 2) and tyre saturation: 0.15 rad/s.
+/// difference (+2.7 % at 100 km/h with the same tyres, docs/model.md "Tyres"; chosen when a
+/// refitted laden tyre gave +14 %) and tyre saturation: 0.15 rad/s.
 #[derive(Debug, Clone, Copy)]
 pub struct YawCrossCheck {
     model: LateralVelocityObserver,

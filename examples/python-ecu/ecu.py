@@ -45,7 +45,7 @@ J_W = 2.44  # steer inertia at the kingpin [kg m^2]
 B_W = 41.7  # mechanical damping at the kingpin [N m s/rad]
 K_WB = 0.65  # motor constant [N m/A = V s/rad]
 R_WA = 0.21  # armature resistance [ohm]
-KAPPA = 0.9  # motor efficiency [-]
+KAPPA = 1.0  # motor efficiency [-]: the plant's motor is lossless (torque = K_wb i)
 B = R_S * KAPPA * K_WB / (R_WA * J_W)  # input gain, 19.87 rad/s^2 per V
 A = (B_W + R_S**2 * KAPPA * K_WB**2 / R_WA) / J_W  # damping incl. back-EMF, 241.8 1/s
 

@@ -989,7 +989,16 @@ mod tests {
 
     #[test]
     fn per_axle_lky_gives_paper_cornering_stiffness() {
-        // T5: 165 kN/rad per axle at the static loads (per tyre 82.5 kN/rad), both sets.
+        // T5: 165 kN/rad per axle at the unladen static loads (per tyre 82.5 kN/rad). The laden
+        // car has the same tyres (a load does not change a tyre): its axle stiffness is what
+        // the load dependence of Ky gives, and its parameter file states that value.
+        let unladen = Params::load("unladen").unwrap().tyre;
+        let laden = Params::load("laden").unwrap().tyre;
+        assert_eq!(
+            (unladen.lky_front, unladen.lky_rear),
+            (laden.lky_front, laden.lky_rear),
+            "one tyre in both sets"
+        );
         for set in ["unladen", "laden"] {
             let p = Params::load(set).unwrap();
             let v = &p.vehicle;
@@ -1007,6 +1016,9 @@ mod tests {
                     "{set} {axle:?}: 2 Ky = {}",
                     2.0 * ky
                 );
+                if set == "unladen" {
+                    assert_eq!(c, 165000.0, "T5");
+                }
             }
         }
     }

@@ -23,6 +23,14 @@ pub struct RedundancyConfig {
     /// normal disagreement from independent sensor noise in the closed-loop lane change of
     /// tests/redundancy.rs: 0.23 V peak (docs/ecu.md); 2 V leaves a factor of about 9.
     pub command_tolerance_v: f64,
+    /// Follower: consecutive cycles the two channels' readings must have been close (within
+    /// half the vote's tolerance) before the command comparison resumes \[cycles\]. The
+    /// follower's own states (driver-torque estimate, feel model, command filters) integrate
+    /// its own readings: after a sensor disagreement they need time to come back to the
+    /// master's, and until then a command difference is ours, not the master's. 200 (the
+    /// attribution timeout): a stuck column torque at a steering reversal left the commands
+    /// apart by 2.2 V for 350 ms although the readings were within tolerance (docs/ecu.md).
+    pub command_settle_cycles: u32,
     /// Master: largest |follower's reported applied voltage - what the master sent| \[V\]
     /// (nominally 0: the follower applies the master's value bit for bit).
     pub applied_tolerance_v: f64,
@@ -70,6 +78,7 @@ impl Default for RedundancyConfig {
             babble_cycles: 3,
             confirm_cycles: 5,
             command_tolerance_v: 2.0,
+            command_settle_cycles: 200,
             applied_tolerance_v: 0.05,
             steer_wheel_angle_tolerance_rad: 0.02,
             column_torque_tolerance_nm: 0.3,
@@ -99,6 +108,7 @@ impl RedundancyConfig {
             ("partner_timeout_cycles", self.partner_timeout_cycles),
             ("babble_cycles", self.babble_cycles),
             ("confirm_cycles", self.confirm_cycles),
+            ("command_settle_cycles", self.command_settle_cycles),
             (
                 "attribution_timeout_cycles",
                 self.attribution_timeout_cycles,

@@ -134,6 +134,10 @@ pub struct EcuChannel {
     /// B: master's applied vs own computed. A: follower's applied vs own applied of k-1.
     command: CommandCheck,
     checks: [SignalCheck; 4],
+    /// Consecutive cycles (up to `command_settle_cycles`) with the readings close
+    /// ([`Self::readings_close`]): the follower's command comparison waits for it.
+    close_cycles: u32,
+    command_settle_cycles: u32,
     yaw_model: YawCrossCheck,
     switch_test: SwitchTest,
     min_speed_m_s: f64,
@@ -189,6 +193,8 @@ impl EcuChannel {
                 check(r.road_wheel_angle_tolerance_rad),
                 check(r.yaw_rate_tolerance_rad_s),
             ],
+            close_cycles: 0,
+            command_settle_cycles: r.command_settle_cycles,
             yaw_model: YawCrossCheck::new(&cfg.vehicle, &cfg.observer),
             switch_test: SwitchTest::with_offset(
                 r.switch_test_period_cycles,
@@ -285,6 +291,21 @@ impl EcuChannel {
                 c.state(),
                 Attribution::Agree | Attribution::Own | Attribution::Partner
             )
+        })
+    }
+
+    /// True when this cycle's own readings and the master's (its cross-link of the same cycle)
+    /// lie within half the vote's tolerance on every cross-checked signal that both have valid
+    /// and the vote has not yet attributed. Only then must the same computation give the same
+    /// command: a sensor fault that is growing but not yet confirmed by the vote (a stuck
+    /// sensor the wheel is moving away from) makes our own command differ for a reason of ours.
+    fn readings_close(&self, m: &CrossLink) -> bool {
+        let both = self.own_valid & m.valid_mask & !m.suspect_mask;
+        CHECKED.iter().zip(&self.checks).all(|(ch, c)| {
+            let i = *ch as usize;
+            both & ch.bit() == 0
+                || c.state().is_final()
+                || c.close(channel_value(&self.own_frame, i), link_value(m, i))
         })
     }
 
@@ -595,7 +616,13 @@ impl EcuChannel {
                 {
                     // Only the same inputs must give the same output: while the two sensor
                     // sets disagree, our own command differs for a reason of ours.
-                    let blamed = if self.inputs_agree() {
+                    self.close_cycles = if self.readings_close(&m) {
+                        (self.close_cycles + 1).min(self.command_settle_cycles)
+                    } else {
+                        0
+                    };
+                    let settled = self.close_cycles >= self.command_settle_cycles;
+                    let blamed = if self.inputs_agree() && settled {
                         self.command.compare(m.fw_voltage_applied_v, own_v)
                     } else {
                         self.command.skip();
