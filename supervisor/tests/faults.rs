@@ -219,6 +219,12 @@ fn summary_json_carries_the_measured_reaction() {
     assert_eq!(f["reaction"], "safe-state", "{f}");
 }
 
+/// The campaign test's corridor, the redundant system's 0.3 m: the 0.1 s dropouts and 10 ms
+/// message faults of this 2.5 s lane change move the car by 0.03-0.21 m (measured; the yaw-rate
+/// dropout at 1 s on the unladen car is the largest), and a variant beyond the limit fails its
+/// criterion, so the criterion can fail.
+const MAX_DEVIATION_M: f64 = 0.3;
+
 #[test]
 fn campaign_runs_every_variant_and_writes_results() {
     let dir = tempfile::tempdir().unwrap();
@@ -250,7 +256,7 @@ start_s = 1.5
 duration_s = 0.01
 detect_within_cycles = 3
 [pass]
-max_lateral_deviation_m = 100.0
+max_lateral_deviation_m = {MAX_DEVIATION_M}
 "#,
             lane_change().display()
         ),
@@ -269,10 +275,10 @@ max_lateral_deviation_m = 100.0
     assert_eq!(o.rows.iter().filter(|r| r.kind == "none").count(), 2);
     for r in o.rows.iter().filter(|r| r.kind != "none") {
         assert_eq!(r.result, "ok", "{r:?}");
-        assert!(
-            r.peak_lateral_deviation_m.is_some(),
-            "compared with its reference: {r:?}"
-        );
+        let peak = r
+            .peak_lateral_deviation_m
+            .unwrap_or_else(|| panic!("compared with its reference: {r:?}"));
+        assert!(peak <= MAX_DEVIATION_M, "{r:?}");
         if r.kind == "babbling" {
             // identical copies do not reach a newest-only consumer: not detected, so it fails
             assert!(!r.pass && r.fail_reason.contains("not detected"), "{r:?}");
@@ -356,16 +362,17 @@ fn ecu_crash_in_lockstep_aborts_and_is_reported_as_detected_by_the_supervisor() 
 }
 
 #[test]
-fn driver_crash_with_restart_in_lockstep_is_detected_by_the_supervisor() {
-    // The driver's output has no stamp column in the record: the supervisor's completeness
-    // check (no timing record from the excluded driver) is what detects its crash.
+fn driver_crash_with_restart_in_lockstep_is_detected_by_the_plant() {
+    // The supervisor kills the driver itself, so its noticing is not a detection: the plant,
+    // which computes cycle k+1 with the driver command of k, finds it missing (its timing
+    // record's InputMissing) one cycle after the crash.
     let (abort, f) = lockstep_fault_summary(
         &fault("process-crash", "driver", 1.0, 0.02, "policy = \"restart\""),
         1.2,
     );
     assert!(abort.is_none(), "{abort:?}");
-    assert_eq!(f["detected_by"], "supervisor", "{f}");
-    assert_eq!(f["detection_latency_cycles"], 0, "{f}");
+    assert_eq!(f["detected_by"], "plant-input-monitor", "{f}");
+    assert_eq!(f["detection_latency_cycles"], 1, "{f}");
     assert_eq!(f["reaction"], "restart", "{f}");
 }
 

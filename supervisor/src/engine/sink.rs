@@ -192,7 +192,7 @@ impl Sink {
     }
 
     pub fn output_missing(&mut self, who: u32, policy: crate::faults::FailurePolicy, cycle: u64) {
-        self.analyser.note_supervisor_detection(who, cycle, policy);
+        self.analyser.note_policy_taken(who, cycle, policy);
     }
 
     /// Takes one completed cycle; returns an abort reason when the plant state went bad.
@@ -220,6 +220,12 @@ impl Sink {
         if !self.analyser.is_empty() || self.signals.is_some() {
             let row = crate::rows::SignalRow::from_record(rec);
             if !self.analyser.is_empty() {
+                let missing = rec
+                    .timing
+                    .iter()
+                    .filter(|t| t.flags & bus_types::TimingFlag::InputMissing.code() != 0)
+                    .map(|t| t.participant);
+                self.analyser.observe_inputs(k, missing);
                 self.analyser.observe(&row);
             }
             if let Some(v) = &mut self.signals {

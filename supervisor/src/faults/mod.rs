@@ -53,9 +53,10 @@
 //!    dead or hung participant ends the run or is restarted. A deadline overrun is burnt by the
 //!    participant itself ([`burn_for_overrun`]).
 //! 5. **Reaction.** Every recorded cycle goes to a [`FaultAnalyser`] as a
-//!    [`SignalRow`](crate::rows::SignalRow), together with what the supervisor noticed
-//!    ([`FaultAnalyser::note_supervisor_detection`] for a missing output,
-//!    [`FaultAnalyser::note_abort`] with the typed abort). [`FaultAnalyser::reports`] gives the
+//!    [`SignalRow`](crate::rows::SignalRow), together with who computed without a fresh input
+//!    ([`FaultAnalyser::observe_inputs`]: the detection of a process fault by the consumer
+//!    that notices it), the policy the supervisor applied ([`FaultAnalyser::note_policy_taken`])
+//!    and the typed abort ([`FaultAnalyser::note_abort`], the supervisor's own detection). [`FaultAnalyser::reports`] gives the
 //!    `faults` array of summary.json, and [`reaction_events`] its `detected`, `reaction` and
 //!    `recovered` events.
 

@@ -94,14 +94,19 @@ enum Detector {
     Monitor,
     State,
     Supervisor,
+    /// A consumer of the faulty participant's output found it missing (its timing record's
+    /// `InputMissing`): the plant for a dead ECU or driver, an ECU or the driver for a dead
+    /// plant.
+    InputMonitor(ParticipantId),
 }
 
 impl Detector {
-    fn name(self) -> &'static str {
+    fn name(self) -> String {
         match self {
-            Detector::Monitor => "ecu-monitor",
-            Detector::State => "ecu-state",
-            Detector::Supervisor => "supervisor",
+            Detector::Monitor => "ecu-monitor".into(),
+            Detector::State => "ecu-state".into(),
+            Detector::Supervisor => "supervisor".into(),
+            Detector::InputMonitor(p) => format!("{}-input-monitor", p.name().to_ascii_lowercase()),
         }
     }
 }
@@ -287,20 +292,8 @@ impl FaultAnalyser {
             }
             let ended = f.end_cycle.is_some_and(|e| cycle >= e);
             let left_baseline = state != t.baseline_state && state != EcuState::Init.code();
-            // A process fault shows as the participant's output of the cycle missing from the
-            // record: the supervisor's per-cycle completeness check is what finds it.
-            let output_missing = f.kind.is_process()
-                && !self.redundant
-                && cycle > 0
-                && match ParticipantId::try_from(f.target) {
-                    Ok(ParticipantId::Ecu) => row.actuators_cycle != row.cycle,
-                    Ok(ParticipantId::Plant) => row.sensors_cycle != row.cycle,
-                    _ => false,
-                };
             if t.detected.is_none() && !ended {
-                if output_missing {
-                    t.detected = Some((cycle, Detector::Supervisor));
-                } else if flags != 0 {
+                if flags != 0 {
                     t.detected = Some((cycle, Detector::Monitor));
                 } else if left_baseline {
                     t.detected = Some((cycle, Detector::State));
@@ -328,22 +321,42 @@ impl FaultAnalyser {
         self.prev_state = state;
     }
 
-    /// The supervisor noticed a dead or hung participant in `cycle` and took `policy`: marks
-    /// the process faults on that participant that are under way as detected.
-    pub fn note_supervisor_detection(
-        &mut self,
-        participant: u32,
-        cycle: u64,
-        policy: FailurePolicy,
-    ) {
+    /// The supervisor handled the missing output of `participant` in `cycle` with `policy`
+    /// (a scheduled process fault: it killed or stopped the process itself, so this is the
+    /// reaction, not a detection; who notices is measured by [`Self::observe_inputs`]).
+    pub fn note_policy_taken(&mut self, participant: u32, cycle: u64, policy: FailurePolicy) {
         for (i, f) in self.schedule.faults().iter().enumerate() {
             if f.kind.is_process() && f.target == participant && f.occurs && cycle >= f.start_cycle
             {
-                let t = &mut self.tracks[i];
-                if t.detected.is_none() {
-                    t.detected = Some((cycle, Detector::Supervisor));
-                }
                 self.policies_taken[i].get_or_insert(policy);
+            }
+        }
+    }
+
+    /// The participants whose timing record of `cycle` says they computed with an older input
+    /// than the cycle's (`InputMissing`): the first such participant other than the target of
+    /// a process fault under way detects that fault (the plant's input monitor notices a dead
+    /// ECU's missing command in the next cycle). Single-channel runs only: the redundant
+    /// channels report their own detections.
+    pub fn observe_inputs(&mut self, cycle: u64, missing_input: impl Iterator<Item = u32>) {
+        if self.redundant {
+            return;
+        }
+        for code in missing_input {
+            let Ok(who) = ParticipantId::try_from(code) else {
+                continue;
+            };
+            for (f, t) in self.schedule.faults().iter().zip(self.tracks.iter_mut()) {
+                let ended = f.end_cycle.is_some_and(|e| cycle >= e);
+                if f.kind.is_process()
+                    && f.occurs
+                    && f.target != code
+                    && cycle >= f.start_cycle
+                    && !ended
+                    && t.detected.is_none()
+                {
+                    t.detected = Some((cycle, Detector::InputMonitor(who)));
+                }
             }
         }
     }
@@ -419,7 +432,7 @@ impl FaultAnalyser {
                         .detected
                         .map(|(c, _, _)| (c, t.channels.detected_by().unwrap_or_default()))
                 } else {
-                    t.detected.map(|(c, d)| (c, d.name().to_string()))
+                    t.detected.map(|(c, d)| (c, d.name()))
                 };
                 let switch = t.channels.switch_over.filter(|_| self.redundant);
                 let red = |v: Option<f64>| v.filter(|_| self.redundant);
@@ -587,7 +600,7 @@ mod tests {
     }
 
     #[test]
-    fn a_crash_is_detected_by_the_missing_output_and_reports_the_policy() {
+    fn a_crash_is_detected_by_the_consumer_that_misses_its_output() {
         let s = FaultSpec {
             policy: Some(FailurePolicy::Restart),
             ..spec("process-crash", "ecu", 0.5, Some(0.1))
@@ -608,12 +621,24 @@ mod tests {
                 // What the engine records while the ECU is dead: no command of this cycle.
                 r.actuators_cycle = 0.0;
                 r.ecu_state = 0.0;
+                if k == 500 {
+                    // The supervisor killed it: its own act, not a detection.
+                    a.note_policy_taken(ParticipantId::Ecu.code(), k, FailurePolicy::Restart);
+                }
             }
+            // The plant takes the command of cycle k within cycle k (to apply it from k+1):
+            // its record of 500 already says it is missing.
+            let plant_missing = (500..600)
+                .contains(&k)
+                .then_some(ParticipantId::Plant.code());
+            // The dead ECU's own (absent) record never counts.
+            let ecu_missing = (500..600).contains(&k).then_some(ParticipantId::Ecu.code());
+            a.observe_inputs(k, plant_missing.into_iter().chain(ecu_missing));
             a.observe(&r);
         }
         let r = &a.reports()[0];
         assert_eq!(r.detection_latency_cycles, Some(0));
-        assert_eq!(r.detected_by.as_deref(), Some("supervisor"));
+        assert_eq!(r.detected_by.as_deref(), Some("plant-input-monitor"));
         assert_eq!(r.reaction, "restart");
         assert_eq!(r.recovery_s, Some(0.0));
     }
