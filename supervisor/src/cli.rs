@@ -82,6 +82,9 @@ enum Cmd {
     /// Participants: check that one keeps the bus contract (docs/participants.md).
     #[command(subcommand)]
     Participant(ParticipantCmd),
+    /// The plant as an FMU for other tools (docs/fmu.md).
+    #[command(subcommand)]
+    Fmu(FmuCmd),
     /// Participant shell: the plant (started by `sbw run`).
     #[command(hide = true)]
     Plant(ShellArgs),
@@ -144,6 +147,25 @@ enum ParticipantCmd {
         /// Cycles to run (2..=100000).
         #[arg(long, default_value_t = 500)]
         cycles: u64,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum FmuCmd {
+    /// Write the plant as an FMI 2.0 co-simulation FMU (1 ms fixed step).
+    Export {
+        /// Parameter set: "unladen", "laden" or a parameter TOML file.
+        #[arg(long, default_value = "unladen")]
+        params: String,
+        /// Default of the FMU parameter speed_kmh (initial speed) [km/h].
+        #[arg(long, default_value_t = 100.0)]
+        speed_kmh: f64,
+        /// Default of the FMU parameter mu (road friction) [-].
+        #[arg(long, default_value_t = 0.9)]
+        mu: f64,
+        /// The .fmu file to write.
+        #[arg(long, value_name = "FILE.fmu")]
+        out: PathBuf,
     },
 }
 
@@ -297,6 +319,30 @@ pub fn main() -> i32 {
             name,
             cycles,
         }) => cmd_participant_check(&scenario, &name, cycles),
+        Cmd::Fmu(FmuCmd::Export {
+            params,
+            speed_kmh,
+            mu,
+            out,
+        }) => {
+            use crate::fmu_export::{export, library_dir, ExportOptions};
+            let opts = ExportOptions {
+                params,
+                speed_kmh,
+                mu,
+                out,
+            };
+            match library_dir().and_then(|dir| export(&opts, &dir)) {
+                Ok(line) => {
+                    println!("{line}");
+                    0
+                }
+                Err(e) => {
+                    eprintln!("sbw fmu export: {e}");
+                    EXIT_USAGE
+                }
+            }
+        }
         Cmd::Plant(a) => cmd_shell(Role::Plant, a),
         Cmd::Ecu(a) => cmd_shell(Role::Ecu, a),
         Cmd::Driver(a) => cmd_shell(Role::Driver, a),

@@ -21,6 +21,7 @@ pub mod conformance;
 pub mod doctor;
 pub mod engine;
 pub mod faults;
+pub mod fmu_export;
 pub mod mode;
 pub mod participant;
 pub mod record;
