@@ -272,6 +272,14 @@ impl Instance {
         *self = Self::new(space);
     }
 
+    /// Reads are allowed after fmi2Terminate too (the last step's outputs).
+    fn readable(&self, what: &str) -> Result<(), String> {
+        if self.state == State::Error {
+            return self.usable(what);
+        }
+        Ok(())
+    }
+
     fn usable(&self, what: &str) -> Result<(), String> {
         match self.state {
             State::Error => Err(format!(
@@ -405,7 +413,7 @@ impl Instance {
     /// fmi2GetReal of one variable. Outputs are those of the last step (in initialization
     /// mode: the initial state with the parameters set so far).
     pub fn get_real(&mut self, vr: u32) -> Result<f64, String> {
-        self.usable("fmi2GetReal")?;
+        self.readable("fmi2GetReal")?;
         match vars::lookup(vr, self.n_params()) {
             Some(Var::Input(i)) => Ok(if i == vars::IN_SPEED_TARGET {
                 self.driver().speed_target_m_s
@@ -425,7 +433,7 @@ impl Instance {
 
     /// fmi2GetInteger of one variable (only `plant_status`).
     pub fn get_integer(&mut self, vr: u32) -> Result<i32, String> {
-        self.usable("fmi2GetInteger")?;
+        self.readable("fmi2GetInteger")?;
         match vars::lookup(vr, self.n_params()) {
             Some(Var::PlantStatus) => {
                 self.outputs_ready("fmi2GetInteger")?;

@@ -44,8 +44,10 @@ def bench(unzipdir, ident, guid, ivr, rvr, steps, repeats):
     h = 0.001
     k = 0
     res = {"doStep": [], "set+doStep+get": []}
-    inputs = [0.5, 0.0, 0.0, 100 / 3.6]
-    for _ in range(repeats):
+    for r in range(repeats):
+        # Torque to one side, then the other (as fmu/examples/step_cost.rs): bounded however long.
+        inputs = [0.5 if r % 2 == 0 else -0.5, 0.0, 0.0, 100 / 3.6]
+        fmu.setReal(ivr, inputs)
         for kind in res:
             t0 = time.perf_counter_ns()
             if kind == "doStep":
