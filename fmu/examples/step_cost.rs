@@ -54,7 +54,8 @@ fn main() {
     }
 
     let v = VehicleDefaults { speed_kmh, mu: 0.9 };
-    let space = ParamSpace::new(plant::params::UNLADEN_TOML, &v.to_toml()).expect("parameters");
+    let space =
+        ParamSpace::new(plant::params::UNLADEN_TOML, "unladen", &v.to_toml()).expect("parameters");
     let mut fmu = Instance::new(space);
     fmu.enter_initialization().expect("init");
     fmu.exit_initialization().expect("init");

@@ -220,7 +220,8 @@ fn load_space(uri: &str) -> Result<ParamSpace, String> {
         std::fs::read_to_string(dir.join(name))
             .map_err(|e| format!("cannot read resources/{name}: {e}"))
     };
-    ParamSpace::new(&read(PARAMS_RESOURCE)?, &read(VEHICLE_RESOURCE)?)
+    let origin = format!("resources/{PARAMS_RESOURCE}");
+    ParamSpace::new(&read(PARAMS_RESOURCE)?, &origin, &read(VEHICLE_RESOURCE)?)
 }
 
 /// `fmi2GetTypesPlatform`.

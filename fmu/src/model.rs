@@ -58,15 +58,15 @@ pub struct ParamSpace {
 }
 
 impl ParamSpace {
-    /// From the parameter set's TOML and `resources/vehicle.toml`'s text; every value is
-    /// checked as `sbw run` checks it.
-    pub fn new(params_toml: &str, vehicle_toml: &str) -> Result<Self, String> {
+    /// From the parameter set's TOML (`origin` names it in errors) and
+    /// `resources/vehicle.toml`'s text; every value is checked as `sbw run` checks it.
+    pub fn new(params_toml: &str, origin: &str, vehicle_toml: &str) -> Result<Self, String> {
         let defaults: VehicleDefaults = toml::from_str(vehicle_toml)
             .map_err(|e| format!("{VEHICLE_RESOURCE}: {}", e.message()))?;
-        let set = Params::from_toml(params_toml, PARAMS_RESOURCE)
+        let set = Params::from_toml(params_toml, origin)
             .map_err(|e| format!("{}: {}", e.key, e.reason))?;
-        let base: toml::Table = toml::from_str(params_toml)
-            .map_err(|e| format!("{PARAMS_RESOURCE}: {}", e.message()))?;
+        let base: toml::Table =
+            toml::from_str(params_toml).map_err(|e| format!("{origin}: {}", e.message()))?;
         let mut params = vec![
             Param {
                 name: "speed_kmh".into(),
@@ -520,7 +520,9 @@ mod tests {
             speed_kmh: 100.0,
             mu: 0.9,
         };
-        Instance::new(ParamSpace::new(plant::params::UNLADEN_TOML, &v.to_toml()).unwrap())
+        Instance::new(
+            ParamSpace::new(plant::params::UNLADEN_TOML, "unladen", &v.to_toml()).unwrap(),
+        )
     }
 
     fn vr_of(name: &str) -> u32 {

@@ -69,22 +69,29 @@ pub fn export(opts: &ExportOptions, lib_dir: &Path) -> Result<String, String> {
             opts.out.display()
         ));
     }
-    let params_text = match opts.params.as_str() {
-        "unladen" => plant::params::UNLADEN_TOML.to_owned(),
-        "laden" => plant::params::LADEN_TOML.to_owned(),
-        path => std::fs::read_to_string(path)
-            .map_err(|e| format!("--params: cannot read parameter file {path}: {e}"))?,
+    let (params_text, origin) = match opts.params.as_str() {
+        "unladen" => (plant::params::UNLADEN_TOML.to_owned(), "bundled set".into()),
+        "laden" => (plant::params::LADEN_TOML.to_owned(), "bundled set".into()),
+        path => (
+            std::fs::read_to_string(path)
+                .map_err(|e| format!("--params: cannot read parameter file {path}: {e}"))?,
+            format!("parameter file {path}"),
+        ),
     };
     let vehicle = VehicleDefaults {
         speed_kmh: opts.speed_kmh,
         mu: opts.mu,
     };
-    let space = ParamSpace::new(&params_text, &vehicle.to_toml()).map_err(|e| {
-        if e.starts_with("speed_kmh") || e.starts_with("mu") {
-            format!("--{}", e.replacen('_', "-", 1))
-        } else {
-            format!("--params {}: {e}", opts.params)
-        }
+    // Checked as the scenario keys are, before they are written into resources/vehicle.toml.
+    let mut cfg = plant::PlantConfig::at_speed(opts.speed_kmh);
+    cfg.mu = opts.mu;
+    cfg.validate().map_err(|e| {
+        let option = e.key.trim_start_matches("vehicle.").replace('_', "-");
+        format!("--{option}: {}", e.reason)
+    })?;
+    let space = ParamSpace::new(&params_text, &origin, &vehicle.to_toml()).map_err(|e| {
+        let one_line = e.split_whitespace().collect::<Vec<_>>().join(" ");
+        format!("--params {}: {one_line}", opts.params)
     })?;
     let lib = library(lib_dir);
     let so = std::fs::read(&lib).map_err(|e| {

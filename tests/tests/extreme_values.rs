@@ -433,6 +433,21 @@ fn every_numeric_option_at_its_extremes_exits_2_in_one_sentence() {
         };
         cases.push((vec!["tyre-curve"], opt, vals, opt));
     }
+    // `sbw fmu export`: the FMU's defaults, bounded as vehicle.speed_kmh and vehicle.mu.
+    let fmu = d.path().join("never.fmu");
+    let fmu = fmu.to_str().unwrap();
+    cases.push((
+        vec!["fmu", "export", "--out", fmu],
+        "--speed-kmh",
+        vec!["-1", "301", "1e300", "NaN", "inf", "-inf"],
+        "--speed-kmh",
+    ));
+    cases.push((
+        vec!["fmu", "export", "--out", fmu],
+        "--mu",
+        bad.to_vec(),
+        "--mu",
+    ));
     for role in ["plant", "ecu", "driver"] {
         cases.push((
             vec![role, "--prefix", "sbwx_", "--scenario", sc],
@@ -451,7 +466,7 @@ fn every_numeric_option_at_its_extremes_exits_2_in_one_sentence() {
         }
     }
     assert!(
-        !Path::new(out).exists(),
+        !Path::new(out).exists() && !Path::new(fmu).exists(),
         "a refused command wrote its output"
     );
 }
