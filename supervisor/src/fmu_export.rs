@@ -203,6 +203,19 @@ mod tests {
         o.out = dir.path().join("p.zip");
         assert!(export(&o, dir.path()).unwrap_err().contains(".fmu"));
         export(&opts(dir.path()), dir.path()).unwrap();
-        assert!(dir.path().join("p.fmu").exists());
+        // The laden set's values are the parameters' start values; the library is packed
+        // under the model identifier.
+        let mut z =
+            zip::ZipArchive::new(std::fs::File::open(dir.path().join("p.fmu")).unwrap()).unwrap();
+        let mut xml = String::new();
+        std::io::Read::read_to_string(&mut z.by_name("modelDescription.xml").unwrap(), &mut xml)
+            .unwrap();
+        let mass = xml
+            .lines()
+            .find(|l| l.contains(r#"name="params.vehicle.mass_kg""#))
+            .unwrap();
+        assert!(mass.contains(r#"start="1600.0""#), "{mass}");
+        assert!(z.by_name("binaries/linux64/sbw_plant.so").is_ok());
+        assert!(z.by_name("resources/params.toml").is_ok());
     }
 }
