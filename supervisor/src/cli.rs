@@ -119,6 +119,13 @@ struct CampaignArgs {
     /// Output directory (default runs/<campaign>-<UTC time>).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Run only the variant with this stable id (`--list` shows them), with its reference.
+    #[arg(long, value_name = "VARIANT_ID")]
+    only: Option<String>,
+    /// Keep the run directories of the variants under DIR/runs/: `all` (the default of a bare
+    /// --keep-runs) or `failed`.
+    #[arg(long, value_enum, value_name = "WHICH", num_args = 0..=1, default_missing_value = "all")]
+    keep_runs: Option<crate::campaign::KeepRuns>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -381,6 +388,8 @@ fn cmd_campaign(a: CampaignArgs) -> i32 {
                     out: a.out,
                     shard,
                     resume: a.resume,
+                    only: a.only,
+                    keep_runs: a.keep_runs.unwrap_or_default(),
                     ..Default::default()
                 };
                 campaign::run_command(&file, &opts)

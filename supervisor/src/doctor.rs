@@ -55,21 +55,7 @@ fn read(path: &str) -> Option<String> {
         .map(|s| s.trim().to_string())
 }
 
-fn kernel_version() -> String {
-    // SAFETY: utsname is plain data filled by uname.
-    unsafe {
-        let mut u: libc::utsname = std::mem::zeroed();
-        if libc::uname(&mut u) != 0 {
-            return String::new();
-        }
-        let f = |a: &[libc::c_char]| {
-            std::ffi::CStr::from_ptr(a.as_ptr())
-                .to_string_lossy()
-                .into_owned()
-        };
-        format!("{} {}", f(&u.release), f(&u.version))
-    }
-}
+use crate::provenance::kernel_version;
 
 /// True on a PREEMPT_RT kernel.
 pub fn preempt_rt() -> bool {

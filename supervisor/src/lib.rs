@@ -24,6 +24,7 @@ pub mod faults;
 pub mod fmu_export;
 pub mod mode;
 pub mod participant;
+pub mod provenance;
 pub mod record;
 pub mod recorder;
 pub mod report;

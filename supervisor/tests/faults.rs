@@ -993,3 +993,123 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+/// `--keep-runs failed` keeps the run directory of the failing variant only; `--only ID`
+/// runs one variant (with its reference) and keeps both with `--keep-runs`; an unknown id is
+/// bad input. Through the CLI, as a user runs it.
+#[test]
+fn campaign_keeps_failed_runs_and_reruns_one_variant_by_id() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("two.toml");
+    std::fs::write(
+        &file,
+        format!(
+            r#"name = "two"
+base = "{}"
+set = ["duration_s=1.5", "timing.mode=inprocess"]
+[[matrix.faults]]
+kind = "sensor-dropout"
+target = "yaw-rate"
+start_s = 1.0
+duration_s = 0.1
+detect_within_cycles = 3
+[[matrix.faults]]
+kind = "babbling"
+target = "sensors"
+start_s = 1.0
+duration_s = 0.01
+detect_within_cycles = 3
+"#,
+            lane_change().display()
+        ),
+    )
+    .unwrap();
+    let sbw = env!("CARGO_BIN_EXE_sbw");
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(sbw)
+            .arg("campaign")
+            .arg(&file)
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let listed: Vec<(String, String)> = {
+        let (code, out, _) = run(&["--list"]);
+        assert_eq!(code, Some(0));
+        out.lines()
+            .skip(1)
+            .filter_map(|l| {
+                let f: Vec<&str> = l.split('\t').collect();
+                (f.len() == 4).then(|| (f[1].to_string(), f[3].to_string()))
+            })
+            .collect()
+    };
+    let id_of = |label: &str| {
+        listed
+            .iter()
+            .find(|(_, l)| l.starts_with(label))
+            .map(|(id, _)| id.clone())
+            .unwrap_or_else(|| panic!("{label} in {listed:?}"))
+    };
+
+    let all = dir.path().join("all");
+    let (code, _, err) = run(&[
+        "--keep-runs",
+        "failed",
+        "--out",
+        all.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ]);
+    assert_eq!(
+        code,
+        Some(1),
+        "the babbling variant fails (not detected): {err}"
+    );
+    let kept: Vec<String> = std::fs::read_dir(all.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(kept.len(), 1, "{kept:?}");
+    assert!(kept[0].starts_with("babbling-sensors"), "{kept:?}");
+    assert!(all.join("runs").join(&kept[0]).join("signals.csv").exists());
+
+    let one = dir.path().join("one");
+    let id = id_of("sensor-dropout-yaw-rate");
+    let (code, _, err) = run(&["--only", &id, "--keep-runs", "--out", one.to_str().unwrap()]);
+    assert_eq!(code, Some(0), "{err}");
+    let rows = supervisor::campaign::read_rows(&one.join("results.csv")).unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0].variant_id, id);
+    // The same row as in the whole campaign's table, but for the wall time.
+    let whole = supervisor::campaign::read_rows(&all.join("results.csv")).unwrap();
+    let same = whole.iter().find(|r| r.variant_id == id).unwrap();
+    assert_eq!(
+        rows[0].peak_lateral_deviation_m.map(f64::to_bits),
+        same.peak_lateral_deviation_m.map(f64::to_bits)
+    );
+    assert_eq!(
+        rows[0].detected_s.map(f64::to_bits),
+        same.detected_s.map(f64::to_bits)
+    );
+    assert_eq!(
+        std::fs::read_dir(one.join("runs")).unwrap().count(),
+        2,
+        "variant and reference"
+    );
+
+    let (code, _, err) = run(&[
+        "--only",
+        "0000000000000000",
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("no variant 0000000000000000"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+}

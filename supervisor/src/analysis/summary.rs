@@ -175,6 +175,7 @@ fn build_summary(
         "duration_s": (inputs.cycles as f64 * meta.period_us as f64) / 1e6,
         "recorder": {"recorded_cycles": recorded, "dropped_records": dropped, "in_memory_stride": stride},
         "sbw_version": env!("CARGO_PKG_VERSION"),
+        "provenance": serde_json::to_value(crate::provenance::this()).unwrap_or(Value::Null),
     });
     if let Value::Object(map) = &mut s {
         for (k, v) in &inputs.extra {

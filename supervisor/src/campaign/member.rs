@@ -195,6 +195,11 @@ fn prepare_one(base: &Base, v: &Variant) -> Result<Member, Prepared> {
     })
 }
 
+/// Where a member run's directory goes when the campaign keeps it (`--keep-runs`).
+pub(super) fn member_run_dir(out: &Path, v: &Variant) -> std::path::PathBuf {
+    out.join("runs").join(&v.label)
+}
+
 /// Runs one member and measures its faults against `reference`.
 pub(super) fn run_member(
     m: &Member,
@@ -208,9 +213,8 @@ pub(super) fn run_member(
     use crate::rows::SignalRow;
     let ro = RunOptions {
         mode: Some(m.mode),
-        run_dir: opts
-            .write_runs
-            .then(|| out_dir.join("runs").join(&m.variant.label)),
+        run_dir: (opts.keep_runs != super::KeepRuns::None)
+            .then(|| member_run_dir(out_dir, &m.variant)),
         recorder: Some(RecorderOptions::campaign()),
         participant_exe: opts.participant_exe.clone(),
         // The engine measures each fault against the reference on line; of a run only its

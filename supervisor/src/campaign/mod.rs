@@ -80,7 +80,9 @@ pub use merge::{merge, MergeError, MergeOutcome};
 pub use plan::{Manifest, PlanRow, MANIFEST, PLAN};
 pub use results::{read_results, read_rows, ResultRow};
 pub use resume::{JournalError, JOURNAL};
-pub use run::{load_campaign, run_campaign, CampaignOptions, CampaignOutcome, Loaded, RunError};
+pub use run::{
+    load_campaign, run_campaign, CampaignOptions, CampaignOutcome, KeepRuns, Loaded, RunError,
+};
 pub use shard::{Shard, ShardParseError};
 
 use std::path::{Path, PathBuf};
@@ -103,7 +105,10 @@ pub fn summary_line(o: &CampaignOutcome) -> String {
         String::new()
     };
     let aux = if o.auxiliary > 0 {
-        format!(", {} reference runs for other shards' rows", o.auxiliary)
+        format!(
+            ", {} reference runs measured against but not in this table",
+            o.auxiliary
+        )
     } else {
         String::new()
     };

@@ -62,6 +62,21 @@ pub struct ResultRow {
     pub outcome: String,
     /// Stable id of the variant (the same whatever the order of the campaign file's tables).
     pub variant_id: String,
+    /// The `sbw` that ran it (provenance; a merged cluster campaign has several hosts).
+    #[serde(default)]
+    pub sbw_version: String,
+    /// The git commit `sbw` was built from (empty outside a checkout).
+    #[serde(default)]
+    pub git_commit: String,
+    /// That checkout had uncommitted changes (empty outside a checkout).
+    #[serde(default)]
+    pub git_dirty: Option<bool>,
+    /// The host's kernel (`uname` release and version).
+    #[serde(default)]
+    pub kernel: String,
+    /// The host's CPU model.
+    #[serde(default)]
+    pub cpu_model: String,
 }
 
 impl ResultRow {

@@ -13,7 +13,7 @@
 
 use super::file::{CampaignError, CampaignFile};
 use super::matrix::Variant;
-use super::member::{prepare, run_member, Base, Member, MemberResult};
+use super::member::{member_run_dir, prepare, run_member, Base, Member, MemberResult};
 use super::plan::{fingerprint, Manifest, PlanError, PlanRow, MANIFEST};
 use super::progress::{progress_loop, Counters, Plan};
 use super::results::ResultRow;
@@ -35,14 +35,28 @@ pub struct CampaignOptions {
     pub out: Option<PathBuf>,
     /// Executable with the participant subcommands (lockstep members); None = this executable.
     pub participant_exe: Option<PathBuf>,
-    /// Write a run directory (signals.csv, summary.json) for every member run.
-    pub write_runs: bool,
+    /// Which member runs keep a run directory under `<out>/runs/<variant>/`.
+    pub keep_runs: KeepRuns,
     /// No progress bar and no summary lines.
     pub quiet: bool,
     /// Run only this slice (None = the whole campaign).
     pub shard: Option<Shard>,
     /// Finish the interrupted campaign in `out`: run only the variants without a row.
     pub resume: bool,
+    /// Run only the variant with this stable id (and the reference it is measured against).
+    pub only: Option<String>,
+}
+
+/// `--keep-runs`: the run directories a campaign keeps (signals.csv, summary.json, ...).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum KeepRuns {
+    /// None: only the campaign's table (the default; runs are measured on line).
+    #[default]
+    None,
+    /// Every member run, references included.
+    All,
+    /// The variants that failed their criteria (a passing run's directory is removed).
+    Failed,
 }
 
 /// What a finished campaign (or shard) produced.
@@ -94,6 +108,12 @@ pub enum RunError {
     /// `--resume` without a directory.
     #[error("--resume needs --out DIR, the directory of the campaign to finish")]
     ResumeWithoutOut,
+    /// `--only` with `--shard` or `--resume`.
+    #[error("--only runs one variant: it cannot be combined with --shard or --resume")]
+    OnlyWithSlice,
+    /// `--only` of an id the campaign does not have.
+    #[error("the campaign has no variant {0} (`sbw campaign FILE --list` shows the stable ids)")]
+    NoSuchVariant(String),
     /// A directory with results, without `--resume`.
     #[error("{0} already holds campaign results; finish it with --resume or choose another --out")]
     Occupied(PathBuf),
@@ -300,6 +320,10 @@ impl Shared<'_> {
         }
         if self.owned.contains(&v.id) {
             let row = result_row(self.c, m, &r);
+            if self.opts.keep_runs == KeepRuns::Failed && row.pass {
+                // Written while it ran (its verdict comes after); a passing run is not kept.
+                let _ = std::fs::remove_dir_all(member_run_dir(self.dir, v));
+            }
             if !row.pass {
                 self.counters.failed.fetch_add(1, Ordering::Relaxed);
             }
@@ -412,7 +436,20 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
     if opts.resume && opts.out.is_none() {
         return Err(RunError::ResumeWithoutOut.into());
     }
+    if opts.only.is_some() && (opts.shard.is_some() || opts.resume) {
+        return Err(RunError::OnlyWithSlice.into());
+    }
     let l = load_campaign(path, shard.count)?;
+    let only = match &opts.only {
+        Some(id) => Some(
+            l.plan
+                .iter()
+                .find(|p| &p.variant_id == id)
+                .map(|p| p.id)
+                .ok_or_else(|| RunError::NoSuchVariant(id.clone()))?,
+        ),
+        None => None,
+    };
     let dir = match &opts.out {
         Some(d) => d.clone(),
         None => PathBuf::from("runs").join(format!(
@@ -427,7 +464,7 @@ pub fn run_campaign(path: &Path, opts: &CampaignOptions) -> anyhow::Result<Campa
     let owned: BTreeSet<usize> = l
         .plan
         .iter()
-        .filter(|p| p.shard == shard.index)
+        .filter(|p| only.map_or(p.shard == shard.index, |id| p.id == id))
         .map(|p| p.id)
         .collect();
     let done: BTreeSet<&str> = resumed.iter().map(|r| r.variant_id.as_str()).collect();

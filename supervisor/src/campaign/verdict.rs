@@ -93,6 +93,19 @@ pub(super) fn verdict(c: &CampaignFile, v: &Variant, r: &MemberResult) -> (bool,
 }
 
 /// The results.csv row of a finished member, with its verdict.
+/// The provenance columns of this process's rows.
+fn provenance_row() -> ResultRow {
+    let p = crate::provenance::this();
+    ResultRow {
+        sbw_version: p.sbw_version.clone(),
+        git_commit: p.git_commit.clone().unwrap_or_default(),
+        git_dirty: p.git_dirty,
+        kernel: p.kernel.clone(),
+        cpu_model: p.cpu_model.clone(),
+        ..Default::default()
+    }
+}
+
 pub(super) fn result_row(c: &CampaignFile, m: &Member, r: &MemberResult) -> ResultRow {
     let (pass, fail_reason) = verdict(c, &m.variant, r);
     let v = &m.variant;
@@ -148,6 +161,7 @@ pub(super) fn result_row(c: &CampaignFile, m: &Member, r: &MemberResult) -> Resu
         switch_over_cycles: rep.switch_over_cycles,
         expected: v.expect.map_or(String::new(), |e| e.name().to_string()),
         outcome: String::new(),
+        ..provenance_row()
     };
     if !v.is_reference() {
         row.outcome = outcome(c, r).to_string();
