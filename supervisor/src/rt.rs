@@ -180,10 +180,48 @@ extern "C" fn on_terminate(_sig: libc::c_int) {
     TERMINATE.store(true, Ordering::SeqCst);
 }
 
+/// How far the supervisor's run has got: what a second interrupt leaves unwritten.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum RunPhase {
+    /// Cycles are running and being recorded.
+    Recording = 0,
+    /// The recording files are complete; summary.json, the plots and report.html are being
+    /// written.
+    Finishing = 1,
+}
+
+static PHASE: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// What the second interrupt says, by [`RunPhase`] (static bytes: the handler may only call
+/// async-signal-safe functions, so it cannot format).
+const SECOND_INTERRUPT: [&[u8]; 2] = [
+    b"sbw: interrupted again: stopped at once. Not written: the last cycles the writer had not yet flushed, the index of recording.mcap, summary.json, plots/ and report.html (signals.csv and timing.csv end at a whole row; a torn last row is ignored by sbw's readers).\n",
+    b"sbw: interrupted again: stopped at once. signals.csv and timing.csv are complete; summary.json, the end of recording.mcap, plots/ and report.html may be missing.\n",
+];
+
+/// Tells the interrupt handler how far the run has got.
+pub fn set_run_phase(p: RunPhase) {
+    PHASE.store(p as u8, Ordering::SeqCst);
+}
+
+extern "C" fn on_interrupt(_sig: libc::c_int) {
+    if TERMINATE.swap(true, Ordering::SeqCst) {
+        let msg = SECOND_INTERRUPT[usize::from(PHASE.load(Ordering::SeqCst).min(1))];
+        // SAFETY: write(2) and _exit(2) are async-signal-safe; msg is a static byte string.
+        unsafe {
+            libc::write(2, msg.as_ptr().cast(), msg.len());
+            libc::_exit(1);
+        }
+    }
+}
+
 /// Installs handlers that set a process-wide flag on SIGINT and SIGTERM (the flag is the one
-/// piece of global state: signals are process-wide). Returns the flag.
+/// piece of global state: signals are process-wide); the run then stops after its current
+/// cycle and writes its outputs. A second signal ends the process at once, saying what was
+/// not written ([`set_run_phase`]). Returns the flag.
 pub fn termination_flag() -> &'static AtomicBool {
-    install(&[libc::SIGINT, libc::SIGTERM]);
+    install_handler(&[libc::SIGINT, libc::SIGTERM], on_interrupt);
     &TERMINATE
 }
 
@@ -198,11 +236,15 @@ pub fn participant_termination_flag() -> &'static AtomicBool {
 }
 
 fn install(sigs: &[libc::c_int]) {
+    install_handler(sigs, on_terminate);
+}
+
+fn install_handler(sigs: &[libc::c_int], handler: extern "C" fn(libc::c_int)) {
     for &s in sigs {
-        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        // SAFETY: both handlers only touch atomics and call async-signal-safe functions.
         unsafe {
             let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_terminate as *const () as usize;
+            sa.sa_sigaction = handler as *const () as usize;
             libc::sigemptyset(&mut sa.sa_mask);
             sa.sa_flags = 0;
             libc::sigaction(s, &sa, std::ptr::null_mut());

@@ -288,6 +288,7 @@ impl Recorder {
         capacity: usize,
         keep_rows: usize,
     ) -> anyhow::Result<Recorder> {
+        crate::rt::set_run_phase(crate::rt::RunPhase::Recording);
         // Parse the criteria first: a bad [criteria] table is bad input, found before the run.
         let criteria = Criteria::from_scenario_toml(&meta.scenario_toml)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -520,6 +521,7 @@ impl Recorder {
             p.finish();
         }
         let out = self.stop_writer()?;
+        crate::rt::set_run_phase(crate::rt::RunPhase::Finishing);
         let writer::WriterOutput {
             signals,
             timing,
