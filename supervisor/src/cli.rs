@@ -201,6 +201,10 @@ struct RunArgs {
     /// Skip plots and the HTML report (CSV, MCAP and summary are still written).
     #[arg(long)]
     no_plots: bool,
+    /// What the run records per cycle: `all` (signals.csv, timing.csv, recording.mcap),
+    /// `signals` (the CSV files, no MCAP) or `none` (summary.json, plots and report only).
+    #[arg(long, value_enum, default_value = "all")]
+    record: crate::recorder::Record,
 }
 
 #[derive(Args, Debug)]
@@ -569,6 +573,27 @@ fn cmd_run(a: RunArgs) -> i32 {
     if a.no_plots {
         recorder.plots = false;
         recorder.report = false;
+    }
+    a.record.apply(&mut recorder);
+    // A long run is refused before it starts when its files cannot fit; a short one that
+    // fills the disk stops with exit 2 naming the file, its rows whole.
+    let long = sc.duration_s > crate::recorder::LONG_RUN_S;
+    let cycles = (sc.duration_s * 1e6 / sc.timing.period_us as f64).ceil() as u64 + 1;
+    let compressed = mode == Mode::Realtime || long;
+    let space = if long {
+        crate::recorder::disk::check_space(
+            &run_dir,
+            cycles,
+            sc.topology.len(),
+            &recorder,
+            compressed,
+        )
+    } else {
+        Ok(())
+    };
+    if let Err(e) = space {
+        eprintln!("sbw run: {e}");
+        return EXIT_USAGE;
     }
     let opts = RunOptions {
         mode: Some(mode),

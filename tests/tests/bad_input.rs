@@ -289,6 +289,40 @@ fn full_disk_at_start_exits_2_naming_the_file() {
     full_tmpfs_run(d.path(), "8k", "0.2");
 }
 
+/// A long run (over 60 s simulated) whose files cannot fit is refused before it starts: one
+/// sentence with the free and the needed megabytes, exit 2, no per-cycle file created.
+#[test]
+fn a_long_run_larger_than_the_disk_is_refused_before_it_starts() {
+    let d = tempfile::tempdir().unwrap();
+    let f = base_file(d.path());
+    let mnt = d.path().join("tmpfs-4m");
+    let Some(_m) = tiny_tmpfs(&mnt, "4m") else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "under CI the tmpfs must be mountable"
+        );
+        eprintln!("note: cannot mount a tmpfs here (not root?); the case is skipped");
+        return;
+    };
+    let out = mnt.join("run");
+    let o = sbw(&[
+        "run",
+        f.to_str().unwrap(),
+        "--mode",
+        "inprocess",
+        "--out",
+        out.to_str().unwrap(),
+        "--duration",
+        "120",
+        "-q",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("MB free") && err.contains("--record"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.join("signals.csv").exists());
+}
+
 /// A disk that fills up during the run (a 256 kB tmpfs, room for a few hundred rows): exit 2
 /// naming the file and the reason, and the rows written before are whole.
 #[test]

@@ -33,8 +33,8 @@ pub(crate) struct CsvTables {
 impl Artifact for CsvTables {
     const FILES: &'static [&'static str] = &["signals.csv", "timing.csv"];
 
-    fn wanted(_options: &RecorderOptions) -> bool {
-        true
+    fn wanted(options: &RecorderOptions) -> bool {
+        options.csv
     }
 
     /// Creates the files and writes the CSV headers.

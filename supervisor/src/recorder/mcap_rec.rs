@@ -21,13 +21,15 @@
 //! cycles in real time ([`MCAP_FLUSH_CYCLES_FAST`] otherwise), so a crash loses at most
 //! one. Real-time runs LZ4-compress their chunks (the writer has a millisecond per
 //! cycle); the lockstep and in-process modes store them uncompressed: LZ4 at ~400 MB/s took
-//! longer than the whole simulation of such a run, for a file about 2.5x smaller. Written
+//! longer than the whole simulation of such a run, for a file about 2.5x smaller. A run
+//! longer than [`LONG_RUN_S`] is compressed in every mode: there the disk is what runs out
+//! (1.3 MB per simulated second uncompressed). Written
 //! with [`McapFile`](super::mcap_write::McapFile), read back by any MCAP reader. The
 //! recorder's writer thread drives it through the `Artifact` trait (`artifact.rs`).
 
 use super::artifact::{Artifact, Cycle, FlushPoint};
 use super::mcap_write::{ChunkCompression, McapFile};
-use super::{RecorderOptions, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
+use super::{RecorderOptions, LONG_RUN_S, MCAP_FLUSH_CYCLES, MCAP_FLUSH_CYCLES_FAST};
 use crate::mode::Mode;
 use crate::record::{CycleRecord, Received};
 use crate::rows::{FaultEvent, RunMeta};
@@ -371,7 +373,7 @@ impl McapRecorder {
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         // LZ4 where there is time for it (see the module doc); zstd, the crate's default,
         // cost more CPU than all the step code of a run on a 2-core machine.
-        let compression = if meta.mode == Mode::Realtime {
+        let compression = if meta.mode == Mode::Realtime || meta.duration_s > LONG_RUN_S {
             ChunkCompression::Lz4
         } else {
             ChunkCompression::None

@@ -63,10 +63,12 @@
 
 pub(crate) mod artifact;
 pub(crate) mod csv;
+pub mod disk;
 mod formats;
 pub mod mcap_rec;
 mod mcap_write;
 pub mod progress;
+pub use disk::Record;
 mod writer;
 
 pub use progress::Progress;
@@ -98,13 +100,16 @@ pub const BATCH_CYCLES_FAST: usize = 64;
 /// to stay in the cache. These modes wait for the writer when all are in use.
 pub const IN_FLIGHT_FAST: usize = 2048;
 
-/// Longest run kept in memory for [`RunData`] and the plots [cycles]: 1 000 000 cycles
-/// (about 17 min at 1 kHz, about 460 MB). Longer runs are measured by streaming signals.csv
-/// and plotted from every k-th row ([`RunData::signal_stride`]).
-pub const KEEP_ROWS_MAX: usize = 1_000_000;
+/// Rows kept in memory for [`RunData`] and the plots: 32 768 cycles (about 33 s at 1 kHz,
+/// about 40 MB of signal and timing rows). A longer run keeps every 2nd, 4th, ... row
+/// ([`RunData::signal_stride`]), so the supervisor's memory does not grow with the run (in
+/// realtime all of it is locked by mlockall); the files hold every row and the metrics are
+/// measured on every row. 32 768 points are still several per pixel of a plot.
+pub const KEEP_ROWS_MAX: usize = 32_768;
 
-/// Rows a long run's in-memory copy is decimated to.
-pub const DECIMATED_ROWS: u64 = 200_000;
+/// Simulated duration beyond which recording.mcap is LZ4-compressed in every mode, not only
+/// in realtime \[s\]: long runs are bounded by disk, short ones by the writer's CPU.
+pub const LONG_RUN_S: f64 = 60.0;
 
 /// The MCAP chunk is closed and flushed every this many cycles (100 ms at 1 kHz): a crash
 /// loses at most one chunk of the recording; the CSV files lose nothing that was written.
@@ -119,6 +124,8 @@ pub const MCAP_FLUSH_CYCLES_FAST: u64 = 2000;
 /// Which outputs a [`Recorder`] produces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RecorderOptions {
+    /// Write `signals.csv` and `timing.csv`.
+    pub csv: bool,
     /// Write `recording.mcap`.
     pub mcap: bool,
     /// Draw `plots/`.
@@ -143,6 +150,7 @@ pub struct RecorderOptions {
 impl Default for RecorderOptions {
     fn default() -> Self {
         Self {
+            csv: true,
             mcap: true,
             plots: true,
             report: true,
@@ -168,6 +176,7 @@ impl RecorderOptions {
     /// Campaign member runs: CSV and summary only, no progress line, lossless.
     pub fn campaign() -> Self {
         Self {
+            csv: true,
             mcap: false,
             plots: false,
             report: false,
@@ -526,7 +535,7 @@ impl Recorder {
             signals,
             timing,
             rows_written,
-            truncated,
+            stride,
             events,
             artifacts,
             metrics: streamed,
@@ -537,21 +546,17 @@ impl Recorder {
         }
         let dropped = self.dropped();
         let ref_path = inputs.reference_path.as_deref();
-        let (metrics, signals, timing, stride) = if truncated {
-            // Too long for memory: exact metrics in one streaming pass, plots from every
-            // k-th row.
-            let sig_path = self.run_dir.join("signals.csv");
-            let mut acc = MetricsAcc::new(ref_path);
-            rows::for_each_signal_row(&sig_path, |r| acc.push(&r))?;
-            let stride = rows_written.div_ceil(DECIMATED_ROWS).max(1) as usize;
-            let s = rows::read_signals_csv_every(&sig_path, stride)?;
-            let t = rows::read_timing_csv_every(&self.run_dir.join("timing.csv"), stride)?;
-            (acc.finish(), s, t, stride)
-        } else if ref_path.is_none_or(|p| p.is_empty()) {
-            // Measured by the writer as the rows went by (the same rows, in the same order).
-            (streamed, signals, timing, 1)
-        } else {
+        let (metrics, signals, timing, stride) = if ref_path.is_none_or(|p| p.is_empty()) {
+            // Measured by the writer as the rows went by (every row, in order).
+            (streamed, signals, timing, stride)
+        } else if stride == 1 {
             (Metrics::compute(&signals, ref_path), signals, timing, 1)
+        } else {
+            // Against a reference path, on every row: one streaming pass over signals.csv
+            // (memory stays flat; the in-memory rows are decimated).
+            let mut acc = MetricsAcc::new(ref_path);
+            rows::for_each_signal_row(&self.run_dir.join("signals.csv"), |r| acc.push(&r))?;
+            (acc.finish(), signals, timing, stride)
         };
         let analysis::Summary {
             criteria,

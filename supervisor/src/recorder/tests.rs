@@ -915,7 +915,7 @@ fn a_full_channel_drops_and_counts_records_instead_of_blocking() {
 }
 
 #[test]
-fn a_run_too_long_for_memory_is_measured_by_streaming_the_files() {
+fn a_run_too_long_for_memory_keeps_every_kth_row_and_exact_metrics() {
     //! Soak runs must not grow the supervisor without bound, nor lose exact metrics.
     let n = 2500u64;
     let opts = quiet(RecorderOptions {
@@ -957,9 +957,14 @@ fn a_run_too_long_for_memory_is_measured_by_streaming_the_files() {
         "streamed metrics equal in-memory ones"
     );
     assert_eq!(b.summary["recorder"]["recorded_cycles"], n);
-    // 2500 rows fit in DECIMATED_ROWS: stride 1, all rows re-read from the file.
-    assert_eq!(b.signal_stride, 1);
-    assert_eq!(b.signals, a.signals);
+    // 1000 rows held: full at rows 1000 and 2000, so every 4th row is kept, in memory that
+    // never held more than 1000.
+    assert_eq!(b.signal_stride, 4);
+    let every_4th: Vec<_> = a.signals.iter().step_by(4).copied().collect();
+    assert_eq!(b.signals, every_4th);
+    assert_eq!(b.signals.len(), 625);
+    assert_eq!(b.timing.rows.len(), 625);
+    assert_eq!(b.timing.rows[100], a.timing.rows[400]);
     assert_eq!(
         read_signals_csv_every(&long.path().join("signals.csv"), 7).unwrap()[3],
         a.signals[21]

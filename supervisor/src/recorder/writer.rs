@@ -15,17 +15,16 @@ use std::time::Duration;
 
 /// Most records formatted into one batch before it is written.
 const MAX_BATCH: usize = 1000;
-/// Most rows reserved in advance (about 4 min at 1 kHz, ~130 MB of rows; longer runs grow).
-const MAX_RESERVE_ROWS: usize = 1 << 18;
 
 /// What the writer thread hands back when the channel closes.
 pub(super) struct WriterOutput {
     pub signals: Vec<SignalRow>,
     pub timing: TimingTable,
-    /// Rows written to the files (equal to `signals.len()` unless `truncated`).
+    /// Rows written to the files (equal to `signals.len()` when `stride` is 1).
     pub rows_written: u64,
-    /// The run outgrew `keep_rows`: `signals` and `timing` were given up (read the files).
-    pub truncated: bool,
+    /// `signals` and `timing` hold every `stride`-th row (rows 0, stride, 2 stride, ...): 1
+    /// while the run fits in `keep_rows`, doubled each time it outgrows them again.
+    pub stride: usize,
     pub events: Vec<FaultEvent>,
     /// The output formats, still open so that the summary can be added (MCAP metadata).
     pub artifacts: Vec<AnyArtifact>,
@@ -81,7 +80,8 @@ pub(super) fn run(
     } else {
         0
     };
-    let reserve = expected.min(keep_rows).min(MAX_RESERVE_ROWS);
+    let keep_rows = keep_rows.max(2);
+    let reserve = expected.min(keep_rows);
     let mut out = WriterOutput {
         signals: Vec::with_capacity(reserve),
         timing: TimingTable {
@@ -89,7 +89,7 @@ pub(super) fn run(
             rows: Vec::with_capacity(reserve),
         },
         rows_written: 0,
-        truncated: false,
+        stride: 1,
         events: Vec::new(),
         artifacts: Vec::new(),
         metrics: Metrics::default(),
@@ -127,18 +127,21 @@ pub(super) fn run(
                             slot.run(&mut out.errors, |a| a.write_cycle(&cycle, &meta));
                         }
                         metrics.push(&s);
-                        out.rows_written += 1;
-                        if !out.truncated {
-                            if out.signals.len() < keep_rows {
+                        if out.rows_written.is_multiple_of(out.stride as u64) {
+                            if out.signals.len() == keep_rows {
+                                // Full: keep every other row and twice the stride, so memory
+                                // stays at `keep_rows` whatever the run's length (the files
+                                // hold every row; the metrics are measured on every row).
+                                out.stride *= 2;
+                                decimate_in_place(&mut out.signals);
+                                decimate_in_place(&mut out.timing.rows);
+                            }
+                            if out.rows_written.is_multiple_of(out.stride as u64) {
                                 out.signals.push(s);
                                 out.timing.rows.push(t);
-                            } else {
-                                // Too long to hold: free it now; finish() streams the files.
-                                out.truncated = true;
-                                out.signals = Vec::new();
-                                out.timing.rows = Vec::new();
                             }
                         }
+                        out.rows_written += 1;
                     }
                     batch += recs.len();
                     recs.clear();
@@ -183,4 +186,26 @@ pub(super) fn run(
     out.artifacts = slots.into_iter().map(|s| s.artifact).collect();
     out.metrics = metrics.finish();
     out
+}
+
+/// Keeps the rows at even positions (0, 2, 4, ...), in order, without reallocating.
+fn decimate_in_place<T: Copy>(rows: &mut Vec<T>) {
+    let n = rows.len().div_ceil(2);
+    for i in 0..n {
+        rows[i] = rows[2 * i];
+    }
+    rows.truncate(n);
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn decimation_keeps_the_even_positions_in_order() {
+        let mut v: Vec<u32> = (0..7).collect();
+        super::decimate_in_place(&mut v);
+        assert_eq!(v, [0, 2, 4, 6]);
+        let mut e: Vec<u32> = Vec::new();
+        super::decimate_in_place(&mut e);
+        assert!(e.is_empty());
+    }
 }
