@@ -79,6 +79,9 @@ enum Cmd {
         #[arg(long, default_value_t = 3.0)]
         self_run: f64,
     },
+    /// Drive an ECU alone with a run's recorded inputs and compare its commands with the
+    /// recorded ones (exit 1 on divergence).
+    Replay(crate::replay::ReplayArgs),
     /// Participants: check that one keeps the bus contract (docs/participants.md).
     #[command(subcommand)]
     Participant(ParticipantCmd),
@@ -297,6 +300,7 @@ pub fn main() -> i32 {
             name,
             cycles,
         }) => cmd_participant_check(&scenario, &name, cycles),
+        Cmd::Replay(a) => crate::replay::command(&a),
         Cmd::Plant(a) => cmd_shell(Role::Plant, a),
         Cmd::Ecu(a) => cmd_shell(Role::Ecu, a),
         Cmd::Driver(a) => cmd_shell(Role::Driver, a),

@@ -25,6 +25,7 @@ pub mod mode;
 pub mod participant;
 pub mod record;
 pub mod recorder;
+pub mod replay;
 pub mod report;
 pub mod rows;
 pub mod rt;

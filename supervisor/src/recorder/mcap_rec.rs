@@ -95,7 +95,7 @@ const MSG_SEPARATOR: &str =
 /// A CDR (XCDR1, little endian) message written straight into the open MCAP chunk (no
 /// body buffer copied in afterwards). Every primitive is aligned to its own size, counted
 /// from the end of the 4-byte encapsulation header, as ROS 2 / Foxglove readers expect.
-struct Cdr<'a> {
+pub(crate) struct Cdr<'a> {
     b: &'a mut Vec<u8>,
     /// Offset in `b` of the end of the encapsulation header.
     base: usize,
@@ -142,12 +142,13 @@ impl<'a> Cdr<'a> {
     }
 }
 
-/// A payload's fields, for the CDR body and the ros2msg schema (one table per payload, so
-/// the schema and the encoder cannot disagree).
-trait CdrFields {
+/// A payload's fields, for the CDR body, the ros2msg schema and the typed reader (one table
+/// per payload, so the schema, the encoder and `sbw replay`'s decoder cannot disagree).
+pub(crate) trait CdrFields: Sized + Default {
     /// (name, ros2msg type) of every field, in wire order.
     const FIELDS: &'static [(&'static str, &'static str)];
     fn write(&self, c: &mut Cdr<'_>);
+    fn read(c: &mut CdrIn<'_>) -> Result<Self, CdrError>;
 }
 
 macro_rules! cdr_fields {
@@ -158,6 +159,11 @@ macro_rules! cdr_fields {
             fn write(&self, c: &mut Cdr<'_>) {
                 $( cdr_fields!(@w c, $kind, self.$field); )*
             }
+            fn read(c: &mut CdrIn<'_>) -> Result<Self, CdrError> {
+                let mut v = Self::default();
+                $( v.$field = c.$kind()?; )*
+                Ok(v)
+            }
         }
     };
     (@t f) => { "float64" };
@@ -166,6 +172,139 @@ macro_rules! cdr_fields {
     (@w $c:ident, f, $v:expr) => { $c.f($v) };
     (@w $c:ident, u32, $v:expr) => { $c.u32($v) };
     (@w $c:ident, u64, $v:expr) => { $c.u64($v) };
+}
+
+/// Why a message body of the recording could not be read back.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CdrError {
+    /// Not the encapsulation header the recorder writes (CDR little endian).
+    #[error("not a little-endian CDR message")]
+    Header,
+    /// The body ends before its last field.
+    #[error("CDR message too short: {needed} bytes needed at offset {at}, {len} present")]
+    Short { at: usize, needed: usize, len: usize },
+    /// A sequence longer than the type allows.
+    #[error("{what}: {n} entries, at most {max}")]
+    TooMany { what: &'static str, n: usize, max: usize },
+}
+
+/// Reads the fields of a message the [`Cdr`] writer wrote, in the same order and alignment.
+pub(crate) struct CdrIn<'a> {
+    d: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> CdrIn<'a> {
+    /// Starts after the encapsulation header, which must be CDR_LE.
+    pub(crate) fn begin(d: &'a [u8]) -> Result<Self, CdrError> {
+        if d.len() < 4 || d[..2] != [0x00, 0x01] {
+            return Err(CdrError::Header);
+        }
+        Ok(Self { d, pos: 4 })
+    }
+    #[inline]
+    fn take<const N: usize>(&mut self) -> Result<[u8; N], CdrError> {
+        // Alignment counts from the end of the encapsulation header, as the writer's.
+        let at = self.pos + (N - (self.pos - 4) % N) % N;
+        let b = self.d.get(at..at + N).ok_or(CdrError::Short {
+            at,
+            needed: N,
+            len: self.d.len(),
+        })?;
+        self.pos = at + N;
+        let mut out = [0u8; N];
+        out.copy_from_slice(b);
+        Ok(out)
+    }
+    #[inline]
+    pub(crate) fn f(&mut self) -> Result<f64, CdrError> {
+        self.take::<8>().map(f64::from_le_bytes)
+    }
+    #[inline]
+    pub(crate) fn u64(&mut self) -> Result<u64, CdrError> {
+        self.take::<8>().map(u64::from_le_bytes)
+    }
+    #[inline]
+    pub(crate) fn u32(&mut self) -> Result<u32, CdrError> {
+        self.take::<4>().map(u32::from_le_bytes)
+    }
+    #[inline]
+    fn bool(&mut self) -> Result<bool, CdrError> {
+        self.take::<1>().map(|b| b[0] != 0)
+    }
+    /// The stamp as [`McapRecorder::stamp_cdr`] writes it, and the recorded `checksum_ok`.
+    fn stamp(&mut self) -> Result<(Stamp, bool), CdrError> {
+        let s = Stamp {
+            cycle: self.u64()?,
+            sequence: self.u64()?,
+            publish_time_ns: self.u64()?,
+            source: self.u32()?,
+            checksum: self.u32()?,
+        };
+        Ok((s, self.bool()?))
+    }
+}
+
+/// A sample read back from its channel: the sample exactly as recorded (stamp and payload,
+/// bit for bit), the simulated time `t` and the supervisor's receive time.
+#[derive(Debug, Clone, Copy)]
+pub struct DecodedSample<T: Payload> {
+    /// The body's `t` \[s\].
+    pub t: f64,
+    /// The sample as it was on the bus.
+    pub sample: Sample<T>,
+    /// The recorder's `receive_time_ns` (0 where not measured).
+    pub receive_time_ns: u64,
+    /// The recorder's `stamp.checksum_ok`.
+    pub checksum_ok: bool,
+}
+
+/// Decodes a message of `/driver`, `/sensors`, `/actuators`, `/truth` (and the redundant and
+/// shadow channels of the same types) back into its sample.
+pub(crate) fn decode_sample<T: Payload + CdrFields>(data: &[u8]) -> Result<DecodedSample<T>, CdrError> {
+    let mut c = CdrIn::begin(data)?;
+    let t = c.f()?;
+    let (stamp, checksum_ok) = c.stamp()?;
+    let receive_time_ns = c.u64()?;
+    let payload = T::read(&mut c)?;
+    Ok(DecodedSample {
+        t,
+        sample: Sample { stamp, payload },
+        receive_time_ns,
+        checksum_ok,
+    })
+}
+
+/// Decodes a `/tick` message back into the tick sample (the fault slots after the active
+/// ones are zero, as the supervisor fills them).
+pub(crate) fn decode_tick(data: &[u8]) -> Result<bus_types::TickSample, CdrError> {
+    let mut c = CdrIn::begin(data)?;
+    let _t = c.f()?;
+    let (stamp, _) = c.stamp()?;
+    let mut tick = Tick {
+        cycle: c.u64()?,
+        time_s: c.f()?,
+        period_ns: c.u64()?,
+        release_time_ns: c.u64()?,
+        command: c.u32()?,
+        active_faults: c.u32()?,
+        ..Default::default()
+    };
+    let n = c.u32()? as usize;
+    if n > tick.faults.len() {
+        return Err(CdrError::TooMany {
+            what: "tick fault slots",
+            n,
+            max: tick.faults.len(),
+        });
+    }
+    for slot in tick.faults.iter_mut().take(n) {
+        *slot = bus_types::FaultSlot::read(&mut c)?;
+    }
+    Ok(Sample {
+        stamp,
+        payload: tick,
+    })
 }
 
 cdr_fields!(DriverCommand {

@@ -1,0 +1,17 @@
+//! The built-in ECU replayed in this process: its pure step code (`ecu::Ecu::step`) called
+//! with exactly what its node got in the recorded run, cycle by cycle: Tick k as released and
+//! the sensor sample of cycle k as received (stamp, checksum and payload bit for bit; none
+//! where none arrived). The plant's truth only told the recorded ECU "all of k is sent"; in
+//! process there is nothing to wait for.
+
+use super::read::RecordedCycle;
+use crate::participant::EcuModel;
+use bus_types::ActuatorCommand;
+
+/// Runs `ecu` over `cycles` and returns its command of every cycle.
+pub fn drive<E: EcuModel>(mut ecu: E, cycles: &[RecordedCycle]) -> Vec<ActuatorCommand> {
+    cycles
+        .iter()
+        .map(|c| ecu.step(&c.tick.payload, c.sensors.as_ref()))
+        .collect()
+}
