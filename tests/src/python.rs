@@ -17,7 +17,10 @@ use std::sync::OnceLock;
 
 /// Requirement files (relative to the workspace root) installed into the test venv. Add a file
 /// here, not a second venv, when a test needs more packages.
-pub const REQUIREMENTS: &[&str] = &["examples/python-ecu/requirements.txt"];
+pub const REQUIREMENTS: &[&str] = &[
+    "examples/python-ecu/requirements.txt",
+    "tests/python/requirements-thirdparty.txt",
+];
 
 /// The base interpreter the venv is made from (`SBW_TEST_PYTHON3` overrides it).
 const BASE_PYTHON_DEFAULT: &str = "python3";

@@ -182,10 +182,18 @@ pub enum CdrError {
     Header,
     /// The body ends before its last field.
     #[error("CDR message too short: {needed} bytes needed at offset {at}, {len} present")]
-    Short { at: usize, needed: usize, len: usize },
+    Short {
+        at: usize,
+        needed: usize,
+        len: usize,
+    },
     /// A sequence longer than the type allows.
     #[error("{what}: {n} entries, at most {max}")]
-    TooMany { what: &'static str, n: usize, max: usize },
+    TooMany {
+        what: &'static str,
+        n: usize,
+        max: usize,
+    },
 }
 
 /// Reads the fields of a message the [`Cdr`] writer wrote, in the same order and alignment.
@@ -261,7 +269,9 @@ pub struct DecodedSample<T: Payload> {
 
 /// Decodes a message of `/driver`, `/sensors`, `/actuators`, `/truth` (and the redundant and
 /// shadow channels of the same types) back into its sample.
-pub(crate) fn decode_sample<T: Payload + CdrFields>(data: &[u8]) -> Result<DecodedSample<T>, CdrError> {
+pub(crate) fn decode_sample<T: Payload + CdrFields>(
+    data: &[u8],
+) -> Result<DecodedSample<T>, CdrError> {
     let mut c = CdrIn::begin(data)?;
     let t = c.f()?;
     let (stamp, checksum_ok) = c.stamp()?;

@@ -145,7 +145,10 @@ fn participant_scenario(
 }
 
 /// Starts the participant, feeds it `cycles` and returns its command of every cycle.
-pub fn drive(x: &External<'_>, cycles: &[RecordedCycle]) -> Result<Vec<ActuatorCommand>, ReplayError> {
+pub fn drive(
+    x: &External<'_>,
+    cycles: &[RecordedCycle],
+) -> Result<Vec<ActuatorCommand>, ReplayError> {
     let prefix = crate::engine::fresh_prefix();
     let _files = PrefixFiles(prefix.clone());
     let file = TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));

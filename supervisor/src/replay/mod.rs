@@ -49,7 +49,12 @@ pub struct ReplayArgs {
     pub set: Vec<String>,
     /// Largest absolute difference of a float field that still counts as equal (0 =
     /// bit-identical); integer fields must always be equal.
-    #[arg(long, value_name = "ABS", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "ABS",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub tolerance: f64,
 }
 
@@ -220,7 +225,11 @@ pub fn replay(run_dir: &Path, opts: &ReplayOptions) -> Result<ReplayOutcome, Rep
             &recording.cycles,
         )?,
     };
-    let recorded: Vec<_> = recording.cycles.iter().map(|c| c.actuators.payload).collect();
+    let recorded: Vec<_> = recording
+        .cycles
+        .iter()
+        .map(|c| c.actuators.payload)
+        .collect();
     let cycles = &recording.cycles;
     let comparison = compare::compare(&recorded, &replayed, opts.tolerance, |i| {
         (cycles[i].tick.payload.cycle, cycles[i].tick.payload.time_s)
