@@ -5,7 +5,10 @@
 //! One channel per topic, `cdr`-encoded (little-endian XCDR1, as ROS 2) with a `ros2msg`
 //! schema: Foxglove decodes it natively and plots any field, and a binary body is a memcpy
 //! per field where JSON text formatting was the recorder's largest cost.
-//! [`decode_cdr`] turns a message back into JSON for scripts and tests. Channels: `/tick`, `/driver`, `/sensors`, `/actuators`, `/truth`,
+//! [`decode_cdr`] turns a message back into JSON for scripts and tests; `decode_sample` and
+//! `decode_tick` back into the samples themselves, bit for bit (`sbw replay`), generated from
+//! the same field tables as the encoder. The `mcap` and `mcap-ros2-support` Python packages
+//! decode every channel (tests/tests/mcap_thirdparty.rs). Channels: `/tick`, `/driver`, `/sensors`, `/actuators`, `/truth`,
 //! `/timing/driver`, `/timing/plant`, `/timing/ecu` (one message per cycle each) and
 //! `/faults` (one per fault event). Every message body carries the raw E2E stamp
 //! (`stamp.cycle`, `stamp.sequence`, `stamp.publish_time_ns`, `stamp.source`,

@@ -139,8 +139,15 @@ fn participant_scenario(
         }
     }
     let text = toml::to_string(&root).unwrap_or(text);
-    let sc = Scenario::from_text(&text, file, &Overrides::default())
-        .map_err(|e| ReplayError::Command(e.to_string()))?;
+    // The file is this replay's own: name the keys, not its temporary path.
+    let sc = Scenario::from_text(&text, file, &Overrides::default()).map_err(|e| {
+        let keys: Vec<String> = e
+            .errors
+            .iter()
+            .map(|k| format!("{}: {}", k.key, k.reason))
+            .collect();
+        ReplayError::Command(keys.join("; "))
+    })?;
     Ok((text, sc))
 }
 
