@@ -256,3 +256,24 @@ fn a_run_recorded_with_the_python_ecu_replays_bit_identical_with_the_python_ecu(
     let builtin = replay(&run, &[]);
     assert_eq!(builtin.status.code(), Some(1), "{}", show(&builtin));
 }
+
+/// A realtime recording has LZ4-compressed chunks; a run without a late cycle replays
+/// bit-identical (with late cycles the ECU may have answered an older frame than the one
+/// recorded, so only the reading is checked then).
+#[test]
+fn a_realtime_recording_with_lz4_chunks_is_read_and_replays_bit_identical_without_late_cycles() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = scenario(dir.path(), 1.0, "sbw-afs", "");
+    let run = dir.path().join("run");
+    record(&sc, &run, "realtime", &[]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let o = replay(&run, &[]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("1001 cycles"), "{}", show(&o));
+    if summary["late_cycles"].as_u64() == Some(0) {
+        assert_eq!(o.status.code(), Some(0), "{}", show(&o));
+    } else {
+        assert!(matches!(o.status.code(), Some(0 | 1)), "{}", show(&o));
+    }
+}

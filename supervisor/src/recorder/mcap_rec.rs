@@ -680,11 +680,37 @@ impl McapRecorder {
         let publish = nonzero_or(s.stamp.publish_time_ns, sim_ns);
         let log = nonzero_or(receive_time_ns, publish);
         self.emit(ch, s.stamp.sequence, log, publish, |c| {
-            c.f(t);
-            Self::stamp_cdr(c, &s.stamp, r.checksum_ok);
-            c.u64(receive_time_ns);
-            s.payload.write(c);
+            Self::sample_body(c, t, r);
         })
+    }
+
+    /// The body of a sample's message: `t`, the stamp, `receive_time_ns`, the payload.
+    #[inline]
+    fn sample_body<T: Payload + CdrFields>(c: &mut Cdr<'_>, t: f64, r: &Received<Sample<T>>) {
+        c.f(t);
+        Self::stamp_cdr(c, &r.sample.stamp, r.checksum_ok);
+        c.u64(r.receive_time_ns);
+        r.sample.payload.write(c);
+    }
+
+    /// The body of a tick's message: `t`, the stamp, the tick's fields, its active faults.
+    #[inline]
+    fn tick_body(c: &mut Cdr<'_>, t: f64, s: &bus_types::TickSample) {
+        let tick = &s.payload;
+        c.f(t);
+        // The supervisor's own tick, sealed where it was recorded.
+        Self::stamp_cdr(c, &s.stamp, true);
+        c.u64(tick.cycle);
+        c.f(tick.time_s);
+        c.u64(tick.period_ns);
+        c.u64(tick.release_time_ns);
+        c.u32(tick.command);
+        c.u32(tick.active_faults);
+        let faults = tick.faults();
+        c.u32(faults.len() as u32);
+        for f in faults {
+            f.write(c);
+        }
     }
 
     /// Writes the samples and timing records of one cycle.
@@ -699,20 +725,7 @@ impl McapRecorder {
         );
         self.clock_offset_ns = tick_pub as i128 - sim_ns as i128;
         self.emit(TICK, r.tick.stamp.sequence, tick_pub, tick_pub, |c| {
-            c.f(t);
-            // The supervisor's own tick, sealed where it was recorded.
-            Self::stamp_cdr(c, &r.tick.stamp, true);
-            c.u64(tick.cycle);
-            c.f(tick.time_s);
-            c.u64(tick.period_ns);
-            c.u64(tick.release_time_ns);
-            c.u32(tick.command);
-            c.u32(tick.active_faults);
-            let faults = tick.faults();
-            c.u32(faults.len() as u32);
-            for f in faults {
-                f.write(c);
-            }
+            Self::tick_body(c, t, &r.tick);
         })?;
         self.write_sample(DRIVER_CH, &r.driver, t, sim_ns)?;
         self.write_sample(SENSORS_CH, &r.sensors, t, sim_ns)?;
@@ -950,5 +963,66 @@ impl CdrReader<'_> {
             }
             nested => self.message(defs, nested)?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What the recorder writes of a sample, read back by the typed decoder: the same bits.
+    #[test]
+    fn typed_decoder_reads_back_what_the_encoder_wrote() {
+        let mut s = Sample::new(SensorFrame {
+            steer_wheel_angle_rad: -0.0,
+            yaw_rate_rad_s: 0.1 + 0.2,
+            speed_m_s: f64::MIN_POSITIVE,
+            valid_mask: 0x7ff,
+            actuator_status: 3,
+            ..Default::default()
+        });
+        s.seal(2u32, 41, 40, 123_456);
+        let mut b = Vec::new();
+        McapRecorder::sample_body(
+            &mut Cdr::begin(&mut b),
+            0.041,
+            &Received {
+                sample: s,
+                receive_time_ns: 999,
+                checksum_ok: true,
+            },
+        );
+        let d = decode_sample::<SensorFrame>(&b).unwrap();
+        assert_eq!(d.sample.stamp, s.stamp);
+        assert_eq!(d.receive_time_ns, 999);
+        assert!(d.checksum_ok && d.sample.checksum_ok());
+        let bits = |f: &SensorFrame| {
+            [f.steer_wheel_angle_rad, f.yaw_rate_rad_s, f.speed_m_s].map(f64::to_bits)
+        };
+        assert_eq!(bits(&d.sample.payload), bits(&s.payload));
+        assert_eq!(d.sample.payload, s.payload);
+        // Cut anywhere, it is an error, not a panic.
+        for n in 0..b.len() {
+            assert!(decode_sample::<SensorFrame>(&b[..n]).is_err(), "cut at {n}");
+        }
+    }
+
+    #[test]
+    fn a_tick_with_faults_reads_back() {
+        let mut tick = Tick::step(7, 1_000_000);
+        tick.active_faults = 1;
+        tick.faults[0] = bus_types::FaultSlot {
+            kind: 5,
+            target: 2,
+            param0: 0.5,
+            ..Default::default()
+        };
+        let mut s = Sample::new(tick);
+        s.seal(0u32, 7, 7, 0);
+        let mut b = Vec::new();
+        McapRecorder::tick_body(&mut Cdr::begin(&mut b), tick.time_s, &s);
+        let d = decode_tick(&b).unwrap();
+        assert_eq!(d, s);
+        assert!(d.checksum_ok());
     }
 }
