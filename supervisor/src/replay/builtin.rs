@@ -5,13 +5,15 @@
 //! process there is nothing to wait for.
 
 use super::read::RecordedCycle;
+use super::{ReplayError, ReplayedEcu};
 use crate::participant::EcuModel;
 use bus_types::ActuatorCommand;
 
-/// Runs `ecu` over `cycles` and returns its command of every cycle.
-pub fn drive<E: EcuModel>(mut ecu: E, cycles: &[RecordedCycle]) -> Vec<ActuatorCommand> {
-    cycles
-        .iter()
-        .map(|c| ecu.step(&c.tick.payload, c.sensors.as_ref()))
-        .collect()
+/// An ECU model stepped in process.
+pub struct BuiltIn<E: EcuModel>(pub E);
+
+impl<E: EcuModel> ReplayedEcu for BuiltIn<E> {
+    fn step(&mut self, c: &RecordedCycle) -> Result<ActuatorCommand, ReplayError> {
+        Ok(self.0.step(&c.tick.payload, c.sensors.as_ref()))
+    }
 }

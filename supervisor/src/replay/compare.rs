@@ -130,40 +130,56 @@ fn as_f64(v: Value) -> f64 {
     }
 }
 
-/// Compares `replayed[i]` with `recorded[i]` for every i; `cycle_of(i)` names cycle i and its
-/// simulated time.
-pub fn compare(
-    recorded: &[ActuatorCommand],
-    replayed: &[ActuatorCommand],
+/// The comparison as it goes, one cycle at a time.
+#[derive(Debug, Clone)]
+pub struct Comparator {
     tolerance: Tolerance,
-    cycle_of: impl Fn(usize) -> (u64, f64),
-) -> Comparison {
-    let n = recorded.len().min(replayed.len());
-    let mut sum_sq = [0.0f64; FIELDS.len()];
-    let mut fields: Vec<FieldStats> = FIELDS
-        .iter()
-        .map(|(name, _)| FieldStats {
-            field: name,
-            max_abs_diff: 0.0,
-            rms_diff: 0.0,
-            divergent_cycles: 0,
-            first_divergent_cycle: None,
-        })
-        .collect();
-    let mut first = None;
-    for i in 0..n {
-        let (rec, rep) = (&recorded[i], &replayed[i]);
+    fields: Vec<FieldStats>,
+    /// Per field, the sum of the squared finite differences.
+    sum_sq: [f64; FIELDS.len()],
+    first: Option<Divergence>,
+    cycles: u64,
+}
+
+impl Comparator {
+    /// Nothing compared yet.
+    pub fn new(tolerance: Tolerance) -> Self {
+        Self {
+            tolerance,
+            fields: FIELDS
+                .iter()
+                .map(|(name, _)| FieldStats {
+                    field: name,
+                    max_abs_diff: 0.0,
+                    rms_diff: 0.0,
+                    divergent_cycles: 0,
+                    first_divergent_cycle: None,
+                })
+                .collect(),
+            sum_sq: [0.0; FIELDS.len()],
+            first: None,
+            cycles: 0,
+        }
+    }
+
+    /// Compares the command of `cycle` (at `time_s`).
+    pub fn push(
+        &mut self,
+        cycle: u64,
+        time_s: f64,
+        recorded: &ActuatorCommand,
+        replayed: &ActuatorCommand,
+    ) {
+        self.cycles += 1;
         for (j, (name, get)) in FIELDS.iter().enumerate() {
-            let (a, b) = (get(rec), get(rep));
+            let (a, b) = (get(recorded), get(replayed));
             let d = as_f64(b) - as_f64(a);
-            let st = &mut fields[j];
-            // NaN - NaN is NaN: only a divergence makes it count (below).
-            if tolerance.diverges(a, b) {
-                let (cycle, time_s) = cycle_of(i);
+            let st = &mut self.fields[j];
+            if self.tolerance.diverges(a, b) {
                 st.divergent_cycles += 1;
                 st.first_divergent_cycle.get_or_insert(cycle);
-                if first.is_none() {
-                    first = Some(Divergence {
+                if self.first.is_none() {
+                    self.first = Some(Divergence {
                         cycle,
                         time_s,
                         field: name,
@@ -171,6 +187,7 @@ pub fn compare(
                         replayed: text(b),
                     });
                 }
+                // NaN - NaN is NaN: only a divergence makes it count.
                 if d.is_nan() {
                     st.max_abs_diff = f64::NAN;
                 }
@@ -179,19 +196,40 @@ pub fn compare(
                 if !st.max_abs_diff.is_nan() {
                     st.max_abs_diff = st.max_abs_diff.max(d.abs());
                 }
-                sum_sq[j] += d * d;
+                self.sum_sq[j] += d * d;
             }
         }
     }
-    for (st, s) in fields.iter_mut().zip(sum_sq) {
-        st.rms_diff = if n > 0 { (s / n as f64).sqrt() } else { 0.0 };
+
+    /// The comparison of every cycle pushed.
+    pub fn finish(mut self) -> Comparison {
+        let n = self.cycles;
+        for (st, s) in self.fields.iter_mut().zip(self.sum_sq) {
+            st.rms_diff = if n > 0 { (s / n as f64).sqrt() } else { 0.0 };
+        }
+        Comparison {
+            cycles: n,
+            tolerance: self.tolerance,
+            fields: self.fields,
+            first: self.first,
+        }
     }
-    Comparison {
-        cycles: n as u64,
-        tolerance,
-        fields,
-        first,
+}
+
+/// Compares `replayed[i]` with `recorded[i]` for every i; `cycle_of(i)` names cycle i and its
+/// simulated time.
+pub fn compare(
+    recorded: &[ActuatorCommand],
+    replayed: &[ActuatorCommand],
+    tolerance: Tolerance,
+    cycle_of: impl Fn(usize) -> (u64, f64),
+) -> Comparison {
+    let mut c = Comparator::new(tolerance);
+    for (i, (rec, rep)) in recorded.iter().zip(replayed).enumerate() {
+        let (cycle, time_s) = cycle_of(i);
+        c.push(cycle, time_s, rec, rep);
     }
+    c.finish()
 }
 
 impl Comparison {

@@ -1,7 +1,9 @@
 //! An ECU of another program replayed over iceoryx2: started as a participant of a run of
 //! its own (a fresh prefix), it gets the recorded Tick k, the sensor frame of k (none where
 //! none arrived) and the truth of k from this process, one cycle at a time, and its command of
-//! k is collected after its timing record of k (which it sends after its outputs).
+//! k is collected after its timing record of k (which it sends after its outputs). The
+//! participant is started and connected by [`ExternalEcu::start`] and sent the Stop tick
+//! when the [`ExternalEcu`] is dropped.
 //!
 //! This process plays the supervisor and the plant for the one participant: the same ports,
 //! the same ready handshake (contract version, layout hash) and the same Stop tick as a
@@ -11,7 +13,7 @@
 //! also keeps to iceoryx2's events.
 
 use super::read::RecordedCycle;
-use super::ReplayError;
+use super::{ReplayError, ReplayedEcu};
 use crate::engine::launch::{LaunchFiles, Launcher, ProcessLauncher, Running};
 use crate::participant::shell::{ShellOptions, READY_CYCLE, WAIT_SLICE_NS};
 use crate::scenario::{Mode, Overrides, Scenario};
@@ -151,63 +153,102 @@ fn participant_scenario(
     Ok((text, sc))
 }
 
-/// Starts the participant, feeds it `cycles` and returns its command of every cycle.
-pub fn drive(
-    x: &External<'_>,
-    cycles: &[RecordedCycle],
-) -> Result<Vec<ActuatorCommand>, ReplayError> {
-    let prefix = crate::engine::fresh_prefix();
-    let _files = PrefixFiles(prefix.clone());
-    let file = TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));
-    let dir = x
-        .scenario
-        .scenario_dir
-        .clone()
-        .or_else(|| x.scenario.path.parent().map(Path::to_path_buf))
-        .unwrap_or_else(|| PathBuf::from("."));
-    let (text, sc) = participant_scenario(x, &dir, &file.0)?;
-    std::fs::write(&file.0, text).map_err(|e| ReplayError::Io {
-        path: file.0.clone(),
-        source: e,
-    })?;
-    let p = sc
-        .topology
-        .by_name(x.name)
-        .cloned()
-        .ok_or_else(|| ReplayError::Participant {
-            name: x.name.to_string(),
-            why: "not in the scenario".into(),
+/// A started participant, connected, and this process's side of its bus.
+pub struct ExternalEcu {
+    // Fields drop in this order (after the Stop tick of `drop`): the process, killed if it
+    // is still there, before its ports, the bus and its files.
+    proc: Box<dyn Running>,
+    ports: Ports,
+    /// Wakes this process when a timing record arrives.
+    waker: transport::Waker,
+    _bus: Bus,
+    _file: TempFile,
+    _prefix_files: PrefixFiles,
+    p: Participant,
+    wait: WaitPolicy,
+    cycle_timeout_ns: u64,
+    period_ns: u64,
+    /// The next cycle after the last one fed (the Stop tick's).
+    next_cycle: u64,
+    stopped: bool,
+}
+
+impl ExternalEcu {
+    /// Starts the participant with a prefix of its own and waits for its ready record.
+    pub fn start(x: &External<'_>) -> Result<Self, ReplayError> {
+        let prefix = crate::engine::fresh_prefix();
+        let prefix_files = PrefixFiles(prefix.clone());
+        let file = TempFile(std::env::temp_dir().join(format!("{}scenario.toml", prefix.as_str())));
+        let dir = x
+            .scenario
+            .scenario_dir
+            .clone()
+            .or_else(|| x.scenario.path.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("."));
+        let (text, sc) = participant_scenario(x, &dir, &file.0)?;
+        std::fs::write(&file.0, text).map_err(|e| ReplayError::Io {
+            path: file.0.clone(),
+            source: e,
         })?;
-    let mut bus = Bus::new(&prefix, "supervisor")?;
-    bus.set_conditional_notify(false);
-    bus.set_foreign_peers(true);
-    let mut ports = Ports::open(&bus, &p)?;
-    let waker = bus.waker(Service::Timing)?;
-    let opts = ShellOptions::resolve(&sc, &p, Mode::Lockstep, prefix, std::process::id() as i32);
-    let mut proc = ProcessLauncher::new(x.sbw.clone())
-        .launch(
-            &opts,
-            LaunchFiles {
-                scenario: &file.0,
-                scenario_dir: &dir,
+        let p = sc
+            .topology
+            .by_name(x.name)
+            .cloned()
+            .ok_or_else(|| ReplayError::Participant {
+                name: x.name.to_string(),
+                why: "not in the scenario".into(),
+            })?;
+        let mut bus = Bus::new(&prefix, "supervisor")?;
+        bus.set_conditional_notify(false);
+        bus.set_foreign_peers(true);
+        let ports = Ports::open(&bus, &p)?;
+        let waker = bus.waker(Service::Timing)?;
+        let opts =
+            ShellOptions::resolve(&sc, &p, Mode::Lockstep, prefix, std::process::id() as i32);
+        let proc = ProcessLauncher::new(x.sbw.clone())
+            .launch(
+                &opts,
+                LaunchFiles {
+                    scenario: &file.0,
+                    scenario_dir: &dir,
+                },
+            )
+            .map_err(|e| ReplayError::Command(format!("{e:#}")))?;
+        let mut ecu = ExternalEcu {
+            proc,
+            ports,
+            waker,
+            _bus: bus,
+            _file: file,
+            _prefix_files: prefix_files,
+            p,
+            wait: WaitPolicy {
+                spin_ns: sc.timing.spin_us * 1000,
+                slice_ns: WAIT_SLICE_NS,
             },
-        )
-        .map_err(|e| ReplayError::Command(format!("{e:#}")))?;
-    let mut session = Session {
-        ports: &mut ports,
-        waker: &waker,
-        proc: proc.as_mut(),
-        p: &p,
-        wait: WaitPolicy {
-            spin_ns: sc.timing.spin_us * 1000,
-            slice_ns: WAIT_SLICE_NS,
-        },
-        connect_timeout_ns: secs_ns(sc.timing.connect_timeout_s),
-        cycle_timeout_ns: secs_ns(sc.timing.cycle_timeout_s),
-    };
-    let out = session.connect().and_then(|()| session.cycles(cycles));
-    session.stop(cycles.last().map_or(0, |c| c.tick.payload.cycle + 1), &sc);
-    out
+            cycle_timeout_ns: secs_ns(sc.timing.cycle_timeout_s),
+            period_ns: sc.timing.period_ns(),
+            next_cycle: 0,
+            stopped: false,
+        };
+        ecu.connect(secs_ns(sc.timing.connect_timeout_s))?;
+        Ok(ecu)
+    }
+}
+
+impl ReplayedEcu for ExternalEcu {
+    /// Tick, frame and truth of the cycle out; the participant's timing record and command in.
+    fn step(&mut self, c: &RecordedCycle) -> Result<ActuatorCommand, ReplayError> {
+        self.publish(c)?;
+        self.next_cycle = c.tick.payload.cycle + 1;
+        self.collect(c.tick.payload.cycle)
+    }
+}
+
+impl Drop for ExternalEcu {
+    fn drop(&mut self) {
+        self.stop();
+    }
 }
 
 fn secs_ns(s: f64) -> u64 {
@@ -218,19 +259,7 @@ fn secs_ns(s: f64) -> u64 {
     }
 }
 
-/// One started participant and this process's ports.
-struct Session<'a> {
-    ports: &'a mut Ports,
-    /// Wakes this process when a timing record arrives.
-    waker: &'a transport::Waker,
-    proc: &'a mut dyn Running,
-    p: &'a Participant,
-    wait: WaitPolicy,
-    connect_timeout_ns: u64,
-    cycle_timeout_ns: u64,
-}
-
-impl Session<'_> {
+impl ExternalEcu {
     fn failed(&self, why: impl Into<String>) -> ReplayError {
         ReplayError::Participant {
             name: self.p.name.clone(),
@@ -239,14 +268,14 @@ impl Session<'_> {
     }
 
     /// Waits for the participant's ready record (or its death, or the connect timeout).
-    fn connect(&mut self) -> Result<(), ReplayError> {
+    fn connect(&mut self, timeout_ns: u64) -> Result<(), ReplayError> {
         let code = self.p.code;
         let mut refused = None;
         let mut died = None;
-        let deadline = monotonic_ns().saturating_add(self.connect_timeout_ns);
-        let (ports, proc) = (&mut *self.ports, &mut *self.proc);
+        let deadline = monotonic_ns().saturating_add(timeout_ns);
+        let (ports, proc) = (&mut self.ports, &mut self.proc);
         let out = wait_until(
-            self.waker,
+            &self.waker,
             self.wait,
             deadline,
             || {
@@ -275,19 +304,9 @@ impl Session<'_> {
             }
             _ => Err(self.failed(format!(
                 "did not connect within timing.connect_timeout_s ({} s)",
-                self.connect_timeout_ns as f64 * 1e-9
+                timeout_ns as f64 * 1e-9
             ))),
         }
-    }
-
-    /// Every cycle: tick, frame, truth out; the participant's timing record and command in.
-    fn cycles(&mut self, cycles: &[RecordedCycle]) -> Result<Vec<ActuatorCommand>, ReplayError> {
-        let mut out = Vec::with_capacity(cycles.len());
-        for c in cycles {
-            self.publish(c)?;
-            out.push(self.collect(c.tick.payload.cycle)?);
-        }
-        Ok(out)
     }
 
     fn publish(&mut self, c: &RecordedCycle) -> Result<(), ReplayError> {
@@ -320,9 +339,9 @@ impl Session<'_> {
         let code = self.p.code;
         let deadline = monotonic_ns().saturating_add(self.cycle_timeout_ns);
         let mut died = None;
-        let (ports, proc) = (&mut *self.ports, &mut *self.proc);
+        let (ports, proc) = (&mut self.ports, &mut self.proc);
         let out = wait_until(
-            self.waker,
+            &self.waker,
             self.wait,
             deadline,
             || {
@@ -355,12 +374,15 @@ impl Session<'_> {
     }
 
     /// The Stop tick; one second to leave, then SIGTERM, then SIGKILL.
-    fn stop(&mut self, k: u64, sc: &Scenario) {
-        let period_ns = sc.timing.period_ns();
+    fn stop(&mut self) {
+        if std::mem::replace(&mut self.stopped, true) {
+            return;
+        }
+        let k = self.next_cycle;
         let mut s = Sample::new(Tick {
             cycle: k,
-            time_s: k as f64 * period_ns as f64 * 1e-9,
-            period_ns,
+            time_s: k as f64 * self.period_ns as f64 * 1e-9,
+            period_ns: self.period_ns,
             command: TickCommand::Stop.code(),
             ..Default::default()
         });

@@ -201,46 +201,46 @@ pub fn replay(run_dir: &Path, opts: &ReplayOptions) -> Result<ReplayOutcome, Rep
     if sc.is_redundant() {
         return Err(ReplayError::Redundant(run_dir.to_path_buf()));
     }
-    let recording = read::read(&mcap)?;
-    if recording.redundant {
-        return Err(ReplayError::Redundant(run_dir.to_path_buf()));
-    }
     let t = &sc.topology;
     let name = t
         .commanding()
         .map(|(i, _)| t.participants()[i].name.clone())
         .ok_or_else(|| ReplayError::Key("the run's plant applies no ECU's commands".into()))?;
-    let replayed = match &opts.ecu {
-        EcuChoice::BuiltIn => {
-            let ecu = sc.ecu().map_err(|e| ReplayError::Key(e.to_string()))?;
-            builtin::drive(ecu, &recording.cycles)
-        }
-        EcuChoice::Command(command) => external::drive(
-            &external::External {
+    let mut ecu: Box<dyn ReplayedEcu> = match &opts.ecu {
+        EcuChoice::BuiltIn => Box::new(builtin::BuiltIn(
+            sc.ecu().map_err(|e| ReplayError::Key(e.to_string()))?,
+        )),
+        EcuChoice::Command(command) => {
+            Box::new(external::ExternalEcu::start(&external::External {
                 scenario: &sc,
                 name: &name,
                 command,
                 sbw: std::env::current_exe().unwrap_or_else(|_| PathBuf::from("sbw")),
-            },
-            &recording.cycles,
-        )?,
+            })?)
+        }
     };
-    let recorded: Vec<_> = recording
-        .cycles
-        .iter()
-        .map(|c| c.actuators.payload)
-        .collect();
-    let cycles = &recording.cycles;
-    let comparison = compare::compare(&recorded, &replayed, opts.tolerance, |i| {
-        (cycles[i].tick.payload.cycle, cycles[i].tick.payload.time_s)
-    });
+    // One cycle at a time as the file is read: nothing of the recording is kept.
+    let mut comparator = compare::Comparator::new(opts.tolerance);
+    let recording = read::read(&mcap, |c| {
+        let replayed = ecu.step(c)?;
+        let tick = &c.tick.payload;
+        comparator.push(tick.cycle, tick.time_s, &c.actuators.payload, &replayed);
+        Ok(())
+    })?;
+    drop(ecu);
     let period_s = sc.timing.period_us as f64 * 1e-6;
     Ok(ReplayOutcome {
-        comparison,
-        simulated_s: recording.cycles.len() as f64 * period_s,
+        comparison: comparator.finish(),
+        simulated_s: recording.cycles as f64 * period_s,
         wall_s: started.elapsed().as_secs_f64(),
         participant: name,
     })
+}
+
+/// An ECU under replay: its command for one recorded cycle.
+pub trait ReplayedEcu {
+    /// Cycle `c`'s inputs in, its command out.
+    fn step(&mut self, c: &read::RecordedCycle) -> Result<bus_types::ActuatorCommand, ReplayError>;
 }
 
 impl ReplayArgs {

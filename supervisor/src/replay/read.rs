@@ -1,20 +1,26 @@
 //! Reading `recording.mcap` back for a replay: the ECU's inputs of every cycle (tick, sensor
-//! frame, the plant's truth stamp) and the command it answered with.
+//! frame, the plant's truth stamp) and the command it answered with, handed over one cycle at
+//! a time as the file is read.
 //!
-//! A small reader of the MCAP records the recorder writes (`recorder/mcap_write.rs`): it walks
-//! the data section, opens chunks (stored or LZ4 frames) and decodes only the four channels
-//! a replay needs, with the recorder's own typed CDR decoder (`mcap_rec::decode_sample`), so
-//! a 60 s recording is read in a few tens of milliseconds. The samples come back bit for bit
-//! as they were on the bus (stamps, checksums, payload).
+//! A small streaming reader of the MCAP records the recorder writes
+//! (`recorder/mcap_write.rs`): it walks the data section with one reused buffer per record,
+//! opens chunks (stored or LZ4 frames) and decodes only the four channels a replay needs,
+//! with the recorder's own typed CDR decoder (`mcap_rec::decode_sample`), so a 60 s recording
+//! (77 MB) is read in tens of milliseconds with a few MB of memory: reading it whole into
+//! memory first cost more in page faults and copies than the ECU's steps. The samples come
+//! back bit for bit as they were on the bus (stamps, checksums, payload).
 
 use super::ReplayError;
 use crate::recorder::mcap_rec::{decode_sample, decode_tick, CdrError};
 use bus_types::{ActuatorSample, SensorSample, TickSample, TruthSample};
-use std::io::Read;
+use std::io::{BufReader, Read};
 use std::path::Path;
 
 /// File magic, at the start and at the end of an MCAP file.
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+/// Largest record accepted (a chunk of the fast modes is about 1.3 MB): a bad length field
+/// must not make this process allocate gigabytes.
+const MAX_RECORD_BYTES: u64 = 1 << 30;
 
 mod op {
     pub const CHANNEL: u8 = 0x04;
@@ -31,8 +37,6 @@ enum Wanted {
     Sensors,
     Actuators,
     Truth,
-    /// The redundant system's channels: only noticed, to refuse the replay.
-    Redundant,
     Other,
 }
 
@@ -43,7 +47,6 @@ impl Wanted {
             "/sensors" => Wanted::Sensors,
             "/actuators" => Wanted::Actuators,
             "/truth" => Wanted::Truth,
-            t if crate::recorder::mcap_rec::REDUNDANT_TOPICS.contains(&t) => Wanted::Redundant,
             _ => Wanted::Other,
         }
     }
@@ -63,46 +66,76 @@ pub struct RecordedCycle {
     pub actuators: ActuatorSample,
 }
 
-/// A recording read for replay.
+/// What the reader found besides the cycles.
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
-    /// The cycles in recorded order.
-    pub cycles: Vec<RecordedCycle>,
+    /// Cycles handed over.
+    pub cycles: u64,
     /// The scenario TOML of the `scenario` metadata record, if present.
     pub scenario_toml: Option<String>,
     /// The recording has the redundant system's channels.
     pub redundant: bool,
 }
 
-/// The messages of the wanted channels, in file order.
-#[derive(Default)]
-struct Messages {
-    ticks: Vec<TickSample>,
-    sensors: Vec<SensorSample>,
-    actuators: Vec<ActuatorSample>,
-    truths: Vec<TruthSample>,
-    /// Channel id -> what it is (ids are small: the recorder numbers them from 1).
-    channels: Vec<Wanted>,
-    scenario_toml: Option<String>,
-    redundant: bool,
+/// Why the walk stopped early.
+enum Halt {
+    /// The file is not a readable recording.
+    Bad(String),
+    /// The consumer of the cycles failed.
+    Consumer(ReplayError),
+    /// A recording of the redundant system (its channels seen before the first cycle).
+    Redundant,
 }
 
-/// Reads `path` (a run's `recording.mcap`).
-pub fn read(path: &Path) -> Result<Recording, ReplayError> {
-    let data = std::fs::read(path).map_err(|e| ReplayError::Io {
+impl From<String> for Halt {
+    fn from(s: String) -> Self {
+        Halt::Bad(s)
+    }
+}
+
+/// The walk's state: channels seen, the cycle being put together.
+struct Walk<F> {
+    /// Channel id -> what it is (ids are small: the recorder numbers them from 1).
+    channels: Vec<Wanted>,
+    /// The cycle of the last tick, and which of its samples came.
+    pending: Option<Pending>,
+    found: Recording,
+    on_cycle: F,
+}
+
+struct Pending {
+    tick: TickSample,
+    sensors: Option<SensorSample>,
+    actuators: Option<ActuatorSample>,
+    truth: Option<TruthSample>,
+}
+
+/// Reads `path` (a run's `recording.mcap`) and hands every cycle to `on_cycle`, in order.
+pub fn read(
+    path: &Path,
+    on_cycle: impl FnMut(&RecordedCycle) -> Result<(), ReplayError>,
+) -> Result<Recording, ReplayError> {
+    let file = std::fs::File::open(path).map_err(|e| ReplayError::Io {
         path: path.to_path_buf(),
         source: e,
     })?;
-    let bad = |why: String| ReplayError::BadRecording {
-        path: path.to_path_buf(),
-        why,
+    let mut walk = Walk {
+        channels: Vec::new(),
+        pending: None,
+        found: Recording::default(),
+        on_cycle,
     };
-    if data.len() < MAGIC.len() || &data[..MAGIC.len()] != MAGIC {
-        return Err(bad("not an MCAP file (no MCAP magic at its start)".into()));
+    match walk.file(&mut BufReader::with_capacity(1 << 16, file)) {
+        Ok(()) => Ok(walk.found),
+        Err(Halt::Consumer(e)) => Err(e),
+        Err(Halt::Redundant) => Err(ReplayError::Redundant(
+            path.parent().unwrap_or(path).to_path_buf(),
+        )),
+        Err(Halt::Bad(why)) => Err(ReplayError::BadRecording {
+            path: path.to_path_buf(),
+            why,
+        }),
     }
-    let mut m = Messages::default();
-    records(&data[MAGIC.len()..], MAGIC.len(), &mut m, true).map_err(bad)?;
-    assemble(m).map_err(bad)
 }
 
 /// Little-endian fields of one record body.
@@ -116,24 +149,23 @@ impl<'a> Fields<'a> {
         let b = self
             .d
             .get(self.pos..self.pos.saturating_add(n))
-            .ok_or_else(|| format!("record field of {n} bytes past its record's end"))?;
+            .ok_or_else(|| format!("a field of {n} bytes past its record's end"))?;
         self.pos += n;
         Ok(b)
     }
+    fn array<const N: usize>(&mut self) -> Result<[u8; N], String> {
+        let mut out = [0u8; N];
+        out.copy_from_slice(self.bytes(N)?);
+        Ok(out)
+    }
     fn u16(&mut self) -> Result<u16, String> {
-        Ok(u16::from_le_bytes(
-            self.bytes(2)?.try_into().unwrap_or([0; 2]),
-        ))
+        self.array().map(u16::from_le_bytes)
     }
     fn u32(&mut self) -> Result<u32, String> {
-        Ok(u32::from_le_bytes(
-            self.bytes(4)?.try_into().unwrap_or([0; 4]),
-        ))
+        self.array().map(u32::from_le_bytes)
     }
     fn u64(&mut self) -> Result<u64, String> {
-        Ok(u64::from_le_bytes(
-            self.bytes(8)?.try_into().unwrap_or([0; 8]),
-        ))
+        self.array().map(u64::from_le_bytes)
     }
     fn string(&mut self) -> Result<&'a str, String> {
         let n = self.u32()? as usize;
@@ -144,163 +176,234 @@ impl<'a> Fields<'a> {
     }
 }
 
-/// Walks the records of `d` (the data section, or a chunk's records); `base` is the file
-/// offset of `d` for messages. Stops at the data end record.
-fn records(d: &[u8], base: usize, m: &mut Messages, top: bool) -> Result<(), String> {
-    let mut pos = 0usize;
-    while pos < d.len() {
-        let at = base + pos;
-        let (Some(&opcode), Some(len)) = (d.get(pos), d.get(pos + 1..pos + 9)) else {
-            return Err(format!("cut short at byte {at} (inside a record header)"));
-        };
-        let len = u64::from_le_bytes(len.try_into().unwrap_or([0; 8]));
-        let body_at = pos + 9;
-        let body = usize::try_from(len)
-            .ok()
-            .and_then(|n| d.get(body_at..body_at.checked_add(n)?))
-            .ok_or_else(|| format!("cut short at byte {at} (a record of {len} bytes)"))?;
-        pos = body_at + body.len();
-        let mut f = Fields { d: body, pos: 0 };
-        let field = |e: String| format!("record at byte {at}: {e}");
-        match opcode {
-            op::CHANNEL => channel(&mut f, m).map_err(field)?,
-            op::MESSAGE => message(&mut f, m).map_err(|e| format!("message at byte {at}: {e}"))?,
-            op::CHUNK if top => chunk(&mut f, base + body_at, m).map_err(field)?,
-            op::METADATA => metadata(&mut f, m).map_err(field)?,
-            op::DATA_END if top => return Ok(()),
-            _ => {}
-        }
-    }
-    if top {
-        return Err("cut short: no data end record (the run did not finish its recording)".into());
-    }
-    Ok(())
-}
-
-fn channel(f: &mut Fields<'_>, m: &mut Messages) -> Result<(), String> {
-    let id = f.u16()? as usize;
-    let _schema = f.u16()?;
-    let topic = f.string()?;
-    let encoding = f.string()?;
-    let wanted = Wanted::of(topic);
-    if wanted == Wanted::Redundant {
-        m.redundant = true;
-    }
-    if wanted != Wanted::Other && wanted != Wanted::Redundant && encoding != "cdr" {
-        return Err(format!(
-            "channel {topic} has message encoding {encoding:?}, not the recorder's \"cdr\""
-        ));
-    }
-    if m.channels.len() <= id {
-        m.channels.resize(id + 1, Wanted::Other);
-    }
-    m.channels[id] = wanted;
-    Ok(())
-}
-
-fn message(f: &mut Fields<'_>, m: &mut Messages) -> Result<(), String> {
-    let id = f.u16()? as usize;
-    let _sequence = f.u32()?;
-    let _log_time = f.u64()?;
-    let _publish_time = f.u64()?;
-    let data = f.rest();
-    let what = m.channels.get(id).copied().unwrap_or(Wanted::Other);
-    let e = |e: CdrError| e.to_string();
-    match what {
-        Wanted::Tick => m.ticks.push(decode_tick(data).map_err(e)?),
-        Wanted::Sensors => m.sensors.push(decode_sample(data).map_err(e)?.sample),
-        Wanted::Actuators => m.actuators.push(decode_sample(data).map_err(e)?.sample),
-        Wanted::Truth => m.truths.push(decode_sample(data).map_err(e)?.sample),
-        Wanted::Redundant | Wanted::Other => {}
-    }
-    Ok(())
-}
-
-fn chunk(f: &mut Fields<'_>, file_at: usize, m: &mut Messages) -> Result<(), String> {
-    let _start = f.u64()?;
-    let _end = f.u64()?;
-    let size = f.u64()?;
-    let _crc = f.u32()?;
-    let compression = f.string()?;
-    let n = f.u64()?;
-    let records_at = file_at + f.pos;
-    let stored = f.bytes(usize::try_from(n).map_err(|_| "chunk too large")?)?;
-    match compression {
-        "" => records(stored, records_at, m, false),
-        "lz4" => {
-            let mut out = Vec::with_capacity(usize::try_from(size).unwrap_or(0).min(1 << 30));
-            lz4_flex::frame::FrameDecoder::new(stored)
-                .read_to_end(&mut out)
-                .map_err(|e| format!("LZ4 chunk does not decompress: {e}"))?;
-            records(&out, records_at, m, false)
-        }
-        other => Err(format!(
-            "chunk compression {other:?} (the recorder writes none or lz4)"
-        )),
-    }
-}
-
-fn metadata(f: &mut Fields<'_>, m: &mut Messages) -> Result<(), String> {
-    if f.string()? != "scenario" {
-        return Ok(());
-    }
-    let len = f.u32()? as usize;
-    let mut entries = Fields {
-        d: f.bytes(len)?,
-        pos: 0,
-    };
-    while entries.pos < entries.d.len() {
-        let (k, v) = (entries.string()?, entries.string()?);
-        if k == "scenario_toml" {
-            m.scenario_toml = Some(v.to_string());
-        }
-    }
-    Ok(())
-}
-
-/// The cycles from the per-channel messages: the i-th message of each channel belongs to the
-/// i-th tick (the recorder writes one of each per cycle, in cycle order).
-fn assemble(m: Messages) -> Result<Recording, String> {
-    let n = m.ticks.len();
-    if n == 0 && !m.redundant {
-        return Err("no /tick messages: not a recording of sbw, or an empty one".into());
-    }
-    for (topic, len) in [
-        ("/sensors", m.sensors.len()),
-        ("/actuators", m.actuators.len()),
-        ("/truth", m.truths.len()),
-    ] {
-        if len != n && !m.redundant {
-            return Err(format!(
-                "{n} /tick messages but {len} {topic} messages (one of each per cycle expected)"
+impl<F: FnMut(&RecordedCycle) -> Result<(), ReplayError>> Walk<F> {
+    /// The data section, record by record, up to the data end record.
+    fn file(&mut self, r: &mut impl Read) -> Result<(), Halt> {
+        let mut magic = [0u8; 8];
+        if r.read_exact(&mut magic).is_err() || &magic != MAGIC {
+            return Err(Halt::Bad(
+                "not an MCAP file (no MCAP magic at its start)".into(),
             ));
         }
+        let mut at = MAGIC.len() as u64;
+        let (mut body, mut unpacked) = (Vec::new(), Vec::new());
+        loop {
+            let mut head = [0u8; 9];
+            r.read_exact(&mut head).map_err(|_| {
+                format!("cut short at byte {at}: no data end record (the run did not finish its recording)")
+            })?;
+            let len = u64::from_le_bytes(head[1..].try_into().unwrap_or([0; 8]));
+            if len > MAX_RECORD_BYTES {
+                return Err(Halt::Bad(format!(
+                    "record at byte {at} claims {len} bytes: not a recording of sbw"
+                )));
+            }
+            body.resize(len as usize, 0);
+            r.read_exact(&mut body)
+                .map_err(|_| format!("cut short at byte {at} (inside a record of {len} bytes)"))?;
+            let mut f = Fields { d: &body, pos: 0 };
+            let at_record = |e: String| Halt::Bad(format!("record at byte {at}: {e}"));
+            match head[0] {
+                op::CHUNK => self.chunk(&mut f, &mut unpacked).map_err(|h| match h {
+                    Halt::Bad(e) => at_record(e),
+                    c => c,
+                })?,
+                op::DATA_END => return self.end(),
+                op => self.record(op, &mut f).map_err(|h| match h {
+                    Halt::Bad(e) => at_record(e),
+                    c => c,
+                })?,
+            }
+            at += 9 + len;
+        }
     }
-    let mut cycles = Vec::with_capacity(n);
-    for (i, tick) in m.ticks.iter().enumerate() {
-        if i > 0 && tick.payload.cycle <= m.ticks[i - 1].payload.cycle {
+
+    /// The records inside a chunk.
+    fn chunk(&mut self, f: &mut Fields<'_>, unpacked: &mut Vec<u8>) -> Result<(), Halt> {
+        let _start = f.u64()?;
+        let _end = f.u64()?;
+        let size = f.u64()?;
+        let _crc = f.u32()?;
+        let compression = f.string()?;
+        let n = f.u64()?;
+        let stored = f.bytes(usize::try_from(n).map_err(|_| "chunk too large".to_string())?)?;
+        let records = match compression {
+            "" => stored,
+            "lz4" => {
+                unpacked.clear();
+                unpacked.reserve(usize::try_from(size.min(MAX_RECORD_BYTES)).unwrap_or(0));
+                lz4_flex::frame::FrameDecoder::new(stored)
+                    .read_to_end(unpacked)
+                    .map_err(|e| format!("an LZ4 chunk does not decompress: {e}"))?;
+                &unpacked[..]
+            }
+            other => {
+                return Err(Halt::Bad(format!(
+                    "chunk compression {other:?} (the recorder writes none or lz4)"
+                )))
+            }
+        };
+        let mut pos = 0usize;
+        while pos < records.len() {
+            let mut g = Fields {
+                d: records,
+                pos: pos + 1,
+            };
+            let op = records[pos];
+            let len = usize::try_from(g.u64()?).map_err(|_| "record too large".to_string())?;
+            let body = g.bytes(len)?;
+            pos = g.pos;
+            self.record(op, &mut Fields { d: body, pos: 0 })?;
+        }
+        Ok(())
+    }
+
+    /// One record outside a chunk's framing.
+    fn record(&mut self, op: u8, f: &mut Fields<'_>) -> Result<(), Halt> {
+        match op {
+            op::CHANNEL => self.channel(f).map_err(Halt::Bad),
+            op::MESSAGE => self.message(f),
+            op::METADATA => self.metadata(f).map_err(Halt::Bad),
+            _ => Ok(()),
+        }
+    }
+
+    fn channel(&mut self, f: &mut Fields<'_>) -> Result<(), String> {
+        let id = f.u16()? as usize;
+        let _schema = f.u16()?;
+        let topic = f.string()?;
+        let encoding = f.string()?;
+        if crate::recorder::mcap_rec::REDUNDANT_TOPICS.contains(&topic) {
+            self.found.redundant = true;
+        }
+        let wanted = Wanted::of(topic);
+        if wanted != Wanted::Other && encoding != "cdr" {
             return Err(format!(
-                "/tick message {i} has cycle {} after cycle {}: not in cycle order",
-                tick.payload.cycle,
-                m.ticks[i - 1].payload.cycle
+                "channel {topic} has message encoding {encoding:?}, not the recorder's \"cdr\""
             ));
         }
-        let (Some(s), Some(a), Some(t)) = (m.sensors.get(i), m.actuators.get(i), m.truths.get(i))
-        else {
-            break;
+        if self.channels.len() <= id {
+            self.channels.resize(id + 1, Wanted::Other);
+        }
+        self.channels[id] = wanted;
+        Ok(())
+    }
+
+    fn message(&mut self, f: &mut Fields<'_>) -> Result<(), Halt> {
+        let id = f.u16()? as usize;
+        let _sequence = f.u32()?;
+        let _log_time = f.u64()?;
+        let _publish_time = f.u64()?;
+        let data = f.rest();
+        let what = self.channels.get(id).copied().unwrap_or(Wanted::Other);
+        let e = |e: CdrError| Halt::Bad(format!("a message of channel {id}: {e}"));
+        if what == Wanted::Tick {
+            let tick = decode_tick(data).map_err(e)?;
+            return self.next_cycle(tick);
+        }
+        if what == Wanted::Other {
+            return Ok(());
+        }
+        let Some(p) = self.pending.as_mut() else {
+            return Err(Halt::Bad("a sample before the first /tick message".into()));
         };
-        cycles.push(RecordedCycle {
-            tick: *tick,
-            sensors: (!is_empty(s)).then_some(*s),
-            truth: *t,
-            actuators: *a,
+        let twice = |topic: &str| {
+            Halt::Bad(format!(
+                "two {topic} messages in cycle {}",
+                p.tick.payload.cycle
+            ))
+        };
+        match what {
+            Wanted::Sensors if p.sensors.is_none() => {
+                p.sensors = Some(decode_sample(data).map_err(e)?.sample);
+            }
+            Wanted::Actuators if p.actuators.is_none() => {
+                p.actuators = Some(decode_sample(data).map_err(e)?.sample);
+            }
+            Wanted::Truth if p.truth.is_none() => {
+                p.truth = Some(decode_sample(data).map_err(e)?.sample);
+            }
+            Wanted::Sensors => return Err(twice("/sensors")),
+            Wanted::Actuators => return Err(twice("/actuators")),
+            _ => return Err(twice("/truth")),
+        }
+        Ok(())
+    }
+
+    /// A tick starts the next cycle: the one before must be complete, and is handed over.
+    fn next_cycle(&mut self, tick: TickSample) -> Result<(), Halt> {
+        if let Some(p) = &self.pending {
+            if tick.payload.cycle <= p.tick.payload.cycle {
+                return Err(Halt::Bad(format!(
+                    "/tick of cycle {} after cycle {}: not in cycle order",
+                    tick.payload.cycle, p.tick.payload.cycle
+                )));
+            }
+        }
+        if self.found.redundant {
+            return Err(Halt::Redundant);
+        }
+        self.emit()?;
+        self.pending = Some(Pending {
+            tick,
+            sensors: None,
+            actuators: None,
+            truth: None,
         });
+        Ok(())
     }
-    Ok(Recording {
-        cycles,
-        scenario_toml: m.scenario_toml,
-        redundant: m.redundant,
-    })
+
+    /// Hands the pending cycle over, if there is one; it must have all three samples.
+    fn emit(&mut self) -> Result<(), Halt> {
+        let Some(p) = self.pending.take() else {
+            return Ok(());
+        };
+        let k = p.tick.payload.cycle;
+        let (Some(sensors), Some(actuators), Some(truth)) = (p.sensors, p.actuators, p.truth)
+        else {
+            return Err(Halt::Bad(format!(
+                "cycle {k} lacks its /sensors, /actuators or /truth message (one of each per cycle expected)"
+            )));
+        };
+        let c = RecordedCycle {
+            tick: p.tick,
+            sensors: (!is_empty(&sensors)).then_some(sensors),
+            truth,
+            actuators,
+        };
+        (self.on_cycle)(&c).map_err(Halt::Consumer)?;
+        self.found.cycles += 1;
+        Ok(())
+    }
+
+    /// The data end: the last cycle, and at least one.
+    fn end(&mut self) -> Result<(), Halt> {
+        self.emit()?;
+        if self.found.cycles == 0 {
+            return Err(Halt::Bad(
+                "no /tick messages: not a recording of sbw, or an empty one".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    fn metadata(&mut self, f: &mut Fields<'_>) -> Result<(), String> {
+        if f.string()? != "scenario" {
+            return Ok(());
+        }
+        let len = f.u32()? as usize;
+        let mut entries = Fields {
+            d: f.bytes(len)?,
+            pos: 0,
+        };
+        while entries.pos < entries.d.len() {
+            let (k, v) = (entries.string()?, entries.string()?);
+            if k == "scenario_toml" {
+                self.found.scenario_toml = Some(v.to_string());
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The recorder's empty sample (no frame arrived in the cycle): a stamp of zeros, which no
