@@ -277,3 +277,52 @@ fn a_realtime_recording_with_lz4_chunks_is_read_and_replays_bit_identical_withou
         assert!(matches!(o.status.code(), Some(0 | 1)), "{}", show(&o));
     }
 }
+
+/// Lost, late, repeated, corrupted and babbled sensor frames: the ECU is replayed with exactly
+/// the frames it got (none in a lost cycle, a failing checksum where one was corrupted), in
+/// process and in lockstep.
+#[test]
+fn communication_faults_on_the_sensor_frames_replay_bit_identical() {
+    let faults = r#"
+[[faults]]
+kind = "message-loss"
+target = "sensors"
+start_s = 0.3
+duration_s = 0.02
+
+[[faults]]
+kind = "checksum-corruption"
+target = "sensors"
+start_s = 0.4
+duration_s = 0.01
+
+[[faults]]
+kind = "message-delay"
+target = "sensors"
+start_s = 0.5
+duration_s = 0.03
+cycles = 3
+
+[[faults]]
+kind = "babbling"
+target = "sensors"
+start_s = 0.6
+duration_s = 0.01
+copies = 2
+"#;
+    let dir = tempfile::tempdir().unwrap();
+    let sc = scenario(dir.path(), 0.8, "sbw-afs", faults);
+    for mode in ["inprocess", "lockstep"] {
+        let run = dir.path().join(mode);
+        record(&sc, &run, mode, &[]);
+        let signals = Csv::read(&run.join("signals.csv")).unwrap();
+        let cycle = signals.col("sensors_cycle").unwrap();
+        // The faults acted: some cycle got no new frame or an older one.
+        assert!(
+            (0..signals.rows.len()).any(|r| signals.f64(r, cycle) != r as f64),
+            "{mode}: every frame of its own cycle"
+        );
+        let o = replay(&run, &[]);
+        assert_eq!(o.status.code(), Some(0), "{mode}: {}", show(&o));
+    }
+}

@@ -26,7 +26,6 @@ mod op {
     pub const CHANNEL: u8 = 0x04;
     pub const MESSAGE: u8 = 0x05;
     pub const CHUNK: u8 = 0x06;
-    pub const METADATA: u8 = 0x0C;
     pub const DATA_END: u8 = 0x0F;
 }
 
@@ -71,8 +70,6 @@ pub struct RecordedCycle {
 pub struct Recording {
     /// Cycles handed over.
     pub cycles: u64,
-    /// The scenario TOML of the `scenario` metadata record, if present.
-    pub scenario_toml: Option<String>,
     /// The recording has the redundant system's channels.
     pub redundant: bool,
 }
@@ -263,7 +260,6 @@ impl<F: FnMut(&RecordedCycle) -> Result<(), ReplayError>> Walk<F> {
         match op {
             op::CHANNEL => self.channel(f).map_err(Halt::Bad),
             op::MESSAGE => self.message(f),
-            op::METADATA => self.metadata(f).map_err(Halt::Bad),
             _ => Ok(()),
         }
     }
@@ -383,24 +379,6 @@ impl<F: FnMut(&RecordedCycle) -> Result<(), ReplayError>> Walk<F> {
             return Err(Halt::Bad(
                 "no /tick messages: not a recording of sbw, or an empty one".into(),
             ));
-        }
-        Ok(())
-    }
-
-    fn metadata(&mut self, f: &mut Fields<'_>) -> Result<(), String> {
-        if f.string()? != "scenario" {
-            return Ok(());
-        }
-        let len = f.u32()? as usize;
-        let mut entries = Fields {
-            d: f.bytes(len)?,
-            pos: 0,
-        };
-        while entries.pos < entries.d.len() {
-            let (k, v) = (entries.string()?, entries.string()?);
-            if k == "scenario_toml" {
-                self.found.scenario_toml = Some(v.to_string());
-            }
         }
         Ok(())
     }
