@@ -19,6 +19,7 @@ use std::sync::OnceLock;
 /// here, not a second venv, when a test needs more packages.
 pub const REQUIREMENTS: &[&str] = &[
     "examples/python-ecu/requirements.txt",
+    "tests/python/requirements-fmu.txt",
     "tests/python/requirements-thirdparty.txt",
 ];
 
