@@ -27,6 +27,7 @@ pub mod participant;
 pub mod provenance;
 pub mod record;
 pub mod recorder;
+pub mod replay;
 pub mod report;
 pub mod rows;
 pub mod rt;

@@ -20,6 +20,7 @@ use std::sync::OnceLock;
 pub const REQUIREMENTS: &[&str] = &[
     "examples/python-ecu/requirements.txt",
     "tests/python/requirements-fmu.txt",
+    "tests/python/requirements-thirdparty.txt",
 ];
 
 /// The base interpreter the venv is made from (`SBW_TEST_PYTHON3` overrides it).
