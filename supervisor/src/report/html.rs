@@ -118,8 +118,23 @@ fn fnum(v: f64) -> String {
 const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}\
 table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}\
 th{background:#f0f0f0}.pass{color:#080;font-weight:bold}.fail{color:#b00;font-weight:bold}\
-.badge{display:inline-block;padding:2px 10px;border-radius:4px;color:#fff}.ok{background:#2a2}.aborted{background:#c22}\
+.badge{display:inline-block;padding:2px 10px;border-radius:4px;color:#fff}.ok{background:#2a2}.aborted{background:#c22}.failed{background:#c60}\
 figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow:auto}";
+
+/// The badge: the result word and, for a realtime run, its late cycles (the count of cycles in
+/// which any participant missed its deadline, as the one-line result prints it).
+fn badge_text(s: &serde_json::Value, mode: crate::mode::Mode) -> String {
+    let result = s["result"].as_str().unwrap_or("?");
+    if mode != crate::mode::Mode::Realtime {
+        return result.to_string();
+    }
+    match s["late_cycles"].as_u64() {
+        Some(0) => format!("{result}, no late cycle"),
+        Some(1) => format!("{result}, 1 late cycle (not bit-identical to lockstep)"),
+        Some(n) => format!("{result}, {n} late cycles (not bit-identical to lockstep)"),
+        None => result.to_string(),
+    }
+}
 
 /// Renders the page.
 pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
@@ -131,8 +146,12 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         h,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>sbw run: {name}</title>\
          <style>{STYLE}</style></head><body>\n<h1>{name} <span class=\"badge {cls}\" id=\"result\">{res}</span></h1>\n",
-        cls = if result == "ok" { "ok" } else { "aborted" },
-        res = escape(result),
+        cls = match result {
+            "ok" => "ok",
+            "failed" => "failed",
+            _ => "aborted",
+        },
+        res = escape(&badge_text(s, r.meta.mode)),
     );
     let _ = writeln!(
         h,
@@ -142,10 +161,48 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         s["cycles"],
         r.meta.period_us
     );
+    let description = toml::from_str::<toml::Table>(&r.meta.scenario_toml)
+        .ok()
+        .and_then(|t| {
+            t.get("description")
+                .and_then(|d| d.as_str())
+                .map(str::to_string)
+        });
+    if let Some(d) = description {
+        let _ = writeln!(h, "<p id=\"description\">{}</p>", escape(&d));
+    }
+    let p = &s["provenance"];
+    let built = match (p["git_commit"].as_str(), p["git_dirty"].as_bool()) {
+        (Some(c), Some(true)) => format!(" ({}, uncommitted changes)", &c[..c.len().min(12)]),
+        (Some(c), _) => format!(" ({})", &c[..c.len().min(12)]),
+        _ => String::new(),
+    };
+    let _ = writeln!(
+        h,
+        "<table id=\"run-facts\"><tr><th>sbw</th><td>{}{}</td><th>host</th><td>{}</td><th>wall time</th><td>{} s</td><th>deadline misses</th><td>{}</td></tr></table>",
+        escape(s["sbw_version"].as_str().unwrap_or("?")),
+        escape(&built),
+        escape(p["cpu_model"].as_str().unwrap_or("")),
+        crate::report::numbers::round_sig(s["wall_time_s"].as_f64().unwrap_or(f64::NAN), 3),
+        if r.meta.mode == crate::mode::Mode::Realtime {
+            format!(
+                "{} in {} late cycles",
+                s["deadline_misses"].as_u64().unwrap_or(0),
+                s["late_cycles"].as_u64().unwrap_or(0)
+            )
+        } else {
+            "not measured (no wall-clock deadlines in this mode)".to_string()
+        },
+    );
     if let Some(reason) = s["abort_reason"].as_str() {
         let _ = writeln!(
             h,
-            "<p class=\"fail\" id=\"abort-reason\">Aborted: {}</p>",
+            "<p class=\"fail\" id=\"abort-reason\">{}: {}</p>",
+            if result == "failed" {
+                "Failed"
+            } else {
+                "Aborted"
+            },
             escape(reason)
         );
     }
@@ -435,4 +492,24 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
 pub fn write(path: &Path, r: &ReportInput<'_>) -> anyhow::Result<()> {
     let page = render(r)?;
     std::fs::write(path, page).with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::badge_text;
+    use crate::mode::Mode;
+    use serde_json::json;
+
+    #[test]
+    fn the_badge_says_what_happened_and_counts_late_cycles_in_realtime() {
+        let rt = json!({"result": "ok", "late_cycles": 51, "deadline_misses": 137});
+        assert_eq!(
+            badge_text(&rt, Mode::Realtime),
+            "ok, 51 late cycles (not bit-identical to lockstep)"
+        );
+        let clean = json!({"result": "ok", "late_cycles": 0});
+        assert_eq!(badge_text(&clean, Mode::Realtime), "ok, no late cycle");
+        let failed = json!({"result": "failed", "late_cycles": 0});
+        assert_eq!(badge_text(&failed, Mode::Lockstep), "failed");
+    }
 }
