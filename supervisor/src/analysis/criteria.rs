@@ -49,6 +49,11 @@ pub struct Criteria {
     pub max_abs_road_wheel_angle_error_rad: Option<f64>,
     /// Least path length the car must cover [m] (it moved, it did not stop or spin).
     pub min_distance_m: Option<f64>,
+    /// Least path length as a fraction of the scenario's speed times the simulated time of
+    /// the run, V T [-]: the same check as `min_distance_m`, but it follows `--set
+    /// vehicle.speed_kmh=...` and `--duration` (an absolute distance tuned to 100 km/h and 5 s
+    /// fails every other speed and length).
+    pub min_distance_fraction: Option<f64>,
     /// Every injected fault detected within this time of its onset [s] (undetected = fail).
     pub max_fault_detection_s: Option<f64>,
     /// Largest lateral deviation from the fault-free run of the same scenario after any
@@ -125,6 +130,8 @@ pub struct EvalContext<'a> {
     pub faults: &'a [FaultReport],
     /// Records the recorder dropped.
     pub dropped_records: u64,
+    /// The scenario's speed times the simulated time of the run [m] (NaN: unknown).
+    pub nominal_distance_m: f64,
 }
 
 impl Criteria {
@@ -219,6 +226,7 @@ impl Criteria {
             "max",
         );
         push("min_distance_m", self.min_distance_m, "min");
+        push("min_distance_fraction", self.min_distance_fraction, "min");
         push("max_fault_detection_s", self.max_fault_detection_s, "max");
         push("max_fault_deviation_m", self.max_fault_deviation_m, "max");
         v
@@ -270,6 +278,7 @@ impl Criteria {
                     "max_abs_steer_wheel_angle_error_rad" => m.max_abs_steer_wheel_angle_error_rad,
                     "max_abs_road_wheel_angle_error_rad" => m.max_abs_road_wheel_angle_error_rad,
                     "min_distance_m" => m.distance_m,
+                    "min_distance_fraction" => m.distance_m / ctx.nominal_distance_m,
                     "max_fault_detection_s" => worst_detection_delay(ctx.faults),
                     "max_fault_deviation_m" => worst_fault_deviation(ctx.faults),
                     _ => f64::NAN,

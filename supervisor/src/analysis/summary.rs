@@ -38,6 +38,10 @@ pub struct SummaryInputs {
     /// The driver's desired path as (x, y) points [m] sorted by x, when the driver follows one;
     /// `max_lateral_deviation_m` is measured against it (else against y = 0).
     pub reference_path: Option<Vec<[f64; 2]>>,
+    /// The scenario's initial speed [m/s] (for `min_distance_fraction`; None: unknown).
+    pub speed_m_s: Option<f64>,
+    /// The cycle period [s] (with `cycles`, the simulated time of the run).
+    pub period_s: f64,
 }
 
 /// What the recorder did, for the `recorder` object.
@@ -77,6 +81,9 @@ pub fn summarise(
         timing: &inputs.timing,
         faults: &inputs.faults,
         dropped_records: counts.dropped_records,
+        nominal_distance_m: inputs.speed_m_s.map_or(f64::NAN, |v| {
+            v * inputs.cycles.saturating_sub(1) as f64 * inputs.period_s
+        }),
     };
     let criteria = criteria.evaluate(&ctx);
     let (result, abort_reason) = final_result(inputs, &criteria);

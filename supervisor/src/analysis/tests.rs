@@ -125,6 +125,7 @@ fn undetected_fault_fails_the_detection_criterion() {
         timing: &t,
         faults: &detected,
         dropped_records: 0,
+        nominal_distance_m: f64::NAN,
     };
     let r = c.evaluate(&ctx);
     assert!(r[0].passed);
@@ -143,6 +144,7 @@ fn undetected_fault_fails_the_detection_criterion() {
         timing: &t,
         faults: &missed,
         dropped_records: 0,
+        nominal_distance_m: f64::NAN,
     };
     assert!(!c.evaluate(&ctx)[0].passed);
 }

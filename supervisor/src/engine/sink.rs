@@ -28,6 +28,8 @@ pub(crate) struct Sink {
     analyser: crate::faults::FaultAnalyser,
     pub cycles: u64,
     pub input_missing: u64,
+    /// The scenario's initial speed [m/s] (the criterion `min_distance_fraction`).
+    speed_m_s: f64,
     mode: Mode,
     pub warnings: Vec<String>,
     /// summary.json `participants`: one object per participant in record order (name, role,
@@ -109,6 +111,7 @@ impl Sink {
             } else {
                 TimingAccumulator::new(&sc.topology)
             },
+            speed_m_s: sc.speed_m_s(),
             schedule: sc.fault_schedule(),
             analyser: {
                 let mut a = crate::faults::FaultAnalyser::new(sc.fault_schedule(), reference);
@@ -318,6 +321,8 @@ impl Sink {
                     timing_label: timing_label.clone(),
                     extra,
                     reference_path: None,
+                    speed_m_s: Some(self.speed_m_s),
+                    period_s: self.schedule.period_ns() as f64 * 1e-9,
                 })
                 .context(super::InputError)?,
             ),
