@@ -194,6 +194,16 @@ struct RunArgs {
     /// Skip plots and the HTML report (CSV, MCAP and summary are still written).
     #[arg(long)]
     no_plots: bool,
+    /// Stream the run to Foxglove (WebSocket) on ADDR while it runs; default 127.0.0.1:8765
+    /// (loopback: any other address must be given). docs/interface.md, "Live view".
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::live::DEFAULT_ADDR)]
+    live: Option<String>,
+    /// --live: samples per simulated second [Hz].
+    #[arg(long, value_name = "HZ", default_value_t = crate::live::DEFAULT_RATE_HZ)]
+    live_rate: f64,
+    /// --live: hold the run's start until a client subscribes, at most S seconds.
+    #[arg(long, value_name = "S")]
+    live_wait: Option<f64>,
 }
 
 #[derive(Args, Debug)]
@@ -535,6 +545,14 @@ fn cmd_run(a: RunArgs) -> i32 {
         Err(c) => return c,
     };
     let mode = a.mode.unwrap_or(sc.timing.mode);
+    // Before anything real-time: the server's thread must not inherit SCHED_FIFO.
+    let live = match crate::live::start_for_run(a.live.as_deref(), a.live_rate, a.live_wait, &sc) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("sbw run: {e}");
+            return EXIT_USAGE;
+        }
+    };
     if mode != Mode::Inprocess {
         engine::remove_stale_run_files();
     }
@@ -567,6 +585,7 @@ fn cmd_run(a: RunArgs) -> i32 {
         run_dir: Some(run_dir.clone()),
         stop: Some(Arc::clone(&stop)),
         quiet: a.quiet,
+        live: live.as_ref().map(crate::live::LiveServer::feed),
         ..Default::default()
     };
     let out = engine::run(&sc, &opts);

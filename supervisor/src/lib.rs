@@ -22,6 +22,7 @@ pub mod doctor;
 pub mod engine;
 pub mod faults;
 pub mod fmu_export;
+pub mod live;
 pub mod mode;
 pub mod participant;
 pub mod record;

@@ -79,6 +79,9 @@ pub struct RunOptions {
     pub reference: Option<Arc<[crate::rows::SignalRow]>>,
     /// No progress or warning lines on stderr.
     pub quiet: bool,
+    /// `sbw run --live`: decimated cycles and fault events go to this feed too (summary.json
+    /// `live`).
+    pub live: Option<Arc<crate::live::LiveFeed>>,
 }
 
 /// What a run produced.

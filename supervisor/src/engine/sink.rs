@@ -34,6 +34,8 @@ pub(crate) struct Sink {
     /// code, how it started, the command line that ran).
     pub participants: Vec<serde_json::Value>,
     started: std::time::Instant,
+    /// `--live`: the decimated cycles and the fault events are offered to it too.
+    live: Option<std::sync::Arc<crate::live::LiveFeed>>,
 }
 
 /// The summary entry of one participant; `argv` is the command line that started it (none
@@ -130,12 +132,16 @@ impl Sink {
                 .map(|p| participant_entry(p, None))
                 .collect(),
             started: std::time::Instant::now(),
+            live: opts.live.clone(),
         })
     }
 
     /// Restarts the wall clock (after set-up, so `wall_s` is the cycle loop only).
     pub fn start_clock(&mut self) {
         self.started = std::time::Instant::now();
+        if let Some(l) = &self.live {
+            l.mark_start();
+        }
     }
 
     /// The tick of cycle `k` of an in-process run: the cycle's faults filled in, their onset
@@ -162,8 +168,14 @@ impl Sink {
         if edges.is_empty() {
             return;
         }
-        if let Some(r) = &mut self.recorder {
-            for e in crate::faults::recorder_events(&self.schedule, cycle, edges) {
+        if self.recorder.is_none() && self.live.is_none() {
+            return;
+        }
+        for e in crate::faults::recorder_events(&self.schedule, cycle, edges) {
+            if let Some(l) = &self.live {
+                l.event(e.clone());
+            }
+            if let Some(r) = &mut self.recorder {
                 r.record_event(e);
             }
         }
@@ -179,15 +191,19 @@ impl Sink {
         self.warnings.push(format!(
             "{name} {how} in cycle {cycle} (not a scheduled fault); the run went on with its partner channel"
         ));
+        let e = crate::rows::FaultEvent {
+            cycle,
+            time_s,
+            event: "lost".into(),
+            kind: "unscheduled-death".into(),
+            target: name.into(),
+            detail: how.into(),
+        };
+        if let Some(l) = &self.live {
+            l.event(e.clone());
+        }
         if let Some(r) = &mut self.recorder {
-            r.record_event(crate::rows::FaultEvent {
-                cycle,
-                time_s,
-                event: "lost".into(),
-                kind: "unscheduled-death".into(),
-                target: name.into(),
-                detail: how.into(),
-            });
+            r.record_event(e);
         }
     }
 
@@ -237,6 +253,9 @@ impl Sink {
         }
         if let Some(r) = &mut self.recorder {
             r.record(rec);
+        }
+        if let Some(l) = &self.live {
+            l.offer(rec);
         }
         match PlantStatus::try_from(truth.status) {
             Ok(PlantStatus::Ok) => None,
@@ -301,6 +320,12 @@ impl Sink {
             self.analyser.note_abort(a);
         }
         let faults = self.analyser.reports();
+        if let Some(l) = self.live.take() {
+            for e in crate::faults::reaction_events(&faults, self.schedule.period_ns()) {
+                l.event(e);
+            }
+            extra.insert("live".into(), l.finish());
+        }
         let data = match self.recorder {
             Some(mut r) => Some(
                 {
