@@ -631,3 +631,47 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod layout_tests {
+    use super::*;
+
+    /// Every message path of docs/foxglove-layout.json names a channel and a field that the
+    /// live view publishes for the bundled scenarios (plant, ecu, driver).
+    #[test]
+    fn the_foxglove_layout_names_published_fields() {
+        let text = include_str!("../../../docs/foxglove-layout.json");
+        let doc: serde_json::Value = serde_json::from_str(text).expect("layout is JSON");
+        let mut paths = Vec::new();
+        for (_, panel) in doc["configById"].as_object().unwrap() {
+            for p in panel["paths"].as_array().into_iter().flatten() {
+                paths.push(p["value"].as_str().unwrap().to_string());
+            }
+            if let Some(x) = panel["xAxisPath"]["value"].as_str() {
+                paths.push(x.to_string());
+            }
+            if let Some(t) = panel["topicPath"].as_str() {
+                assert!(TOPICS.contains(&t), "{t}");
+            }
+        }
+        assert!(paths.len() >= 15, "{paths:?}");
+        let ecu: serde_json::Value = serde_json::from_str(ECU_SCHEMA).unwrap();
+        let timing: serde_json::Value = serde_json::from_str(&timing_schema(&TimingLayout::of(
+            &crate::topology::Topology::default(),
+        )))
+        .unwrap();
+        for p in &paths {
+            let (topic, field) = p[1..].split_once('.').expect("topic.field");
+            let known = match topic {
+                "signals" => SignalRow::COLUMNS.contains(&field),
+                "ecu" => ecu["properties"][field].is_object(),
+                "timing" => match field.split_once('.') {
+                    Some((who, what)) => timing["properties"][who]["properties"][what].is_object(),
+                    None => timing["properties"][field].is_object(),
+                },
+                _ => false,
+            };
+            assert!(known, "{p} is not published");
+        }
+    }
+}
