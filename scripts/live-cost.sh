@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# What `sbw run --live` costs (docs/live.md): N alternating pairs of the same run without and
-# with --live (a client subscribed to every channel, scripts/live-client.py, the run held until
-# it subscribed), release build. Prints one line per run: mode, live or not, wall time of the
+# What `sbw run --live` costs (docs/live.md): N rounds of the same run without --live, with
+# --live and a client subscribed to every channel (scripts/live-client.py, the run held until
+# it subscribed), and with --live and no client, alternating; release build. Prints one line per run: mode, live or not, wall time of the
 # cycle loop, late cycles, and the summary's live counts.
 # Usage: scripts/live-cost.sh MODE DURATION_S N [SBW]
 set -euo pipefail
@@ -23,4 +23,7 @@ for i in $(seq "$n"); do
     --live "127.0.0.1:$port" --live-wait 30 >/dev/null 2>"$out/on$i.err" || true
   wait "$client"
   summary "$out/on$i/summary.json" "on  client=$(cat "$out/client$i.json")"
+  "$sbw" run "$here/scenarios/lane-change.toml" --mode "$mode" --duration "$dur" --no-plots -q --out "$out/idle$i" \
+    --live "127.0.0.1:$port" >/dev/null 2>"$out/idle$i.err" || true
+  summary "$out/idle$i/summary.json" "idle (no client)"
 done

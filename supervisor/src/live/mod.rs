@@ -25,7 +25,7 @@
 use crate::record::CycleRecord;
 use crate::rows::{FaultEvent, SignalLayout, SignalRow, TimingLayout, TimingRow};
 use crossbeam::queue::ArrayQueue;
-use std::fmt::Write as _;
+use std::io::Write as _;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -41,8 +41,10 @@ pub const DEFAULT_RATE_HZ: f64 = 50.0;
 pub const QUEUE_CYCLES: usize = 256;
 /// Fault events the queue holds (a run has a few).
 pub const QUEUE_EVENTS: usize = 1024;
-/// How often the live thread drains the queues.
-const DRAIN_PERIOD: Duration = Duration::from_millis(5);
+/// How often the live thread drains the queues: one sample period at the default rate, so a
+/// realtime run's viewer is at most a sample behind, and a fast lockstep run's samples go out
+/// in batches (fewer wake-ups of the thread and of the clients' tasks).
+const DRAIN_PERIOD: Duration = Duration::from_millis(20);
 /// How long the end of a run waits for the live thread to publish what is queued.
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(2);
 /// After the first subscription, how long `--live-wait` still waits for the client's other
@@ -100,6 +102,8 @@ pub struct LiveFeed {
     /// The run is over: publish what is queued, then say so in `drained`.
     closed: AtomicBool,
     drained: AtomicBool,
+    /// CPU time of the live thread up to the end of the run \[ns\] (what the live view cost).
+    cpu_ns: AtomicU64,
 }
 
 impl LiveFeed {
@@ -143,6 +147,7 @@ impl LiveFeed {
             "dropped": self.dropped.load(Ordering::Relaxed) + left,
             "events_sent": self.events_sent.load(Ordering::Relaxed),
             "events_dropped": self.events_dropped.load(Ordering::Relaxed),
+            "thread_cpu_s": self.cpu_ns.load(Ordering::Relaxed) as f64 * 1e-9,
         })
     }
 
@@ -193,7 +198,8 @@ struct Channels {
     timing: Arc<foxglove::RawChannel>,
     faults: Arc<foxglove::RawChannel>,
     signal_layout: SignalLayout,
-    signal_names: Vec<String>,
+    /// `,"column":` of every signals.csv column, made once.
+    signal_keys: Vec<Vec<u8>>,
     timing_layout: TimingLayout,
 }
 
@@ -221,6 +227,7 @@ impl LiveServer {
             clients: AtomicUsize::new(0),
             closed: AtomicBool::new(false),
             drained: AtomicBool::new(false),
+            cpu_ns: AtomicU64::new(0),
         });
         let signal_layout = SignalLayout::of(&sc.topology);
         let timing_layout = TimingLayout::of(&sc.topology);
@@ -362,11 +369,11 @@ fn serve(
             ))
             .build_raw()
     };
-    let signal_names: Vec<String> = signal_layout
+    let signal_keys: Vec<Vec<u8>> = signal_layout
         .header()
         .trim_end()
         .split(',')
-        .map(str::to_string)
+        .map(|c| format!(",\"{c}\":").into_bytes())
         .collect();
     let made = (|| -> Result<Channels, foxglove::FoxgloveError> {
         Ok(Channels {
@@ -375,7 +382,7 @@ fn serve(
             timing: channel("/timing", timing_schema(&timing_layout))?,
             faults: channel("/faults", FAULTS_SCHEMA.to_string())?,
             signal_layout,
-            signal_names,
+            signal_keys,
             timing_layout,
         })
     })();
@@ -405,7 +412,7 @@ fn serve(
     };
     let _ = started.send(Ok(SocketAddr::new(addr.ip(), handle.port())));
     rt.block_on(async {
-        let mut buf = String::with_capacity(4096);
+        let mut buf = Vec::with_capacity(4096);
         loop {
             let closed = feed.closed.load(Ordering::Acquire);
             while let Some(rec) = feed.records.pop() {
@@ -421,6 +428,7 @@ fn serve(
                 feed.events_sent.fetch_add(1, Ordering::Relaxed);
             }
             if closed {
+                feed.cpu_ns.store(thread_cpu_ns(), Ordering::Relaxed);
                 feed.drained.store(true, Ordering::Release);
             }
             if stop.load(Ordering::Acquire) {
@@ -437,6 +445,20 @@ fn serve(
     rt.shutdown_timeout(Duration::from_secs(1));
 }
 
+/// CPU time of the calling thread so far \[ns\].
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec to a valid pointer.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if r != 0 {
+        return 0;
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 fn log_time(feed: &LiveFeed, t_s: f64) -> foxglove::PartialMetadata {
     let t_ns = (t_s.max(0.0) * 1e9).round() as u64;
     foxglove::PartialMetadata::with_log_time(
@@ -446,52 +468,65 @@ fn log_time(feed: &LiveFeed, t_s: f64) -> foxglove::PartialMetadata {
     )
 }
 
-/// A JSON number (JSON has no NaN or infinity: those are null).
-fn num(buf: &mut String, v: f64) {
+/// A JSON number, in the shortest text that reads back to the same bits (the CSV files'
+/// formatter); JSON has no NaN or infinity: those are null.
+fn num(buf: &mut Vec<u8>, v: f64) {
     if v.is_finite() {
-        let _ = write!(buf, "{v}");
+        crate::rows::write_f64(buf, v);
     } else {
-        buf.push_str("null");
+        buf.extend_from_slice(b"null");
     }
 }
 
+/// `,"key":` then the number.
+fn field(buf: &mut Vec<u8>, key: &[u8], v: f64) {
+    buf.extend_from_slice(key);
+    num(buf, v);
+}
+
 /// The three per-cycle messages of `rec`; a channel no client subscribed to costs nothing.
-fn publish(ch: &Channels, feed: &LiveFeed, rec: &CycleRecord, buf: &mut String) {
+fn publish(ch: &Channels, feed: &LiveFeed, rec: &CycleRecord, buf: &mut Vec<u8>) {
+    if !(ch.signals.has_sinks() || ch.ecu.has_sinks() || ch.timing.has_sinks()) {
+        return;
+    }
     let row = SignalRow::from_record(rec);
     let meta = log_time(feed, row.t);
     if ch.signals.has_sinks() {
         let (v, n) = ch.signal_layout.values(&row, rec);
         buf.clear();
-        buf.push('{');
-        for (i, (name, value)) in ch.signal_names.iter().zip(&v[..n]).enumerate() {
-            if i > 0 {
-                buf.push(',');
-            }
-            let _ = write!(buf, "\"{name}\":");
-            num(buf, *value);
+        buf.push(b'{');
+        for (key, value) in ch.signal_keys.iter().zip(&v[..n]) {
+            field(buf, key, *value);
         }
-        buf.push('}');
-        ch.signals.log_with_meta(buf.as_bytes(), meta);
+        // The first key was written with the comma of all the others.
+        buf[1] = b' ';
+        buf.push(b'}');
+        ch.signals.log_with_meta(buf, meta);
     }
     if ch.ecu.has_sinks() {
         let state = bus_types::EcuState::try_from(row.ecu_state as u32).map_or("?", |s| s.name());
         let mode = bus_types::EcuMode::try_from(row.ecu_mode as u32).map_or("?", |m| m.name());
         buf.clear();
-        let _ = write!(
-            buf,
-            "{{\"t\":{},\"cycle\":{},\"state\":{},\"state_name\":\"{state}\",\"mode\":{},\"mode_name\":\"{mode}\",\"monitor_flags\":{},\"active_faults\":{}}}",
-            row.t, row.cycle, row.ecu_state, row.ecu_mode, row.monitor_flags, row.active_faults
-        );
-        ch.ecu.log_with_meta(buf.as_bytes(), meta);
+        buf.extend_from_slice(b"{\"t\":");
+        num(buf, row.t);
+        field(buf, b",\"cycle\":", row.cycle);
+        field(buf, b",\"state\":", row.ecu_state);
+        let _ = write!(buf, ",\"state_name\":\"{state}\"");
+        field(buf, b",\"mode\":", row.ecu_mode);
+        let _ = write!(buf, ",\"mode_name\":\"{mode}\"");
+        field(buf, b",\"monitor_flags\":", row.monitor_flags);
+        field(buf, b",\"active_faults\":", row.active_faults);
+        buf.push(b'}');
+        ch.ecu.log_with_meta(buf, meta);
     }
     if ch.timing.has_sinks() {
         let tr = TimingRow::from_record(rec, &ch.timing_layout);
         buf.clear();
-        let _ = write!(buf, "{{\"t\":{},\"cycle\":{}", tr.t, tr.cycle);
-        buf.push_str(",\"e2e_latency_us\":");
-        num(buf, tr.e2e_latency_us);
-        buf.push_str(",\"host_wake_latency_us\":");
-        num(buf, tr.host_wake_latency_us);
+        buf.extend_from_slice(b"{\"t\":");
+        num(buf, tr.t);
+        field(buf, b",\"cycle\":", tr.cycle);
+        field(buf, b",\"e2e_latency_us\":", tr.e2e_latency_us);
+        field(buf, b",\"host_wake_latency_us\":", tr.host_wake_latency_us);
         let mut late = false;
         for (name, p) in ch
             .timing_layout
@@ -500,29 +535,18 @@ fn publish(ch: &Channels, feed: &LiveFeed, rec: &CycleRecord, buf: &mut String) 
             .zip(&tr.participants[..tr.count])
         {
             late |= p.deadline_miss > 0.0;
-            let _ = write!(buf, ",\"{name}\":{{");
-            for (i, (k, v)) in [
-                ("wake_latency_us", p.wake_latency_us),
-                ("exec_us", p.exec_us),
-                ("input_wait_us", p.input_wait_us),
-                ("start_latency_us", p.start_latency_us),
-                ("deadline_miss", p.deadline_miss),
-                ("input_missing", p.input_missing),
-                ("timer_wake", p.timer_wake),
-            ]
-            .into_iter()
-            .enumerate()
-            {
-                if i > 0 {
-                    buf.push(',');
-                }
-                let _ = write!(buf, "\"{k}\":");
-                num(buf, v);
-            }
-            buf.push('}');
+            let _ = write!(buf, ",\"{name}\":{{\"wake_latency_us\":");
+            num(buf, p.wake_latency_us);
+            field(buf, b",\"exec_us\":", p.exec_us);
+            field(buf, b",\"input_wait_us\":", p.input_wait_us);
+            field(buf, b",\"start_latency_us\":", p.start_latency_us);
+            field(buf, b",\"deadline_miss\":", p.deadline_miss);
+            field(buf, b",\"input_missing\":", p.input_missing);
+            field(buf, b",\"timer_wake\":", p.timer_wake);
+            buf.push(b'}');
         }
         let _ = write!(buf, ",\"late\":{}}}", u8::from(late));
-        ch.timing.log_with_meta(buf.as_bytes(), meta);
+        ch.timing.log_with_meta(buf, meta);
     }
 }
 
