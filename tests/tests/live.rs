@@ -21,7 +21,11 @@ const SBW: &str = env!("CARGO_BIN_EXE_sbw-test");
 const PER_CYCLE: [&str; 3] = ["/signals", "/ecu", "/timing"];
 
 fn scenario() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/lane-change.toml")
+    scenario_named("lane-change")
+}
+
+fn scenario_named(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"))
 }
 
 /// What the client saw of one run.
@@ -63,9 +67,13 @@ fn thread_policies(pid: u32) -> Vec<(String, u32)> {
 }
 
 fn watch(mode: &str, duration_s: f64, out: &Path) -> Seen {
+    watch_scenario(&scenario(), mode, duration_s, out)
+}
+
+fn watch_scenario(scenario: &Path, mode: &str, duration_s: f64, out: &Path) -> Seen {
     let mut child = Command::new(SBW)
         .args(["run"])
-        .arg(scenario())
+        .arg(scenario)
         .args(["--mode", mode, "--no-plots", "-q", "--duration"])
         .arg(duration_s.to_string())
         .args(["--live", "127.0.0.1:0", "--live-wait", "60", "--out"])
@@ -278,6 +286,21 @@ fn live_realtime_run_streams_and_its_server_thread_is_not_realtime() {
         "realtime: some supervisor thread SCHED_FIFO: {}; deadline misses {}",
         s.any_fifo, s.summary["deadline_misses"]
     );
+}
+
+#[test]
+fn live_fault_events_reach_the_faults_channel() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = watch_scenario(
+        &scenario_named("sensor-dropout"),
+        "lockstep",
+        5.0,
+        &dir.path().join("run"),
+    );
+    check_common("lockstep sensor-dropout", &s, 5.0);
+    let sent = s.summary["live"]["events_sent"].as_u64().unwrap();
+    assert!(sent > 0, "{}", s.summary["live"]);
+    assert_eq!(s.count.get("/faults").copied(), Some(sent), "{:?}", s.count);
 }
 
 #[test]
