@@ -191,7 +191,8 @@ type MakeFigure<'a> = Box<dyn FnOnce() -> Figure + Send + 'a>;
 type Runs<'a> = [(String, &'a [SignalRow])];
 
 /// One panel of `f` against time per run; with one run, `fref` is drawn dashed as the
-/// reference; with several, one colour per run.
+/// reference; with several, one colour per run and every second run dashed, so that two
+/// identical runs (the usual result of a refactoring) still show as two lines.
 fn pair(
     runs: &Runs<'_>,
     title: &str,
@@ -208,7 +209,7 @@ fn pair(
                 s.push(line("reference", 1, true, ts(rows, fr)));
             }
         } else {
-            s.push(line(name, i, false, ts(rows, f)));
+            s.push(line(name, i, i % 2 == 1, ts(rows, f)));
         }
     }
     panel(title, "t [s]", y, s)
@@ -1229,6 +1230,26 @@ pub fn draw_run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn identical_runs_compared_are_two_distinguishable_lines() {
+        let rows: Vec<SignalRow> = (0..10)
+            .map(|k| SignalRow {
+                t: k as f64 * 1e-3,
+                yaw_rate: 0.1,
+                ..Default::default()
+            })
+            .collect();
+        let runs = [("a".to_string(), &rows[..]), ("b".to_string(), &rows[..])];
+        let p = pair(&runs, "yaw", "rate", &|r| r.yaw_rate, None);
+        let Content::Lines(s) = p.content else {
+            panic!("a line panel")
+        };
+        assert_eq!(s.len(), 2);
+        assert_eq!(s[0].points, s[1].points, "the same data");
+        assert_ne!(s[0].color, s[1].color);
+        assert!(!s[0].dashed && s[1].dashed, "the second run is dashed");
+    }
 
     #[test]
     fn series_are_decimated_to_the_same_points_as_the_full_series() {
