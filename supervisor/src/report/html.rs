@@ -423,7 +423,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             .unwrap_or_default();
         let _ = writeln!(
             h,
-            "<figure><img class=\"plot\" alt=\"{n}\" src=\"data:image/png;base64,{}\"><figcaption>{n}</figcaption></figure>",
+            "<figure id=\"fig-{n}\"><img class=\"plot\" alt=\"{n}\" src=\"data:image/png;base64,{}\"><figcaption>{n}</figcaption></figure>",
             encoded,
             n = escape(&name)
         );
@@ -485,7 +485,62 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
          var s=document.getElementById('figures-status');s.textContent=n+' of '+im.length+' figures shown';\
          s.setAttribute('data-shown',n);});</script>\n</body></html>\n",
     );
-    Ok(h)
+    Ok(with_contents(h))
+}
+
+/// Gives every section heading an id and puts a list of contents before the first one: the
+/// sections, and under "Plots" a link to each figure (`<figure id="fig-...">`).
+fn with_contents(page: String) -> String {
+    let slug = |t: &str| {
+        let s: String = t
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() {
+                    c.to_ascii_lowercase()
+                } else {
+                    '-'
+                }
+            })
+            .collect();
+        format!("sec-{}", s.trim_matches('-'))
+    };
+    let figures: Vec<&str> = page
+        .match_indices("<figure id=\"fig-")
+        .filter_map(|(i, m)| {
+            let rest = &page[i + m.len()..];
+            rest.find('"').map(|end| &rest[..end])
+        })
+        .collect();
+    let mut out = String::with_capacity(page.len() + 2048);
+    let mut nav = String::from("<nav id=\"contents\"><b>Contents</b><ul>");
+    let mut rest = page.as_str();
+    let mut first = None;
+    while let Some(i) = rest.find("<h2>") {
+        let Some(end) = rest[i..].find("</h2>") else {
+            break;
+        };
+        let title = &rest[i + 4..i + end];
+        let id = slug(title);
+        out.push_str(&rest[..i]);
+        first.get_or_insert(out.len());
+        let _ = write!(out, "<h2 id=\"{id}\">{title}</h2>");
+        let _ = write!(nav, "<li><a href=\"#{id}\">{title}</a>");
+        if title == "Plots" && !figures.is_empty() {
+            nav.push_str("<ul>");
+            for f in &figures {
+                let _ = write!(nav, "<li><a href=\"#fig-{f}\">{f}</a></li>");
+            }
+            nav.push_str("</ul>");
+        }
+        nav.push_str("</li>");
+        rest = &rest[i + end + 5..];
+    }
+    out.push_str(rest);
+    nav.push_str("</ul></nav>\n");
+    if let Some(at) = first {
+        out.insert_str(at, &nav);
+    }
+    out
 }
 
 /// Renders and writes the page.
@@ -499,6 +554,29 @@ mod tests {
     use super::badge_text;
     use crate::mode::Mode;
     use serde_json::json;
+
+    #[test]
+    fn the_contents_link_every_section_and_figure() {
+        let page = "<h1>x</h1>\n<h2>Criteria</h2>\n<p>a</p><h2>Plots</h2>\n\
+                    <figure id=\"fig-yaw_rate.png\"><img></figure><h2>summary.json</h2>"
+            .to_string();
+        let out = super::with_contents(page);
+        assert!(
+            out.starts_with("<h1>x</h1>\n<nav id=\"contents\">"),
+            "{out}"
+        );
+        for link in [
+            "#sec-criteria",
+            "#sec-plots",
+            "#fig-yaw_rate.png",
+            "#sec-summary-json",
+        ] {
+            let target = link.trim_start_matches('#');
+            assert!(out.contains(&format!("href=\"{link}\"")), "{link}: {out}");
+            assert!(out.contains(&format!("id=\"{target}\"")), "{target}: {out}");
+        }
+        assert_eq!(out.matches("<h2 id=").count(), 3);
+    }
 
     #[test]
     fn the_badge_says_what_happened_and_counts_late_cycles_in_realtime() {
