@@ -78,6 +78,28 @@ impl DriverKind {
         }
     }
 
+    /// Every key a `[driver]` table of this kind takes: its profile keys, the arm's where an
+    /// angle becomes a torque (`quantity` decides for tables and CSV files), then the common
+    /// ones. The scenario checker suggests spellings from this list.
+    pub fn keys_taken(self, quantity: Option<Quantity>) -> Vec<&'static str> {
+        // The arm exists only where an angle has to become a torque.
+        let takes_arm = match self {
+            DriverKind::AngleStep
+            | DriverKind::AngleRamp
+            | DriverKind::AngleSine
+            | DriverKind::SineWithDwell
+            | DriverKind::PathFollow => true,
+            DriverKind::Table | DriverKind::Csv => quantity == Some(Quantity::Angle),
+            _ => false,
+        };
+        let mut takes: Vec<&'static str> = self.profile_keys().to_vec();
+        if takes_arm {
+            takes.extend_from_slice(ARM_KEYS);
+        }
+        takes.extend_from_slice(COMMON_KEYS);
+        takes
+    }
+
     /// Profile keys this kind accepts (besides the common and arm keys).
     fn profile_keys(self) -> &'static [&'static str] {
         match self {
@@ -325,35 +347,16 @@ impl DriverConfig {
         let kind = self.kind.ok_or_else(|| {
             driver_error("kind", "missing; one of hands-off, torque-step, torque-ramp, torque-sine, torque-lane-change, angle-step, angle-ramp, angle-sine, sine-with-dwell, table, csv, path-follow")
         })?;
-        // The arm exists only where an angle has to become a torque.
-        let takes_arm = match kind {
-            DriverKind::AngleStep
-            | DriverKind::AngleRamp
-            | DriverKind::AngleSine
-            | DriverKind::SineWithDwell
-            | DriverKind::PathFollow => true,
-            DriverKind::Table | DriverKind::Csv => self.quantity == Some(Quantity::Angle),
-            _ => false,
-        };
-        for key in self.set_keys() {
-            let ok = COMMON_KEYS.contains(&key)
-                || kind.profile_keys().contains(&key)
-                || (takes_arm && ARM_KEYS.contains(&key));
-            if !ok {
-                let mut takes: Vec<&str> = kind.profile_keys().to_vec();
-                if takes_arm {
-                    takes.extend_from_slice(ARM_KEYS);
-                }
-                takes.extend_from_slice(COMMON_KEYS);
-                return Err(driver_error(
-                    key,
-                    format!(
-                        "not a parameter of kind \"{}\" (it takes: {})",
-                        kind.name(),
-                        takes.join(", ")
-                    ),
-                ));
-            }
+        let takes = kind.keys_taken(self.quantity);
+        if let Some(key) = self.set_keys().into_iter().find(|k| !takes.contains(k)) {
+            return Err(driver_error(
+                key,
+                format!(
+                    "not a parameter of kind \"{}\" (it takes: {})",
+                    kind.name(),
+                    takes.join(", ")
+                ),
+            ));
         }
 
         let speed_target_m_s = match self.speed_kmh {

@@ -57,7 +57,7 @@ pub fn scenario_text(data: &[u8]) {
     match Scenario::from_text(&text, Path::new(FILE), &ov) {
         Err(e) => {
             assert!(!e.errors.is_empty(), "an error without a problem in it");
-            for ke in &e.errors {
+            for ke in e.errors.iter().map(|p| &p.error) {
                 assert!(!ke.key.is_empty(), "a problem without a key: {ke:?}");
                 assert!(
                     !ke.reason.trim().is_empty(),
@@ -71,7 +71,7 @@ pub fn scenario_text(data: &[u8]) {
             let shown = e.to_string();
             assert_eq!(shown.lines().count(), e.errors.len(), "{shown}");
             assert!(
-                shown.lines().all(|l| l.starts_with("fuzz.toml: ")),
+                shown.lines().all(|l| l.starts_with("fuzz.toml:")),
                 "a message line that does not name the file: {shown}"
             );
         }

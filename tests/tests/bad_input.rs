@@ -158,7 +158,7 @@ fn syntax_error_is_one_line_naming_file_and_line() {
         (
             "bad-header",
             BASE.replace("[vehicle]", "[vehicle"),
-            "line 8",
+            ".toml:8: ",
         ),
         ("bad-value", BASE.replace("mu = 0.9", "mu = 0.9.1"), "mu"),
         (
@@ -169,6 +169,100 @@ fn syntax_error_is_one_line_naming_file_and_line() {
     ] {
         refused_both_ways(d.path(), name, text.as_bytes(), &[], key);
     }
+}
+
+/// `sbw check` reports every problem of a file at once, each at the line where it is written
+/// (counted here from the text, independently of the checker), with a "did you mean" drawn
+/// from the keys valid in that table only (the driver kind's, not every driver key), and
+/// nothing said twice: a misspelt required key is not also "missing", and a command-line
+/// override is named as the cause only of what it changed (issue 15, item 4).
+#[test]
+fn check_reports_every_problem_at_its_line_once() {
+    let d = tempfile::tempdir().unwrap();
+    let text = BASE
+        .replace("speed_kmh = 100.0", "sped_kmh = 100.0")
+        .replace("amplitude_nm = 2.0", "amplitud_nm = 2.0")
+        .replace("mode = \"lockstep\"", "mode = \"lockstepp\"");
+    let line_of = |needle: &str| text.lines().position(|l| l.starts_with(needle)).unwrap() + 1;
+    let f = d.path().join("typos.toml");
+    std::fs::write(&f, &text).unwrap();
+    let f = f.to_str().unwrap();
+    let o = sbw(&["check", f]);
+    assert_refused(&o, f, "driver.amplitud_nm", "typos");
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    let lines: Vec<&str> = e.lines().collect();
+    let expect = [
+        (
+            line_of("mode ="),
+            "timing.mode",
+            "did you mean \"lockstep\"",
+        ),
+        (
+            line_of("sped_kmh"),
+            "vehicle.sped_kmh",
+            "did you mean `speed_kmh`",
+        ),
+        (
+            line_of("amplitud_nm"),
+            "driver.amplitud_nm",
+            "did you mean `amplitude_nm`",
+        ),
+    ];
+    assert_eq!(
+        lines.len(),
+        expect.len(),
+        "one line per problem, none twice:\n{e}"
+    );
+    for (l, (line, key, hint)) in lines.iter().zip(expect) {
+        assert!(
+            l.starts_with(&format!("{f}:{line}: {key}: ")) && l.contains(hint),
+            "expected {key} at line {line} with {hint:?}: {l}\n{e}"
+        );
+        assert!(!l.contains("--set"), "no override was given: {l}");
+    }
+    // The suggestion comes from the kind's keys: a torque step takes no `amplitude_deg` (the
+    // closest of all driver keys), so the misspelling is matched to its `amplitude_nm`.
+    let deg = BASE.replace("amplitude_nm = 2.0", "amplitude_dge = 2.0");
+    let f2 = d.path().join("deg.toml");
+    std::fs::write(&f2, &deg).unwrap();
+    let o = sbw(&["check", f2.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("driver.amplitude_dge: unknown key; did you mean `amplitude_nm`?")
+            && !e.contains("amplitude_deg"),
+        "{e}"
+    );
+    // An override's own problem names it; the file's problems keep their lines.
+    let o = sbw(&[
+        "check",
+        f,
+        "--set",
+        "driver.start_ss=0.1",
+        "--set",
+        "vehicle.mu=0.5",
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr).into_owned();
+    let from_set: Vec<&str> = e.lines().filter(|l| l.contains("(from --set")).collect();
+    assert_eq!(from_set.len(), 1, "{e}");
+    assert!(
+        from_set[0].contains("driver.start_ss: unknown key; did you mean `start_s`?")
+            && from_set[0].ends_with("(from --set driver.start_ss=0.1)"),
+        "{e}"
+    );
+    assert_eq!(e.lines().count(), 4, "{e}");
+    // Fixing one problem leaves the others where they were.
+    let fixed = text.replace("sped_kmh", "speed_kmh");
+    std::fs::write(d.path().join("typos.toml"), &fixed).unwrap();
+    let e = String::from_utf8_lossy(&sbw(&["check", f]).stderr).into_owned();
+    assert_eq!(e.lines().count(), 2, "{e}");
+    assert!(
+        e.contains(&format!(
+            "{f}:{}: driver.amplitud_nm",
+            line_of("amplitud_nm")
+        )),
+        "{e}"
+    );
 }
 
 /// Missing files, a directory, binary garbage (as the scenario and as its parameter file):

@@ -146,7 +146,7 @@ fn participant_scenario(
         let keys: Vec<String> = e
             .errors
             .iter()
-            .map(|k| format!("{}: {}", k.key, k.reason))
+            .map(|k| format!("{}: {}", k.error.key, k.error.reason))
             .collect();
         ReplayError::Command(keys.join("; "))
     })?;

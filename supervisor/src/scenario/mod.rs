@@ -5,8 +5,13 @@
 //! `[criteria]`). Overrides are applied to the parsed TOML tree before it is deserialised,
 //! so `--set vehicle.speed_kmh=60` is checked exactly like the same key in the file. Every
 //! section rejects unknown keys, so a typo is an error rather than a silently ignored line.
+//! A file is checked whole: every problem is reported at once, at its line ([`problems`]).
+
+mod locate;
+mod problems;
 
 use crate::faults::{FaultSchedule, FaultSpec};
+pub use problems::{Problem, Where};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -460,16 +465,30 @@ pub struct ScenarioError {
     /// The file.
     pub file: PathBuf,
     /// The problems, in file order where known.
-    pub errors: Vec<KeyError>,
+    pub errors: Vec<Problem>,
+}
+
+impl ScenarioError {
+    fn at_file(file: &Path, error: KeyError) -> Self {
+        Self {
+            file: file.to_path_buf(),
+            errors: vec![Problem::new(Where::File, error)],
+        }
+    }
 }
 
 impl fmt::Display for ScenarioError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (i, e) in self.errors.iter().enumerate() {
+        for (i, p) in self.errors.iter().enumerate() {
             if i > 0 {
                 writeln!(f)?;
             }
-            write!(f, "{}: {}: {}", self.file.display(), e.key, e.reason)?;
+            let (file, e) = (self.file.display(), &p.error);
+            match &p.at {
+                Where::Line(n) => write!(f, "{file}:{n}: {}: {}", e.key, e.reason)?,
+                Where::Set(arg) => write!(f, "{file}: {}: {} (from {arg})", e.key, e.reason)?,
+                Where::File => write!(f, "{file}: {}: {}", e.key, e.reason)?,
+            }
         }
         Ok(())
     }
@@ -524,59 +543,152 @@ fn apply_set(root: &mut toml::Table, kv: &str) -> Result<(), KeyError> {
     Ok(())
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
+/// A TOML syntax error: the parser's message at its line, keyed by what is written there.
+fn syntax_error(text: &str, e: &toml::de::Error) -> Problem {
+    let msg = e.message().trim().to_string();
+    let Some(span) = e.span() else {
+        return Problem::new(Where::File, KeyError::new("scenario", msg));
+    };
+    let line = locate::line_of(text, span.start);
+    let line_text = text.lines().nth(line - 1).unwrap_or("").trim();
+    let k = line_text
+        .split('=')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .trim_matches(|c| c == '[' || c == ']');
+    let key = if k.is_empty() { "syntax" } else { k };
+    Problem::new(Where::Line(line), KeyError::new(key, msg))
 }
 
-/// Turns a toml deserialisation error into key + reason, with the line when known.
-fn toml_error(text: &str, e: &toml::de::Error) -> KeyError {
-    let msg = e.message().trim().to_string();
-    let key = match e.span() {
-        Some(span) => {
-            let line = line_of(text, span.start);
-            let line_text = text.lines().nth(line - 1).unwrap_or("").trim();
-            let k = line_text
-                .split('=')
-                .next()
-                .unwrap_or("")
-                .trim()
-                .trim_matches(|c| c == '[' || c == ']');
-            if k.is_empty() {
-                format!("line {line}")
-            } else {
-                format!("line {line} ({k})")
-            }
+/// The command-line arguments that changed keys: (dotted key, the argument as given).
+struct CommandLine(Vec<(String, String)>);
+
+impl CommandLine {
+    fn of(ov: &Overrides) -> Self {
+        let mut v: Vec<(String, String)> = ov
+            .set
+            .iter()
+            .map(|kv| {
+                let key = kv.split_once('=').map_or(kv.as_str(), |(k, _)| k).trim();
+                (key.to_string(), format!("--set {kv}"))
+            })
+            .collect();
+        if let Some(d) = ov.duration_s {
+            v.push(("duration_s".into(), format!("--duration {d}")));
         }
-        None => "scenario".to_string(),
-    };
-    KeyError::new(key, msg)
+        if let Some(s) = ov.seed {
+            v.push(("seed".into(), format!("--seed {s}")));
+        }
+        Self(v)
+    }
+
+    /// The argument that set `key`, a table holding it, or a key inside it.
+    fn set(&self, key: &str) -> Option<&str> {
+        self.0
+            .iter()
+            .rev()
+            .find(|(k, _)| problems::under(key, k) || problems::under(k, key))
+            .map(|(_, arg)| arg.as_str())
+    }
+}
+
+/// Keys valid in a table when they depend on what the table says: a driver takes its kind's keys.
+fn valid_keys_at(root: &toml::Table, table: &str) -> Option<Vec<&'static str>> {
+    if table != "driver" {
+        return None;
+    }
+    let driver = root.get("driver")?.as_table()?;
+    let kind: driver::DriverKind = driver.get("kind")?.clone().try_into().ok()?;
+    let quantity: Option<driver::Quantity> = driver
+        .get("quantity")
+        .and_then(|q| q.clone().try_into().ok());
+    let mut keys = vec!["kind"];
+    keys.extend(kind.keys_taken(quantity));
+    Some(keys)
+}
+
+/// Problems gathered while loading: at most one per key (a problem derived from another, or the
+/// same one found again, is not repeated), none under an entry already taken out.
+struct Found<'a> {
+    text: &'a str,
+    map: locate::KeyMap,
+    given: CommandLine,
+    removed: Vec<String>,
+    renamed: Vec<(String, String)>,
+    list: Vec<Problem>,
+}
+
+impl Found<'_> {
+    fn known(&self, key: &str) -> bool {
+        self.list.iter().any(|p| p.error.key == key)
+            || self.removed.iter().any(|r| problems::under(key, r))
+    }
+
+    fn push(&mut self, at: Where, e: KeyError) {
+        if !self.known(&e.key) {
+            self.list.push(Problem::new(at, e));
+        }
+    }
+
+    /// Places a problem by its key: the argument that set it, else its line in the file (a
+    /// key read under a suggested spelling: the line of the misspelt key).
+    fn push_key(&mut self, e: KeyError) {
+        let written = self
+            .renamed
+            .iter()
+            .find(|(suggested, _)| problems::under(&e.key, suggested))
+            .map_or(e.key.as_str(), |(_, as_written)| as_written.as_str());
+        let at = match self.given.set(&e.key) {
+            Some(arg) => Where::Set(arg.to_string()),
+            None => self
+                .map
+                .line_of(self.text, written)
+                .map_or(Where::File, Where::Line),
+        };
+        self.push(at, e);
+    }
+
+    /// The problems, the file's in line order first.
+    fn into_sorted(mut self) -> Vec<Problem> {
+        self.list.sort_by_key(|p| match p.at {
+            Where::Line(n) => (0, n),
+            Where::Set(_) => (1, 0),
+            Where::File => (2, 0),
+        });
+        self.list
+    }
 }
 
 impl Scenario {
     /// Reads, overrides, deserialises and validates a scenario. Every problem found is in the
     /// error.
     pub fn load(path: &Path, ov: &Overrides) -> Result<Scenario, ScenarioError> {
-        let err = |errors: Vec<KeyError>| ScenarioError {
-            file: path.to_path_buf(),
-            errors,
-        };
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| err(vec![KeyError::new("file", format!("cannot read: {e}"))]))?;
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            ScenarioError::at_file(path, KeyError::new("file", format!("cannot read: {e}")))
+        })?;
         Self::from_text(&text, path, ov)
     }
 
     /// As [`Scenario::load`], from text already read.
     pub fn from_text(text: &str, path: &Path, ov: &Overrides) -> Result<Scenario, ScenarioError> {
-        let err = |errors: Vec<KeyError>| ScenarioError {
+        let fail = |errors: Vec<Problem>| ScenarioError {
             file: path.to_path_buf(),
             errors,
         };
         let mut root: toml::Table =
-            toml::from_str(text).map_err(|e| err(vec![toml_error(text, &e)]))?;
-        let mut errors = Vec::new();
+            toml::from_str(text).map_err(|e| fail(vec![syntax_error(text, &e)]))?;
+        let mut found = Found {
+            text,
+            map: locate::KeyMap::parse(text).unwrap_or_default(),
+            given: CommandLine::of(ov),
+            removed: Vec::new(),
+            renamed: Vec::new(),
+            list: Vec::new(),
+        };
         for kv in &ov.set {
             if let Err(e) = apply_set(&mut root, kv) {
-                errors.push(e);
+                found.push(Where::Set(format!("--set {kv}")), e);
             }
         }
         if let Some(d) = ov.duration_s {
@@ -584,35 +696,57 @@ impl Scenario {
         }
         if let Some(s) = ov.seed {
             if s > i64::MAX as u64 {
-                errors.push(KeyError::new(
-                    "seed",
-                    "must be at most 2^63-1 (TOML integers are signed)",
-                ));
+                found.push(
+                    Where::Set(format!("--seed {s}")),
+                    KeyError::new("seed", "must be at most 2^63-1 (TOML integers are signed)"),
+                );
             } else {
                 root.insert("seed".into(), toml::Value::Integer(s as i64));
             }
         }
-        errors.extend(out_of_range_numbers(&root, ""));
-        if !errors.is_empty() {
-            return Err(err(errors));
-        }
-        let source_toml = toml::to_string(&root).unwrap_or_else(|_| text.to_string());
-        let mut sc: Scenario = match toml::from_str(&source_toml) {
-            Ok(s) => s,
-            Err(e) => {
-                // Point into the user's file when the same error is there, else into the
-                // overridden text (the override caused it).
-                let mut ke = match toml::from_str::<Scenario>(text) {
-                    Err(e0) if e0.message() == e.message() => toml_error(text, &e0),
-                    _ => {
-                        let mut k = toml_error(&source_toml, &e);
-                        k.key = format!("{} (after --set)", k.key);
-                        k
-                    }
-                };
-                ke = KeyError::new(ke.key, ke.reason);
-                return Err(err(vec![ke]));
+        let keys_at = |t: &str| valid_keys_at(&root, t);
+        // The file as written: every problem serde finds, at its line; one the command line
+        // replaced is moot.
+        let in_file = problems::deserialise_all::<Scenario>(text, &keys_at);
+        for (offset, e) in in_file.problems {
+            if found.given.set(&e.key).is_none() {
+                let at = offset.map_or(Where::File, |o| Where::Line(locate::line_of(text, o)));
+                found.push(at, e);
             }
+        }
+        found.renamed.clone_from(&in_file.renamed);
+        // Entries taken out of the file; one the command line sets is checked as set.
+        let taken_out: Vec<String> = in_file
+            .removed
+            .into_iter()
+            .filter(|p| found.given.set(p).is_none())
+            .collect();
+        let source_toml = toml::to_string(&root).unwrap_or_else(|_| text.to_string());
+        // With the command line applied: what it broke, named by its argument.
+        let value = if found.given.0.is_empty() {
+            found.removed = taken_out;
+            in_file.value
+        } else {
+            let applied = problems::deserialise_all::<Scenario>(&source_toml, &keys_at);
+            found.removed = taken_out;
+            for (_, e) in applied.problems {
+                found.push_key(e);
+            }
+            found.removed.extend(applied.removed);
+            applied.value
+        };
+        for e in out_of_range_numbers(&root, "") {
+            found.push_key(e);
+        }
+        let Some(mut sc) = value else {
+            if found.list.is_empty() {
+                // Every problem found was an echo of another: never an error without one.
+                found.list.push(Problem::new(
+                    Where::File,
+                    KeyError::new("scenario", "cannot be read as a scenario"),
+                ));
+            }
+            return Err(fail(found.into_sorted()));
         };
         sc.source_toml = source_toml;
         sc.path = path.to_path_buf();
@@ -622,10 +756,26 @@ impl Scenario {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "scenario".into());
         }
+        for e in sc.resolve_topology(path) {
+            found.push_key(e);
+        }
+        for e in sc.validate() {
+            found.push_key(e);
+        }
+        if found.list.is_empty() {
+            Ok(sc)
+        } else {
+            Err(fail(found.into_sorted()))
+        }
+    }
+
+    /// The participants of the run: the redundant system's fixed four, or the `[participants]`
+    /// tables (their commands checked against the scenario's directory).
+    fn resolve_topology(&mut self, path: &Path) -> Vec<KeyError> {
         let mut errors = Vec::new();
-        if sc.vehicle.redundancy.is_some() {
-            if sc.participants.is_empty() {
-                sc.topology = crate::topology::Topology::redundant();
+        if self.vehicle.redundancy.is_some() {
+            if self.participants.is_empty() {
+                self.topology = crate::topology::Topology::redundant();
             } else {
                 errors.push(KeyError::new(
                     "participants",
@@ -633,24 +783,19 @@ impl Scenario {
                 ));
             }
         } else {
-            match crate::topology::Topology::from_tables(&sc.participants) {
+            match crate::topology::Topology::from_tables(&self.participants) {
                 Ok(t) => {
-                    let dir = sc
+                    let dir = self
                         .scenario_dir
                         .clone()
                         .unwrap_or_else(|| path.parent().unwrap_or(Path::new(".")).to_path_buf());
                     errors.extend(crate::topology::check_commands(&t, &dir));
-                    sc.topology = t;
+                    self.topology = t;
                 }
                 Err(es) => errors.extend(es),
             }
         }
-        errors.extend(sc.validate());
-        if errors.is_empty() {
-            Ok(sc)
-        } else {
-            Err(err(errors))
-        }
+        errors
     }
 
     /// True for the fail-operational system (`[vehicle.redundancy]`).
@@ -676,9 +821,19 @@ impl Scenario {
             ));
         }
         self.timing.validate(&mut out);
-        out.extend(self.plant().err());
+        let plant = self.plant().err();
         out.extend(self.ecu().err());
-        out.extend(self.driver().err());
+        // The driver is built for the vehicle's speed; with a bad vehicle, only its own keys
+        // are checked (a bad speed is the vehicle's problem, not a second one of the driver's).
+        out.extend(match plant {
+            Some(_) => self
+                .driver
+                .validate()
+                .err()
+                .map(|e| KeyError::new(prefixed("driver", &e.key), e.reason)),
+            None => self.driver().err(),
+        });
+        out.extend(plant);
         if let Err(e) = crate::analysis::Criteria::from_table(&self.criteria_table) {
             out.push(KeyError::new(e.key, e.reason));
         }
@@ -862,7 +1017,7 @@ mod tests {
         )
         .unwrap_err();
         let s = e.to_string();
-        assert!(s.starts_with("x.toml: line 2"), "{s}");
+        assert!(s.starts_with("x.toml:2: vehicle: "), "{s}");
     }
 
     #[test]
