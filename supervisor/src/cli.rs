@@ -418,7 +418,15 @@ fn cmd_campaign(a: CampaignArgs) -> i32 {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("sbw campaign: {}", one_line(&e));
+            // One line per problem (a campaign file's problems are all reported at once).
+            let chain: Vec<String> = e
+                .chain()
+                .filter(|c| c.to_string() != engine::InputError.to_string())
+                .map(|c| c.to_string())
+                .collect();
+            for line in chain.join(": ").lines() {
+                eprintln!("sbw campaign: {line}");
+            }
             EXIT_USAGE
         }
     }

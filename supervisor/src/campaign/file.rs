@@ -219,12 +219,15 @@ pub struct CampaignError {
     pub key: String,
     /// What is wrong.
     pub reason: String,
+    /// The 1-based line of the campaign file where it is written, when it is.
+    pub line: Option<usize>,
 }
 
 pub(super) fn cerr(key: impl Into<String>, reason: impl Into<String>) -> CampaignError {
     CampaignError {
         key: key.into(),
         reason: reason.into(),
+        line: None,
     }
 }
 
@@ -232,14 +235,37 @@ pub(super) fn cerr(key: impl Into<String>, reason: impl Into<String>) -> Campaig
 pub fn load(path: &Path) -> Result<CampaignFile, Vec<CampaignError>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| vec![cerr("file", format!("cannot read: {e}"))])?;
-    let syntax = |e: toml::de::Error| vec![cerr("campaign", e.message().trim().replace('\n', " "))];
+    let at = |offset: Option<usize>| offset.map(|o| crate::scenario::line_of(&text, o));
+    let syntax = |e: toml::de::Error| {
+        let mut c = cerr("campaign", e.message().trim().replace('\n', " "));
+        c.line = at(e.span().map(|s| s.start));
+        vec![c]
+    };
     // The same bound on every number as in a scenario file, before any of them is used.
     let tree: toml::Table = toml::from_str(&text).map_err(syntax)?;
     let bad = crate::scenario::out_of_range_numbers(&tree, "");
     if !bad.is_empty() {
         return Err(bad.into_iter().map(|e| cerr(e.key, e.reason)).collect());
     }
-    let mut c: CampaignFile = toml::from_str(&text).map_err(syntax)?;
+    // Every problem of the file at once, each at its line (as `sbw check` does for scenarios).
+    let read = crate::scenario::deserialise_all::<CampaignFile>(&text, &|_| None);
+    let mut c = match read.value {
+        Some(c) if read.problems.is_empty() => c,
+        _ if read.problems.is_empty() => {
+            return Err(vec![cerr("campaign", "cannot be read as a campaign file")])
+        }
+        _ => {
+            return Err(read
+                .problems
+                .into_iter()
+                .map(|(offset, e)| CampaignError {
+                    key: e.key,
+                    reason: e.reason,
+                    line: at(offset),
+                })
+                .collect())
+        }
+    };
     if c.name.is_empty() {
         c.name = path
             .file_stem()
@@ -247,4 +273,39 @@ pub fn load(path: &Path) -> Result<CampaignFile, Vec<CampaignError>> {
             .unwrap_or_else(|| "campaign".into());
     }
     Ok(c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two misspelt keys of a campaign file: both reported, each at its line, with the key
+    /// meant (issue 15, item 4, for campaign files as for scenarios).
+    #[test]
+    fn every_problem_of_a_campaign_file_is_reported_at_its_line() {
+        let text = "name = \"c\"\nbase = \"x.toml\"\ndescripton = \"d\"\n\n[[matrix.faults]]\nkind = \"sensor-bias\"\ntarget = \"yaw-rate\"\nstart_s = 1.0\ndetect_within_cyles = 3\n";
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("c.toml");
+        std::fs::write(&f, text).unwrap();
+        let errs = load(&f).unwrap_err();
+        let got: Vec<(Option<usize>, &str, &str)> = errs
+            .iter()
+            .map(|e| (e.line, e.key.as_str(), e.reason.as_str()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (
+                    Some(3),
+                    "descripton",
+                    "unknown key; did you mean `description`?"
+                ),
+                (
+                    Some(9),
+                    "matrix.faults[0].detect_within_cyles",
+                    "unknown key; did you mean `detect_within_cycles`?"
+                ),
+            ]
+        );
+    }
 }

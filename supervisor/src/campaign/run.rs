@@ -153,7 +153,10 @@ pub enum RunError {
 
 fn join_errors(path: &Path, errs: &[CampaignError]) -> String {
     errs.iter()
-        .map(|e| format!("{}: {}: {}", path.display(), e.key, e.reason))
+        .map(|e| match e.line {
+            Some(n) => format!("{}:{n}: {}: {}", path.display(), e.key, e.reason),
+            None => format!("{}: {}: {}", path.display(), e.key, e.reason),
+        })
         .collect::<Vec<_>>()
         .join("\n")
 }

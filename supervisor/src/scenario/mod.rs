@@ -11,6 +11,8 @@ mod locate;
 mod problems;
 
 use crate::faults::{FaultSchedule, FaultSpec};
+pub use locate::line_of;
+pub use problems::deserialise_all;
 pub use problems::{Problem, Where};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -735,10 +737,13 @@ impl Scenario {
             found.removed.extend(applied.removed);
             applied.value
         };
-        for e in out_of_range_numbers(&root, "") {
+        // Absurd numbers are reported, and the checks below (which compute with them) skipped.
+        let absurd = out_of_range_numbers(&root, "");
+        let checkable = absurd.is_empty();
+        for e in absurd {
             found.push_key(e);
         }
-        let Some(mut sc) = value else {
+        let Some(mut sc) = value.filter(|_| checkable) else {
             if found.list.is_empty() {
                 // Every problem found was an echo of another: never an error without one.
                 found.list.push(Problem::new(
