@@ -584,47 +584,18 @@ fn cmd_run(a: RunArgs) -> i32 {
     let run_dir = a.out.unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-{}", sc.name, crate::clock::utc_stamp()))
     });
-    let flag = crate::rt::termination_flag();
-    let stop = Arc::new(AtomicBool::new(false));
-    // Forward the process-wide signal flag into this run's stop flag.
-    let fwd = {
-        let stop = Arc::clone(&stop);
-        std::thread::spawn(move || {
-            while !stop.load(Ordering::Relaxed) {
-                if flag.load(Ordering::Relaxed) {
-                    stop.store(true, Ordering::Relaxed);
-                    break;
-                }
-                std::thread::sleep(std::time::Duration::from_millis(10));
-            }
-        })
-    };
     let mut recorder = crate::recorder::RecorderOptions::for_mode(mode);
     if a.no_plots {
         recorder.plots = false;
         recorder.report = false;
     }
     a.record.apply(&mut recorder);
-    // A long run is refused before it starts when its files cannot fit; a short one that
-    // fills the disk stops with exit 2 naming the file, its rows whole.
-    let long = sc.duration_s > crate::recorder::LONG_RUN_S;
-    let cycles = (sc.duration_s * 1e6 / sc.timing.period_us as f64).ceil() as u64 + 1;
-    let compressed = mode == Mode::Realtime || long;
-    let space = if long {
-        crate::recorder::disk::check_space(
-            &run_dir,
-            cycles,
-            sc.topology.len(),
-            &recorder,
-            compressed,
-        )
-    } else {
-        Ok(())
-    };
-    if let Err(e) = space {
+    if let Err(e) = check_disk_for(&sc, mode, &run_dir, &recorder) {
         eprintln!("sbw run: {e}");
         return EXIT_USAGE;
     }
+    let stop = Arc::new(AtomicBool::new(false));
+    let fwd = forward_signals_to(Arc::clone(&stop));
     let opts = RunOptions {
         mode: Some(mode),
         recorder: Some(recorder),
@@ -638,57 +609,7 @@ fn cmd_run(a: RunArgs) -> i32 {
     stop.store(true, Ordering::Relaxed);
     let _ = fwd.join();
     match out {
-        Ok(o) => {
-            let sim_s = o.cycles as f64 * sc.timing.period_us as f64 * 1e-6;
-            let speed = if o.wall_s > 0.0 {
-                sim_s / o.wall_s
-            } else {
-                0.0
-            };
-            // One count a reader can check against timing.csv: cycles in which anyone missed,
-            // then who missed how often.
-            let misses = if mode == Mode::Realtime && o.late_cycles > 0 {
-                let who: Vec<String> = o
-                    .timing
-                    .participants
-                    .iter()
-                    .filter(|(_, t)| t.deadline_misses > 0)
-                    .map(|(n, t)| format!("{n} {}", t.deadline_misses))
-                    .collect();
-                format!(
-                    ", {} late cycles (deadline misses: {}; from the first one the signals may differ from lockstep)",
-                    o.late_cycles,
-                    who.join(", ")
-                )
-            } else if mode == Mode::Realtime {
-                ", no late cycle".to_string()
-            } else {
-                String::new()
-            };
-            // The run's word: stopped early, completed with a failed criterion, or ok.
-            let verdict = match (&o.abort_reason, &o.data) {
-                (Some(_), _) => "aborted",
-                (None, Some(d)) => d.result.name(),
-                (None, None) => "ok",
-            };
-            println!(
-                "{}: {verdict} in {mode} mode, {} cycles, {sim_s:.3} s simulated in {:.3} s ({speed:.0}x real time){misses}",
-                sc.name, o.cycles, o.wall_s
-            );
-            if let Some(r) = &o.abort_reason {
-                eprintln!("aborted: {r}");
-            } else if let Some(d) = &o.data {
-                if let Some(r) = &d.abort_reason {
-                    eprintln!("failed: {r}");
-                }
-            }
-            println!("run directory: {}", run_dir.display());
-            if o.passed() {
-                0
-            } else {
-                EXIT_ABORTED
-            }
-        }
+        Ok(o) => print_outcome(&sc, mode, &o, &run_dir),
         Err(e) => {
             eprintln!("sbw run: {}", one_line(&e));
             if engine::is_input_error(&e) {
@@ -697,6 +618,91 @@ fn cmd_run(a: RunArgs) -> i32 {
                 EXIT_ABORTED
             }
         }
+    }
+}
+
+/// A long run is refused before it starts when its files cannot fit; a short one that fills the
+/// disk stops with exit 2 naming the file, its rows whole.
+fn check_disk_for(
+    sc: &Scenario,
+    mode: Mode,
+    run_dir: &Path,
+    recorder: &crate::recorder::RecorderOptions,
+) -> anyhow::Result<()> {
+    let long = sc.duration_s > crate::recorder::LONG_RUN_S;
+    if !long {
+        return Ok(());
+    }
+    let cycles = (sc.duration_s * 1e6 / sc.timing.period_us as f64).ceil() as u64 + 1;
+    let compressed = mode == Mode::Realtime || long;
+    crate::recorder::disk::check_space(run_dir, cycles, sc.topology.len(), recorder, compressed)
+        .map_err(anyhow::Error::from)
+}
+
+/// Forwards the process-wide signal flag (Ctrl-C) into a run's stop flag until the run sets it.
+fn forward_signals_to(stop: Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
+    let flag = crate::rt::termination_flag();
+    std::thread::spawn(move || {
+        while !stop.load(Ordering::Relaxed) {
+            if flag.load(Ordering::Relaxed) {
+                stop.store(true, Ordering::Relaxed);
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    })
+}
+
+/// The one-line result of a finished run (and why it stopped or failed); its exit status.
+fn print_outcome(sc: &Scenario, mode: Mode, o: &engine::RunOutcome, run_dir: &Path) -> i32 {
+    let sim_s = o.cycles as f64 * sc.timing.period_us as f64 * 1e-6;
+    let speed = if o.wall_s > 0.0 {
+        sim_s / o.wall_s
+    } else {
+        0.0
+    };
+    // One count a reader can check against timing.csv: cycles in which anyone missed, then who
+    // missed how often.
+    let misses = if mode == Mode::Realtime && o.late_cycles > 0 {
+        let who: Vec<String> = o
+            .timing
+            .participants
+            .iter()
+            .filter(|(_, t)| t.deadline_misses > 0)
+            .map(|(n, t)| format!("{n} {}", t.deadline_misses))
+            .collect();
+        format!(
+            ", {} late cycles (deadline misses: {}; from the first one the signals may differ from lockstep)",
+            o.late_cycles,
+            who.join(", ")
+        )
+    } else if mode == Mode::Realtime {
+        ", no late cycle".to_string()
+    } else {
+        String::new()
+    };
+    // The run's word: stopped early, completed with a failed criterion, or ok.
+    let verdict = match (&o.abort_reason, &o.data) {
+        (Some(_), _) => "aborted",
+        (None, Some(d)) => d.result.name(),
+        (None, None) => "ok",
+    };
+    println!(
+        "{}: {verdict} in {mode} mode, {} cycles, {sim_s:.3} s simulated in {:.3} s ({speed:.0}x real time){misses}",
+        sc.name, o.cycles, o.wall_s
+    );
+    if let Some(r) = &o.abort_reason {
+        eprintln!("aborted: {r}");
+    } else if let Some(d) = &o.data {
+        if let Some(r) = &d.abort_reason {
+            eprintln!("failed: {r}");
+        }
+    }
+    println!("run directory: {}", run_dir.display());
+    if o.passed() {
+        0
+    } else {
+        EXIT_ABORTED
     }
 }
 
