@@ -16,6 +16,8 @@ pub struct Entry {
     pub path: String,
     /// Where the key's own name is written (its last component), when it is.
     pub key_span: Option<Range<usize>>,
+    /// A table (with a header, inline, or an element of an array of tables).
+    pub table: bool,
     ranges: Vec<Range<usize>>,
 }
 
@@ -54,6 +56,29 @@ impl KeyMap {
             .iter()
             .filter(|e| e.contains(offset))
             .min_by_key(|e| e.extent())
+    }
+
+    /// The table a "missing key" error is about, from the error's span: toml gives a table's
+    /// span from its header (an inline table: its braces) to the end of its last entry, and an
+    /// empty span or the first top-level entries for the document itself (None here).
+    pub fn table_at(&self, span: &Range<usize>) -> Option<&Entry> {
+        let bounds = |e: &Entry| {
+            let start = e.ranges.iter().map(|r| r.start).min().unwrap_or(0);
+            let end = e.ranges.iter().map(|r| r.end).max().unwrap_or(0);
+            (start, end)
+        };
+        let tables = || self.entries.iter().filter(|e| e.table);
+        tables()
+            .filter(|e| {
+                let (start, end) = bounds(e);
+                start <= span.start && end == span.end
+            })
+            .min_by_key(|e| e.extent())
+            .or_else(|| {
+                tables()
+                    .filter(|e| !span.is_empty() && bounds(e).0 == span.start)
+                    .min_by_key(|e| e.extent())
+            })
     }
 
     /// The entry of `path`, if the file has that key.
@@ -209,6 +234,7 @@ fn walk_table(t: &Table, prefix: &str, out: &mut Vec<Entry>) -> Vec<Range<usize>
         out.push(Entry {
             path,
             key_span,
+            table: item.is_table_like(),
             ranges,
         });
     }
@@ -232,6 +258,7 @@ fn walk_item(
                     out.push(Entry {
                         path: p,
                         key_span: ks,
+                        table: member.is_inline_table(),
                         ranges,
                     });
                 }
@@ -259,6 +286,7 @@ fn walk_item(
                 out.push(Entry {
                     path: p,
                     key_span: None,
+                    table: true,
                     ranges: r,
                 });
             }

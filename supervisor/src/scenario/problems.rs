@@ -201,7 +201,13 @@ pub fn deserialise_all<T: DeserializeOwned>(
                 (here.to_string(), reason)
             }
             SerdeSays::Missing { key } => {
-                let path = join_path(here, &key);
+                // The error's span is the table lacking the key (the whole text for the top).
+                let span = e
+                    .span()
+                    .map(|s| work.to_original(s.start)..work.to_original(s.end));
+                let table = span.as_ref().and_then(|s| map.table_at(s));
+                let offset = table.map(|_| offset).unwrap_or(None);
+                let path = join_path(table.map_or("", |t| t.path.as_str()), &key);
                 if !out.removed.iter().any(|r| under(&path, r)) || out.problems.is_empty() {
                     out.problems.push((offset, KeyError::new(path, "missing")));
                 }
@@ -378,5 +384,38 @@ mod tests {
             "unknown key; this table takes: amplitude_nm"
         );
         assert!(d.value.is_some(), "the rest of the text deserialises");
+    }
+
+    #[test]
+    fn a_missing_key_is_placed_in_its_table_or_at_the_top() {
+        #[derive(Debug, Deserialize)]
+        #[allow(dead_code)]
+        struct V {
+            a: f64,
+        }
+        #[derive(Debug, Deserialize)]
+        #[allow(dead_code)]
+        struct R {
+            top: f64,
+            vehicle: V,
+        }
+        let cases = [
+            ("top = 1\n[vehicle]\nb = 1\n\n# c\n", "vehicle.a", Some(2)),
+            ("[vehicle]\nb = 1\n", "vehicle.a", Some(1)),
+            ("top = 1\nvehicle = { b = 1 }\n", "vehicle.a", Some(2)),
+            ("[vehicle]\na = 1\n", "top", None),
+            ("name = 1\n[vehicle]\na = 1\n", "top", None),
+        ];
+        for (text, key, line) in cases {
+            let d = deserialise_all::<R>(text, &none);
+            assert_eq!(d.problems.len(), 1, "{text:?}: {:?}", d.problems);
+            let (offset, e) = &d.problems[0];
+            assert_eq!(e.key, key, "{text:?}");
+            assert_eq!(
+                offset.map(|o| super::super::locate::line_of(text, o)),
+                line,
+                "{text:?}"
+            );
+        }
     }
 }
