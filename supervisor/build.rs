@@ -41,6 +41,14 @@ fn main() {
     };
     println!("cargo:rustc-env=SBW_GIT_COMMIT={commit}");
     println!("cargo:rustc-env=SBW_GIT_DIRTY={dirty}");
+    // `sbw --version`: the package version, then the commit (12 digits) and the dirty flag.
+    let version = std::env::var("CARGO_PKG_VERSION").unwrap_or_default();
+    let line = match (commit.get(..12), dirty.as_str()) {
+        (Some(c), "true") => format!("{version} (commit {c}, uncommitted changes)"),
+        (Some(c), _) => format!("{version} (commit {c})"),
+        (None, _) => version,
+    };
+    println!("cargo:rustc-env=SBW_VERSION_LINE={line}");
     // A commit changes the branch's ref (not HEAD, which names the branch); in a worktree the
     // refs live in the common directory.
     if let Some(git_dir) = git(root, &["rev-parse", "--absolute-git-dir"]) {

@@ -28,7 +28,7 @@ pub const EXIT_ABORTED: i32 = 1;
 #[derive(Parser, Debug)]
 #[command(
     name = "sbw",
-    version,
+    version = env!("SBW_VERSION_LINE"),
     about = "Steer-by-wire co-simulation: plant, ECU and driver as real-time processes over iceoryx2"
 )]
 struct Cli {

@@ -90,5 +90,16 @@ mod tests {
             .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
         assert_eq!(p.git_commit, head, "built from this checkout");
         assert_eq!(p.git_dirty.is_some(), head.is_some());
+        // `sbw --version` says the same.
+        let line = env!("SBW_VERSION_LINE");
+        assert!(line.starts_with(env!("CARGO_PKG_VERSION")), "{line}");
+        if let Some(h) = &head {
+            assert!(line.contains(&format!("(commit {}", &h[..12])), "{line}");
+            assert_eq!(
+                line.contains("uncommitted changes"),
+                p.git_dirty == Some(true),
+                "{line}"
+            );
+        }
     }
 }
