@@ -13,7 +13,7 @@ fn root() -> &'static Path {
 
 /// A long in-process lane change into `out`, started and given time to record.
 fn start_long_run(out: &Path) -> Child {
-    let child = Command::new(env!("CARGO_BIN_EXE_sbw"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sbw"))
         .args([
             "run",
             "lane-change",
@@ -32,6 +32,14 @@ fn start_long_run(out: &Path) -> Child {
     // Wait until the run records (its signals.csv has rows), at most 60 s.
     let t0 = Instant::now();
     while out.join("signals.csv").metadata().map_or(0, |m| m.len()) < 100_000 {
+        // A run refused at the start (e.g. a disk too full for an hour's files) says why.
+        if let Ok(Some(status)) = child.try_wait() {
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut e, &mut err);
+            }
+            panic!("the run ended before it recorded ({status}): {err}");
+        }
         assert!(
             t0.elapsed() < Duration::from_secs(60),
             "the run never started recording"
