@@ -101,6 +101,34 @@ impl Sink {
         } else {
             None
         };
+        // A fault run's figures overlay its fault-free run, by default: in process it costs
+        // about one in-process run of the scenario (0.5 s for the 5 s lane change in a debug
+        // build), little beside the figures themselves. It is made here for the figures only
+        // when the scenario does not ask for the comparison, so summary.json stays as the
+        // scenario asked; a scenario with a program of its own cannot run in process and gets
+        // no overlay.
+        let mut recorder = recorder;
+        let mut warnings = Vec::new();
+        if let Some(rec) = recorder.as_mut().filter(|r| r.draws_figures()) {
+            if !sc.faults.is_empty() {
+                let overlay = match &reference {
+                    Some(r) => Some(std::sync::Arc::clone(r)),
+                    None if sc.topology.participants().iter().any(|p| p.is_foreign()) => None,
+                    None => match super::fault_free_reference(sc) {
+                        Ok(r) => Some(r),
+                        Err(e) => {
+                            warnings.push(format!(
+                                "no fault-free overlay in the figures: the fault-free run failed: {e:#}"
+                            ));
+                            None
+                        }
+                    },
+                };
+                if let Some(r) = overlay {
+                    rec.set_fault_free(r);
+                }
+            }
+        }
         let n = sc.cycles() as usize;
         Ok(Self {
             recorder,
@@ -127,7 +155,7 @@ impl Sink {
             cycles: 0,
             input_missing: 0,
             mode,
-            warnings: Vec::new(),
+            warnings,
             participants: sc
                 .topology
                 .participants()

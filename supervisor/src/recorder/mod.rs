@@ -270,6 +270,8 @@ pub struct Recorder {
     workers: Option<report::plots::FigureWorkers>,
     /// The thread that deletes the files of an earlier run when no figures are drawn.
     cleanup: Option<JoinHandle<()>>,
+    /// The same scenario run without its faults, overlaid on this run's figures.
+    fault_free: Option<Arc<[SignalRow]>>,
 }
 
 impl Recorder {
@@ -390,7 +392,20 @@ impl Recorder {
             pending_events: Vec::new(),
             workers,
             cleanup,
+            fault_free: None,
         })
+    }
+
+    /// True if `finish` draws figures (plots/ or report.html), which is when a fault run's
+    /// fault-free reference is worth computing for them.
+    pub fn draws_figures(&self) -> bool {
+        self.options.plots || self.options.report
+    }
+
+    /// The fault-free run of this (fault) run's scenario: its figures overlay it (grey,
+    /// dashed, "fault-free"). Only for figures: summary.json is not affected.
+    pub fn set_fault_free(&mut self, rows: Arc<[SignalRow]>) {
+        self.fault_free = Some(rows);
     }
 
     /// The run directory.
@@ -581,6 +596,8 @@ impl Recorder {
         let run_dir = self.run_dir.clone();
         let draw = self.options.plots || self.options.report;
         let workers = self.workers.take();
+        let fault_free = self.fault_free.take();
+        let overlaid = draw && fault_free.is_some();
         if let Some(h) = self.cleanup.take() {
             let _ = h.join();
         }
@@ -607,15 +624,21 @@ impl Recorder {
                     // Shared with the figure threads while they draw, then handed back.
                     let shared = std::sync::Arc::new(signals);
                     let r = w
-                        .draw_run(&plot_dir, &shared, &timing, ref_path)
+                        .draw_run(&plot_dir, &shared, &timing, ref_path, fault_free)
                         .map(|d| (d.files, d.warnings, Some(d.base64)));
                     let signals =
                         std::sync::Arc::try_unwrap(shared).unwrap_or_else(|a| (*a).clone());
                     (Some(r), signals)
                 }
                 (true, None) => {
-                    let r = report::draw_run(&plot_dir, &signals, &timing, ref_path)
-                        .map(|(f, w)| (f, w, None));
+                    let r = report::plots::draw_run_with(
+                        &plot_dir,
+                        &signals,
+                        &timing,
+                        ref_path,
+                        fault_free.as_deref(),
+                    )
+                    .map(|(f, w)| (f, w, None));
                     (Some(r), signals)
                 }
                 (false, _) => (None, signals),
@@ -638,6 +661,7 @@ impl Recorder {
             None => {}
         }
         if self.options.report {
+            let files = report::html::files_on_disk(&self.run_dir, self.options.plots);
             let page = report::html::ReportInput {
                 meta: &self.meta,
                 summary: &summary,
@@ -646,6 +670,8 @@ impl Recorder {
                 plots: &plot_files,
                 plots_base64: plots_base64.as_deref(),
                 warnings: &warnings,
+                files: &files,
+                fault_free_overlay: overlaid && !plot_files.is_empty(),
             };
             if let Err(e) = report::html::write(&self.run_dir.join("report.html"), &page) {
                 warnings.push(format!("report.html: {e:#}"));

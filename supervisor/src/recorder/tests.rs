@@ -751,6 +751,75 @@ fn full_run_writes_plots_and_a_self_contained_report() {
     }
 }
 
+#[test]
+fn the_report_lists_only_the_files_the_run_left_and_reads_as_words() {
+    //! No MCAP, no plots kept: the page must not list them; its tables must pass the
+    //! reader's checks on a real summary (the synthetic run's awkward numbers included).
+    let dir = tempfile::tempdir().unwrap();
+    let toml =
+        "name = \"circle\"\n[criteria]\nmax_abs_ay_m_s2 = 10.0\nrms_yaw_rate_error_rad_s = 0.3\n";
+    let data = run(
+        dir.path(),
+        400,
+        toml,
+        RecorderOptions {
+            mcap: false,
+            plots: false,
+            ..Default::default()
+        },
+    );
+    assert!(!dir.path().join("plots").exists());
+    let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+    let listed: Vec<String> = crate::report::tests::table_cells(&html, "files")
+        .unwrap()
+        .into_iter()
+        .map(|r| r[0].0.clone())
+        .collect();
+    for f in &listed {
+        let on_disk = dir.path().join(f.trim_end_matches('/'));
+        assert!(on_disk.exists(), "{f} listed but not on disk: {listed:?}");
+    }
+    for f in ["signals.csv", "timing.csv", "summary.json", "report.html"] {
+        assert!(listed.iter().any(|l| l == f), "{f} missing: {listed:?}");
+    }
+    let cycles = data.summary["cycles"].to_string();
+    crate::report::tests::check_tables_for_a_reader(&html, &[&cycles]);
+    assert!(!html.contains("fault-free-note"));
+}
+
+#[test]
+fn a_fault_run_with_its_fault_free_run_says_so_on_its_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rec = Recorder::start_with(
+        dir.path(),
+        &meta("circle", "inprocess", "name = \"circle\"\n"),
+        quiet(RecorderOptions {
+            mcap: false,
+            ..Default::default()
+        }),
+    )
+    .unwrap();
+    assert!(rec.draws_figures());
+    let clean: Vec<SignalRow> = (0..300)
+        .map(|k| SignalRow::from_record(&synth(k)))
+        .collect();
+    rec.set_fault_free(clean.into());
+    for k in 0..300 {
+        rec.record(&synth(k));
+    }
+    let data = rec.finish(inputs(300)).unwrap();
+    assert!(data.warnings.is_empty(), "{:?}", data.warnings);
+    let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+    assert!(html.contains("id=\"fault-free-note\""));
+    for f in crate::report::plots::FAULT_FREE_FIGURES {
+        let fig = &html[html.find(&format!("<figure id=\"fig-{f}\"")).unwrap()..];
+        let caption = &fig[..fig.find("</figure>").unwrap()];
+        assert!(caption.contains("with the fault-free run"), "{f}");
+    }
+    let driver = &html[html.find("<figure id=\"fig-driver_torque.png\"").unwrap()..];
+    assert!(!driver[..driver.find("</figure>").unwrap()].contains("fault-free"));
+}
+
 /// The browser the way `.ci/run` finds it: `chromium` on PATH (Debian's package).
 fn find_chromium() -> Option<std::path::PathBuf> {
     crate::topology::find_program("chromium")

@@ -8,6 +8,7 @@
 //! --dump-dom`) can check that the page really shows its figures.
 
 use crate::analysis::{CriterionResult, Metrics};
+use crate::report::labels::{self, LateralReference};
 use crate::rows::{FaultEvent, RunMeta, SignalRow};
 use anyhow::Context;
 use serde_json::Value;
@@ -31,6 +32,11 @@ pub struct ReportInput<'a> {
     pub plots_base64: Option<&'a [String]>,
     /// Problems to show.
     pub warnings: &'a [String],
+    /// The entries of the run directory as the run leaves it ([`files_on_disk`]); only
+    /// these are listed under "Files of this run directory".
+    pub files: &'a [String],
+    /// The figures overlay the fault-free run (a fault run; see `plots::draw_run_with`).
+    pub fault_free_overlay: bool,
 }
 
 /// The files of a run directory and what they hold.
@@ -44,6 +50,48 @@ pub const RUN_FILES: [(&str, &str); 8] = [
     ("reference_path.csv", "the driver's desired path (x, y) [m], when the driver follows one"),
     ("report.html", "this page"),
 ];
+
+/// The names of the run directory's entries as the run leaves it (directories with a
+/// trailing `/`), sorted; `plots/` only when `plots_kept` (the recorder deletes the figures
+/// it drew only for this page), and always `report.html` (being written).
+pub fn files_on_disk(dir: &Path, plots_kept: bool) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(Result::ok)
+                .map(|e| {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    if e.file_type().is_ok_and(|t| t.is_dir()) {
+                        format!("{name}/")
+                    } else {
+                        name
+                    }
+                })
+                .filter(|n| plots_kept || n != "plots/")
+                .collect()
+        })
+        .unwrap_or_default();
+    if !names.iter().any(|n| n == "report.html") {
+        names.push("report.html".into());
+    }
+    names.sort();
+    names
+}
+
+/// The rows of the file table: the known files in [`RUN_FILES`] order, then any other entry
+/// with no description; only what `present` names.
+fn file_rows(present: &[String]) -> Vec<(&str, &str)> {
+    let mut rows: Vec<(&str, &str)> = RUN_FILES
+        .iter()
+        .filter(|(f, _)| present.iter().any(|p| p == f))
+        .map(|(f, w)| (*f, *w))
+        .collect();
+    for p in present {
+        if !RUN_FILES.iter().any(|(f, _)| f == p) {
+            rows.push((p.as_str(), ""));
+        }
+    }
+    rows
+}
 
 /// HTML-escapes text.
 pub fn escape(s: &str) -> String {
@@ -92,18 +140,17 @@ pub fn base64(data: &[u8]) -> String {
     String::from_utf8(o).expect("base64 is ASCII")
 }
 
-/// A number for a table cell.
+/// Significant digits of the numbers in the tables: enough to compare runs, few enough to
+/// read (summary.json has them all).
+const TABLE_DIGITS: usize = 4;
+
+/// A number for a table cell: a float to [`TABLE_DIGITS`] significant digits, an integer
+/// (cycle counts, misses) exact.
 fn num(v: &Value) -> String {
     match v {
         Value::Null => "n/a".into(),
         Value::Number(n) => match n.as_f64() {
-            Some(f) if n.is_f64() => {
-                if f != 0.0 && (f.abs() < 1e-3 || f.abs() >= 1e6) {
-                    format!("{f:.4e}")
-                } else {
-                    format!("{}", (f * 1e6).round() / 1e6)
-                }
-            }
+            Some(f) if n.is_f64() => crate::report::numbers::sig_text(f, TABLE_DIGITS),
             _ => n.to_string(),
         },
         Value::String(t) => escape(t),
@@ -119,7 +166,7 @@ const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em;max-width:
 table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}\
 th{background:#f0f0f0}.pass{color:#080;font-weight:bold}.fail{color:#b00;font-weight:bold}\
 .badge{display:inline-block;padding:2px 10px;border-radius:4px;color:#fff}.ok{background:#2a2}.aborted{background:#c22}.failed{background:#c60}\
-figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow:auto}";
+td.key code{font-size:80%;color:#666}figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow:auto}";
 
 /// The badge: the result word and, for a realtime run, its late cycles (the count of cycles in
 /// which any participant missed its deadline, as the one-line result prints it).
@@ -209,17 +256,19 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     if let Some(l) = s["timing_label"].as_str() {
         let _ = writeln!(h, "<p>Timing set-up: {}</p>", escape(l));
     }
-    // Criteria.
+    // Criteria: one row per stated limit, the quantity in words (the key in a tooltip).
+    let lateral =
+        LateralReference::from_summary(s["metrics"]["lateral_deviation_reference"].as_str());
     h.push_str("<h2>Criteria</h2>\n");
     if r.criteria.is_empty() {
         h.push_str("<p>The scenario states no criteria.</p>\n");
     } else {
-        h.push_str("<table id=\"criteria\"><tr><th>criterion</th><th>value</th><th>limit</th><th>verdict</th></tr>\n");
+        h.push_str("<table id=\"criteria\"><tr><th>criterion [unit]</th><th>value</th><th>limit</th><th>pass</th></tr>\n");
         for c in r.criteria {
             let _ = writeln!(
                 h,
-                "<tr><td>{}</td><td>{}</td><td>{} {}</td><td class=\"{}\">{}</td></tr>",
-                escape(&c.name),
+                "<tr><td title=\"criteria.{key}\">{}</td><td>{}</td><td>{} {}</td><td class=\"{}\">{}</td></tr>",
+                escape(&labels::text(&c.name, lateral)),
                 fnum(c.value),
                 if c.bound == "max" { "&le;" } else { "&ge;" },
                 fnum(c.limit),
@@ -228,12 +277,14 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
                     (false, _) => "not measured in this mode",
                     (true, true) => "pass",
                     (true, false) => "FAIL",
-                }
+                },
+                key = escape(&c.name),
             );
         }
         h.push_str("</table>\n");
     }
-    // Key figures: the quantities the paper quotes, in its units.
+    // Key figures: the quantities the paper quotes, in its units, and for a fault run with a
+    // fault-free reference the largest difference from it.
     let m = &s["metrics"];
     let deg = |v: &Value| {
         v.as_f64()
@@ -243,32 +294,81 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         v.as_f64()
             .map_or(Value::Null, |x| serde_json::json!(x / 9.80665))
     };
-    let key: [(&str, Value); 8] = [
-        ("max |yaw rate| [deg/s]", deg(&m["max_abs_yaw_rate_rad_s"])),
-        ("yaw rate at 3 s [deg/s]", deg(&m["yaw_rate_at_3s_rad_s"])),
-        ("max |ay| [g]", g(&m["max_abs_ay"])),
-        ("distance covered at 3 s [m]", m["distance_at_3s_m"].clone()),
+    let mut key: Vec<(String, String, Value)> = vec![
         (
-            "max lateral deviation [m]",
+            "peak yaw rate [deg/s]".into(),
+            "metrics.max_abs_yaw_rate_rad_s in deg/s".into(),
+            deg(&m["max_abs_yaw_rate_rad_s"]),
+        ),
+        (
+            "yaw rate at 3 s [deg/s]".into(),
+            "metrics.yaw_rate_at_3s_rad_s in deg/s".into(),
+            deg(&m["yaw_rate_at_3s_rad_s"]),
+        ),
+        (
+            "peak lateral acceleration [g]".into(),
+            "metrics.max_abs_ay in g (9.80665 m/s²)".into(),
+            g(&m["max_abs_ay"]),
+        ),
+        (
+            "distance covered at 3 s [m]".into(),
+            "metrics.distance_at_3s_m".into(),
+            m["distance_at_3s_m"].clone(),
+        ),
+        (
+            format!("{} [m]", lateral.peak_phrase()),
+            "metrics.max_lateral_deviation_m".into(),
             m["max_lateral_deviation_m"].clone(),
         ),
         (
-            "max |steering-wheel motor torque| [N m]",
+            "peak steering-wheel motor torque [N m]".into(),
+            "metrics.max_sw_motor_torque_nm".into(),
             m["max_sw_motor_torque_nm"].clone(),
         ),
         (
-            "max |front-wheel motor torque| [N m]",
+            "peak front-wheel motor torque [N m]".into(),
+            "metrics.max_fw_motor_torque_nm".into(),
             m["max_fw_motor_torque_nm"].clone(),
         ),
-        ("RMS yaw-rate error [deg/s]", deg(&m["rms_yaw_rate_error"])),
+        (
+            "RMS yaw-rate error (yaw rate - ECU reference) [deg/s]".into(),
+            "metrics.rms_yaw_rate_error in deg/s".into(),
+            deg(&m["rms_yaw_rate_error"]),
+        ),
     ];
-    h.push_str("<h2>Key figures</h2>\n<table id=\"key-figures\">\n");
-    for (k, v) in &key {
-        let _ = writeln!(h, "<tr><th>{}</th><td>{}</td></tr>", escape(k), num(v));
+    let worst = |k: &str| {
+        s["faults"]
+            .as_array()
+            .and_then(|f| f.iter().filter_map(|x| x[k].as_f64()).reduce(f64::max))
+    };
+    if let Some(d) = worst("peak_lateral_deviation_m") {
+        key.push((
+            "peak lateral deviation from the fault-free run [m]".into(),
+            "the largest faults[].peak_lateral_deviation_m".into(),
+            serde_json::json!(d),
+        ));
+    }
+    if let Some(d) = worst("peak_yaw_rate_error_rad_s") {
+        key.push((
+            "peak yaw-rate difference from the fault-free run [deg/s]".into(),
+            "the largest faults[].peak_yaw_rate_error_rad_s in deg/s".into(),
+            serde_json::json!(d.to_degrees()),
+        ));
+    }
+    h.push_str("<h2>Key figures</h2>\n<table id=\"key-figures\"><tr><th>quantity [unit]</th><th>value</th></tr>\n");
+    for (label, from, v) in &key {
+        let _ = writeln!(
+            h,
+            "<tr><td title=\"summary.json: {}\">{}</td><td>{}</td></tr>",
+            escape(from),
+            escape(label),
+            num(v)
+        );
     }
     h.push_str("</table>\n");
-    // Metrics, in the order of the `Metrics` struct (the contract's first).
-    h.push_str("<h2>Metrics</h2>\n<table id=\"metrics\"><tr><th>metric</th><th>value</th></tr>\n");
+    // Every metric, in the order of the `Metrics` struct (the contract's first), with its
+    // summary.json key for scripts.
+    h.push_str("<h2>All metrics</h2>\n<table id=\"metrics\"><tr><th>quantity [unit]</th><th>value</th><th>summary.json key</th></tr>\n");
     if let Some(obj) = m.as_object() {
         let order = Metrics::KEYS;
         let rest = obj
@@ -277,7 +377,17 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             .map(String::as_str);
         for k in order.iter().copied().chain(rest) {
             if let Some(v) = obj.get(k) {
-                let _ = writeln!(h, "<tr><td>{}</td><td>{}</td></tr>", escape(k), num(v));
+                let value = if k == "lateral_deviation_reference" {
+                    escape(lateral.what())
+                } else {
+                    num(v)
+                };
+                let _ = writeln!(
+                    h,
+                    "<tr><td title=\"metrics.{key}\">{}</td><td>{value}</td><td class=\"key\"><code>{key}</code></td></tr>",
+                    escape(&labels::text(k, lateral)),
+                    key = escape(k),
+                );
             }
         }
     }
@@ -314,8 +424,9 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
                 };
                 let _ = writeln!(
                     rows_html,
-                    "<tr><td>{}</td><td>{q}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{misses}</td></tr>",
+                    "<tr><td title=\"timing.{}\">{}</td><td>{q}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{misses}</td></tr>",
                     escape(who),
+                    escape(&labels::timing_who(who)),
                     num(&p["p50"]),
                     num(&p["p99"]),
                     num(&p["p999"]),
@@ -325,8 +436,8 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         }
         if any {
             h.push_str(
-                "<table id=\"timing\"><tr><th>who</th><th>quantity</th><th>p50 [us]</th><th>p99 [us]</th>\
-                 <th>p99.9 [us]</th><th>max [us]</th><th>deadline misses</th></tr>\n",
+                "<table id=\"timing\"><tr><th>who</th><th>quantity</th><th>p50 [µs]</th><th>p99 [µs]</th>\
+                 <th>p99.9 [µs]</th><th>max [µs]</th><th>deadline misses</th></tr>\n",
             );
             h.push_str(&rows_html);
             h.push_str("</table>\n");
@@ -334,15 +445,34 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             h.push_str("<p>No wall-clock timing in this mode.</p>\n");
         }
     }
-    // Faults.
+    // Faults: the reaction columns a run has values for (the comparison with the fault-free
+    // run needs one; the switch-over and corridor only a redundant system has).
     h.push_str("<h2>Faults</h2>\n");
     match s["faults"].as_array() {
         Some(f) if !f.is_empty() => {
-            // The redundant system's reaction figures, when the run has them.
-            let redundant = f.iter().any(|x| x.get("within_corridor").is_some());
+            const OPTIONAL: [(&str, &str); 5] = [
+                ("switch_over_cycles", "switch-over [cycles]"),
+                (
+                    "peak_lateral_deviation_m",
+                    "peak lateral deviation from the fault-free run [m]",
+                ),
+                (
+                    "integral_lateral_deviation_m_s",
+                    "integral of the lateral deviation from the fault-free run [m s]",
+                ),
+                (
+                    "peak_yaw_rate_error_rad_s",
+                    "peak yaw-rate difference from the fault-free run [rad/s]",
+                ),
+                ("within_corridor", "within 0.3 m of the fault-free run"),
+            ];
+            let shown: Vec<(&str, &str)> = OPTIONAL
+                .into_iter()
+                .filter(|(k, _)| f.iter().any(|x| !x[*k].is_null()))
+                .collect();
             h.push_str("<table id=\"faults\"><tr><th>kind</th><th>target</th><th>start [s]</th><th>end [s]</th><th>detected [s]</th><th>detected by</th><th>reaction</th>");
-            if redundant {
-                h.push_str("<th>switch-over [cycles]</th><th>peak deviation from the fault-free run [m]</th><th>integral deviation [m s]</th><th>peak yaw-rate error [rad/s]</th><th>in the 0.3 m corridor</th>");
+            for (k, head) in &shown {
+                let _ = write!(h, "<th title=\"faults[].{k}\">{head}</th>");
             }
             h.push_str("</tr>\n");
             for x in f {
@@ -357,20 +487,13 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
                     escape(x["detected_by"].as_str().unwrap_or("")),
                     escape(x["reaction"].as_str().unwrap_or(""))
                 );
-                if redundant {
-                    let corridor = match x["within_corridor"].as_bool() {
-                        Some(true) => "yes",
-                        Some(false) => "no",
-                        None => "",
+                for (k, _) in &shown {
+                    let cell = match &x[*k] {
+                        Value::Bool(true) => "yes".to_string(),
+                        Value::Bool(false) => "no".to_string(),
+                        v => num(v),
                     };
-                    let _ = write!(
-                        h,
-                        "<td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{corridor}</td>",
-                        num(&x["switch_over_cycles"]),
-                        num(&x["peak_lateral_deviation_m"]),
-                        num(&x["integral_lateral_deviation_m_s"]),
-                        num(&x["peak_yaw_rate_error_rad_s"]),
-                    );
+                    let _ = write!(h, "<td>{cell}</td>");
                 }
                 h.push_str("</tr>\n");
             }
@@ -407,6 +530,13 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         "<h2>Plots</h2>\n<p id=\"figures-status\" data-expected=\"{}\">loading figures</p>",
         r.plots.len()
     );
+    if r.fault_free_overlay {
+        let _ = writeln!(
+            h,
+            "<p id=\"fault-free-note\">Grey dashed lines labelled &ldquo;{}&rdquo;: the same scenario run without its faults (in process, same seed), for comparison; the path figure also shows the lateral deviation from it.</p>",
+            crate::report::plots::FAULT_FREE_LABEL
+        );
+    }
     let embedded = r.plots_base64.filter(|b| b.len() == r.plots.len());
     for (k, p) in r.plots.iter().enumerate() {
         let encoded = match embedded {
@@ -421,17 +551,28 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
+        let overlaid = r.fault_free_overlay
+            && crate::report::plots::FAULT_FREE_FIGURES.contains(&name.as_str());
         let _ = writeln!(
             h,
-            "<figure id=\"fig-{n}\"><img class=\"plot\" alt=\"{n}\" src=\"data:image/png;base64,{}\"><figcaption>{n}</figcaption></figure>",
+            "<figure id=\"fig-{n}\"><img class=\"plot\" alt=\"{n}\" src=\"data:image/png;base64,{}\"><figcaption>plots/{n}{}</figcaption></figure>",
             encoded,
+            if overlaid {
+                " &ndash; with the fault-free run (grey, dashed)"
+            } else {
+                ""
+            },
             n = escape(&name)
         );
     }
     // What the run directory holds, and what every column means.
     h.push_str("<h2>Files of this run directory</h2>\n<table id=\"files\">\n");
-    for (f, what) in RUN_FILES {
-        let _ = writeln!(h, "<tr><td><code>{f}</code></td><td>{what}</td></tr>");
+    for (f, what) in file_rows(r.files) {
+        let _ = writeln!(
+            h,
+            "<tr><td><code>{}</code></td><td>{what}</td></tr>",
+            escape(f)
+        );
     }
     h.push_str("</table>\n");
     let own = |cols: &[&str],

@@ -14,6 +14,7 @@
 
 pub mod campaign;
 pub mod html;
+pub mod labels;
 pub mod numbers;
 pub mod plot_command;
 pub mod plots;
@@ -24,4 +25,4 @@ pub use plot_command::{plot_command, plot_command_to, REFERENCE_PATH_FILE};
 pub use plots::draw_run;
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

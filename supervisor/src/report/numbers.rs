@@ -12,6 +12,44 @@ pub fn round_sig(v: f64, sig: usize) -> f64 {
     r + 0.0
 }
 
+/// `v` for a table cell: at most `sig` significant digits (1..=17), no trailing zeros, `0`
+/// never `-0`; plain decimals from 0.001 up to a million, else `1.235e-4` / `2.5e7`;
+/// non-finite values as `NaN`, `inf`, `-inf`. Exact integers (cycle counts) are not floats
+/// and do not come here: the caller prints them as they are.
+pub fn sig_text(v: f64, sig: usize) -> String {
+    if v.is_nan() {
+        return "NaN".into();
+    }
+    if v.is_infinite() {
+        return if v > 0.0 { "inf" } else { "-inf" }.into();
+    }
+    let sig = sig.clamp(1, 17);
+    let r = round_sig(v, sig);
+    if r == 0.0 {
+        return "0".into();
+    }
+    // The decade after rounding (9999.7 rounds to 1.000e4).
+    let e = r.abs().log10().floor() as i32;
+    if !(-3..6).contains(&e) {
+        let s = format!("{r:.*e}", sig - 1);
+        return match s.split_once('e') {
+            Some((m, x)) => format!("{}e{x}", trim_zeros(m)),
+            None => s,
+        };
+    }
+    let decimals = (sig as i32 - 1 - e).max(0) as usize;
+    trim_zeros(&format!("{r:.decimals$}")).to_string()
+}
+
+/// `1.2500` -> `1.25`, `3.000` -> `3`; integers untouched.
+fn trim_zeros(s: &str) -> &str {
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        s
+    }
+}
+
 /// The label of tick `v` on an axis drawn over `lo..hi`: as many decimals as the tick spacing
 /// needs (the plot library's: the first of 1, 2, 5 x 10^k giving at most ten ticks; one more
 /// decimal where a tick falls between), and `0`, never `-0.0`, for values that round to zero.
@@ -59,6 +97,43 @@ mod tests {
         assert_eq!(round_sig(-0.0, 12).to_string(), "0");
         assert_eq!(round_sig(-1e-300, 12), -1e-300);
         assert_eq!(round_sig(1234.5678, 6), 1234.57);
+    }
+
+    /// Significant digits of a printed number: from its first non-zero digit to its last
+    /// non-zero digit of the mantissa (an integer's trailing zeros are not counted).
+    fn significant_digits(s: &str) -> usize {
+        let mantissa = s.split('e').next().unwrap_or(s);
+        let digits: String = mantissa.chars().filter(char::is_ascii_digit).collect();
+        digits.trim_start_matches('0').trim_end_matches('0').len()
+    }
+
+    #[test]
+    fn table_numbers_have_at_most_the_digits_asked_and_keep_their_value() {
+        assert_eq!(sig_text(0.123456, 4), "0.1235");
+        assert_eq!(sig_text(-14.999999999999998, 4), "-15");
+        assert_eq!(sig_text(9999.7, 4), "10000");
+        assert_eq!(sig_text(1234.5678, 4), "1235");
+        assert_eq!(sig_text(0.5, 4), "0.5");
+        assert_eq!(sig_text(0.000123456, 4), "1.235e-4");
+        assert_eq!(sig_text(2.5e7, 4), "2.5e7");
+        assert_eq!(sig_text(-0.0, 4), "0");
+        assert_eq!(sig_text(f64::NAN, 4), "NaN");
+        assert_eq!(sig_text(f64::NEG_INFINITY, 4), "-inf");
+        // Over many magnitudes and signs: never more than 4 digits, and the text reads back
+        // to the value within the rounding of 4 digits.
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mant = (x % 1_000_000_007) as f64 / 1e9 + 0.01;
+            let exp = ((x >> 40) % 24) as i32 - 12;
+            let v = if x & 1 == 0 { mant } else { -mant } * 10f64.powi(exp);
+            let s = sig_text(v, 4);
+            assert!(significant_digits(&s) <= 4, "{v} -> {s}");
+            let back: f64 = s.parse().unwrap();
+            assert!((back - v).abs() <= v.abs() * 5.001e-4, "{v} -> {s}");
+        }
     }
 
     #[test]

@@ -215,13 +215,43 @@ fn pair(
     panel(title, "t [s]", y, s)
 }
 
+/// Colour of the fault-free run overlaid on a fault run (grey: context, not a result).
+const FAULT_FREE_COLOR: usize = 7;
+/// Legend of that overlay.
+pub const FAULT_FREE_LABEL: &str = "fault-free";
+/// The figures that overlay the fault-free run.
+pub const FAULT_FREE_FIGURES: [&str; 5] = [
+    "steer_wheel_angle.png",
+    "yaw_rate.png",
+    "lateral_accel.png",
+    "road_wheel_angle.png",
+    "path.png",
+];
+
+/// `p` with the fault-free run's `f` against time added, grey and dashed, when there is one.
+fn with_fault_free(
+    mut p: Panel,
+    fault_free: Option<&[SignalRow]>,
+    f: &dyn Fn(&SignalRow) -> f64,
+) -> Panel {
+    if let (Some(rows), Content::Lines(s)) = (fault_free, &mut p.content) {
+        s.push(line(FAULT_FREE_LABEL, FAULT_FREE_COLOR, true, ts(rows, f)));
+    }
+    p
+}
+
 /// The vehicle figures of one or several runs, to be built where they are drawn. With one
-/// run, references are drawn dashed; with several, one colour per run.
+/// run, references are drawn dashed; with several, one colour per run. `fault_free` (one run
+/// with faults only) is the same scenario run without its faults: the yaw-rate, steering,
+/// lateral-acceleration and path figures overlay it, and the path figure adds the lateral
+/// deviation from it.
 fn vehicle_figures<'a>(
     runs: &'a Runs<'a>,
     reference_path: Option<&'a [[f64; 2]]>,
+    fault_free: Option<&'a [SignalRow]>,
 ) -> Vec<MakeFigure<'a>> {
     let single = runs.len() == 1;
+    let fault_free = fault_free.filter(|r| single && !r.is_empty());
     let t = "t [s]";
     let mut figs: Vec<MakeFigure<'a>> = vec![
         Box::new(move || {
@@ -243,12 +273,16 @@ fn vehicle_figures<'a>(
                 "steer_wheel_angle.png",
                 "Steering-wheel angle",
                 1,
-                vec![pair(
-                    runs,
-                    "steering-wheel angle",
-                    "angle [deg]",
+                vec![with_fault_free(
+                    pair(
+                        runs,
+                        "steering-wheel angle",
+                        "angle [deg]",
+                        &|r| r.steer_wheel_angle * DEG,
+                        Some(&|r| r.steer_wheel_angle_ref * DEG),
+                    ),
+                    fault_free,
                     &|r| r.steer_wheel_angle * DEG,
-                    Some(&|r| r.steer_wheel_angle_ref * DEG),
                 )],
             )
         }),
@@ -257,12 +291,16 @@ fn vehicle_figures<'a>(
                 "yaw_rate.png",
                 "Yaw rate (paper Figs 18-19)",
                 1,
-                vec![pair(
-                    runs,
-                    "yaw rate",
-                    "yaw rate [deg/s]",
+                vec![with_fault_free(
+                    pair(
+                        runs,
+                        "yaw rate (reference: the ECU's gamma_d)",
+                        "yaw rate [deg/s]",
+                        &|r| r.yaw_rate * DEG,
+                        Some(&|r| r.yaw_rate_ref * DEG),
+                    ),
+                    fault_free,
                     &|r| r.yaw_rate * DEG,
-                    Some(&|r| r.yaw_rate_ref * DEG),
                 )],
             )
         }),
@@ -271,12 +309,10 @@ fn vehicle_figures<'a>(
                 "lateral_accel.png",
                 "Lateral acceleration (paper Fig. 20)",
                 1,
-                vec![pair(
-                    runs,
-                    "lateral acceleration",
-                    "ay [m/s^2]",
+                vec![with_fault_free(
+                    pair(runs, "lateral acceleration", "ay [m/s^2]", &|r| r.ay, None),
+                    fault_free,
                     &|r| r.ay,
-                    None,
                 )],
             )
         }),
@@ -299,12 +335,16 @@ fn vehicle_figures<'a>(
                 "road_wheel_angle.png",
                 "Road-wheel angle (paper Fig. 23)",
                 1,
-                vec![pair(
-                    runs,
-                    "road-wheel angle",
-                    "angle [deg]",
+                vec![with_fault_free(
+                    pair(
+                        runs,
+                        "road-wheel angle (reference: the ECU's command)",
+                        "angle [deg]",
+                        &|r| r.road_wheel_angle * DEG,
+                        Some(&|r| r.road_wheel_angle_ref * DEG),
+                    ),
+                    fault_free,
                     &|r| r.road_wheel_angle * DEG,
-                    Some(&|r| r.road_wheel_angle_ref * DEG),
                 )],
             )
         }),
@@ -438,18 +478,52 @@ fn vehicle_figures<'a>(
                 rows.iter().map(|r| (r.x, r.y)).collect(),
             ));
         }
-        if let (Some(p), Some((_, rows))) = (reference_path.filter(|p| !p.is_empty()), runs.first())
-        {
+        let desired = reference_path.filter(|p| !p.is_empty());
+        if let (Some(p), Some((_, rows))) = (desired, runs.first()) {
             // Sample the reference where the car was, so it spans the same x range.
             let pts = rows.iter().map(|r| (r.x, path_y_at(p, r.x))).collect();
             path.push(line("desired path", if single { 1 } else { 7 }, true, pts));
         }
-        fig(
-            "path.png",
-            "Path (paper Fig. 21)",
-            1,
-            vec![panel("path of the CG", "x [m]", "y [m]", path)],
-        )
+        if let Some(ff) = fault_free {
+            path.push(line(
+                FAULT_FREE_LABEL,
+                FAULT_FREE_COLOR,
+                true,
+                ff.iter().map(|r| (r.x, r.y)).collect(),
+            ));
+        }
+        let mut panels = vec![panel(
+            "path of the CG",
+            "x [m]",
+            "y: lateral offset from the start line [m]",
+            path,
+        )];
+        // The deviations a reviewer asks about, each named for what it is measured from.
+        if let (true, Some(p), Some((_, rows))) = (single, desired, runs.first()) {
+            panels.push(panel(
+                "lateral deviation from the driver's desired path (y - desired y at the same x)",
+                t,
+                "deviation [m]",
+                vec![line(
+                    "deviation",
+                    0,
+                    false,
+                    ts(rows, |r| r.y - path_y_at(p, r.x)),
+                )],
+            ));
+        }
+        if let (Some(ff), Some((_, rows))) = (fault_free, runs.first()) {
+            // Cycle by cycle: both runs share the period and start, so row k is the same t
+            // (an aborted run is shorter: zip stops with it).
+            let diff = rows.iter().zip(ff).map(|(a, b)| (a.t, a.y - b.y)).collect();
+            panels.push(panel(
+                "lateral deviation from the fault-free run (y - fault-free y at the same t)",
+                t,
+                "deviation [m]",
+                vec![line("deviation", 3, false, diff)],
+            ));
+        }
+        fig("path.png", "Path (paper Fig. 21)", 1, panels)
     }));
     // Steering feel: driver torque against angle and against ay.
     figs.push(Box::new(move || {
@@ -1053,19 +1127,21 @@ impl FigureWorkers {
         signals: &std::sync::Arc<Vec<SignalRow>>,
         timing: &TimingTable,
         reference_path: Option<&[[f64; 2]]>,
+        fault_free: Option<std::sync::Arc<[SignalRow]>>,
     ) -> anyhow::Result<Drawn> {
         if signals.is_empty() {
             bail!("no cycles recorded: nothing to plot");
         }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let path: Option<std::sync::Arc<[[f64; 2]]>> = reference_path.map(Into::into);
-        let n_vehicle = vehicle_figures(&[("run".to_string(), &signals[..])], None).len();
+        let n_vehicle = vehicle_figures(&[("run".to_string(), &signals[..])], None, None).len();
         let mut jobs: Vec<Job> = Vec::new();
         for i in 0..n_vehicle {
             let (signals, path, dir) = (signals.clone(), path.clone(), dir.to_path_buf());
+            let fault_free = fault_free.clone();
             jobs.push(Box::new(move |rgb| {
                 let runs = [("run".to_string(), &signals[..])];
-                let make = vehicle_figures(&runs, path.as_deref())
+                let make = vehicle_figures(&runs, path.as_deref(), fault_free.as_deref())
                     .into_iter()
                     .nth(i)
                     .expect("a figure of the list");
@@ -1205,7 +1281,7 @@ pub fn draw_overlay(
     runs: &[(String, &[SignalRow])],
     reference_path: Option<&[[f64; 2]]>,
 ) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
-    draw_all(dir, vehicle_figures(runs, reference_path))
+    draw_all(dir, vehicle_figures(runs, reference_path, None))
 }
 
 /// Draws every figure of one run into `dir`; returns the files drawn and the figures that
@@ -1216,11 +1292,23 @@ pub fn draw_run(
     timing: &TimingTable,
     reference_path: Option<&[[f64; 2]]>,
 ) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
+    draw_run_with(dir, signals, timing, reference_path, None)
+}
+
+/// [`draw_run`] of a fault run with its fault-free run overlaid (`fault_free`, see
+/// `vehicle_figures`).
+pub fn draw_run_with(
+    dir: &Path,
+    signals: &[SignalRow],
+    timing: &TimingTable,
+    reference_path: Option<&[[f64; 2]]>,
+    fault_free: Option<&[SignalRow]>,
+) -> anyhow::Result<(Vec<PathBuf>, Vec<String>)> {
     if signals.is_empty() {
         bail!("no cycles recorded: nothing to plot");
     }
     let runs = [("run".to_string(), signals)];
-    let mut figs = vehicle_figures(&runs, reference_path);
+    let mut figs = vehicle_figures(&runs, reference_path, fault_free);
     for f in timing_figures(timing) {
         figs.push(Box::new(move || f));
     }
@@ -1249,6 +1337,75 @@ mod tests {
         assert_eq!(s[0].points, s[1].points, "the same data");
         assert_ne!(s[0].color, s[1].color);
         assert!(!s[0].dashed && s[1].dashed, "the second run is dashed");
+    }
+
+    #[test]
+    fn a_fault_run_overlays_its_fault_free_run_and_a_fault_free_run_does_not() {
+        let rows = |bias: f64| -> Vec<SignalRow> {
+            (0..50)
+                .map(|k| SignalRow {
+                    t: k as f64 * 1e-3,
+                    x: k as f64,
+                    y: bias * k as f64,
+                    yaw_rate: 0.1 + bias,
+                    ..Default::default()
+                })
+                .collect()
+        };
+        let (faulted, clean) = (rows(0.01), rows(0.0));
+        let runs = [("run".to_string(), &faulted[..])];
+        let labels = |ff: Option<&[SignalRow]>| -> Vec<(String, Vec<Vec<String>>)> {
+            vehicle_figures(&runs, None, ff)
+                .into_iter()
+                .map(|make| {
+                    let f = make();
+                    let panels = f
+                        .panels
+                        .iter()
+                        .map(|p| match &p.content {
+                            Content::Lines(s) => s.iter().map(|s| s.label.clone()).collect(),
+                            _ => Vec::new(),
+                        })
+                        .collect();
+                    (f.file, panels)
+                })
+                .collect()
+        };
+        let with = labels(Some(&clean));
+        for (file, panels) in &with {
+            let overlaid = panels
+                .iter()
+                .any(|p| p.iter().any(|l| l == FAULT_FREE_LABEL));
+            assert_eq!(
+                overlaid,
+                FAULT_FREE_FIGURES.contains(&file.as_str()),
+                "{file}: {panels:?}"
+            );
+        }
+        for (file, panels) in labels(None) {
+            assert!(
+                !panels.iter().flatten().any(|l| l == FAULT_FREE_LABEL),
+                "{file}"
+            );
+        }
+        // The path figure adds the deviation from the fault-free run: y - y_ff, here 0.01 k.
+        let path = vehicle_figures(&runs, None, Some(&clean))
+            .into_iter()
+            .map(|m| m())
+            .find(|f| f.file == "path.png")
+            .unwrap();
+        assert_eq!(path.panels.len(), 2);
+        assert!(path.panels[1].title.contains("fault-free run"));
+        let Content::Lines(s) = &path.panels[1].content else {
+            panic!("a line panel")
+        };
+        assert!((s[0].points[49].1 - 0.49).abs() < 1e-12);
+        // The fault-free run's path line is grey and dashed.
+        let Content::Lines(s) = &path.panels[0].content else {
+            panic!("a line panel")
+        };
+        let ff = s.iter().find(|s| s.label == FAULT_FREE_LABEL).unwrap();
+        assert!(ff.dashed && ff.color == COLORS[FAULT_FREE_COLOR]);
     }
 
     #[test]
