@@ -166,7 +166,10 @@ const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em;max-width:
 table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}\
 th{background:#f0f0f0}.pass{color:#080;font-weight:bold}.fail{color:#b00;font-weight:bold}\
 .badge{display:inline-block;padding:2px 10px;border-radius:4px;color:#fff}.ok{background:#2a2}.aborted{background:#c22}.failed{background:#c60}\
-td.key code{font-size:80%;color:#666}figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow:auto}";
+td.key code{font-size:80%;color:#666}.side-by-side{display:flex;flex-wrap:wrap;gap:0 1.5em;align-items:flex-start}\
+#run-facts th,#run-facts td:not(.host){white-space:nowrap}table{font-size:90%}#faults td{white-space:nowrap}nav#contents{margin:0.5em 0 1em;line-height:1.6}nav#contents ul{display:inline;margin:0;padding:0}\
+nav#contents li{display:inline}nav#contents>ul>li:not(:last-child)::after{content:\" · \"}\
+nav#contents li ul::before{content:\" (\"}nav#contents li ul::after{content:\")\"}nav#contents li li:not(:last-child)::after{content:\", \"}figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}pre{background:#f7f7f7;padding:1em;overflow:auto}";
 
 /// The badge: the result word and, for a realtime run, its late cycles (the count of cycles in
 /// which any participant missed its deadline, as the one-line result prints it).
@@ -202,7 +205,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     );
     let _ = writeln!(
         h,
-        "<table><tr><th>mode</th><td>{}</td><th>seed</th><td>{}</td><th>cycles</th><td>{}</td><th>period</th><td>{} us</td></tr></table>",
+        "<table><tr><th>mode</th><td>{}</td><th>seed</th><td>{}</td><th>cycles</th><td>{}</td><th>period</th><td>{} µs</td></tr></table>",
         escape(r.meta.mode.name()),
         r.meta.seed,
         s["cycles"],
@@ -226,7 +229,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     };
     let _ = writeln!(
         h,
-        "<table id=\"run-facts\"><tr><th>sbw</th><td>{}{}</td><th>host</th><td>{}</td><th>wall time</th><td>{} s</td><th>deadline misses</th><td>{}</td></tr></table>",
+        "<table id=\"run-facts\"><tr><th>sbw</th><td>{}{}</td><th>host</th><td class=\"host\">{}</td><th>wall time</th><td>{} s</td><th>deadline misses</th><td>{}</td></tr></table>",
         escape(s["sbw_version"].as_str().unwrap_or("?")),
         escape(&built),
         escape(p["cpu_model"].as_str().unwrap_or("")),
@@ -238,7 +241,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
                 s["late_cycles"].as_u64().unwrap_or(0)
             )
         } else {
-            "not measured (no wall-clock deadlines in this mode)".to_string()
+            "not measured in this mode".to_string()
         },
     );
     if let Some(reason) = s["abort_reason"].as_str() {
@@ -259,7 +262,9 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     // Criteria: one row per stated limit, the quantity in words (the key in a tooltip).
     let lateral =
         LateralReference::from_summary(s["metrics"]["lateral_deviation_reference"].as_str());
-    h.push_str("<h2>Criteria</h2>\n");
+    // Criteria and key figures side by side: the verdict and the numbers on the first screen.
+    h.push_str(CONTENTS_MARK);
+    h.push_str("<div class=\"side-by-side\"><div>\n<h2>Criteria</h2>\n");
     if r.criteria.is_empty() {
         h.push_str("<p>The scenario states no criteria.</p>\n");
     } else {
@@ -331,7 +336,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             m["max_fw_motor_torque_nm"].clone(),
         ),
         (
-            "RMS yaw-rate error (yaw rate - ECU reference) [deg/s]".into(),
+            "RMS yaw-rate error [deg/s]".into(),
             "metrics.rms_yaw_rate_error in deg/s".into(),
             deg(&m["rms_yaw_rate_error"]),
         ),
@@ -355,7 +360,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             serde_json::json!(d.to_degrees()),
         ));
     }
-    h.push_str("<h2>Key figures</h2>\n<table id=\"key-figures\"><tr><th>quantity [unit]</th><th>value</th></tr>\n");
+    h.push_str("</div><div>\n<h2>Key figures</h2>\n<table id=\"key-figures\"><tr><th>quantity [unit]</th><th>value</th></tr>\n");
     for (label, from, v) in &key {
         let _ = writeln!(
             h,
@@ -365,10 +370,11 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             num(v)
         );
     }
-    h.push_str("</table>\n");
+    h.push_str("</table>\n</div></div>\n");
     // Every metric, in the order of the `Metrics` struct (the contract's first), with its
     // summary.json key for scripts.
-    h.push_str("<h2>All metrics</h2>\n<table id=\"metrics\"><tr><th>quantity [unit]</th><th>value</th><th>summary.json key</th></tr>\n");
+    let mut all_metrics = String::new();
+    all_metrics.push_str("<h2>All metrics</h2>\n<table id=\"metrics\"><tr><th>quantity [unit]</th><th>value</th><th>summary.json key</th></tr>\n");
     if let Some(obj) = m.as_object() {
         let order = Metrics::KEYS;
         let rest = obj
@@ -383,7 +389,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
                     num(v)
                 };
                 let _ = writeln!(
-                    h,
+                    all_metrics,
                     "<tr><td title=\"metrics.{key}\">{}</td><td>{value}</td><td class=\"key\"><code>{key}</code></td></tr>",
                     escape(&labels::text(k, lateral)),
                     key = escape(k),
@@ -391,7 +397,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             }
         }
     }
-    h.push_str("</table>\n");
+    all_metrics.push_str("</table>\n");
     // Timing.
     h.push_str("<h2>Timing</h2>\n");
     if let Some(t) = s["timing"].as_object() {
@@ -565,6 +571,8 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             n = escape(&name)
         );
     }
+    // The full list after the figures: the key figures above are what a reviewer reads.
+    h.push_str(&all_metrics);
     // What the run directory holds, and what every column means.
     h.push_str("<h2>Files of this run directory</h2>\n<table id=\"files\">\n");
     for (f, what) in file_rows(r.files) {
@@ -653,7 +661,7 @@ fn with_contents(page: String) -> String {
         })
         .collect();
     let mut out = String::with_capacity(page.len() + 2048);
-    let mut nav = String::from("<nav id=\"contents\"><b>Contents</b><ul>");
+    let mut nav = String::from("<nav id=\"contents\"><b>Contents:</b> <ul>");
     let mut rest = page.as_str();
     let mut first = None;
     while let Some(i) = rest.find("<h2>") {
@@ -678,11 +686,18 @@ fn with_contents(page: String) -> String {
     }
     out.push_str(rest);
     nav.push_str("</ul></nav>\n");
-    if let Some(at) = first {
+    // Where the page marks the place (before a layout wrapper that holds the first heading),
+    // else before the first heading.
+    if let Some(at) = out.find(CONTENTS_MARK) {
+        out.replace_range(at..at + CONTENTS_MARK.len(), &nav);
+    } else if let Some(at) = first {
         out.insert_str(at, &nav);
     }
     out
 }
+
+/// Where [`with_contents`] puts the list of contents.
+const CONTENTS_MARK: &str = "<!--contents-->";
 
 /// Renders and writes the page.
 pub fn write(path: &Path, r: &ReportInput<'_>) -> anyhow::Result<()> {
@@ -717,6 +732,14 @@ mod tests {
             assert!(out.contains(&format!("id=\"{target}\"")), "{target}: {out}");
         }
         assert_eq!(out.matches("<h2 id=").count(), 3);
+        // A marked place wins: outside the wrapper that holds the first heading.
+        let page = "<h1>x</h1>\n<!--contents--><div><h2>Criteria</h2></div>".to_string();
+        let out = super::with_contents(page);
+        assert!(
+            out.contains("</nav>\n<div><h2 id=\"sec-criteria\">"),
+            "{out}"
+        );
+        assert!(!out.contains("<!--contents-->"));
     }
 
     #[test]
