@@ -623,9 +623,10 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
         "<h2>Scenario as run</h2>\n<pre id=\"scenario\">{}</pre>",
         escape(&r.meta.scenario_toml)
     );
+    // Collapsed: the same numbers as the tables above, for whoever wants the raw file.
     let _ = writeln!(
         h,
-        "<h2>summary.json</h2>\n<pre>{}</pre>",
+        "<h2>summary.json</h2>\n<details id=\"summary-json\"><summary>the file as written (every digit)</summary><pre>{}</pre></details>",
         escape(&serde_json::to_string_pretty(s)?)
     );
     h.push_str(
