@@ -403,7 +403,16 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     if let Some(t) = s["timing"].as_object() {
         let mut rows_html = String::new();
         let mut any = false;
-        for (who, v) in t {
+        // The participants first (as summary.json has them), then the loop's end-to-end
+        // latency, then the host probes before and during the run.
+        let mut whos: Vec<(&String, &Value)> = t.iter().collect();
+        whos.sort_by_key(|(who, _)| match who.as_str() {
+            "e2e_latency_us" => 1,
+            w if w.starts_with("host_baseline_pre") => 2,
+            w if w.starts_with("host_baseline") => 3,
+            _ => 0,
+        });
+        for (who, v) in whos {
             let rows: Vec<(&str, &Value)> = if who == "e2e_latency_us" {
                 vec![("end-to-end latency", v)]
             } else if who.starts_with("host_baseline") {

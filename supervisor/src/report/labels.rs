@@ -126,7 +126,7 @@ pub fn text(key: &str, lateral: LateralReference) -> String {
 /// `host_baseline[_pre][...]`, or a participant's name as it is.
 pub fn timing_who(who: &str) -> String {
     if who == "e2e_latency_us" {
-        return "whole cycle (driver to plant)".into();
+        return "control loop (sensor publish to command receipt at the plant)".into();
     }
     if let Some(rest) = who.strip_prefix("host_baseline") {
         let (when, rest) = match rest.strip_prefix("_pre") {
