@@ -2,7 +2,8 @@
 //! `sbw run lane-change` and of a small campaign, rendered by headless Chromium, and checked to
 //! be real renders (the PNG decodes at the window size, is not blank, has the figures'
 //! colours). A fault run's page is rendered too: its figures overlay the fault-free run, a
-//! fault-free run's do not.
+//! fault-free run's do not, and the overlay comes by default (without `compare_fault_free`,
+//! which alone decides what summary.json compares).
 //!
 //! Without `chromium` on PATH the test is skipped with a note, except under CI (`CI=true`),
 //! where `.ci/run` installs it and a missing browser fails. With `SBW_WRITE_SCREENSHOTS=1` the
@@ -41,11 +42,17 @@ fn find_chromium() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// `sbw run SCENARIO --mode inprocess --out DIR`, which must pass.
-fn sbw_run(scenario: &str, out: &Path) {
+/// `sbw run scenarios/NAME.toml --mode inprocess --out DIR [EXTRA...]`, which must pass. (By
+/// path, not by name: a name resolves beside the binary, and with a `CARGO_TARGET_DIR`
+/// elsewhere that may be another checkout's scenarios.)
+fn sbw_run(scenario: &str, out: &Path, extra: &[&str]) {
+    let file = root().join(format!("scenarios/{scenario}.toml"));
     let o = Command::new(SBW)
-        .args(["run", scenario, "--mode", "inprocess", "-q", "--out"])
+        .arg("run")
+        .arg(&file)
+        .args(["--mode", "inprocess", "-q", "--out"])
         .arg(out)
+        .args(extra)
         .output()
         .expect("start sbw-test");
     assert_eq!(o.status.code(), Some(0), "sbw run {scenario}: {}", text(&o));
@@ -175,9 +182,24 @@ fn report_pages_render_in_a_browser_with_their_figures() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("lane-change");
-    sbw_run("lane-change", &run);
+    sbw_run("lane-change", &run, &[]);
     let faulted = tmp.path().join("sensor-dropout");
-    sbw_run("sensor-dropout", &faulted);
+    sbw_run("sensor-dropout", &faulted, &[]);
+    // Without `compare_fault_free` the figures still get the fault-free run, by default, and
+    // summary.json stays without the comparison.
+    let unasked = tmp.path().join("sensor-dropout-unasked");
+    sbw_run(
+        "sensor-dropout",
+        &unasked,
+        &["--set", "compare_fault_free=false", "--no-plots"],
+    );
+    assert!(!unasked.join("report.html").exists(), "--no-plots");
+    let unasked_fig = tmp.path().join("sensor-dropout-unasked-fig");
+    sbw_run(
+        "sensor-dropout",
+        &unasked_fig,
+        &["--set", "compare_fault_free=false"],
+    );
     let campaign = tmp.path().join("campaign");
     let o = Command::new(SBW)
         .arg("campaign")
@@ -196,14 +218,26 @@ fn report_pages_render_in_a_browser_with_their_figures() {
     let page = |d: &Path| std::fs::read_to_string(d.join("report.html")).expect("report.html");
     let (clean, fault) = (page(&run), page(&faulted));
     assert!(!clean.contains("fault-free-note") && !clean.contains("with the fault-free run"));
-    assert!(fault.contains("id=\"fault-free-note\""));
-    for f in ["yaw_rate.png", "path.png", "steer_wheel_angle.png"] {
-        let at = fault
-            .find(&format!("<figure id=\"fig-{f}\""))
-            .unwrap_or_else(|| panic!("{f} missing"));
-        let figure = &fault[at..at + fault[at..].find("</figure>").unwrap()];
-        assert!(figure.contains("with the fault-free run"), "{f}");
+    for fault in [&fault, &page(&unasked_fig)] {
+        assert!(fault.contains("id=\"fault-free-note\""));
+        for f in ["yaw_rate.png", "path.png", "steer_wheel_angle.png"] {
+            let at = fault
+                .find(&format!("<figure id=\"fig-{f}\""))
+                .unwrap_or_else(|| panic!("{f} missing"));
+            let figure = &fault[at..at + fault[at..].find("</figure>").unwrap()];
+            assert!(figure.contains("with the fault-free run"), "{f}");
+        }
     }
+    let summary = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let deviation = |d: &Path| summary(d)["faults"][0]["peak_lateral_deviation_m"].clone();
+    assert!(deviation(&faulted).is_number(), "compare_fault_free = true");
+    assert!(
+        deviation(&unasked_fig).is_null(),
+        "the figures' run stays out of summary.json"
+    );
+    assert_eq!(summary(&unasked)["faults"], summary(&unasked_fig)["faults"]);
 
     let shots = tmp.path().join("shots");
     std::fs::create_dir_all(&shots).unwrap();
