@@ -233,18 +233,21 @@ pub fn fault_free_reference(
 ) -> anyhow::Result<std::sync::Arc<[crate::rows::SignalRow]>> {
     let mut clean = sc.clone();
     clean.faults.clear();
+    // The signal rows only (a fraction of a cycle record's size): all the comparison reads.
     let opts = RunOptions {
         mode: Some(Mode::Inprocess),
-        keep_records: true,
+        keep_signals: true,
         quiet: true,
         ..Default::default()
     };
     let o = run(&clean, &opts)?;
-    Ok(o.records
-        .iter()
-        .map(crate::rows::SignalRow::from_record)
-        .collect())
+    Ok(o.signals.into())
 }
+
+/// Longest run whose figures get the fault-free overlay by default (the scenario not asking
+/// for `compare_fault_free`): 2^17 cycles, 131 s at 1 kHz. The fault-free run holds every
+/// signal row (336 bytes a cycle, 44 MB here) and costs an in-process run of the scenario.
+pub const FAULT_FREE_OVERLAY_MAX_CYCLES: u64 = 1 << 17;
 
 /// A fresh run prefix for this process.
 pub fn fresh_prefix() -> RunPrefix {

@@ -105,15 +105,19 @@ impl Sink {
         // about one in-process run of the scenario (0.5 s for the 5 s lane change in a debug
         // build), little beside the figures themselves. It is made here for the figures only
         // when the scenario does not ask for the comparison, so summary.json stays as the
-        // scenario asked; a scenario with a program of its own cannot run in process and gets
-        // no overlay.
+        // scenario asked; a scenario with a program of its own cannot run in process, and a
+        // run longer than FAULT_FREE_OVERLAY_MAX_CYCLES would hold too many rows: no overlay.
         let mut recorder = recorder;
         let mut warnings = Vec::new();
         if let Some(rec) = recorder.as_mut().filter(|r| r.draws_figures()) {
             if !sc.faults.is_empty() {
                 let overlay = match &reference {
                     Some(r) => Some(std::sync::Arc::clone(r)),
-                    None if sc.topology.participants().iter().any(|p| p.is_foreign()) => None,
+                    None if sc.topology.participants().iter().any(|p| p.is_foreign())
+                        || sc.cycles() > super::FAULT_FREE_OVERLAY_MAX_CYCLES =>
+                    {
+                        None
+                    }
                     None => match super::fault_free_reference(sc) {
                         Ok(r) => Some(r),
                         Err(e) => {

@@ -513,9 +513,20 @@ fn vehicle_figures<'a>(
             ));
         }
         if let (Some(ff), Some((_, rows))) = (fault_free, runs.first()) {
-            // Cycle by cycle: both runs share the period and start, so row k is the same t
-            // (an aborted run is shorter: zip stops with it).
-            let diff = rows.iter().zip(ff).map(|(a, b)| (a.t, a.y - b.y)).collect();
+            // At the same simulated time: a long run's rows in memory are every k-th cycle,
+            // the fault-free run's are all of them (and an aborted run is shorter).
+            let mut j = 0;
+            let diff = rows
+                .iter()
+                .filter_map(|a| {
+                    while ff.get(j).is_some_and(|b| b.t < a.t - 1e-9) {
+                        j += 1;
+                    }
+                    ff.get(j)
+                        .filter(|b| (b.t - a.t).abs() <= 1e-9)
+                        .map(|b| (a.t, a.y - b.y))
+                })
+                .collect();
             panels.push(panel(
                 "lateral deviation from the fault-free run (y - fault-free y at the same t)",
                 t,
@@ -1400,6 +1411,22 @@ mod tests {
             panic!("a line panel")
         };
         assert!((s[0].points[49].1 - 0.49).abs() < 1e-12);
+        // A long run keeps every k-th row in memory: the deviation pairs rows by time.
+        let every_third: Vec<SignalRow> = faulted.iter().step_by(3).copied().collect();
+        let runs3 = [("run".to_string(), &every_third[..])];
+        let path3 = vehicle_figures(&runs3, None, Some(&clean))
+            .into_iter()
+            .map(|m| m())
+            .find(|f| f.file == "path.png")
+            .unwrap();
+        let Content::Lines(s3) = &path3.panels[1].content else {
+            panic!("a line panel")
+        };
+        assert_eq!(s3[0].points.len(), every_third.len());
+        for (p, r) in s3[0].points.iter().zip(&every_third) {
+            assert_eq!(p.0, r.t);
+            assert!((p.1 - r.y).abs() < 1e-12, "{p:?}");
+        }
         // The fault-free run's path line is grey and dashed.
         let Content::Lines(s) = &path.panels[0].content else {
             panic!("a line panel")
