@@ -42,11 +42,11 @@ fn find_chromium() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// `sbw run scenarios/NAME.toml --mode inprocess --out DIR [EXTRA...]`, which must pass. (By
-/// path, not by name: a name resolves beside the binary, and with a `CARGO_TARGET_DIR`
-/// elsewhere that may be another checkout's scenarios.)
-fn sbw_run(scenario: &str, out: &Path, extra: &[&str]) {
-    let file = root().join(format!("scenarios/{scenario}.toml"));
+/// `sbw run` of the bundled scenario `name` with `--mode inprocess --out DIR` and `extra`,
+/// which must pass. (Given by its file in this checkout, not by name: a name resolves beside
+/// the binary, and with a `CARGO_TARGET_DIR` elsewhere that may be another checkout's.)
+fn sbw_run(name: &str, out: &Path, extra: &[&str]) {
+    let file = root().join("scenarios").join(format!("{name}.toml"));
     let o = Command::new(SBW)
         .arg("run")
         .arg(&file)
@@ -55,7 +55,7 @@ fn sbw_run(scenario: &str, out: &Path, extra: &[&str]) {
         .args(extra)
         .output()
         .expect("start sbw-test");
-    assert_eq!(o.status.code(), Some(0), "sbw run {scenario}: {}", text(&o));
+    assert_eq!(o.status.code(), Some(0), "sbw run {name}: {}", text(&o));
 }
 
 /// A campaign of the bundled lane change shortened to 2 s: two dropouts of the yaw-rate
