@@ -158,6 +158,23 @@ fn num(v: &Value) -> String {
     }
 }
 
+/// An instant [s] (a fault's onset, its detection): to the microsecond, not to 4 digits, so
+/// that 12.345 s and 12.35 s stay one cycle apart on the page.
+fn instant(v: &Value) -> String {
+    match v.as_f64() {
+        Some(t) if t.is_finite() => {
+            let s = format!("{:.6}", crate::report::numbers::round_sig(t, 15));
+            let s = s.trim_end_matches('0').trim_end_matches('.');
+            if s == "-0" {
+                "0".into()
+            } else {
+                s.to_string()
+            }
+        }
+        _ => num(v),
+    }
+}
+
 fn fnum(v: f64) -> String {
     num(&serde_json::json!(v))
 }
@@ -496,9 +513,9 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
                     "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>",
                     escape(x["kind"].as_str().unwrap_or("")),
                     escape(x["target"].as_str().unwrap_or("")),
-                    num(&x["start_s"]),
-                    num(&x["end_s"]),
-                    num(&x["detected_s"]),
+                    instant(&x["start_s"]),
+                    instant(&x["end_s"]),
+                    instant(&x["detected_s"]),
                     escape(x["detected_by"].as_str().unwrap_or("")),
                     escape(x["reaction"].as_str().unwrap_or(""))
                 );
@@ -522,7 +539,7 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
             let _ = writeln!(
                 h,
                 "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                fnum(e.time_s),
+                instant(&serde_json::json!(e.time_s)),
                 e.cycle,
                 escape(&e.event),
                 escape(&e.kind),
