@@ -193,7 +193,7 @@ fn the_page_names_quantities_in_words_rounds_numbers_and_lists_only_files_presen
             "host_baseline": {"wake_latency_us": {"p50": 5.55555, "p99": 6.0, "p999": 7.0, "max": 8.0}}
         },
         "faults": [{"kind": "sensor-dropout", "target": "yaw-rate", "start_s": 1.0, "end_s": 1.5,
-                    "detected_s": 12.345000000000001, "detected_by": "ecu-monitor", "reaction": "degraded",
+                    "detected_s": 10008.0 * 0.001, "detected_by": "ecu-monitor", "reaction": "degraded",
                     "peak_lateral_deviation_m": 0.012345678, "peak_yaw_rate_error_rad_s": 0.0456789}]
     });
     let criteria = [CriterionResult {
@@ -277,9 +277,10 @@ fn the_page_names_quantities_in_words_rounds_numbers_and_lists_only_files_presen
         ]
     );
     assert!(!page.contains("fault-free-note"));
-    // Instants keep the cycle: 12.345000000000001 s is 12.345 s, not 12.35 s.
+    // Instants keep the cycle: cycle 10008 of 1 ms (10.008000000000001 s) is 10.008 s, not
+    // 10.01 s.
     let faults = table_cells(&page, "faults").unwrap();
-    assert_eq!(faults[1][4].0, "12.345");
+    assert_eq!(faults[1][4].0, "10.008");
 }
 
 #[test]
