@@ -55,6 +55,14 @@ pub struct Manifest {
     /// The directories a merge combined.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub merged_from: Vec<PathBuf>,
+    /// The campaign file, made absolute where it was run (report.html's rerun lines; empty
+    /// in directories written before it was recorded).
+    #[serde(default, skip_serializing_if = "path_is_empty")]
+    pub campaign_file: PathBuf,
+}
+
+fn path_is_empty(p: &Path) -> bool {
+    p.as_os_str().is_empty()
 }
 
 /// One row of variants.csv.

@@ -170,6 +170,8 @@ pub struct Loaded {
     pub plan: Vec<PlanRow>,
     /// Hash of the campaign file and the base scenario.
     pub fingerprint: String,
+    /// The campaign file as given, made absolute (the report's rerun lines).
+    pub file: PathBuf,
 }
 
 impl Loaded {
@@ -219,6 +221,8 @@ pub fn load_campaign(path: &Path, shards: usize) -> Result<Loaded, RunError> {
         base,
         plan,
         fingerprint: fingerprint(&[&file_bytes, &base_bytes]),
+        // Absolute, so a rerun line works from wherever the report is read.
+        file: std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()),
     })
 }
 
@@ -233,6 +237,7 @@ fn start_manifest(l: &Loaded, shard: Shard, jobs: usize) -> Manifest {
         shard: shard.to_string(),
         campaign_variants: l.plan.len(),
         jobs,
+        campaign_file: l.file.clone(),
         ..Default::default()
     }
 }
