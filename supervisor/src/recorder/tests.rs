@@ -749,6 +749,56 @@ fn full_run_writes_plots_and_a_self_contained_report() {
             V * R
         );
     }
+    // The comparison's page: both runs, each line style named, every overlay that was
+    // drawn embedded and linked (none that was not), the first run's own report linked.
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let title = format!("{} vs {}", name(&dir), name(&other));
+    assert!(page.contains(&format!("<title>sbw plot: {title}</title>")));
+    let runs_table = &page[page.find("<table id=\"runs\">").unwrap()..];
+    let runs_table = &runs_table[..runs_table.find("</table>").unwrap()];
+    assert_eq!(runs_table.matches("<tr><td>").count(), 2);
+    for (d, style) in [(&dir, "blue, solid"), (&other, "red, dashed")] {
+        let row = runs_table
+            .split("<tr><td>")
+            .find(|r| r.starts_with(&format!("{}</td>", name(d))))
+            .unwrap_or_else(|| panic!("no row of {}", name(d)));
+        assert!(row.contains(style), "{row}");
+        assert!(row.contains("<td>circle</td>"), "the scenario: {row}");
+    }
+    let pngs: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    assert!(!pngs.is_empty());
+    assert_eq!(page.matches("<figure id=\"fig-").count(), pngs.len());
+    assert_eq!(page.matches("<img class=\"plot\"").count(), pngs.len());
+    for p in &pngs {
+        let b64 = crate::report::html::base64(&std::fs::read(out.join(p)).unwrap());
+        assert!(page.contains(&b64), "{p} embedded");
+        assert!(page.contains(&format!("<a href=\"{p}\">")), "{p} linked");
+    }
+    assert!(
+        !page.contains("wake_latency_hist.png"),
+        "not drawn: not shown"
+    );
+    let href = format!("../{}/report.html", name(&dir));
+    assert!(page.contains(&format!("<a href=\"{href}\">")), "{href}");
+    assert!(out.join(&href).is_file());
+    assert_eq!(
+        page.matches("/report.html\">").count(),
+        1,
+        "the other run has none"
+    );
+    // Metrics side by side with units in words, rounded for people (ay = 6.875 m/s^2).
+    let ay = page
+        .lines()
+        .find(|l| l.contains("<code>max_abs_ay</code>"))
+        .unwrap();
+    assert!(ay.contains("metres per second squared"), "{ay}");
+    assert_eq!(ay.matches("<td>6.875</td>").count(), 2, "{ay}");
+    assert!(!page.contains("src=\"http"));
+    chromium_shows_figures(&out.join("report.html"), pngs.len());
 }
 
 /// The browser the way `.ci/run` finds it: `chromium` on PATH (Debian's package).

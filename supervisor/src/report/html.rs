@@ -115,7 +115,7 @@ fn fnum(v: f64) -> String {
     num(&serde_json::json!(v))
 }
 
-const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}\
+pub(crate) const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px;color:#222}\
 table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}\
 th{background:#f0f0f0}.pass{color:#080;font-weight:bold}.fail{color:#b00;font-weight:bold}\
 .badge{display:inline-block;padding:2px 10px;border-radius:4px;color:#fff}.ok{background:#2a2}.aborted{background:#c22}.failed{background:#c60}\

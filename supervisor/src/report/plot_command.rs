@@ -181,11 +181,31 @@ pub fn plot_command_to(runs: &[PathBuf], out: Option<&Path>) -> anyhow::Result<P
                 .iter()
                 .map(|(n, r)| (n.clone(), r.as_slice()))
                 .collect();
-            let (_, warnings) = draw_overlay(&dir, &runs, refp.as_deref())?;
+            let (figures, warnings) = draw_overlay(&dir, &runs, refp.as_deref())?;
             for w in warnings {
                 eprintln!("warning: {w}");
             }
-            write_compare_metrics(&dir.join("metrics.csv"), many, &data, &summaries)?;
+            let metrics: Vec<serde_json::Value> = data
+                .iter()
+                .zip(&summaries)
+                .map(|((_, rows), s)| run_metrics(s.as_ref(), rows))
+                .collect();
+            write_compare_metrics(&dir.join("metrics.csv"), many, &data, &summaries, &metrics)?;
+            let page: Vec<super::compare_page::CompareRun> = many
+                .iter()
+                .zip(&data)
+                .zip(&summaries)
+                .zip(&metrics)
+                .map(
+                    |(((d, (legend, _)), s), m)| super::compare_page::CompareRun {
+                        dir: d,
+                        legend,
+                        summary: s.as_ref(),
+                        metrics: m,
+                    },
+                )
+                .collect();
+            super::compare_page::write(&dir, &page, &figures)?;
             Ok(dir)
         }
     }
@@ -195,6 +215,14 @@ fn read_summary(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
 }
 
+/// A run's metrics: its summary's when it has them, else recomputed from the signals.
+fn run_metrics(summary: Option<&serde_json::Value>, rows: &[SignalRow]) -> serde_json::Value {
+    match summary.map(|s| &s["metrics"]) {
+        Some(m) if m.is_object() => m.clone(),
+        _ => Metrics::compute(rows, None).to_json(),
+    }
+}
+
 /// `compare/metrics.csv`: one row per run, the summary's metrics side by side (what the
 /// paper's laden / unladen / conventional comparison quotes).
 fn write_compare_metrics(
@@ -202,6 +230,7 @@ fn write_compare_metrics(
     dirs: &[PathBuf],
     data: &[(String, Vec<SignalRow>)],
     summaries: &[Option<serde_json::Value>],
+    metrics: &[serde_json::Value],
 ) -> anyhow::Result<()> {
     let keys = Metrics::KEYS;
     let mut out = String::from("run,label,scenario,mode,result");
@@ -210,12 +239,8 @@ fn write_compare_metrics(
         out.push_str(k);
     }
     out.push('\n');
-    for ((dir, (label, rows)), summary) in dirs.iter().zip(data).zip(summaries) {
-        // Metrics from the summary when there is one, else recomputed from the signals.
-        let metrics = match summary.as_ref().map(|s| &s["metrics"]) {
-            Some(m) if m.is_object() => m.clone(),
-            _ => Metrics::compute(rows, None).to_json(),
-        };
+    for (((dir, (label, _)), summary), metrics) in dirs.iter().zip(data).zip(summaries).zip(metrics)
+    {
         let field = |v: &serde_json::Value| match v {
             serde_json::Value::String(s) => s.replace(',', ";"),
             serde_json::Value::Null => String::new(),

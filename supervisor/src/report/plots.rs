@@ -60,6 +60,17 @@ const COLORS: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
+/// What [`COLORS`] look like, in words (the comparison page names each run's line).
+const COLOR_NAMES: [&str; 10] = [
+    "blue", "red", "green", "orange", "purple", "brown", "pink", "grey", "olive", "cyan",
+];
+
+/// Run `i` of an overlay: its colour in words, and whether its line in the time plots is
+/// dashed (every second run, so identical runs still show as two lines).
+pub(crate) fn overlay_style(i: usize) -> (&'static str, bool) {
+    (COLOR_NAMES[i % COLOR_NAMES.len()], i % 2 == 1)
+}
+
 /// One line of a panel.
 struct Series {
     label: String,
@@ -209,7 +220,7 @@ fn pair(
                 s.push(line("reference", 1, true, ts(rows, fr)));
             }
         } else {
-            s.push(line(name, i, i % 2 == 1, ts(rows, f)));
+            s.push(line(name, i, overlay_style(i).1, ts(rows, f)));
         }
     }
     panel(title, "t [s]", y, s)
