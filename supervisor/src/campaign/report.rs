@@ -61,25 +61,15 @@ fn run_link(dir: &Path, r: &ResultRow) -> Option<String> {
     if r.variant.is_empty() || !run.is_dir() {
         return None;
     }
-    let rel = format!("runs/{}/", url_segment(&r.variant));
+    let rel = format!(
+        "{}/",
+        crate::report::compare_page::href(&Path::new("runs").join(&r.variant))
+    );
     Some(if run.join("report.html").is_file() {
         format!("{rel}report.html")
     } else {
         rel
     })
-}
-
-/// Percent-encodes a path segment (a label may hold any character a file name may).
-fn url_segment(s: &str) -> String {
-    let mut o = String::with_capacity(s.len());
-    for b in s.bytes() {
-        if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
-            o.push(b as char);
-        } else {
-            let _ = write!(o, "%{b:02X}");
-        }
-    }
-    o
 }
 
 /// A word for a POSIX shell: as it is when it needs no quoting, else in single quotes.
@@ -369,7 +359,12 @@ mod tests {
 
     /// The rows of the table with `id` as (row tag, cells): each cell its opening tag and its
     /// text with the tags taken out, read with a tokenizer of its own, not the writer's code.
-    fn table(html: &str, id: &str) -> (Vec<String>, Vec<(String, Vec<(String, String)>)>) {
+    /// A cell: its opening tag and its text.
+    type Cell = (String, String);
+    /// A body row: its `<tr ...` tag and its cells.
+    type Row = (String, Vec<Cell>);
+
+    fn table(html: &str, id: &str) -> (Vec<String>, Vec<Row>) {
         let start = html
             .find(&format!("<table id=\"{id}\""))
             .expect("the table");
@@ -392,7 +387,7 @@ mod tests {
                 .replace("&#39;", "'")
                 .replace("&amp;", "&")
         };
-        let cells = |row: &str, tag: &str| -> Vec<(String, String)> {
+        let cells = |row: &str, tag: &str| -> Vec<Cell> {
             let open = format!("<{tag}");
             let close = format!("</{tag}>");
             row.match_indices(&open)
@@ -609,6 +604,5 @@ mod tests {
         assert!(html.contains("sbw campaign CAMPAIGN.toml --only v0002 --keep-runs all"));
         assert!(html.contains("does not record its campaign file"));
         assert_eq!(shell_word("a'b"), "'a'\\''b'");
-        assert_eq!(url_segment("a b/é"), "a%20b%2F%C3%A9");
     }
 }

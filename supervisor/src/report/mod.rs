@@ -4,7 +4,7 @@
 //! |---|---|
 //! | `plots/*.png` | [`plots`]: the figures of one run (drawn at the end of `sbw run` on threads started with the run) |
 //! | `plots/` again, `compare-A-vs-B/` | [`plot_command`](mod@plot_command): `sbw plot RUN_DIR...` redraws a run from its files or overlays several, with `metrics.csv`, in a directory of their own |
-//! | `compare-A-vs-B/report.html` | [`compare_page`]: the comparison's page (the runs, their metrics side by side, the overlays) |
+//! | `compare-A-vs-B/report.html` | `compare_page.rs`: the comparison's page (the runs, their metrics side by side, the overlays) |
 //! | `reference_path.csv` | [`plot_command`](mod@plot_command): the driver's desired path, written beside the signals so `sbw plot` can draw it again |
 //! | `report.html` | [`html`]: one self-contained page (result, criteria, metrics, timing, faults, every figure, the scenario) |
 //! | campaign `summary.png` | [`campaign`]: detection latency and peak deviation of every fault run |
