@@ -160,7 +160,7 @@ th[data-dir=desc]::after{{content:\" \\25BC\"}}code{{font-size:12px}}</style></h
 <figure><img src=\"summary.png\" width=\"900\" alt=\"summary.png\"><figcaption>summary.png: \
 one point per fault run (reference runs left out), at its variant's id (the id column of the \
 table below), green passed, red failed. Top: detection latency plus one, in control cycles, \
-on a log scale (1 = detected in the onset cycle); a cross on the line marked \"not detected\" \
+on a log scale (1 = detected in the onset cycle); a cross in the grey strip above it, marked \"not detected\", \
 is a fault that was never detected. Bottom: peak lateral deviation from the fault-free \
 reference run, in metres.</figcaption></figure>",
         name = esc(&m.campaign),

@@ -33,18 +33,20 @@ fn x_label(faults: &[FaultRun], v: f64) -> String {
         .map_or(String::new(), |r| r.id.to_string())
 }
 
-/// The y of the "not detected" line on the latency axis (above every detected latency).
-fn undetected_y(faults: &[FaultRun]) -> f64 {
-    let top = faults
+/// The top of the latency axis: above every detected latency + 1, at least 10.
+fn latency_top(faults: &[FaultRun]) -> f64 {
+    faults
         .iter()
         .filter_map(|r| r.detection_latency_cycles)
         .map(|c| c as f64 + 1.0)
-        .fold(10.0, f64::max);
-    top * 2.0
+        .fold(10.0, f64::max)
+        * 1.5
 }
 
 /// `summary.png`: detection latency and peak lateral deviation per fault run (in the order
-/// given, labelled with their ids), pass green, fail red, with a legend.
+/// given, labelled with their ids), pass green, fail red, with a legend. Undetected faults
+/// are crosses in a strip of their own named "not detected", apart from the latency axis,
+/// so they never read as a latency.
 pub fn draw_campaign_summary(path: &Path, faults: &[FaultRun]) -> anyhow::Result<()> {
     let err = |e: &dyn std::fmt::Debug| anyhow::anyhow!("{e:?}");
     let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
@@ -52,30 +54,71 @@ pub fn draw_campaign_summary(path: &Path, faults: &[FaultRun]) -> anyhow::Result
     let root = root
         .titled(
             &format!(
-                "campaign: {} fault runs, {} failed (green = passed, red = failed)",
+                "campaign: {} fault runs, {} failed",
                 faults.len(),
                 faults.iter().filter(|r| !r.pass).count()
             ),
             ("sans-serif", 22),
         )
         .map_err(|e| err(&e))?;
-    let (top_area, bottom) = root.split_vertically(440);
+    let (legend, rest) = root.split_vertically(30);
+    draw_legend(&legend).map_err(|e| err(&e))?;
+    let (top_area, bottom) = rest.split_vertically(440);
+    let (strip, lat_area) = top_area.split_vertically(80);
     let n = faults.len().max(1) as f64;
     let color = |r: &FaultRun| if r.pass { PASS } else { FAIL };
     let x_labels = faults.len().clamp(1, MAX_X_LABELS);
     let x_desc = "variant id (the id column of report.html's table)";
-    // Latency + 1 on a log axis (0 cycles = detected in the onset cycle); undetected faults
-    // as crosses on a line of their own, named "not detected", above every latency.
-    let nd = undetected_y(faults);
-    let top = nd * 2.0;
-    let mut ch = ChartBuilder::on(&top_area)
+    // The strip: one row, its only label "not detected".
+    let mut ch = ChartBuilder::on(&strip)
         .caption(
             "detection latency plus one, in control cycles (1 = detected in the onset cycle)",
             ("sans-serif", 16),
         )
-        .margin(10)
+        .margin_left(10)
+        .margin_right(10)
+        .margin_top(5)
+        .x_label_area_size(0)
+        .y_label_area_size(Y_LABEL_AREA)
+        .build_cartesian_2d(-0.5..n - 0.5, 0i32..2i32)
+        .map_err(|e| err(&e))?;
+    ch.configure_mesh()
+        .disable_x_mesh()
+        .disable_y_mesh()
+        .disable_x_axis()
+        .x_labels(0)
+        .y_labels(3)
+        .y_label_style(("sans-serif", 15))
+        .y_label_formatter(&|v| {
+            if *v == 1 {
+                "not detected".into()
+            } else {
+                String::new()
+            }
+        })
+        .draw()
+        .map_err(|e| err(&e))?;
+    ch.draw_series(std::iter::once(Rectangle::new(
+        [(-0.5, 0), (n - 0.5, 2)],
+        RGBColor(242, 242, 242).filled(),
+    )))
+    .map_err(|e| err(&e))?;
+    ch.draw_series(
+        faults
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.detection_latency_cycles.is_none())
+            .map(|(i, r)| Cross::new((i as f64, 1), 5, color(r).stroke_width(2))),
+    )
+    .map_err(|e| err(&e))?;
+    // Latency + 1 on a log axis (0 cycles = detected in the onset cycle).
+    let top = latency_top(faults);
+    let mut ch = ChartBuilder::on(&lat_area)
+        .margin_left(10)
+        .margin_right(10)
+        .margin_bottom(10)
         .x_label_area_size(40)
-        .y_label_area_size(70)
+        .y_label_area_size(Y_LABEL_AREA)
         .build_cartesian_2d(-0.5..n - 0.5, (0.8..top).log_scale())
         .map_err(|e| err(&e))?;
     ch.configure_mesh()
@@ -85,48 +128,11 @@ pub fn draw_campaign_summary(path: &Path, faults: &[FaultRun]) -> anyhow::Result
         .x_label_formatter(&|v| x_label(faults, *v))
         .draw()
         .map_err(|e| err(&e))?;
-    ch.draw_series(LineSeries::new(
-        [(-0.5, nd), (n - 0.5, nd)],
-        RGBColor(90, 90, 90).stroke_width(2),
-    ))
+    ch.draw_series(faults.iter().enumerate().filter_map(|(i, r)| {
+        r.detection_latency_cycles
+            .map(|l| Circle::new((i as f64, l as f64 + 1.0), 3, color(r).filled()))
+    }))
     .map_err(|e| err(&e))?;
-    ch.draw_series(std::iter::once(Text::new(
-        "not detected (this line)",
-        (-0.45, nd * 1.15),
-        ("sans-serif", 15).into_font().color(&BLACK),
-    )))
-    .map_err(|e| err(&e))?;
-    for (pass, name) in [(true, "passed"), (false, "failed")] {
-        let c = if pass { PASS } else { FAIL };
-        ch.draw_series(faults.iter().enumerate().filter_map(|(i, r)| {
-            (r.pass == pass)
-                .then_some(r.detection_latency_cycles)
-                .flatten()
-                .map(|l| Circle::new((i as f64, l as f64 + 1.0), 3, c.filled()))
-        }))
-        .map_err(|e| err(&e))?
-        .label(format!("{name}, detected"))
-        .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
-    }
-    for (pass, name) in [(true, "passed"), (false, "failed")] {
-        let c = if pass { PASS } else { FAIL };
-        ch.draw_series(
-            faults
-                .iter()
-                .enumerate()
-                .filter(|(_, r)| r.pass == pass && r.detection_latency_cycles.is_none())
-                .map(|(i, _)| Cross::new((i as f64, nd), 4, c.stroke_width(2))),
-        )
-        .map_err(|e| err(&e))?
-        .label(format!("{name}, not detected"))
-        .legend(move |(x, y)| Cross::new((x + 10, y), 4, c.stroke_width(2)));
-    }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(&e))?;
 
     let dev: Vec<(f64, f64, RGBColor)> = faults
         .iter()
@@ -145,7 +151,7 @@ pub fn draw_campaign_summary(path: &Path, faults: &[FaultRun]) -> anyhow::Result
         )
         .margin(10)
         .x_label_area_size(40)
-        .y_label_area_size(70)
+        .y_label_area_size(Y_LABEL_AREA)
         .build_cartesian_2d(-0.5..n - 0.5, 0.0..dev_max)
         .map_err(|e| err(&e))?;
     ch.configure_mesh()
@@ -156,24 +162,41 @@ pub fn draw_campaign_summary(path: &Path, faults: &[FaultRun]) -> anyhow::Result
         .y_label_formatter(&|v| super::numbers::tick_label(*v, 0.0, dev_max))
         .draw()
         .map_err(|e| err(&e))?;
-    for (pass, name) in [(true, "passed"), (false, "failed")] {
-        let c = if pass { PASS } else { FAIL };
-        ch.draw_series(
-            dev.iter()
-                .filter(|p| (p.2 == PASS) == pass)
-                .map(|(x, y, c)| Circle::new((*x, *y), 3, c.filled())),
-        )
-        .map_err(|e| err(&e))?
-        .label(name)
-        .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
-    }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(&e))?;
+    ch.draw_series(
+        dev.iter()
+            .map(|(x, y, c)| Circle::new((*x, *y), 3, c.filled())),
+    )
+    .map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Width of the y label areas, the same in every panel so their x axes line up [px].
+const Y_LABEL_AREA: u32 = 110;
+
+/// The legend row under the title: the colours and the marks.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let font = ("sans-serif", 15).into_font().color(&BLACK);
+    let y = 15;
+    let mut x = 120;
+    for (c, text) in [(PASS, "passed"), (FAIL, "failed")] {
+        area.draw(&Circle::new((x, y), 5, c.filled()))?;
+        area.draw(&Text::new(text, (x + 12, y - 8), font.clone()))?;
+        x += 110;
+    }
+    area.draw(&Cross::new((x, y), 5, BLACK.stroke_width(2)))?;
+    area.draw(&Text::new(
+        "a fault never detected (in the pass or fail colour)",
+        (x + 12, y - 8),
+        font.clone(),
+    ))?;
+    area.draw(&Text::new(
+        "x axis: each fault run at its variant id; reference runs left out",
+        (x + 430, y - 8),
+        font,
+    ))?;
     Ok(())
 }
 
@@ -202,10 +225,10 @@ mod tests {
     }
 
     #[test]
-    fn the_not_detected_line_is_above_every_latency() {
+    fn the_latency_axis_holds_every_detected_latency() {
         let f = [run(0, Some(999)), run(1, None)];
-        assert!(undetected_y(&f) > 1000.0);
-        assert!(undetected_y(&[]) > 1.0);
+        assert!(latency_top(&f) > 1000.0);
+        assert!(latency_top(&[]) >= 10.0);
     }
 
     #[test]
