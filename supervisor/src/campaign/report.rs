@@ -457,7 +457,7 @@ mod tests {
         }
         let mut m = Manifest {
             campaign: "demo".into(),
-            campaign_file: "/data/my campaigns/demo.toml".into(),
+            campaign_file: "/data/my files/demo-campaign.toml".into(),
             ..Default::default()
         };
         write_outputs(dir.path(), &mut m, &rows(), |_| "sensor-dropout").unwrap();
@@ -500,7 +500,7 @@ mod tests {
             // The exact line: the recorded campaign file (quoted: it has a space) and the id.
             let rerun = &c[col(&headers, "rerun")].1;
             let expected = format!(
-                "sbw campaign '/data/my campaigns/demo.toml' --only {} --keep-runs all",
+                "sbw campaign '/data/my files/demo-campaign.toml' --only {} --keep-runs all",
                 r.variant_id
             );
             assert_eq!(rerun, &expected);
