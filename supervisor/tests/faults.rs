@@ -1077,7 +1077,16 @@ detect_within_cycles = 3
         .collect();
     assert_eq!(kept.len(), 1, "{kept:?}");
     assert!(kept[0].starts_with("babbling-sensors"), "{kept:?}");
-    assert!(all.join("runs").join(&kept[0]).join("signals.csv").exists());
+    let kept_dir = all.join("runs").join(&kept[0]);
+    assert!(kept_dir.join("signals.csv").exists());
+    // A kept run is one to look at: its report and figures, linked from the campaign's page.
+    assert!(kept_dir.join("report.html").is_file());
+    assert!(kept_dir.join("plots/yaw_rate.png").is_file());
+    let page = std::fs::read_to_string(all.join("report.html")).unwrap();
+    assert!(
+        page.contains(&format!("runs/{}/report.html", kept[0])),
+        "the campaign report links the kept run's report"
+    );
 
     let one = dir.path().join("one");
     let id = id_of("sensor-dropout-yaw-rate");

@@ -211,11 +211,17 @@ pub(super) fn run_member(
     use crate::engine::{RunOptions, RunResult};
     use crate::recorder::RecorderOptions;
     use crate::rows::SignalRow;
+    let kept = opts.keep_runs != super::KeepRuns::None;
     let ro = RunOptions {
         mode: Some(m.mode),
-        run_dir: (opts.keep_runs != super::KeepRuns::None)
-            .then(|| member_run_dir(out_dir, &m.variant)),
-        recorder: Some(RecorderOptions::campaign()),
+        run_dir: kept.then(|| member_run_dir(out_dir, &m.variant)),
+        // A kept run is looked at: its figures and report.html are drawn (whether it will be
+        // kept is known only after its verdict, so with `failed` every run draws them).
+        recorder: Some(if kept {
+            RecorderOptions::campaign_kept()
+        } else {
+            RecorderOptions::campaign()
+        }),
         participant_exe: opts.participant_exe.clone(),
         // The engine measures each fault against the reference on line; of a run only its
         // signal rows are kept, and only a reference run's (the others' are not needed).

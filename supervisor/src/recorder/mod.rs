@@ -173,6 +173,16 @@ impl RecorderOptions {
         }
     }
 
+    /// A campaign member run that is kept (`--keep-runs`): as [`RecorderOptions::campaign`],
+    /// with the figures and report.html a user opens to see what went wrong.
+    pub fn campaign_kept() -> Self {
+        Self {
+            plots: true,
+            report: true,
+            ..Self::campaign()
+        }
+    }
+
     /// Campaign member runs: CSV and summary only, no progress line, lossless.
     pub fn campaign() -> Self {
         Self {
