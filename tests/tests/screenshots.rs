@@ -59,12 +59,13 @@ fn sbw_run(name: &str, out: &Path, extra: &[&str]) {
 }
 
 /// A campaign of the bundled lane change shortened to 2 s: two dropouts of the yaw-rate
-/// sensor and the fault-free reference, in process.
+/// sensor, a babbling sensor frame that is never detected (the failed variant the page shows
+/// first) and the fault-free reference, in process.
 fn small_campaign(dir: &Path) -> PathBuf {
     let file = dir.join("small.toml");
     let body = format!(
         r#"name = "screenshot-campaign"
-description = "two yaw-rate sensor dropouts during a 2 s lane change"
+description = "two yaw-rate sensor dropouts and a babbling sensor frame during a 2 s lane change"
 base = "{}"
 set = ["duration_s=2.0", "timing.mode=inprocess"]
 [[matrix.faults]]
@@ -72,6 +73,12 @@ kind = "sensor-dropout"
 target = "yaw-rate"
 start_s = [0.8, 1.2]
 duration_s = 0.1
+detect_within_cycles = 3
+[[matrix.faults]]
+kind = "babbling"
+target = "sensors"
+start_s = 1.0
+duration_s = 0.01
 detect_within_cycles = 3
 "#,
         root().join("scenarios/lane-change.toml").display()
@@ -204,14 +211,25 @@ fn report_pages_render_in_a_browser_with_their_figures() {
     let o = Command::new(SBW)
         .arg("campaign")
         .arg(small_campaign(tmp.path()))
-        .args(["--jobs", "2", "--out"])
+        .args(["--jobs", "2", "--keep-runs", "failed", "--out"])
         .arg(&campaign)
         .output()
         .expect("start sbw-test");
-    assert!(
-        matches!(o.status.code(), Some(0 | 1)),
-        "sbw campaign: {}",
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "sbw campaign: the babbling variant fails: {}",
         text(&o)
+    );
+    let campaign_page = std::fs::read_to_string(campaign.join("report.html")).unwrap();
+    let first_row = campaign_page
+        .split("<tbody")
+        .nth(1)
+        .and_then(|t| t.split("</tr>").next())
+        .unwrap_or("");
+    assert!(
+        first_row.contains("babbling") && first_row.contains("not detected"),
+        "the failed variant first, 'not detected' in words: {first_row}"
     );
 
     // The fault-free overlay: on the fault run's figures, not on the fault-free run's.

@@ -188,7 +188,7 @@ fn variants_html(h: &mut String, m: &Manifest, rows: &[ResultRow], links: &[Opti
         "<h2 id=\"variants\">Variants</h2><p>Every variant, failed first. Click a column header to \
 sort by it (again: the other way); \"not detected\" and \"-\" (not applicable) sort last. The \
 rerun line runs the one variant again with its reference run and keeps their run directories{note}. \
-A kept run directory holds its signals.csv and summary.json; <code>sbw plot DIR</code> draws its figures.</p>\
+A kept run directory holds its signals.csv, summary.json, figures and report.html (linked in the run directory column).</p>\
 <table id=\"variants\" class=\"sortable\"><thead><tr>\
 <th data-type=\"num\">id</th><th data-type=\"text\">variant</th><th data-type=\"text\">kind</th>\
 <th data-type=\"text\">target</th><th data-type=\"num\">onset (seconds)</th>\
