@@ -32,20 +32,25 @@ impl Kind {
     }
 }
 
-/// The directory of the bundled files of `kind`: in the workspace of this binary (found from
-/// the executable's location, else from where it was compiled), else in the working directory.
+/// The directory of the bundled files of `kind`: in the workspace this binary was compiled
+/// from, else beside the executable (a copied binary with its folders), else in the working
+/// directory. The workspace comes first: a build with its target directory elsewhere
+/// (`CARGO_TARGET_DIR`) must not find some other checkout's files near that directory.
 pub fn dir(kind: Kind) -> Option<PathBuf> {
     let name = kind.dir_name();
-    let mut cands = Vec::new();
+    let mut cands = vec![Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(name)];
     if let Ok(exe) = std::env::current_exe() {
         // target/<profile>/sbw -> <workspace>/scenarios
         for anc in exe.ancestors().skip(1).take(4) {
             cands.push(anc.join(name));
         }
     }
-    cands.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(name));
     cands.push(PathBuf::from(name));
-    cands.into_iter().find(|p| p.is_dir())
+    // Shown to users (`sbw list`, messages): without the `supervisor/..` detour.
+    cands
+        .into_iter()
+        .find(|p| p.is_dir())
+        .map(|p| std::fs::canonicalize(&p).unwrap_or(p))
 }
 
 /// The bundled files of `kind`, sorted by name.
