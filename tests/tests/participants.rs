@@ -311,8 +311,17 @@ fn bad_participant_tables_are_refused_and_an_early_exit_is_named() {
             let o = cmd.output().unwrap();
             let err = text(&o.stderr);
             assert_eq!(o.status.code(), Some(2), "{table}: {err}");
+            // FILE:LINE: KEY: REASON, the line that of the key in the file.
+            let key = expected.split(':').next().unwrap();
+            let leaf = key.rsplit('.').next().unwrap();
+            let text_of_sc = std::fs::read_to_string(&sc).unwrap();
+            let line = text_of_sc
+                .lines()
+                .position(|l| l.trim_start().starts_with(&format!("{leaf} =")))
+                .map(|i| i + 1)
+                .unwrap();
             assert!(
-                err.contains(&format!("{}: {expected}", sc.display())),
+                err.contains(&format!("{}:{line}: {expected}", sc.display())),
                 "{table}: {err}"
             );
             assert_eq!(err.trim().lines().count(), 1, "{err}");
