@@ -1087,6 +1087,23 @@ detect_within_cycles = 3
         page.contains(&format!("runs/{}/report.html", kept[0])),
         "the campaign report links the kept run's report"
     );
+    // The kept directory comes from a second run after the verdict: the same bits as the
+    // variant run alone and kept.
+    let alone = dir.path().join("alone");
+    let babbling = id_of("babbling-sensors");
+    let (code, _, err) = run(&[
+        "--only",
+        &babbling,
+        "--keep-runs",
+        "--out",
+        alone.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(1), "{err}");
+    assert_eq!(
+        std::fs::read(kept_dir.join("signals.csv")).unwrap(),
+        std::fs::read(alone.join("runs").join(&kept[0]).join("signals.csv")).unwrap(),
+        "kept run and the variant alone: the same signals"
+    );
 
     let one = dir.path().join("one");
     let id = id_of("sensor-dropout-yaw-rate");

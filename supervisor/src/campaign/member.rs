@@ -200,23 +200,23 @@ pub(super) fn member_run_dir(out: &Path, v: &Variant) -> std::path::PathBuf {
     out.join("runs").join(&v.label)
 }
 
-/// Runs one member and measures its faults against `reference`.
+/// Runs one member and measures its faults against `reference`; `kept`: into its run
+/// directory under `out_dir`, with the figures and report.html a user opens to see what went
+/// wrong (`--keep-runs`).
 pub(super) fn run_member(
     m: &Member,
     base: &Base,
     reference: Option<Arc<[crate::rows::SignalRow]>>,
     opts: &CampaignOptions,
     out_dir: &Path,
+    kept: bool,
 ) -> MemberResult {
     use crate::engine::{RunOptions, RunResult};
     use crate::recorder::RecorderOptions;
     use crate::rows::SignalRow;
-    let kept = opts.keep_runs != super::KeepRuns::None;
     let ro = RunOptions {
         mode: Some(m.mode),
         run_dir: kept.then(|| member_run_dir(out_dir, &m.variant)),
-        // A kept run is looked at: its figures and report.html are drawn (whether it will be
-        // kept is known only after its verdict, so with `failed` every run draws them).
         recorder: Some(if kept {
             RecorderOptions::campaign_kept()
         } else {

@@ -328,9 +328,23 @@ impl Shared<'_> {
         }
         if self.owned.contains(&v.id) {
             let row = result_row(self.c, m, &r);
-            if self.opts.keep_runs == KeepRuns::Failed && row.pass {
-                // Written while it ran (its verdict comes after); a passing run is not kept.
-                let _ = std::fs::remove_dir_all(member_run_dir(self.dir, v));
+            if self.opts.keep_runs == KeepRuns::Failed && !row.pass {
+                // Its verdict is known only now: the run is made again into its directory
+                // (a member run is deterministic, in process or lockstep: the same bits), so
+                // that the passing majority draws no figures and writes no files.
+                let reference = v.reference.and_then(|id| {
+                    self.references.lock().unwrap_or_else(|e| e.into_inner())[id].clone()
+                });
+                let again = run_member(m, self.base, reference, self.opts, self.dir, true);
+                if again.result != r.result {
+                    eprintln!(
+                        "warning: {}: the kept run ended {} where the campaign's ended {}: {}",
+                        member_run_dir(self.dir, v).display(),
+                        again.result,
+                        r.result,
+                        again.abort_reason.as_deref().unwrap_or("")
+                    );
+                }
             }
             if !row.pass {
                 self.counters.failed.fetch_add(1, Ordering::Relaxed);
@@ -361,7 +375,8 @@ impl Shared<'_> {
                     let reference = m.variant.reference.and_then(|id| {
                         self.references.lock().unwrap_or_else(|e| e.into_inner())[id].clone()
                     });
-                    let r = run_member(m, self.base, reference, self.opts, self.dir);
+                    let keep_all = self.opts.keep_runs == KeepRuns::All;
+                    let r = run_member(m, self.base, reference, self.opts, self.dir, keep_all);
                     self.counters
                         .sim_ms
                         .fetch_add((r.duration_s * 1e3) as usize, Ordering::Relaxed);
