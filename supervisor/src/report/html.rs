@@ -109,35 +109,10 @@ pub fn escape(s: &str) -> String {
     o
 }
 
-/// Standard base64 (RFC 4648, with padding).
+/// Standard base64 (RFC 4648, with padding), for figures embedded as data URLs.
 pub fn base64(data: &[u8]) -> String {
-    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    // Bytes first (pushing chars into a String was most of the report's cost).
-    let mut o = Vec::with_capacity(data.len().div_ceil(3) * 4);
-    let chunks = data.chunks_exact(3);
-    let rest = chunks.remainder();
-    for c in chunks {
-        let n = (c[0] as u32) << 16 | (c[1] as u32) << 8 | c[2] as u32;
-        o.extend_from_slice(&[
-            T[(n >> 18) as usize & 63],
-            T[(n >> 12) as usize & 63],
-            T[(n >> 6) as usize & 63],
-            T[n as usize & 63],
-        ]);
-    }
-    if !rest.is_empty() {
-        let b = [rest[0], *rest.get(1).unwrap_or(&0)];
-        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8;
-        o.push(T[(n >> 18) as usize & 63]);
-        o.push(T[(n >> 12) as usize & 63]);
-        o.push(if rest.len() > 1 {
-            T[(n >> 6) as usize & 63]
-        } else {
-            b'='
-        });
-        o.push(b'=');
-    }
-    String::from_utf8(o).expect("base64 is ASCII")
+    use base64::Engine as _;
+    base64::engine::general_purpose::STANDARD.encode(data)
 }
 
 /// Significant digits of the numbers in the tables: enough to compare runs, few enough to

@@ -34,6 +34,7 @@
 use crate::analysis::path_y_at;
 use crate::rows::{SignalRow, TimingTable};
 use anyhow::{bail, Context};
+use base64::Engine as _;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -1169,14 +1170,20 @@ impl FigureWorkers {
                     .expect("a figure of the list");
                 let f = make();
                 let r = draw_figure_png(&dir, &f, rgb);
-                (f.file, r.map(|(p, png)| (p, super::html::base64(&png))))
+                (
+                    f.file,
+                    r.map(|(p, png)| (p, base64::engine::general_purpose::STANDARD.encode(&png))),
+                )
             }));
         }
         for f in timing_figures(timing) {
             let dir = dir.to_path_buf();
             jobs.push(Box::new(move |rgb| {
                 let r = draw_figure_png(&dir, &f, rgb);
-                (f.file, r.map(|(p, png)| (p, super::html::base64(&png))))
+                (
+                    f.file,
+                    r.map(|(p, png)| (p, base64::engine::general_purpose::STANDARD.encode(&png))),
+                )
             }));
         }
         let n = jobs.len();
