@@ -110,12 +110,32 @@ fn inprocess_equals_lockstep_bit_for_bit() {
     let d = tempfile::tempdir().unwrap();
     let sc = scenario(d.path(), "");
     let (a, b) = (d.path().join("ip"), d.path().join("ls"));
+    let epoch_s = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs()
+    };
+    let before = epoch_s();
     let oa = run(&sc, "inprocess", &a, &[]);
     assert!(oa.status.success(), "{}", text(&oa));
     let ob = run(&sc, "lockstep", &b, &[]);
     assert!(ob.status.success(), "{}", text(&ob));
+    let after = epoch_s();
     compare_bits(&signals(&a), &signals(&b), None).unwrap();
     assert_eq!(summary(&b)["mode"], "lockstep");
+    // When each run started, as RFC 3339 UTC: read back by GNU date, between the clock
+    // readings around the runs.
+    for dir in [&a, &b] {
+        let started = summary(dir)["started_utc"].as_str().unwrap().to_string();
+        let o = Command::new("date")
+            .args(["-u", "-d", &started, "+%s"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "date cannot read {started:?}");
+        let t: u64 = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
+        assert!(before <= t && t <= after, "{started} not within the runs");
+    }
 }
 
 /// A participant that dies mid-run aborts it: exit 1 and a reason naming it and the cycle.

@@ -235,6 +235,17 @@ fn report_pages_render_in_a_browser_with_their_figures() {
     // The fault-free overlay: on the fault run's figures, not on the fault-free run's.
     let page = |d: &Path| std::fs::read_to_string(d.join("report.html")).expect("report.html");
     let (clean, fault) = (page(&run), page(&faulted));
+    // The header dates the run as summary.json does.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let started = summary["started_utc"].as_str().expect("started_utc");
+    assert!(
+        clean.contains(&format!(
+            "<th>date</th><td>{}</td>",
+            started.replace('T', " ").replace('Z', " UTC")
+        )),
+        "the report's header has the date"
+    );
     assert!(!clean.contains("fault-free-note") && !clean.contains("with the fault-free run"));
     for fault in [&fault, &page(&unasked_fig)] {
         assert!(fault.contains("id=\"fault-free-note\""));

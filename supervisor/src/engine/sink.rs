@@ -36,6 +36,8 @@ pub(crate) struct Sink {
     /// code, how it started, the command line that ran).
     pub participants: Vec<serde_json::Value>,
     started: std::time::Instant,
+    /// When the cycle loop started, on the calendar (summary.json `started_utc`).
+    started_at: std::time::SystemTime,
     /// `--live`: the decimated cycles and the fault events are offered to it too.
     live: Option<std::sync::Arc<crate::live::LiveFeed>>,
 }
@@ -167,6 +169,7 @@ impl Sink {
                 .map(|p| participant_entry(p, None))
                 .collect(),
             started: std::time::Instant::now(),
+            started_at: std::time::SystemTime::now(),
             live: opts.live.clone(),
         })
     }
@@ -174,6 +177,7 @@ impl Sink {
     /// Restarts the wall clock (after set-up, so `wall_s` is the cycle loop only).
     pub fn start_clock(&mut self) {
         self.started = std::time::Instant::now();
+        self.started_at = std::time::SystemTime::now();
         if let Some(l) = &self.live {
             l.mark_start();
         }
@@ -337,6 +341,10 @@ impl Sink {
         extra.insert("late_cycles".into(), self.acc.late_cycles.into());
         extra.insert("input_missing_cycles".into(), self.input_missing.into());
         extra.insert("wall_time_s".into(), wall_s.into());
+        extra.insert(
+            "started_utc".into(),
+            crate::clock::rfc3339_utc(self.started_at).into(),
+        );
         extra.insert(
             "participants".into(),
             serde_json::Value::Array(std::mem::take(&mut self.participants)),

@@ -221,7 +221,8 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     };
     let _ = writeln!(
         h,
-        "<table id=\"run-facts\"><tr><th>sbw</th><td>{}{}</td><th>host</th><td class=\"host\">{}</td><th>wall time</th><td>{} s</td><th>deadline misses</th><td>{}</td></tr></table>",
+        "<table id=\"run-facts\"><tr><th>date</th><td>{}</td><th>sbw</th><td>{}{}</td><th>host</th><td class=\"host\">{}</td><th>wall time</th><td>{} s</td><th>deadline misses</th><td>{}</td></tr></table>",
+        escape(&s["started_utc"].as_str().unwrap_or("-").replace('T', " ").replace('Z', " UTC")),
         escape(s["sbw_version"].as_str().unwrap_or("?")),
         escape(&built),
         escape(p["cpu_model"].as_str().unwrap_or("")),
