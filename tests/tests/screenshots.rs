@@ -235,6 +235,21 @@ fn report_pages_render_in_a_browser_with_their_figures() {
     // The fault-free overlay: on the fault run's figures, not on the fault-free run's.
     let page = |d: &Path| std::fs::read_to_string(d.join("report.html")).expect("report.html");
     let (clean, fault) = (page(&run), page(&faulted));
+    // The fault events in time order: injected, detected, reaction, cleared, recovered.
+    let events = fault
+        .split("<table id=\"fault-events\">")
+        .nth(1)
+        .and_then(|t| t.split("</table>").next())
+        .expect("the fault events table");
+    let cycles: Vec<u64> = events
+        .split("<tr><td>")
+        .skip(1)
+        .map(|row| row.split("</td><td>").nth(1).unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        cycles.len() >= 3 && cycles.windows(2).all(|w| w[0] <= w[1]),
+        "{cycles:?}"
+    );
     // The header dates the run as summary.json does.
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();

@@ -511,7 +511,11 @@ pub fn render(r: &ReportInput<'_>) -> anyhow::Result<String> {
     }
     if !r.events.is_empty() {
         h.push_str("<table id=\"fault-events\"><tr><th>t [s]</th><th>cycle</th><th>event</th><th>kind</th><th>target</th><th>detail</th></tr>\n");
-        for e in r.events {
+        // In time order (the schedule's edges and the analysis's detections and reactions
+        // come in separately); equal cycles keep their order.
+        let mut events: Vec<&FaultEvent> = r.events.iter().collect();
+        events.sort_by_key(|e| e.cycle);
+        for e in events {
             let _ = writeln!(
                 h,
                 "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
