@@ -795,7 +795,7 @@ fn full_run_writes_plots_and_a_self_contained_report() {
         .lines()
         .find(|l| l.contains("<code>max_abs_ay</code>"))
         .unwrap();
-    assert!(ay.contains("metres per second squared"), "{ay}");
+    assert!(ay.contains("m/s²"), "{ay}");
     assert_eq!(ay.matches("<td>6.875</td>").count(), 2, "{ay}");
     assert!(!page.contains("src=\"http"));
     chromium_shows_figures(&out.join("report.html"), pngs.len());

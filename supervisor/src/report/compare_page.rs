@@ -22,52 +22,10 @@ pub(crate) struct CompareRun<'a> {
     pub metrics: &'a Value,
 }
 
-/// What each metric of summary.json is, and its unit in words ("" for a word or a count).
-fn metric_words(key: &str) -> Option<(&'static str, &'static str)> {
-    const RAD_S: &str = "radians per second";
-    Some(match key {
-        "rms_yaw_rate_error" => ("RMS of the yaw-rate error (actual - reference)", RAD_S),
-        "max_abs_yaw_rate_error" => ("largest yaw-rate error (actual - reference)", RAD_S),
-        "max_abs_ay" => ("largest lateral acceleration", "metres per second squared"),
-        "max_lateral_deviation_m" => ("largest lateral deviation from the path", "metres"),
-        "max_sw_motor_torque_nm" => ("largest steering-wheel motor torque", "newton metres"),
-        "max_fw_motor_torque_nm" => ("largest front-wheel motor torque", "newton metres"),
-        "lateral_deviation_reference" => ("what the lateral deviation is measured against", ""),
-        "max_abs_yaw_rate_rad_s" => ("largest yaw rate", RAD_S),
-        "max_abs_roll_rad" => ("largest roll angle", "radians"),
-        "max_abs_steer_wheel_angle_error_rad" => (
-            "largest steering-wheel angle error (actual - reference)",
-            "radians",
-        ),
-        "max_abs_road_wheel_angle_error_rad" => (
-            "largest road-wheel angle error (actual - reference)",
-            "radians",
-        ),
-        "max_abs_afs_correction_rad" => ("largest active front steering correction", "radians"),
-        "max_abs_driver_torque_nm" => ("largest driver torque", "newton metres"),
-        "distance_m" => ("distance driven by the centre of gravity", "metres"),
-        "yaw_rate_at_3s_rad_s" => ("yaw rate at 3 seconds", RAD_S),
-        "ay_at_3s_m_s2" => (
-            "lateral acceleration at 3 seconds",
-            "metres per second squared",
-        ),
-        "distance_at_3s_m" => ("distance driven by 3 seconds", "metres"),
-        "x_at_3s_m" => ("x position at 3 seconds", "metres"),
-        "final_t_s" => ("simulated time of the last row", "seconds"),
-        "nonfinite_rows" => ("rows with a value that is not finite", "rows"),
-        _ => return None,
-    })
-}
-
 /// A number for people: 4 significant digits, no binary noise, no -0; very large or small
-/// ones in exponent form.
+/// ones in exponent form (as in a run's report).
 fn human(x: f64) -> String {
-    let r = super::numbers::round_sig(x, 4);
-    if r != 0.0 && r.is_finite() && (r.abs() >= 1e6 || r.abs() < 1e-3) {
-        format!("{r:.3e}")
-    } else {
-        r.to_string()
-    }
+    super::numbers::sig_text(x, 4)
 }
 
 /// A metric's cell: numbers rounded, words as they are, null (not computed) as "n/a".
@@ -284,13 +242,23 @@ fn metrics_table(h: &mut String, runs: &[CompareRun<'_>], names: &[String]) {
         );
     }
     h.push_str("</tr>\n");
+    // The words of a run's own report; the lateral deviation is named for what the first
+    // run measures it against (its row shows each run's reference).
+    let lateral = super::labels::LateralReference::from_summary(
+        runs.first()
+            .and_then(|r| r.metrics.get("lateral_deviation_reference"))
+            .and_then(Value::as_str),
+    );
     for k in &keys {
-        let (what, unit) = metric_words(k).unwrap_or(("", ""));
+        let (what, unit) = super::labels::quantity(k, lateral).map_or_else(
+            || (super::labels::fallback(k), ""),
+            |q| (q.phrase.to_string(), q.unit),
+        );
         let _ = write!(
             h,
             "<tr><td title=\"{key}\">{what} (<code>{key}</code>)</td><td>{unit}</td>",
             key = escape(k),
-            what = escape(if what.is_empty() { k } else { what }),
+            what = escape(&what),
         );
         for r in runs {
             let _ = write!(h, "<td>{}</td>", cell(r.metrics.get(k)));
@@ -326,8 +294,11 @@ mod tests {
     #[test]
     fn every_metric_of_the_summary_is_said_in_words() {
         for k in Metrics::KEYS {
-            let (what, _) = metric_words(k).unwrap_or_else(|| panic!("{k} has no words"));
-            assert!(!what.is_empty());
+            let q = super::super::labels::quantity(
+                k,
+                super::super::labels::LateralReference::StartLine,
+            );
+            assert!(q.is_some_and(|q| !q.phrase.is_empty()), "{k} has no words");
         }
     }
 
@@ -379,7 +350,7 @@ mod tests {
             .lines()
             .find(|l| l.contains("<code>max_abs_ay</code>"))
             .unwrap();
-        assert!(row.contains("metres per second squared"), "{row}");
+        assert!(row.contains("m/s²"), "{row}");
         assert!(
             row.ends_with("<td>6.875</td><td>7</td><td>0.125</td></tr>"),
             "{row}"
