@@ -393,12 +393,18 @@ fn ecu_py_keeps_the_realtime_schedule() {
             t.wake_time_ns - (release + offset),
             "cycle {k}: latency is wake minus (release + offset)"
         );
-        assert!(
-            (a.road_wheel_angle_ref_rad - sw / RATIO).abs() <= 1e-12,
-            "cycle {k}: the frame of the cycle was used"
-        );
         let missing = t.flags & TimingFlag::InputMissing.code() != 0;
         let input_deadline = release + PERIOD_NS * 8 / 10;
+        // When this harness itself was late (a loaded host: the cycle's samples went out after
+        // the ECU's input deadline, and the ECU rightly flagged it), the ECU stepped on what it
+        // had: in cycle 0 nothing. Otherwise it used the frame of the cycle.
+        let harness_late = missing && truth_sent > input_deadline;
+        assert!(
+            harness_late || (a.road_wheel_angle_ref_rad - sw / RATIO).abs() <= 1e-12,
+            "cycle {k}: the frame of the cycle was used (reference {}; input missing {missing}; samples sent {} ns after the input deadline)",
+            a.road_wheel_angle_ref_rad,
+            truth_sent as i64 - input_deadline as i64
+        );
         if k == silent {
             assert!(missing, "cycle {k} had no truth: InputMissing expected");
             // The step started when the wait gave up, and the input wait ends there too.
