@@ -140,7 +140,7 @@ pub fn deserialise_all<T: DeserializeOwned>(
         // Not TOML to the editor's parser either: one problem, serde's own, without a place.
         if let Err(e) = toml::from_str::<T>(text) {
             out.problems
-                .push((None, KeyError::new("scenario", e.message().trim())));
+                .push((None, KeyError::new("top level", e.message().trim())));
         }
         return out;
     };
@@ -216,7 +216,7 @@ pub fn deserialise_all<T: DeserializeOwned>(
             }
             SerdeSays::Other => (
                 if here.is_empty() {
-                    "scenario".to_string()
+                    "top level".to_string()
                 } else {
                     here.to_string()
                 },
